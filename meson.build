@@ -1,0 +1,46 @@
+project('veinmorph', 'c',
+  version : '0.1.0',
+  license : 'MIT',
+  meson_version : '>= 0.63',
+  default_options : ['c_std=c11', 'warning_level=3', 'buildtype=release', 'b_ndebug=if-release'])
+
+cc = meson.get_compiler('c')
+
+add_project_arguments('-D_POSIX_C_SOURCE=200809L', '-DVM_BUILDING_LIB', language : 'c')
+
+# Dependencies, each named in the README with its Debian package.
+m_dep = cc.find_library('m', required : true)
+gsl_dep = dependency('gsl')
+hdf5_dep = dependency('hdf5', language : 'c')
+inih_dep = dependency('inih')
+nlopt_dep = dependency('nlopt')
+omp_dep = dependency('openmp')
+# Debian 12's SuiteSparse 5 ships no pkg-config file for CHOLMOD; fall back to the library.
+cholmod_dep = dependency('cholmod', required : false)
+if not cholmod_dep.found()
+  cholmod_lib = cc.find_library('cholmod', required : true)
+  cholmod_inc = include_directories('/usr/include/suitesparse')
+  if not cc.has_header('cholmod.h', include_directories : cholmod_inc)
+    error('cholmod.h not found: install libsuitesparse-dev')
+  endif
+  cholmod_dep = declare_dependency(dependencies : cholmod_lib, include_directories : cholmod_inc)
+endif
+
+deps = [m_dep, gsl_dep, hdf5_dep, inih_dep, nlopt_dep, omp_dep, cholmod_dep]
+
+inc = include_directories('include', 'src')
+
+conf = configuration_data()
+conf.set_quoted('VM_VERSION_STRING', meson.project_version())
+configure_file(output : 'vm_config.h', configuration : conf)
+build_inc = include_directories('.')
+
+subdir('src')
+
+veinmorph_exe = executable('veinmorph', cli_sources,
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps,
+  install : true)
+
+subdir('tests')

@@ -1,0 +1,22 @@
+# Library sources by layer (see ARCHITECTURE in the README): model, io, pipeline.
+model_sources = files(
+  'model/status.c',
+  'model/mesh.c',
+)
+
+io_sources = files(
+)
+
+pipeline_sources = files(
+)
+
+cli_sources = files(
+  'cli/main.c',
+)
+
+libveinmorph = static_library('veinmorph',
+  model_sources + io_sources + pipeline_sources,
+  include_directories : [inc, build_inc],
+  dependencies : deps,
+  gnu_symbol_visibility : 'hidden',
+  install : true)

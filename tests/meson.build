@@ -1,0 +1,12 @@
+# One test program per module; each links the library and may reach internal functions.
+test_programs = {
+  'mesh' : 'test_mesh.c',
+}
+
+foreach name, src : test_programs
+  exe = executable('test_' + name, src,
+    include_directories : [inc, build_inc],
+    link_with : libveinmorph,
+    dependencies : deps)
+  test(name, exe, suite : 'unit', timeout : 300)
+endforeach
