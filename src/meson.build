@@ -2,6 +2,9 @@
 model_sources = files(
   'model/status.c',
   'model/mesh.c',
+  'model/flow.c',
+  'model/flow_integrators.c',
+  'model/tau_fit.c',
 )
 
 io_sources = files(

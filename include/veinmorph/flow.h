@@ -1,0 +1,130 @@
+/* The flow network (MODEL.md §2): node pressures P, capacitor voltages V and stored fluid
+ * W = C V on the mesh, fed by the source pressure Pp through Rp into the source node.
+ *
+ * Units are the model's own: pressure in units of Pp's unit, resistance and capacitance as
+ * given, time in the same unit as C * R (the paper's time unit is C Rc / 2). Ps = 0.
+ *
+ * Equations. L is the weighted graph Laplacian with conductances 1/R_e plus 1/Rp on the
+ * source's diagonal; f = Pp/Rp at the source. Current into the capacitors I = f - L P,
+ * V = P - Rc I, C dV/dt = I. Eliminating P, v = V - Pp obeys dv/dt = -M v with
+ * M = (1/C) L (I + Rc L)^{-1}: symmetric, spectrum in [0, 1/(C Rc)). Every integrator
+ * advances v; P, W and w are derived from it at each call of vm_flow_advance.
+ *
+ * A vm_flow owns its workspaces; it is not shared between threads, but any number of them
+ * may run side by side (no global state). */
+#ifndef VEINMORPH_FLOW_H
+#define VEINMORPH_FLOW_H
+
+#include "veinmorph/mesh.h"
+#include "veinmorph/status.h"
+
+typedef enum vm_integrator {
+    VM_INTEGRATOR_EULER,          /* the paper's forward Euler, fixed dt, needs dt < bound */
+    VM_INTEGRATOR_BACKWARD_EULER, /* implicit, order 1, L-stable, fixed dt */
+    VM_INTEGRATOR_CRANK_NICOLSON, /* implicit, order 2, A-stable, fixed dt */
+    VM_INTEGRATOR_BDF2,           /* implicit, order 2, L-stable, fixed dt (BE first step) */
+    VM_INTEGRATOR_EXACT,          /* modal decomposition of L (dense; small meshes only) */
+    VM_INTEGRATOR_CHEBYSHEV       /* default: Chebyshev expansion of exp(-t M) in
+                                     (I + Rc L)^{-1}; exact to ~1e-12, dt not used */
+} vm_integrator;
+
+#define VM_INTEGRATOR_COUNT 6
+
+/* Scene name of an integrator ("euler", "backward_euler", "crank_nicolson", "bdf2",
+ * "exact", "chebyshev"); NULL for an unknown value. */
+VM_API const char *vm_integrator_name(vm_integrator integrator);
+/* Parses a scene name; VM_ERR_INVALID for an unknown one (the caller names the key;
+ * VM_INTEGRATOR_NAMES lists the allowed values for its message). */
+VM_API vm_status vm_integrator_from_name(const char *name, vm_integrator *integrator);
+#define VM_INTEGRATOR_NAMES "euler, backward_euler, crank_nicolson, bdf2, exact, chebyshev"
+
+typedef enum vm_initial {
+    VM_INITIAL_EMPTY,        /* V(0) = 0: empty capacitors (MODEL.md default) */
+    VM_INITIAL_ZERO_PRESSURE /* P(0) = 0: the paper's literal start */
+} vm_initial;
+
+/* "empty", "zero_pressure"; NULL for an unknown value. */
+VM_API const char *vm_initial_name(vm_initial initial);
+VM_API vm_status vm_initial_from_name(const char *name, vm_initial *initial);
+#define VM_INITIAL_NAMES "empty, zero_pressure"
+
+typedef struct vm_flow_params {
+    double C;             /* capacitance of every node, > 0 */
+    double Rc;            /* resistance node -> its capacitor, > 0 */
+    double Rp;            /* source resistance, > 0 */
+    double Pp;            /* source pressure, finite and nonzero (w = W / (C Pp)) */
+    vm_integrator integrator;
+    double dt;            /* time step of the fixed-step integrators, > 0 */
+    vm_initial initial;
+    double output_every;  /* spacing of output times, > 0 (the driver's business; stored
+                             so that a result file can report it) */
+} vm_flow_params;
+
+/* C = 2, Rc = 1, Rp = 0.001, Pp = 1, chebyshev, dt = 0.01, empty, output_every = 1. */
+VM_API vm_flow_params vm_flow_params_default(void);
+
+/* Checks every parameter; the message names the value and the allowed range. Does not
+ * check the explicit Euler stability bound (that needs the network: see vm_flow_create). */
+VM_API vm_status vm_flow_params_check(const vm_flow_params *params, vm_error *err);
+
+typedef struct vm_flow vm_flow;
+
+/* Builds the network on `mesh` with one resistance per mesh edge (`resistance`, n_edges,
+ * each positive and finite; copied) and factors its constant matrices once. The state is
+ * set to the initial condition at t = 0. The mesh is only read during the call.
+ * Refuses explicit Euler with dt beyond the stability bound (VM_ERR_UNSTABLE) and the
+ * exact integrator on meshes too large for a dense eigendecomposition (VM_ERR_INVALID).
+ * On failure *out is NULL. */
+VM_API vm_status vm_flow_create(const vm_mesh *mesh, const double *resistance,
+                                const vm_flow_params *params, vm_flow **out, vm_error *err);
+
+/* Frees the flow and its workspaces; accepts NULL. */
+VM_API void vm_flow_destroy(vm_flow *flow);
+
+/* Advances the state to time t >= vm_flow_time(flow). Fixed-step integrators need t to be
+ * an integer number of steps dt (to 1e-9 relative); they count steps as integers, so a
+ * long run does not drift. The chebyshev and exact integrators accept any t. Fails with
+ * VM_ERR_NUMERIC (naming the node and the time) when the state stops being finite. */
+VM_API vm_status vm_flow_advance(vm_flow *flow, double t, vm_error *err);
+
+/* Current time, and per-node fields at that time (n_nodes each, owned by the flow, valid
+ * until the next advance or destroy): pressure P, stored fluid W = C V, relative fluid
+ * w = W / (C Pp). */
+VM_API double vm_flow_time(const vm_flow *flow);
+VM_API int vm_flow_n_nodes(const vm_flow *flow);
+VM_API const double *vm_flow_pressure(const vm_flow *flow);
+VM_API const double *vm_flow_fluid(const vm_flow *flow);
+VM_API const double *vm_flow_relative_fluid(const vm_flow *flow);
+/* Current through Rp into the source node, (Pp - P_src) / Rp, at the current time. */
+VM_API double vm_flow_inflow(const vm_flow *flow);
+/* The parameters the flow was built with. */
+VM_API const vm_flow_params *vm_flow_get_params(const vm_flow *flow);
+
+/* Largest dt for which explicit Euler is stable on this network: 2 / g(lambda_G), with
+ * g(lambda) = lambda / (C (1 + Rc lambda)) the decay rate of an L-mode and lambda_G the
+ * Gershgorin upper bound on the largest eigenvalue of L. It is safe (never above the true
+ * bound) and never below MODEL.md's 2 C Rc. */
+VM_API double vm_flow_stability_bound(const vm_flow *flow);
+
+/* The same bound computed without building a flow (no factorisation): for scene checks. */
+VM_API vm_status vm_flow_stability_bound_of(const vm_mesh *mesh, const double *resistance,
+                                            const vm_flow_params *params, double *bound,
+                                            vm_error *err);
+
+/* Work counters since creation: linear solves and sparse matrix-vector products. */
+VM_API void vm_flow_work(const vm_flow *flow, long *n_solves, long *n_matvecs);
+
+/* Fit of y(t) = a - B exp(-t / tau) by nonlinear least squares (GSL multifit_nlinear,
+ * trust region). `residual` is the root-mean-square misfit; n the number of points. */
+typedef struct vm_tau_fit {
+    double a, B, tau, residual;
+    int n;
+} vm_tau_fit;
+
+/* t and y have n >= 4 entries, t increasing. VM_WARN_NOT_CONVERGED when the solver stops
+ * without meeting its tolerance (out still holds its last iterate); VM_ERR_INVALID for bad
+ * input or a series without an exponential approach (e.g. constant). */
+VM_API vm_status vm_fit_tau(const double *t, const double *y, int n, vm_tau_fit *out,
+                            vm_error *err);
+
+#endif

@@ -1,0 +1,457 @@
+/* The flow network: parameters and their checks, assembly of the Laplacian, the CHOLMOD
+ * factorisations, the initial condition and the derived outputs (P, W, w). The time
+ * steppers live in flow_integrators.c. */
+#include "flow_internal.h"
+
+#include <gsl/gsl_errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const char *const integrator_names[VM_INTEGRATOR_COUNT] = {
+    "euler", "backward_euler", "crank_nicolson", "bdf2", "exact", "chebyshev",
+};
+
+const char *vm_integrator_name(vm_integrator integrator)
+{
+    if ((int)integrator < 0 || (int)integrator >= VM_INTEGRATOR_COUNT)
+        return NULL;
+    return integrator_names[integrator];
+}
+
+vm_status vm_integrator_from_name(const char *name, vm_integrator *integrator)
+{
+    if (!name || !integrator)
+        return VM_ERR_INVALID;
+    for (int k = 0; k < VM_INTEGRATOR_COUNT; k++)
+        if (strcmp(name, integrator_names[k]) == 0) {
+            *integrator = (vm_integrator)k;
+            return VM_OK;
+        }
+    return VM_ERR_INVALID;
+}
+
+const char *vm_initial_name(vm_initial initial)
+{
+    switch (initial) {
+    case VM_INITIAL_EMPTY:
+        return "empty";
+    case VM_INITIAL_ZERO_PRESSURE:
+        return "zero_pressure";
+    }
+    return NULL;
+}
+
+vm_status vm_initial_from_name(const char *name, vm_initial *initial)
+{
+    if (!name || !initial)
+        return VM_ERR_INVALID;
+    if (strcmp(name, "empty") == 0)
+        *initial = VM_INITIAL_EMPTY;
+    else if (strcmp(name, "zero_pressure") == 0)
+        *initial = VM_INITIAL_ZERO_PRESSURE;
+    else
+        return VM_ERR_INVALID;
+    return VM_OK;
+}
+
+vm_flow_params vm_flow_params_default(void)
+{
+    vm_flow_params p;
+    p.C = 2.0;
+    p.Rc = 1.0;
+    p.Rp = 0.001;
+    p.Pp = 1.0;
+    p.integrator = VM_INTEGRATOR_CHEBYSHEV;
+    p.dt = 0.01;
+    p.initial = VM_INITIAL_EMPTY;
+    p.output_every = 1.0;
+    return p;
+}
+
+static vm_status check_positive(double x, const char *name, vm_error *err)
+{
+    if (!(isfinite(x) && x > 0))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "flow parameter %s = %g: must be positive and finite", name, x);
+    return VM_OK;
+}
+
+vm_status vm_flow_params_check(const vm_flow_params *p, vm_error *err)
+{
+    if (!p)
+        return vm_error_set(err, VM_ERR_INVALID, "flow parameters: NULL");
+    vm_status s;
+    if ((s = check_positive(p->C, "C", err)) || (s = check_positive(p->Rc, "Rc", err)) ||
+        (s = check_positive(p->Rp, "Rp", err)) || (s = check_positive(p->dt, "dt", err)) ||
+        (s = check_positive(p->output_every, "output_every", err)))
+        return s;
+    if (!isfinite(p->Pp) || p->Pp == 0.0)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "flow parameter Pp = %g: must be finite and nonzero (w = W / (C Pp) "
+                            "is undefined for Pp = 0; results in w do not depend on Pp, so "
+                            "use Pp = 1)",
+                            p->Pp);
+    if (!vm_integrator_name(p->integrator))
+        return vm_error_set(err, VM_ERR_INVALID, "flow integrator %d: unknown; allowed: %s",
+                            (int)p->integrator, VM_INTEGRATOR_NAMES);
+    if (!vm_initial_name(p->initial))
+        return vm_error_set(err, VM_ERR_INVALID, "flow initial %d: unknown; allowed: %s",
+                            (int)p->initial, VM_INITIAL_NAMES);
+    return VM_OK;
+}
+
+static vm_status check_network(const vm_mesh *mesh, const double *resistance, vm_error *err)
+{
+    if (!mesh || !resistance)
+        return vm_error_set(err, VM_ERR_INVALID, "flow: mesh or resistance is NULL");
+    for (int e = 0; e < mesh->n_edges; e++)
+        if (!(isfinite(resistance[e]) && resistance[e] > 0)) {
+            const int a = mesh->edges[2 * e], b = mesh->edges[2 * e + 1];
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "edge %d ((k,i) = (%d,%d)-(%d,%d)) has resistance %g: must be "
+                                "positive and finite",
+                                e, mesh->lattice[2 * a], mesh->lattice[2 * a + 1],
+                                mesh->lattice[2 * b], mesh->lattice[2 * b + 1], resistance[e]);
+        }
+    return VM_OK;
+}
+
+/* Gershgorin: every eigenvalue of L lies below max_i (L_ii + sum_j |L_ij|). */
+static double gershgorin(const vm_mesh *mesh, const double *resistance, double Rp)
+{
+    double best = 0;
+    for (int v = 0; v < mesh->n_nodes; v++) {
+        double g = 0;
+        for (int q = mesh->adj_ptr[v]; q < mesh->adj_ptr[v + 1]; q++)
+            g += 1.0 / resistance[mesh->adj_edge[q]];
+        double row = 2 * g + (v == mesh->source ? 1.0 / Rp : 0.0);
+        if (row > best)
+            best = row;
+    }
+    return best;
+}
+
+static double euler_bound(double lambda_g, const vm_flow_params *p)
+{
+    /* Fastest decay rate g(lambda) = lambda / (C (1 + Rc lambda)) grows with lambda, so
+     * the Gershgorin bound on lambda gives an upper bound on the rate. */
+    return 2.0 * p->C * (1.0 + p->Rc * lambda_g) / lambda_g;
+}
+
+vm_status vm_flow_stability_bound_of(const vm_mesh *mesh, const double *resistance,
+                                     const vm_flow_params *params, double *bound,
+                                     vm_error *err)
+{
+    vm_status s;
+    if ((s = vm_flow_params_check(params, err)) || (s = check_network(mesh, resistance, err)))
+        return s;
+    *bound = euler_bound(gershgorin(mesh, resistance, params->Rp), params);
+    return VM_OK;
+}
+
+double vm_flow_stability_bound(const vm_flow *f)
+{
+    return euler_bound(f->lambda_g, &f->p);
+}
+
+void vm_flow_matvec(vm_flow *f, const double *x, double *y)
+{
+    for (int r = 0; r < f->n; r++) {
+        double s = 0;
+        for (int q = f->lp[r]; q < f->lp[r + 1]; q++)
+            s += f->lx[q] * x[f->li[q]];
+        y[r] = s;
+    }
+    f->n_matvecs++;
+}
+
+vm_status vm_flow_solve(vm_flow *f, cholmod_factor *factor, const double *x, double *y,
+                        vm_error *err)
+{
+    memcpy(f->rhs->x, x, sizeof(double) * (size_t)f->n);
+    /* solve2 reuses sol, ywork and ework once allocated: no allocation after the first. */
+    int ok = cholmod_solve2(CHOLMOD_A, factor, f->rhs, NULL, &f->sol, NULL, &f->ywork,
+                            &f->ework, &f->cm);
+    if (!ok || f->cm.status != CHOLMOD_OK)
+        return vm_error_set(err, VM_ERR_SOLVER, "flow: CHOLMOD solve failed (status %d)",
+                            f->cm.status);
+    memcpy(y, f->sol->x, sizeof(double) * (size_t)f->n);
+    f->n_solves++;
+    return VM_OK;
+}
+
+vm_status vm_flow_factor(vm_flow *f, double alpha, cholmod_factor **out, vm_error *err)
+{
+    /* Column j of the lower triangle is row j of the CSR restricted to i >= j. */
+    int *cp = f->kmat->p, *ci = f->kmat->i;
+    double *cx = f->kmat->x;
+    int nz = 0;
+    for (int j = 0; j < f->n; j++) {
+        cp[j] = nz;
+        for (int q = f->lp[j]; q < f->lp[j + 1]; q++) {
+            const int i = f->li[q];
+            if (i < j)
+                continue;
+            ci[nz] = i;
+            cx[nz] = alpha * f->lx[q] + (i == j ? 1.0 : 0.0);
+            nz++;
+        }
+    }
+    cp[f->n] = nz;
+    cholmod_factor *fac = cholmod_copy_factor(f->fsym, &f->cm);
+    if (!fac)
+        return vm_error_set(err, VM_ERR_NOMEM, "flow: CHOLMOD could not copy the analysis");
+    int ok = cholmod_factorize(f->kmat, fac, &f->cm);
+    if (!ok || f->cm.status != CHOLMOD_OK) {
+        const int st = f->cm.status;
+        cholmod_free_factor(&fac, &f->cm);
+        return vm_error_set(err, VM_ERR_SOLVER,
+                            "flow: CHOLMOD factorisation of I + %g L failed (status %d%s)",
+                            alpha, st,
+                            st == CHOLMOD_NOT_POSDEF ? ", not positive definite: check that "
+                                                       "every resistance is positive"
+                                                     : "");
+    }
+    *out = fac;
+    return VM_OK;
+}
+
+void vm_flow_destroy(vm_flow *f)
+{
+    if (!f)
+        return;
+    if (f->cm_started) {
+        cholmod_free_sparse(&f->kmat, &f->cm);
+        cholmod_free_factor(&f->fsym, &f->cm);
+        cholmod_free_factor(&f->fa, &f->cm);
+        cholmod_free_factor(&f->fk, &f->cm);
+        cholmod_free_factor(&f->fk1, &f->cm);
+        cholmod_free_dense(&f->rhs, &f->cm);
+        cholmod_free_dense(&f->sol, &f->cm);
+        cholmod_free_dense(&f->ywork, &f->cm);
+        cholmod_free_dense(&f->ework, &f->cm);
+        cholmod_finish(&f->cm);
+    }
+    free(f->lp);
+    free(f->li);
+    free(f->lx);
+    free(f->v);
+    free(f->v_prev);
+    free(f->tmp);
+    free(f->tmp2);
+    free(f->P);
+    free(f->W);
+    free(f->w);
+    free(f->q);
+    free(f->lambda);
+    free(f->mu);
+    free(f->c);
+    free(f->ework_exact);
+    free(f->basis);
+    free(f->bessel);
+    free(f);
+}
+
+/* P = Pp + (I + Rc L)^{-1} v, W = C (Pp + v), w = 1 + v / Pp; and the finiteness check. */
+static vm_status update_outputs(vm_flow *f, vm_error *err)
+{
+    const int n = f->n;
+    for (int i = 0; i < n; i++)
+        if (!isfinite(f->v[i]))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "flow: non-finite capacitor voltage at node %d at t = %g "
+                                "(integrator %s, dt = %g); use an implicit integrator "
+                                "(bdf2) or the default chebyshev",
+                                i, f->t, vm_integrator_name(f->p.integrator), f->p.dt);
+    vm_status s = vm_flow_solve(f, f->fa, f->v, f->P, err);
+    if (s)
+        return s;
+    const double Pp = f->p.Pp, C = f->p.C;
+    for (int i = 0; i < n; i++) {
+        f->P[i] += Pp;
+        f->W[i] = C * (Pp + f->v[i]);
+        f->w[i] = 1.0 + f->v[i] / Pp;
+        if (!isfinite(f->P[i]))
+            return vm_error_set(err, VM_ERR_NUMERIC, "flow: non-finite pressure at node %d at "
+                                "t = %g", i, f->t);
+    }
+    return VM_OK;
+}
+
+#define ALLOC(ptr, count)                                                          \
+    do {                                                                           \
+        (ptr) = calloc((size_t)(count), sizeof *(ptr));                            \
+        if (!(ptr)) {                                                              \
+            s = vm_error_set(err, VM_ERR_NOMEM, "flow: out of memory (%s)", #ptr); \
+            goto fail;                                                             \
+        }                                                                          \
+    } while (0)
+
+vm_status vm_flow_create(const vm_mesh *mesh, const double *resistance,
+                         const vm_flow_params *params, vm_flow **out, vm_error *err)
+{
+    gsl_set_error_handler_off();
+    vm_status s;
+    vm_flow *f = NULL;
+    if (!out)
+        return vm_error_set(err, VM_ERR_INVALID, "flow: out is NULL");
+    *out = NULL;
+    if ((s = vm_flow_params_check(params, err)) || (s = check_network(mesh, resistance, err)))
+        return s;
+
+    const double lambda_g = gershgorin(mesh, resistance, params->Rp);
+    if (params->integrator == VM_INTEGRATOR_EULER) {
+        const double bound = euler_bound(lambda_g, params);
+        if (!(params->dt < bound))
+            return vm_error_set(err, VM_ERR_UNSTABLE,
+                                "flow: explicit euler with dt = %g is unstable on this network: "
+                                "it needs dt < %.6g (2 C (1 + Rc lambda) / lambda with lambda = "
+                                "%.6g, the Gershgorin bound on L's largest eigenvalue; MODEL.md's "
+                                "safe bound 2 C Rc = %.6g). Lower dt or use integrator = bdf2 "
+                                "(implicit) or chebyshev (default, exact)",
+                                params->dt, bound, lambda_g, 2 * params->C * params->Rc);
+    }
+
+    f = calloc(1, sizeof *f);
+    if (!f)
+        return vm_error_set(err, VM_ERR_NOMEM, "flow: out of memory");
+    f->p = *params;
+    f->n = mesh->n_nodes;
+    f->source = mesh->source;
+    f->lambda_g = lambda_g;
+    const int n = f->n;
+
+    /* Laplacian in CSR: the mesh's adjacency is sorted, so inserting the diagonal at its
+     * place keeps every row sorted. */
+    const int nnz = mesh->adj_ptr[n] + n;
+    ALLOC(f->lp, n + 1);
+    ALLOC(f->li, nnz);
+    ALLOC(f->lx, nnz);
+    {
+        int z = 0;
+        for (int v = 0; v < n; v++) {
+            f->lp[v] = z;
+            double diag = v == mesh->source ? 1.0 / params->Rp : 0.0;
+            int diag_at = -1;
+            for (int q = mesh->adj_ptr[v]; q < mesh->adj_ptr[v + 1]; q++) {
+                const int u = mesh->adj[q];
+                if (u > v && diag_at < 0) {
+                    diag_at = z++;
+                }
+                const double g = 1.0 / resistance[mesh->adj_edge[q]];
+                f->li[z] = u;
+                f->lx[z] = -g;
+                diag += g;
+                z++;
+            }
+            if (diag_at < 0)
+                diag_at = z++;
+            f->li[diag_at] = v;
+            f->lx[diag_at] = diag;
+        }
+        f->lp[n] = z;
+    }
+
+    ALLOC(f->v, n);
+    ALLOC(f->v_prev, n);
+    ALLOC(f->tmp, n);
+    ALLOC(f->tmp2, n);
+    ALLOC(f->P, n);
+    ALLOC(f->W, n);
+    ALLOC(f->w, n);
+
+    cholmod_start(&f->cm);
+    f->cm_started = 1;
+    /* Few nodes per row and many solves per factorisation: let CHOLMOD pick the ordering
+     * (AMD or METIS); results must not depend on how many threads BLAS uses. */
+    f->kmat = cholmod_allocate_sparse((size_t)n, (size_t)n, (size_t)(mesh->adj_ptr[n] / 2 + n),
+                                      1, 1, -1, CHOLMOD_REAL, &f->cm);
+    f->rhs = cholmod_allocate_dense((size_t)n, 1, (size_t)n, CHOLMOD_REAL, &f->cm);
+    if (!f->kmat || !f->rhs) {
+        s = vm_error_set(err, VM_ERR_NOMEM, "flow: CHOLMOD could not allocate (status %d)",
+                         f->cm.status);
+        goto fail;
+    }
+    /* The pattern is that of L + I whatever alpha is: fill it once and analyse it once. */
+    {
+        int *cp = f->kmat->p, *ci = f->kmat->i;
+        double *cx = f->kmat->x;
+        int z = 0;
+        for (int j = 0; j < n; j++) {
+            cp[j] = z;
+            for (int q = f->lp[j]; q < f->lp[j + 1]; q++)
+                if (f->li[q] >= j) {
+                    ci[z] = f->li[q];
+                    cx[z] = f->lx[q];
+                    z++;
+                }
+        }
+        cp[n] = z;
+        f->fsym = cholmod_analyze(f->kmat, &f->cm);
+        if (!f->fsym || f->cm.status != CHOLMOD_OK) {
+            s = vm_error_set(err, VM_ERR_SOLVER, "flow: CHOLMOD analysis failed (status %d)",
+                             f->cm.status);
+            goto fail;
+        }
+    }
+    if ((s = vm_flow_factor(f, params->Rc, &f->fa, err)))
+        goto fail;
+
+    /* Initial condition in v = V - Pp. empty: V = 0, v = -Pp. zero_pressure: P = 0, so
+     * u = P - Pp = -Pp and v = (I + Rc L) u = -Pp (1 + Rc L 1). */
+    for (int i = 0; i < n; i++)
+        f->v[i] = -params->Pp;
+    if (params->initial == VM_INITIAL_ZERO_PRESSURE) {
+        vm_flow_matvec(f, f->v, f->tmp);
+        for (int i = 0; i < n; i++)
+            f->v[i] += params->Rc * f->tmp[i];
+    }
+    f->t = 0;
+    f->step = 0;
+
+    if ((s = vm_flow_setup_integrator(f, err)))
+        goto fail;
+    if ((s = update_outputs(f, err)))
+        goto fail;
+    *out = f;
+    return VM_OK;
+fail:
+    vm_flow_destroy(f);
+    return s;
+}
+
+vm_status vm_flow_advance(vm_flow *f, double t, vm_error *err)
+{
+    if (!f)
+        return vm_error_set(err, VM_ERR_INVALID, "flow: NULL");
+    if (!isfinite(t) || t < f->t)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "flow: cannot advance to t = %g from t = %g (time only moves "
+                            "forward)",
+                            t, f->t);
+    vm_status s = vm_flow_advance_state(f, t, err);
+    if (s)
+        return s;
+    return update_outputs(f, err);
+}
+
+double vm_flow_time(const vm_flow *f) { return f->t; }
+int vm_flow_n_nodes(const vm_flow *f) { return f->n; }
+const double *vm_flow_pressure(const vm_flow *f) { return f->P; }
+const double *vm_flow_fluid(const vm_flow *f) { return f->W; }
+const double *vm_flow_relative_fluid(const vm_flow *f) { return f->w; }
+const vm_flow_params *vm_flow_get_params(const vm_flow *f) { return &f->p; }
+
+double vm_flow_inflow(const vm_flow *f)
+{
+    return (f->p.Pp - f->P[f->source]) / f->p.Rp;
+}
+
+void vm_flow_work(const vm_flow *f, long *n_solves, long *n_matvecs)
+{
+    if (n_solves)
+        *n_solves = f->n_solves;
+    if (n_matvecs)
+        *n_matvecs = f->n_matvecs;
+}

@@ -1,0 +1,62 @@
+/* The flow object's body and the helpers shared by flow.c (set-up, outputs) and
+ * flow_integrators.c (the time steppers). Not part of the public API. */
+#ifndef VEINMORPH_FLOW_INTERNAL_H
+#define VEINMORPH_FLOW_INTERNAL_H
+
+#include "veinmorph/flow.h"
+
+#include <cholmod.h>
+
+struct vm_flow {
+    vm_flow_params p;
+    int n, source;
+    /* L in CSR, both triangles, diagonal included. */
+    int *lp, *li;
+    double *lx;
+    double lambda_g; /* Gershgorin upper bound on the largest eigenvalue of L */
+
+    /* CHOLMOD: one symbolic analysis of the pattern of I + alpha L, then one numeric
+     * factor per constant matrix. */
+    cholmod_common cm;
+    int cm_started;
+    cholmod_sparse *kmat;    /* I + alpha L, lower triangle; values refilled per alpha */
+    cholmod_factor *fsym;    /* symbolic analysis, copied for each factor */
+    cholmod_factor *fa;      /* I + Rc L (= Rc A): pressures from v, and M's action */
+    cholmod_factor *fk;      /* the implicit integrator's step matrix */
+    cholmod_factor *fk1;     /* BDF2's backward-Euler start */
+    cholmod_dense *rhs, *sol, *ywork, *ework;
+
+    /* State: v = V - Pp (capacitor voltage minus its final value). */
+    double *v, *v_prev, *tmp, *tmp2;
+    double *P, *W, *w;
+    double t;
+    long step;       /* fixed-step integrators: steps taken; t = step * dt */
+    long n_solves, n_matvecs;
+
+    /* exact: L = Q diag(lambda) Q^T, coefficients c = Q^T v(0). */
+    double *q, *lambda, *mu, *c, *ework_exact;
+
+    /* chebyshev: basis T_k(Y) v(t_start), Y = I - kappa Rc L (I + Rc L)^{-1}. */
+    int m_cap, m_built;
+    double *basis;   /* (m_cap + 1) x n */
+    double *bessel;  /* m_cap + VM_CHEB_GUARD + 1 */
+    double t_start, tau_max, z_rate, kappa_rc, tail_tol;
+};
+
+/* Terms beyond m_cap used to estimate the tail of the Chebyshev series. */
+#define VM_CHEB_GUARD 40
+
+/* y = L x. */
+void vm_flow_matvec(vm_flow *f, const double *x, double *y);
+/* y = K^{-1} x with a CHOLMOD factor; x and y may alias. */
+vm_status vm_flow_solve(vm_flow *f, cholmod_factor *factor, const double *x, double *y,
+                        vm_error *err);
+
+/* Integrator set-up (after the common part of create) and advance. */
+vm_status vm_flow_setup_integrator(vm_flow *f, vm_error *err);
+vm_status vm_flow_advance_state(vm_flow *f, double t, vm_error *err);
+
+/* Numeric factor of I + alpha L (analysis reused). */
+vm_status vm_flow_factor(vm_flow *f, double alpha, cholmod_factor **out, vm_error *err);
+
+#endif
