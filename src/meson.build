@@ -2,6 +2,7 @@
 model_sources = files(
   'model/status.c',
   'model/mesh.c',
+  'model/energy.c',
 )
 
 io_sources = files(

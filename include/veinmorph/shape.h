@@ -1,0 +1,153 @@
+/* The sheet's shape (MODEL.md §4): the spring-and-hinge energy, its derivatives, and the
+ * minimisers that find the least-energy shape for the rest lengths the stored fluid sets.
+ *
+ * Units: lengths in the lattice unit rho0 (the flat mesh has unit edges, scaled by rho0),
+ * energies in units of eps * rho0^2. Positions are node-major, 3 doubles per node
+ * (x0, y0, z0, x1, ...), in mesh node order. Rest lengths are one double per mesh edge, in
+ * mesh edge order.
+ *
+ * Two layers:
+ * - pure functions on plain arrays (vm_energy_eval, vm_rest_lengths), and a Hessian object
+ *   whose sparse pattern is built once per mesh and whose values are refilled per call;
+ * - a solver workspace (vm_shape, opaque) holding the positions, the rest lengths, the
+ *   factorisation and the minimiser state. One workspace per thread; workspaces share
+ *   nothing, so several can run side by side. */
+#ifndef VEINMORPH_SHAPE_H
+#define VEINMORPH_SHAPE_H
+
+#include "veinmorph/mesh.h"
+#include "veinmorph/status.h"
+
+/* ---------- energy ---------- */
+
+typedef struct vm_energy_parts {
+    double total;   /* stretch + bend */
+    double stretch; /* 1/2 sum_edges eps (|r_j - r_k| - rho_jk)^2 */
+    double bend;    /* sum_hinges kappa (1 - n_a . n_b) */
+} vm_energy_parts;
+
+/* Rest lengths rho_jk = rho0 + (m/2)(w_j + w_k) for every edge, from the relative fluid w
+ * (n_nodes values). `rest` (n_edges values) is the caller's. Fails with VM_ERR_NUMERIC,
+ * naming the node, when a w is not finite, and with VM_ERR_INVALID when a rest length would
+ * not be positive. */
+VM_API vm_status vm_rest_lengths(const vm_mesh *mesh, const double *w, double rho0, double m,
+                                 double *rest, vm_error *err);
+
+/* Energy of positions x (3 n_nodes) for rest lengths `rest` (n_edges), stretching modulus
+ * eps >= 0 and bending modulus kappa >= 0. Writes the parts to *out (may be NULL) and, when
+ * grad is not NULL, the gradient dE/dx (3 n_nodes) to grad. Returns VM_ERR_NUMERIC when an
+ * edge has zero length or a hinge face zero area (the energy has no derivative there) or a
+ * value is not finite; nothing is allocated. */
+VM_API vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *rest,
+                                double eps, double kappa, vm_energy_parts *out, double *grad,
+                                vm_error *err);
+
+/* The sparse Hessian of the energy: a symmetric 3N x 3N matrix stored as its upper triangle
+ * in compressed columns (CHOLMOD's stype = 1). The pattern (node pairs joined by an edge or
+ * sharing a hinge) is built once by vm_hessian_create; vm_hessian_eval refills the values
+ * without allocating. The object owns the matrix. */
+typedef struct vm_hessian vm_hessian;
+
+VM_API vm_status vm_hessian_create(const vm_mesh *mesh, vm_hessian **out, vm_error *err);
+VM_API void vm_hessian_destroy(vm_hessian *h);
+VM_API vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, double eps,
+                                 double kappa, vm_error *err);
+/* The matrix as a `cholmod_sparse *` (void * so that this header needs no CHOLMOD include);
+ * owned by h, valid until vm_hessian_destroy, values as of the last vm_hessian_eval. */
+VM_API void *vm_hessian_matrix(vm_hessian *h);
+/* Entry (i, j) of the last evaluated Hessian (either triangle), 0 outside the pattern. For
+ * tests and diagnostics: it searches a column. */
+VM_API double vm_hessian_entry(const vm_hessian *h, int i, int j);
+
+/* ---------- minimisers ---------- */
+
+typedef enum vm_minimizer {
+    VM_MIN_NEWTON, /* Newton on the CHOLMOD-factored, shifted Hessian with Armijo backtracking */
+    VM_MIN_LBFGS   /* NLopt's L-BFGS (NLOPT_LD_LBFGS), restarted until the gradient test holds */
+} vm_minimizer;
+
+/* "newton", "lbfgs"; NULL for an unknown value. */
+VM_API const char *vm_minimizer_name(vm_minimizer m);
+/* Parses a name; VM_ERR_INVALID (with the allowed names in the message) when unknown. */
+VM_API vm_status vm_minimizer_from_name(const char *name, vm_minimizer *out, vm_error *err);
+
+typedef enum vm_factor_kind {
+    VM_FACTOR_SIMPLICIAL, /* CHOLMOD simplicial LL': no BLAS, bit-reproducible */
+    VM_FACTOR_SUPERNODAL, /* CHOLMOD supernodal LL' through BLAS */
+    VM_FACTOR_AUTO        /* CHOLMOD chooses from the fill-in */
+} vm_factor_kind;
+
+typedef struct vm_shape_params {
+    double eps;          /* stretching modulus, > 0 (paper 1) */
+    double kappa;        /* bending modulus, >= 0 (paper 0.306^2 = 0.093636) */
+    double rho0;         /* rest length at w = 0, > 0 (paper 1) */
+    double m;            /* rest-length growth per unit w (paper 1) */
+    vm_minimizer minimizer;
+    double gtol;         /* converged when the gradient's largest component is <= gtol */
+    int max_iter;        /* Newton iterations per solve (default 500) */
+    int max_eval;        /* L-BFGS energy evaluations per solve (default 200000) */
+    unsigned long long seed; /* seed of the start perturbation */
+    double perturbation; /* amplitude of the uniform out-of-plane start perturbation */
+    vm_factor_kind factor;   /* CHOLMOD factorisation (default simplicial) */
+} vm_shape_params;
+
+/* The paper's values and the defaults above. */
+VM_API vm_shape_params vm_shape_params_default(void);
+
+/* What one solve did. */
+typedef struct vm_shape_report {
+    double energy, energy_stretch, energy_bend;
+    double grad_inf;        /* largest |component| of the gradient at the returned positions */
+    int iterations;         /* Newton steps, or L-BFGS energy evaluations */
+    int converged;          /* 1 only when grad_inf <= gtol */
+    int n_factorizations;   /* CHOLMOD numeric factorisations, failed ones included */
+    double factor_seconds;  /* wall time inside cholmod_factorize_p */
+    double max_shift;       /* largest shift mu of H + mu I used (Newton) */
+    int nlopt_result;       /* last NLopt result code (L-BFGS), 0 otherwise */
+} vm_shape_report;
+
+typedef struct vm_shape vm_shape;
+
+/* Builds a workspace for `mesh` (which must outlive it): checks the parameters, builds the
+ * Hessian pattern and runs cholmod_analyze once. Positions start flat (mesh xy scaled by
+ * rho0, z = 0) plus the seeded perturbation, rest lengths at rho0 (w = 0). */
+VM_API vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params,
+                                 vm_shape **out, vm_error *err);
+VM_API void vm_shape_destroy(vm_shape *s);
+
+/* Rest lengths from relative fluid w (n_nodes values, copied). */
+VM_API vm_status vm_shape_set_fluid(vm_shape *s, const double *w, vm_error *err);
+/* Rest lengths given directly (n_edges values, copied; each finite and > 0). */
+VM_API vm_status vm_shape_set_rest(vm_shape *s, const double *rest, vm_error *err);
+/* The current rest lengths (n_edges), owned by s. */
+VM_API const double *vm_shape_rest(const vm_shape *s);
+
+/* Current positions (3 n_nodes), owned by s, valid until the next call that changes them. */
+VM_API const double *vm_shape_positions(const vm_shape *s);
+/* Replaces the positions (3 n_nodes values, copied; each finite). */
+VM_API vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *err);
+/* Back to the flat sheet plus the seeded perturbation (the same every time). */
+VM_API void vm_shape_reset(vm_shape *s);
+
+/* Minimises from the current positions with the chosen method. Returns VM_OK with
+ * rep->converged = 1 when grad_inf <= gtol; VM_WARN_NOT_CONVERGED with converged = 0 when the
+ * iteration budget ran out or the method could make no more progress (the positions are the
+ * best found, and err says why); an error (VM_ERR_NUMERIC, VM_ERR_SOLVER, ...) otherwise.
+ * rep may be NULL. */
+VM_API vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err);
+
+/* The same solve split GSL-fashion so a driver can log each step:
+ *   vm_shape_start(s)            evaluates energy and gradient at the current positions;
+ *   vm_shape_iterate(s)          one Newton step (one NLopt run for L-BFGS);
+ *   vm_shape_test(s)             VM_OK when converged, VM_WARN_NOT_CONVERGED (still going);
+ *   vm_shape_get_report(s, rep)  the figures so far.
+ * vm_shape_iterate returns VM_WARN_STOPPED when no further progress is possible. */
+VM_API vm_status vm_shape_start(vm_shape *s, vm_error *err);
+VM_API vm_status vm_shape_iterate(vm_shape *s, vm_error *err);
+VM_API vm_status vm_shape_test(const vm_shape *s);
+VM_API void vm_shape_get_report(const vm_shape *s, vm_shape_report *rep);
+
+/* Effective thickness h = 2 sqrt(2 kappa / eps) (MODEL.md §4). */
+VM_API double vm_shape_thickness(double eps, double kappa);
+
+#endif

@@ -1,0 +1,541 @@
+/* The sheet's elastic energy (MODEL.md §4): springs on edges, hinges on interior edges, with
+ * the analytic gradient and the analytic sparse Hessian.
+ *
+ * Bending term of a hinge, faces A = (a, b, c) and B = (b, a, d): f = kappa (1 - n_A . n_B)
+ * with n = N / |N| and N the unnormalised normal (x1 - x0) x (x2 - x0) of a triangle
+ * (x0, x1, x2). dN/dx_i = [x_{i+2} - x_{i+1}]_x (indices mod 3, [u]_x the cross-product
+ * matrix), and N is bilinear in the positions, so the Hessian is J^T (d2f/dN2) J plus a
+ * constant-pattern term from the second derivative of N weighted by df/dN. */
+#include "veinmorph/shape.h"
+
+#include <cholmod.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* ---------- small 3-vector helpers ---------- */
+
+static inline void sub3(const double *a, const double *b, double *o)
+{
+    o[0] = a[0] - b[0];
+    o[1] = a[1] - b[1];
+    o[2] = a[2] - b[2];
+}
+
+static inline void cross3(const double *a, const double *b, double *o)
+{
+    o[0] = a[1] * b[2] - a[2] * b[1];
+    o[1] = a[2] * b[0] - a[0] * b[2];
+    o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static inline double dot3(const double *a, const double *b)
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+/* [u]_x, row-major: [u]_x v = u x v. */
+static inline void crossmat(const double *u, double M[9])
+{
+    M[0] = 0;
+    M[1] = -u[2];
+    M[2] = u[1];
+    M[3] = u[2];
+    M[4] = 0;
+    M[5] = -u[0];
+    M[6] = -u[1];
+    M[7] = u[0];
+    M[8] = 0;
+}
+
+static inline void matmul3(const double *A, const double *B, double *C)
+{
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+}
+
+/* ---------- rest lengths ---------- */
+
+vm_status vm_rest_lengths(const vm_mesh *mesh, const double *w, double rho0, double m,
+                          double *rest, vm_error *err)
+{
+    if (!mesh || !w || !rest)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_rest_lengths: NULL argument");
+    if (!isfinite(rho0) || !isfinite(m))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "rest lengths: rho0 = %g and m = %g must be finite", rho0, m);
+    for (int v = 0; v < mesh->n_nodes; v++)
+        if (!isfinite(w[v]))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "relative fluid w[%d] (lattice k = %d, i = %d) is %g; the fluid "
+                                "field must be finite everywhere",
+                                v, mesh->lattice[2 * v], mesh->lattice[2 * v + 1], w[v]);
+    for (int e = 0; e < mesh->n_edges; e++) {
+        const int a = mesh->edges[2 * e], b = mesh->edges[2 * e + 1];
+        rest[e] = rho0 + 0.5 * m * (w[a] + w[b]);
+        if (!(rest[e] > 0))
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "rest length of edge %d (nodes %d, %d) is %g = rho0 %g + m %g * "
+                                "(w %g + w %g)/2; it must be > 0: lower m or check w",
+                                e, a, b, rest[e], rho0, m, w[a], w[b]);
+    }
+    return VM_OK;
+}
+
+/* ---------- element kernels ---------- */
+
+/* One spring: energy, and optionally its gradient on the first node (the second gets the
+ * negative) and the 3x3 block H_jj (H_kk = H_jj, H_jk = -H_jj). Returns 0 on a zero-length
+ * edge. */
+static int spring(const double *xj, const double *xk, double rho, double eps, double *energy,
+                  double g[3], double Hjj[9])
+{
+    double d[3];
+    sub3(xj, xk, d);
+    const double L = sqrt(dot3(d, d));
+    if (!(L > 0))
+        return 0;
+    const double s = L - rho;
+    *energy = 0.5 * eps * s * s;
+    if (g)
+        for (int c = 0; c < 3; c++)
+            g[c] = eps * s * d[c] / L;
+    if (Hjj) {
+        /* eps [ (rho/L) u u^T + (1 - rho/L) I ]: indefinite when compressed (L < rho),
+         * which is what lets the flat sheet buckle. */
+        const double a = rho / L, b = 1.0 - rho / L;
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+                Hjj[3 * i + j] = eps * (a * d[i] * d[j] / (L * L) + (i == j ? b : 0.0));
+    }
+    return 1;
+}
+
+/* Local node order of a hinge: 0 = a, 1 = b, 2 = c, 3 = d; the two faces as triangles. */
+static const int hinge_tri[2][3] = {{0, 1, 2}, {1, 0, 3}};
+
+/* One hinge: energy, and optionally the local gradient g[12] and the local Hessian H[144]
+ * (row-major, 12 x 12). Returns 0 when a face has zero area. */
+static int hinge(const double *p[4], double kappa, double *energy, double g[12], double H[144])
+{
+    double u[2][3][3]; /* u[F][i] = x_{i+2} - x_{i+1} on face F: dN_F/dx_i = [u]_x */
+    double N[2][3], n[2][3], len[2];
+    for (int F = 0; F < 2; F++) {
+        const double *x0 = p[hinge_tri[F][0]], *x1 = p[hinge_tri[F][1]], *x2 = p[hinge_tri[F][2]];
+        sub3(x2, x1, u[F][0]);
+        sub3(x0, x2, u[F][1]);
+        sub3(x1, x0, u[F][2]);
+        cross3(u[F][1], u[F][2], N[F]); /* = (x1 - x0) x (x2 - x0) */
+        len[F] = sqrt(dot3(N[F], N[F]));
+        if (!(len[F] > 0))
+            return 0;
+        for (int c = 0; c < 3; c++)
+            n[F][c] = N[F][c] / len[F];
+    }
+    const double cosang = dot3(n[0], n[1]);
+    *energy = kappa * (1.0 - cosang);
+    if (!g && !H)
+        return 1;
+
+    /* gN[F] = df/dN_F = -kappa P_F n_G / |N_F|, P_F = I - n_F n_F^T. */
+    double gN[2][3];
+    for (int F = 0; F < 2; F++) {
+        const int G = 1 - F;
+        for (int c = 0; c < 3; c++)
+            gN[F][c] = -kappa * (n[G][c] - cosang * n[F][c]) / len[F];
+    }
+    if (g) {
+        memset(g, 0, sizeof(double) * 12);
+        for (int F = 0; F < 2; F++)
+            for (int i = 0; i < 3; i++) {
+                /* J^T gN = [u]_x^T gN = gN x u */
+                double t[3];
+                cross3(gN[F], u[F][i], t);
+                double *gi = g + 3 * hinge_tri[F][i];
+                gi[0] += t[0];
+                gi[1] += t[1];
+                gi[2] += t[2];
+            }
+    }
+    if (!H)
+        return 1;
+
+    /* d2f/dN_F dN_G (3 x 3 each), times kappa. */
+    double HN[2][2][9];
+    for (int F = 0; F < 2; F++) {
+        const int G = 1 - F;
+        const double *nf = n[F], *v = n[G];
+        const double l2 = len[F] * len[F];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+                HN[F][F][3 * i + j] = kappa *
+                                      (v[i] * nf[j] + nf[i] * v[j] + (i == j ? cosang : 0.0) -
+                                       3.0 * cosang * nf[i] * nf[j]) /
+                                      l2;
+    }
+    {
+        double PA[9], PB[9];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+                PA[3 * i + j] = ((i == j) - n[0][i] * n[0][j]) / len[0];
+                PB[3 * i + j] = ((i == j) - n[1][i] * n[1][j]) / len[1];
+            }
+        double PAB[9];
+        matmul3(PA, PB, PAB);
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+                HN[0][1][3 * i + j] = -kappa * PAB[3 * i + j];
+                HN[1][0][3 * j + i] = -kappa * PAB[3 * i + j];
+            }
+    }
+
+    memset(H, 0, sizeof(double) * 144);
+    double Ux[2][3][9];
+    for (int F = 0; F < 2; F++)
+        for (int i = 0; i < 3; i++)
+            crossmat(u[F][i], Ux[F][i]);
+    /* Gauss-Newton-like part: J_{F,i}^T HN[F][G] J_{G,j} = -[u_Fi]_x HN [u_Gj]_x. */
+    for (int F = 0; F < 2; F++)
+        for (int G = 0; G < 2; G++)
+            for (int i = 0; i < 3; i++) {
+                double T[9];
+                matmul3(Ux[F][i], HN[F][G], T);
+                for (int j = 0; j < 3; j++) {
+                    double B[9];
+                    matmul3(T, Ux[G][j], B);
+                    const int r = 3 * hinge_tri[F][i], c = 3 * hinge_tri[G][j];
+                    for (int a = 0; a < 3; a++)
+                        for (int b = 0; b < 3; b++)
+                            H[12 * (r + a) + c + b] -= B[3 * a + b];
+                }
+            }
+    /* Curvature of N itself: d2(gN . N) has blocks (i, i+2) = [gN]_x, (i, i+1) = -[gN]_x. */
+    for (int F = 0; F < 2; F++) {
+        double Gx[9];
+        crossmat(gN[F], Gx);
+        for (int i = 0; i < 3; i++) {
+            const int r = 3 * hinge_tri[F][i];
+            const int c2 = 3 * hinge_tri[F][(i + 2) % 3], c1 = 3 * hinge_tri[F][(i + 1) % 3];
+            for (int a = 0; a < 3; a++)
+                for (int b = 0; b < 3; b++) {
+                    H[12 * (r + a) + c2 + b] += Gx[3 * a + b];
+                    H[12 * (r + a) + c1 + b] -= Gx[3 * a + b];
+                }
+        }
+    }
+    return 1;
+}
+
+/* ---------- energy and gradient ---------- */
+
+static vm_status check_moduli(double eps, double kappa, vm_error *err)
+{
+    if (!(eps >= 0) || !isfinite(eps) || !(kappa >= 0) || !isfinite(kappa))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "moduli eps = %g, kappa = %g: both must be finite and >= 0", eps,
+                            kappa);
+    return VM_OK;
+}
+
+vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *rest, double eps,
+                         double kappa, vm_energy_parts *out, double *grad, vm_error *err)
+{
+    if (!mesh || !x || !rest)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_energy_eval: NULL argument");
+    vm_status st = check_moduli(eps, kappa, err);
+    if (st != VM_OK)
+        return st;
+    if (grad)
+        memset(grad, 0, sizeof(double) * 3 * (size_t)mesh->n_nodes);
+    double es = 0, eb = 0;
+    for (int e = 0; e < mesh->n_edges; e++) {
+        const int j = mesh->edges[2 * e], k = mesh->edges[2 * e + 1];
+        double en, g[3];
+        if (!spring(x + 3 * j, x + 3 * k, rest[e], eps, &en, grad ? g : NULL, NULL))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "edge %d (nodes %d, %d) has zero length: the energy has no "
+                                "gradient there",
+                                e, j, k);
+        es += en;
+        if (grad)
+            for (int c = 0; c < 3; c++) {
+                grad[3 * j + c] += g[c];
+                grad[3 * k + c] -= g[c];
+            }
+    }
+    if (kappa > 0)
+        for (int h = 0; h < mesh->n_hinges; h++) {
+            const int *q = mesh->hinges + 4 * h;
+            const double *p[4] = {x + 3 * q[0], x + 3 * q[1], x + 3 * q[2], x + 3 * q[3]};
+            double en, g[12];
+            if (!hinge(p, kappa, &en, grad ? g : NULL, NULL))
+                return vm_error_set(err, VM_ERR_NUMERIC,
+                                    "hinge %d (nodes %d, %d, %d, %d) has a face of zero area",
+                                    h, q[0], q[1], q[2], q[3]);
+            eb += en;
+            if (grad)
+                for (int l = 0; l < 4; l++)
+                    for (int c = 0; c < 3; c++)
+                        grad[3 * q[l] + c] += g[3 * l + c];
+        }
+    if (!isfinite(es) || !isfinite(eb))
+        return vm_error_set(err, VM_ERR_NUMERIC,
+                            "energy is not finite (stretch %g, bend %g): positions or rest "
+                            "lengths hold a NaN or infinity",
+                            es, eb);
+    if (out) {
+        out->stretch = es;
+        out->bend = eb;
+        out->total = es + eb;
+    }
+    return VM_OK;
+}
+
+/* ---------- Hessian ---------- */
+
+struct vm_hessian {
+    const vm_mesh *mesh;
+    int n;               /* 3 n_nodes */
+    int *colp, *rowi;    /* compressed columns, upper triangle */
+    double *val;
+    int *diag_off;       /* per node: offset of its diagonal block inside its columns */
+    int *edge_off;       /* per edge: offset of block (j, k), j < k, in node k's columns */
+    int *hinge_off;      /* per hinge, 16 entries: offset of pair (l, l') or -1 when the
+                            pair is stored from the other side or is the diagonal */
+    cholmod_sparse A;    /* a view on colp/rowi/val */
+};
+
+void vm_hessian_destroy(vm_hessian *h)
+{
+    if (!h)
+        return;
+    free(h->colp);
+    free(h->rowi);
+    free(h->val);
+    free(h->diag_off);
+    free(h->edge_off);
+    free(h->hinge_off);
+    free(h);
+}
+
+static int cmp_pair(const void *pa, const void *pb)
+{
+    const int *a = pa, *b = pb;
+    if (a[1] != b[1])
+        return a[1] < b[1] ? -1 : 1;
+    return (a[0] > b[0]) - (a[0] < b[0]);
+}
+
+/* Offset of node p's rows among node q's upper-neighbour rows (p < q), by bisection in the
+ * sorted list. */
+static int pair_offset(const int *up_ptr, const int *up, int p, int q)
+{
+    int lo = up_ptr[q], hi = up_ptr[q + 1] - 1;
+    while (lo <= hi) {
+        const int mid = (lo + hi) / 2;
+        if (up[mid] == p)
+            return 3 * (mid - up_ptr[q]);
+        if (up[mid] < p)
+            lo = mid + 1;
+        else
+            hi = mid - 1;
+    }
+    return -1;
+}
+
+vm_status vm_hessian_create(const vm_mesh *mesh, vm_hessian **out, vm_error *err)
+{
+    if (!out)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_create: out is NULL");
+    *out = NULL;
+    if (!mesh || mesh->n_nodes < 1)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_create: empty mesh");
+    const int N = mesh->n_nodes, E = mesh->n_edges, Hn = mesh->n_hinges;
+    int *pairs = NULL, *up_ptr = NULL, *up = NULL;
+    vm_hessian *h = calloc(1, sizeof *h);
+    if (!h)
+        goto nomem;
+    h->mesh = mesh;
+    h->n = 3 * N;
+
+    /* Node pairs p < q that interact: every edge, and the two tips c, d of every hinge. */
+    const size_t np_max = (size_t)E + (size_t)Hn;
+    pairs = malloc(sizeof(int) * 2 * (np_max > 0 ? np_max : 1));
+    up_ptr = calloc((size_t)N + 1, sizeof(int));
+    if (!pairs || !up_ptr)
+        goto nomem;
+    size_t np = 0;
+    for (int e = 0; e < E; e++, np++) {
+        pairs[2 * np] = mesh->edges[2 * e];
+        pairs[2 * np + 1] = mesh->edges[2 * e + 1];
+    }
+    for (int k = 0; k < Hn; k++, np++) {
+        const int c = mesh->hinges[4 * k + 2], d = mesh->hinges[4 * k + 3];
+        pairs[2 * np] = c < d ? c : d;
+        pairs[2 * np + 1] = c < d ? d : c;
+    }
+    qsort(pairs, np, 2 * sizeof(int), cmp_pair);
+    size_t nu = 0;
+    for (size_t t = 0; t < np; t++)
+        if (nu == 0 || pairs[2 * t] != pairs[2 * (nu - 1)] ||
+            pairs[2 * t + 1] != pairs[2 * (nu - 1) + 1]) {
+            pairs[2 * nu] = pairs[2 * t];
+            pairs[2 * nu + 1] = pairs[2 * t + 1];
+            nu++;
+        }
+    up = malloc(sizeof(int) * (nu > 0 ? nu : 1));
+    if (!up)
+        goto nomem;
+    for (size_t t = 0; t < nu; t++) {
+        up[t] = pairs[2 * t];
+        up_ptr[pairs[2 * t + 1] + 1]++;
+    }
+    for (int v = 0; v < N; v++)
+        up_ptr[v + 1] += up_ptr[v];
+
+    /* Column 3q + b holds rows 3p..3p+2 for each upper neighbour p, then 3q..3q+b. */
+    const size_t nnz = 9 * nu + 6 * (size_t)N;
+    if (nnz > (size_t)0x7fffffff)
+        goto toolarge;
+    h->colp = malloc(sizeof(int) * ((size_t)h->n + 1));
+    h->rowi = malloc(sizeof(int) * nnz);
+    h->val = calloc(nnz, sizeof(double));
+    h->diag_off = malloc(sizeof(int) * (size_t)N);
+    h->edge_off = malloc(sizeof(int) * (size_t)(E > 0 ? E : 1));
+    h->hinge_off = malloc(sizeof(int) * 16 * (size_t)(Hn > 0 ? Hn : 1));
+    if (!h->colp || !h->rowi || !h->val || !h->diag_off || !h->edge_off || !h->hinge_off)
+        goto nomem;
+    int pos = 0;
+    for (int q = 0; q < N; q++) {
+        const int nup = up_ptr[q + 1] - up_ptr[q];
+        h->diag_off[q] = 3 * nup;
+        for (int b = 0; b < 3; b++) {
+            h->colp[3 * q + b] = pos;
+            for (int t = up_ptr[q]; t < up_ptr[q + 1]; t++)
+                for (int a = 0; a < 3; a++)
+                    h->rowi[pos++] = 3 * up[t] + a;
+            for (int a = 0; a <= b; a++)
+                h->rowi[pos++] = 3 * q + a;
+        }
+    }
+    h->colp[h->n] = pos;
+    for (int e = 0; e < E; e++)
+        h->edge_off[e] = pair_offset(up_ptr, up, mesh->edges[2 * e], mesh->edges[2 * e + 1]);
+    for (int k = 0; k < Hn; k++) {
+        const int *q = mesh->hinges + 4 * k;
+        for (int l = 0; l < 4; l++)
+            for (int l2 = 0; l2 < 4; l2++)
+                h->hinge_off[16 * k + 4 * l + l2] =
+                    q[l] < q[l2] ? pair_offset(up_ptr, up, q[l], q[l2]) : -1;
+    }
+
+    memset(&h->A, 0, sizeof h->A);
+    h->A.nrow = h->A.ncol = (size_t)h->n;
+    h->A.nzmax = nnz;
+    h->A.p = h->colp;
+    h->A.i = h->rowi;
+    h->A.x = h->val;
+    h->A.stype = 1;
+    h->A.itype = CHOLMOD_INT;
+    h->A.xtype = CHOLMOD_REAL;
+    h->A.dtype = CHOLMOD_DOUBLE;
+    h->A.sorted = 1;
+    h->A.packed = 1;
+
+    free(pairs);
+    free(up_ptr);
+    free(up);
+    *out = h;
+    return VM_OK;
+
+toolarge:
+    free(pairs);
+    free(up_ptr);
+    free(up);
+    vm_hessian_destroy(h);
+    return vm_error_set(err, VM_ERR_INVALID, "mesh of %d nodes is too large for a 32-bit Hessian",
+                        N);
+nomem:
+    free(pairs);
+    free(up_ptr);
+    free(up);
+    vm_hessian_destroy(h);
+    return vm_error_set(err, VM_ERR_NOMEM, "out of memory building the Hessian pattern");
+}
+
+/* Adds the 3x3 block B (row-major) at node rows p, node columns q (p < q) or the upper part
+ * of a diagonal block (p == q, off = diag offset). */
+static inline void add_block(vm_hessian *h, int q, int off, const double *B, int ld, int diag)
+{
+    for (int b = 0; b < 3; b++) {
+        double *col = h->val + h->colp[3 * q + b] + off;
+        const int amax = diag ? b : 2;
+        for (int a = 0; a <= amax; a++)
+            col[a] += B[ld * a + b];
+    }
+}
+
+vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, double eps,
+                          double kappa, vm_error *err)
+{
+    if (!h || !x || !rest)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_eval: NULL argument");
+    vm_status st = check_moduli(eps, kappa, err);
+    if (st != VM_OK)
+        return st;
+    const vm_mesh *mesh = h->mesh;
+    memset(h->val, 0, sizeof(double) * (size_t)h->colp[h->n]);
+    for (int e = 0; e < mesh->n_edges; e++) {
+        const int j = mesh->edges[2 * e], k = mesh->edges[2 * e + 1];
+        double en, B[9];
+        if (!spring(x + 3 * j, x + 3 * k, rest[e], eps, &en, NULL, B))
+            return vm_error_set(err, VM_ERR_NUMERIC, "edge %d (nodes %d, %d) has zero length",
+                                e, j, k);
+        add_block(h, j, h->diag_off[j], B, 3, 1);
+        add_block(h, k, h->diag_off[k], B, 3, 1);
+        double M[9];
+        for (int t = 0; t < 9; t++)
+            M[t] = -B[t];
+        add_block(h, k, h->edge_off[e], M, 3, 0);
+    }
+    if (kappa > 0)
+        for (int k = 0; k < mesh->n_hinges; k++) {
+            const int *q = mesh->hinges + 4 * k;
+            const double *p[4] = {x + 3 * q[0], x + 3 * q[1], x + 3 * q[2], x + 3 * q[3]};
+            double en, Hl[144];
+            if (!hinge(p, kappa, &en, NULL, Hl))
+                return vm_error_set(err, VM_ERR_NUMERIC,
+                                    "hinge %d (nodes %d, %d, %d, %d) has a face of zero area",
+                                    k, q[0], q[1], q[2], q[3]);
+            for (int l = 0; l < 4; l++) {
+                add_block(h, q[l], h->diag_off[q[l]], Hl + 12 * 3 * l + 3 * l, 12, 1);
+                for (int l2 = 0; l2 < 4; l2++) {
+                    const int off = h->hinge_off[16 * k + 4 * l + l2];
+                    if (off >= 0)
+                        add_block(h, q[l2], off, Hl + 12 * 3 * l + 3 * l2, 12, 0);
+                }
+            }
+        }
+    for (int t = 0; t < h->colp[h->n]; t++)
+        if (!isfinite(h->val[t]))
+            return vm_error_set(err, VM_ERR_NUMERIC, "Hessian entry %d is not finite", t);
+    return VM_OK;
+}
+
+void *vm_hessian_matrix(vm_hessian *h) { return h ? &h->A : NULL; }
+
+double vm_hessian_entry(const vm_hessian *h, int i, int j)
+{
+    if (!h || i < 0 || j < 0 || i >= h->n || j >= h->n)
+        return 0.0;
+    if (i > j) {
+        const int t = i;
+        i = j;
+        j = t;
+    }
+    for (int p = h->colp[j]; p < h->colp[j + 1]; p++)
+        if (h->rowi[p] == i)
+            return h->val[p];
+    return 0.0;
+}

@@ -1,0 +1,345 @@
+/* Energy: gradient and Hessian against central finite differences, Hessian symmetry and
+ * pattern, rigid-motion invariance, the flat sheet at rest, closed forms for uniform scaling
+ * and a single folded hinge, and the error paths. */
+#include "veinmorph/shape.h"
+#include "vmtest.h"
+
+#include <cholmod.h>
+
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Test-local generator (splitmix64), so the tests do not depend on libc's rand. */
+static uint64_t rng_state = 12345;
+static double urand(void)
+{
+    uint64_t z = (rng_state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    z ^= z >> 31;
+    return (double)(z >> 11) * 0x1.0p-53;
+}
+
+static void flat(const vm_mesh *m, double *x)
+{
+    for (int v = 0; v < m->n_nodes; v++) {
+        x[3 * v] = m->xy[2 * v];
+        x[3 * v + 1] = m->xy[2 * v + 1];
+        x[3 * v + 2] = 0;
+    }
+}
+
+/* A random deformed sheet: flat plus a 3D jitter of size amp, plus a gentle dome so the
+ * hinges are really bent; random rest lengths in [0.8, 1.4]. */
+static void random_state(const vm_mesh *m, double *x, double *rest, double amp)
+{
+    flat(m, x);
+    for (int v = 0; v < m->n_nodes; v++) {
+        for (int c = 0; c < 3; c++)
+            x[3 * v + c] += amp * (2 * urand() - 1);
+        x[3 * v + 2] += 0.05 * (x[3 * v] * x[3 * v] + x[3 * v + 1] * x[3 * v + 1]);
+    }
+    for (int e = 0; e < m->n_edges; e++)
+        rest[e] = 0.8 + 0.6 * urand();
+}
+
+static double inf_norm(const double *a, int n)
+{
+    double r = 0;
+    for (int i = 0; i < n; i++)
+        r = fmax(r, fabs(a[i]));
+    return r;
+}
+
+static void check_gradient_fd(const vm_mesh *m, double eps, double kappa, const char *label)
+{
+    const int n = 3 * m->n_nodes;
+    double *x = malloc(sizeof(double) * n), *rest = malloc(sizeof(double) * m->n_edges);
+    double *g = malloc(sizeof(double) * n), *gfd = malloc(sizeof(double) * n);
+    random_state(m, x, rest, 0.15);
+    vm_energy_parts ep;
+    vm_error err;
+    CHECK(vm_energy_eval(m, x, rest, eps, kappa, &ep, g, &err) == VM_OK, "%s", err.message);
+    const double h = 1e-5;
+    for (int i = 0; i < n; i++) {
+        const double xi = x[i];
+        vm_energy_parts ep1, ep2;
+        x[i] = xi + h;
+        vm_energy_eval(m, x, rest, eps, kappa, &ep1, NULL, NULL);
+        x[i] = xi - h;
+        vm_energy_eval(m, x, rest, eps, kappa, &ep2, NULL, NULL);
+        x[i] = xi;
+        gfd[i] = (ep1.total - ep2.total) / (2 * h);
+    }
+    double diff = 0;
+    for (int i = 0; i < n; i++)
+        diff = fmax(diff, fabs(g[i] - gfd[i]));
+    const double rel = diff / inf_norm(g, n);
+    CHECK(rel <= 1e-6, "%s: gradient vs finite differences: relative error %.3g", label, rel);
+    CHECK(inf_norm(g, n) > 1e-3, "%s: gradient is trivially small (%g)", label, inf_norm(g, n));
+    free(x);
+    free(rest);
+    free(g);
+    free(gfd);
+}
+
+static void check_hessian_fd(const vm_mesh *m, double eps, double kappa, const char *label)
+{
+    const int n = 3 * m->n_nodes;
+    double *x = malloc(sizeof(double) * n), *rest = malloc(sizeof(double) * m->n_edges);
+    double *gp = malloc(sizeof(double) * n), *gm = malloc(sizeof(double) * n);
+    double *Hfd = malloc(sizeof(double) * n * n);
+    random_state(m, x, rest, 0.15);
+    vm_hessian *H = NULL;
+    vm_error err;
+    CHECK(vm_hessian_create(m, &H, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_hessian_eval(H, x, rest, eps, kappa, &err) == VM_OK, "%s", err.message);
+    const double h = 1e-5;
+    for (int j = 0; j < n; j++) {
+        const double xj = x[j];
+        x[j] = xj + h;
+        vm_energy_eval(m, x, rest, eps, kappa, NULL, gp, NULL);
+        x[j] = xj - h;
+        vm_energy_eval(m, x, rest, eps, kappa, NULL, gm, NULL);
+        x[j] = xj;
+        for (int i = 0; i < n; i++)
+            Hfd[(size_t)i * n + j] = (gp[i] - gm[i]) / (2 * h);
+    }
+    double diff = 0, hmax = 0, asym = 0;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            const double a = vm_hessian_entry(H, i, j);
+            diff = fmax(diff, fabs(a - Hfd[(size_t)i * n + j]));
+            hmax = fmax(hmax, fabs(a));
+            /* The finite-difference Hessian is symmetric only if the analytic gradient is
+             * a true gradient: this checks the gradient's consistency too. */
+            asym = fmax(asym, fabs(Hfd[(size_t)i * n + j] - Hfd[(size_t)j * n + i]));
+        }
+    CHECK(diff / hmax <= 1e-6, "%s: Hessian vs finite differences: relative error %.3g", label,
+          diff / hmax);
+    CHECK(asym / hmax <= 1e-6, "%s: finite-difference Hessian asymmetric by %.3g", label,
+          asym / hmax);
+    /* The stored matrix is CHOLMOD's upper triangle: rows sorted, strictly increasing,
+     * never below the diagonal (cholmod_analyze would misread anything else). */
+    const cholmod_sparse *A = vm_hessian_matrix(H);
+    const int *colp = A->p, *rowi = A->i;
+    int bad = 0;
+    for (int j = 0; j < n; j++)
+        for (int p = colp[j]; p < colp[j + 1]; p++)
+            if (rowi[p] > j || (p > colp[j] && rowi[p] <= rowi[p - 1]))
+                bad++;
+    CHECK(bad == 0 && A->stype == 1, "%d misplaced entries in the stored pattern", bad);
+    vm_hessian_destroy(H);
+    free(x);
+    free(rest);
+    free(gp);
+    free(gm);
+    free(Hfd);
+}
+
+/* Rotation about a random axis by a random angle, then a translation. */
+static void rigid(const double *x, double *y, int nn, double R[9], double t[3])
+{
+    double ax[3] = {urand() - 0.5, urand() - 0.5, urand() - 0.5};
+    const double l = sqrt(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]);
+    for (int c = 0; c < 3; c++)
+        ax[c] /= l;
+    const double th = 2.0 + urand(), cs = cos(th), sn = sin(th);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            const int k = 3 - i - j;
+            double cr = 0;
+            if (i != j)
+                cr = ((j == (i + 1) % 3) ? -1.0 : 1.0) * ax[k % 3];
+            R[3 * i + j] = cs * (i == j) + (1 - cs) * ax[i] * ax[j] + sn * cr;
+        }
+    for (int c = 0; c < 3; c++)
+        t[c] = 10 * (urand() - 0.5);
+    for (int v = 0; v < nn; v++)
+        for (int i = 0; i < 3; i++)
+            y[3 * v + i] = R[3 * i] * x[3 * v] + R[3 * i + 1] * x[3 * v + 1] +
+                           R[3 * i + 2] * x[3 * v + 2] + t[i];
+}
+
+static void check_rigid(const vm_mesh *m)
+{
+    const int n = 3 * m->n_nodes;
+    double *x = malloc(sizeof(double) * n), *y = malloc(sizeof(double) * n);
+    double *rest = malloc(sizeof(double) * m->n_edges);
+    double *gx = malloc(sizeof(double) * n), *gy = malloc(sizeof(double) * n);
+    random_state(m, x, rest, 0.2);
+    double R[9], t[3];
+    rigid(x, y, m->n_nodes, R, t);
+    /* R is orthonormal with det +1 (a proper rotation): otherwise the test proves little. */
+    double orth = 0;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            double s = 0;
+            for (int k = 0; k < 3; k++)
+                s += R[3 * i + k] * R[3 * j + k];
+            orth = fmax(orth, fabs(s - (i == j)));
+        }
+    const double det = R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) +
+                       R[2] * (R[3] * R[7] - R[4] * R[6]);
+    CHECK(orth < 1e-14 && fabs(det - 1) < 1e-14, "rotation not proper: %g %g", orth, det);
+    vm_energy_parts ex, ey;
+    vm_energy_eval(m, x, rest, 1.0, 0.3, &ex, gx, NULL);
+    vm_energy_eval(m, y, rest, 1.0, 0.3, &ey, gy, NULL);
+    CHECK_NEAR(ey.stretch, ex.stretch, 1e-12 * ex.stretch);
+    CHECK_NEAR(ey.bend, ex.bend, 1e-12 * ex.bend);
+    CHECK(ex.bend > 1e-3 && ex.stretch > 1e-3, "trivial state: %g %g", ex.bend, ex.stretch);
+    double diff = 0;
+    for (int v = 0; v < m->n_nodes; v++)
+        for (int i = 0; i < 3; i++) {
+            const double rg = R[3 * i] * gx[3 * v] + R[3 * i + 1] * gx[3 * v + 1] +
+                              R[3 * i + 2] * gx[3 * v + 2];
+            diff = fmax(diff, fabs(rg - gy[3 * v + i]));
+        }
+    CHECK(diff <= 1e-12 * inf_norm(gx, n), "gradient not rotated with the sheet: %g", diff);
+    /* Net force and torque vanish: translations and rotations are zero modes. */
+    double F[3] = {0, 0, 0}, T[3] = {0, 0, 0};
+    for (int v = 0; v < m->n_nodes; v++) {
+        const double *p = x + 3 * v, *g = gx + 3 * v;
+        for (int c = 0; c < 3; c++)
+            F[c] += g[c];
+        T[0] += p[1] * g[2] - p[2] * g[1];
+        T[1] += p[2] * g[0] - p[0] * g[2];
+        T[2] += p[0] * g[1] - p[1] * g[0];
+    }
+    CHECK(inf_norm(F, 3) < 1e-12 && inf_norm(T, 3) < 1e-11, "net force %g, torque %g",
+          inf_norm(F, 3), inf_norm(T, 3));
+    free(x);
+    free(y);
+    free(rest);
+    free(gx);
+    free(gy);
+}
+
+static void check_flat_and_scaling(const vm_mesh *m)
+{
+    const int n = 3 * m->n_nodes;
+    double *x = malloc(sizeof(double) * n), *g = malloc(sizeof(double) * n);
+    double *rest = malloc(sizeof(double) * m->n_edges), *w = malloc(sizeof(double) * m->n_nodes);
+    flat(m, x);
+    for (int v = 0; v < m->n_nodes; v++)
+        w[v] = 0;
+    vm_error err;
+    CHECK(vm_rest_lengths(m, w, 1.0, 1.0, rest, &err) == VM_OK, "%s", err.message);
+    vm_energy_parts ep;
+    CHECK(vm_energy_eval(m, x, rest, 1.0, 0.093636, &ep, g, &err) == VM_OK, "%s", err.message);
+    CHECK(fabs(ep.total) < 1e-28, "flat sheet at rest: energy %g", ep.total);
+    CHECK(inf_norm(g, n) < 1e-14, "flat sheet at rest: gradient %g", inf_norm(g, n));
+
+    /* w = 0.3 everywhere, m = 1: rest 1.3, flat unit sheet: stretch E/2 * 0.3^2 exactly. */
+    for (int v = 0; v < m->n_nodes; v++)
+        w[v] = 0.3;
+    vm_rest_lengths(m, w, 1.0, 1.0, rest, NULL);
+    CHECK_NEAR(rest[0], 1.3, 1e-15);
+    vm_energy_eval(m, x, rest, 2.0, 0.5, &ep, g, NULL);
+    CHECK_NEAR(ep.stretch, 0.5 * 2.0 * m->n_edges * 0.09, 1e-12);
+    CHECK(ep.bend == 0.0, "flat sheet: bend %g", ep.bend);
+    CHECK_NEAR(ep.total, ep.stretch + ep.bend, 0);
+    /* The scaled flat sheet is at rest. */
+    for (int i = 0; i < n; i++)
+        x[i] *= 1.3;
+    vm_energy_eval(m, x, rest, 2.0, 0.5, &ep, g, NULL);
+    CHECK(ep.total < 1e-26 && inf_norm(g, n) < 1e-13, "scaled flat sheet: E %g, |g| %g",
+          ep.total, inf_norm(g, n));
+
+    /* kappa = 0: bend part is 0 on a deformed sheet, stretch unchanged. */
+    random_state(m, x, rest, 0.2);
+    vm_energy_parts e0, e1;
+    vm_energy_eval(m, x, rest, 1.0, 0.0, &e0, NULL, NULL);
+    vm_energy_eval(m, x, rest, 1.0, 0.7, &e1, NULL, NULL);
+    CHECK(e0.bend == 0.0 && e1.bend > 0, "kappa = 0 gives bend %g (kappa 0.7: %g)", e0.bend,
+          e1.bend);
+    CHECK_NEAR(e0.stretch, e1.stretch, 0);
+    /* eps = 0: stretch part is 0. */
+    vm_energy_eval(m, x, rest, 0.0, 0.7, &e0, NULL, NULL);
+    CHECK(e0.stretch == 0.0, "eps = 0 gives stretch %g", e0.stretch);
+    CHECK_NEAR(e0.bend, e1.bend, 0);
+
+    /* Bad input. */
+    w[3] = NAN;
+    CHECK(vm_rest_lengths(m, w, 1.0, 1.0, rest, &err) == VM_ERR_NUMERIC, "NaN in w accepted");
+    CHECK(strstr(err.message, "w[3]") != NULL, "message does not name the node: %s", err.message);
+    w[3] = -5;
+    CHECK(vm_rest_lengths(m, w, 1.0, 1.0, rest, &err) == VM_ERR_INVALID,
+          "negative rest length accepted");
+    CHECK(vm_energy_eval(m, x, rest, -1.0, 0.1, &ep, NULL, &err) == VM_ERR_INVALID,
+          "negative eps accepted");
+    for (int e = 0; e < m->n_edges; e++)
+        rest[e] = 1;
+    x[0] = NAN;
+    CHECK(vm_energy_eval(m, x, rest, 1.0, 0.1, &ep, g, &err) == VM_ERR_NUMERIC,
+          "NaN position accepted");
+    /* Two nodes on top of each other. */
+    flat(m, x);
+    const int a = m->edges[0], b = m->edges[1];
+    for (int c = 0; c < 3; c++)
+        x[3 * b + c] = x[3 * a + c];
+    CHECK(vm_energy_eval(m, x, rest, 1.0, 0.1, &ep, g, &err) == VM_ERR_NUMERIC,
+          "zero-length edge accepted");
+    free(x);
+    free(g);
+    free(rest);
+    free(w);
+}
+
+/* Two triangles sharing one edge, folded by angle theta about it: bend = kappa (1 - cos). */
+static void check_fold(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(2, 1, &m, NULL);
+    CHECK(m && m->n_nodes == 4 && m->n_hinges == 1, "two-triangle mesh");
+    if (!m)
+        return;
+    double x[12], rest[5];
+    flat(m, x);
+    for (int e = 0; e < m->n_edges; e++)
+        rest[e] = 1;
+    const int *q = m->hinges;
+    /* Rotate tip d about the hinge axis a-b by theta. */
+    const double th = 0.7;
+    const double *pa = x + 3 * q[0], *pb = x + 3 * q[1];
+    double ax[3] = {pb[0] - pa[0], pb[1] - pa[1], 0};
+    const double l = hypot(ax[0], ax[1]);
+    ax[0] /= l;
+    ax[1] /= l;
+    double *pd = x + 3 * q[3];
+    double r[3] = {pd[0] - pa[0], pd[1] - pa[1], 0};
+    const double along = r[0] * ax[0] + r[1] * ax[1];
+    double perp[3] = {r[0] - along * ax[0], r[1] - along * ax[1], 0};
+    /* axis x perp is out of plane. */
+    const double pl = hypot(perp[0], perp[1]);
+    pd[0] = pa[0] + along * ax[0] + cos(th) * perp[0];
+    pd[1] = pa[1] + along * ax[1] + cos(th) * perp[1];
+    pd[2] = sin(th) * pl;
+    vm_energy_parts ep;
+    vm_error err;
+    CHECK(vm_energy_eval(m, x, rest, 1.0, 0.25, &ep, NULL, &err) == VM_OK, "%s", err.message);
+    CHECK_NEAR(ep.bend, 0.25 * (1 - cos(th)), 1e-14);
+    CHECK(ep.stretch < 1e-28, "fold keeps lengths: stretch %g", ep.stretch);
+    vm_mesh_destroy(m);
+}
+
+int main(void)
+{
+    vm_mesh *m = NULL;
+    vm_error err;
+    CHECK(vm_mesh_create(7, 3, &m, &err) == VM_OK, "%s", err.message);
+    if (!m)
+        return vm_test_summary("energy");
+    check_gradient_fd(m, 1.0, 0.093636, "eps 1, kappa 0.094");
+    check_gradient_fd(m, 1.0, 5.0, "eps 1, kappa 5");
+    check_gradient_fd(m, 0.0, 1.0, "bend only");
+    check_hessian_fd(m, 1.0, 0.093636, "eps 1, kappa 0.094");
+    check_hessian_fd(m, 0.0, 1.0, "bend only");
+    check_hessian_fd(m, 1.0, 0.0, "stretch only");
+    check_rigid(m);
+    check_flat_and_scaling(m);
+    check_fold();
+    vm_mesh_destroy(m);
+    return vm_test_summary("energy");
+}
