@@ -44,3 +44,4 @@ veinmorph_exe = executable('veinmorph', cli_sources,
   install : true)
 
 subdir('tests')
+subdir('bench')

@@ -3,6 +3,10 @@ model_sources = files(
   'model/status.c',
   'model/mesh.c',
   'model/energy.c',
+  'model/shape.c',
+  'model/newton.c',
+  'model/lbfgs.c',
+  'model/curvature.c',
 )
 
 io_sources = files(
@@ -13,6 +17,7 @@ pipeline_sources = files(
 
 cli_sources = files(
   'cli/main.c',
+  'cli/cmd_bench_shape.c',
 )
 
 libveinmorph = static_library('veinmorph',
@@ -21,3 +26,6 @@ libveinmorph = static_library('veinmorph',
   dependencies : deps,
   gnu_symbol_visibility : 'hidden',
   install : true)
+
+# The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.
+cmd_bench_shape_source = files('cli/cmd_bench_shape.c')

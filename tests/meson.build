@@ -2,6 +2,8 @@
 test_programs = {
   'mesh' : 'test_mesh.c',
   'energy' : 'test_energy.c',
+  'shape' : 'test_shape.c',
+  'curvature' : 'test_curvature.c',
 }
 
 foreach name, src : test_programs

@@ -55,6 +55,8 @@ VM_API vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *r
 /* The matrix as a `cholmod_sparse *` (void * so that this header needs no CHOLMOD include);
  * owned by h, valid until vm_hessian_destroy, values as of the last vm_hessian_eval. */
 VM_API void *vm_hessian_matrix(vm_hessian *h);
+/* out = H v for the last evaluated Hessian (v, out: 3 n_nodes, distinct). */
+VM_API void vm_hessian_mult(const vm_hessian *h, const double *v, double *out);
 /* Entry (i, j) of the last evaluated Hessian (either triangle), 0 outside the pattern. For
  * tests and diagnostics: it searches a column. */
 VM_API double vm_hessian_entry(const vm_hessian *h, int i, int j);
@@ -72,8 +74,9 @@ VM_API const char *vm_minimizer_name(vm_minimizer m);
 VM_API vm_status vm_minimizer_from_name(const char *name, vm_minimizer *out, vm_error *err);
 
 typedef enum vm_factor_kind {
-    VM_FACTOR_SIMPLICIAL, /* CHOLMOD simplicial LL': no BLAS, bit-reproducible */
-    VM_FACTOR_SUPERNODAL, /* CHOLMOD supernodal LL' through BLAS */
+    VM_FACTOR_SUPERNODAL, /* CHOLMOD supernodal LL' through BLAS (default: ~3x faster than
+                             simplicial on the paper's mesh with reference BLAS) */
+    VM_FACTOR_SIMPLICIAL, /* CHOLMOD simplicial LL': no BLAS */
     VM_FACTOR_AUTO        /* CHOLMOD chooses from the fill-in */
 } vm_factor_kind;
 
@@ -88,7 +91,9 @@ typedef struct vm_shape_params {
     int max_eval;        /* L-BFGS energy evaluations per solve (default 200000) */
     unsigned long long seed; /* seed of the start perturbation */
     double perturbation; /* amplitude of the uniform out-of-plane start perturbation */
-    vm_factor_kind factor;   /* CHOLMOD factorisation (default simplicial) */
+    vm_factor_kind factor;   /* CHOLMOD factorisation (default supernodal) */
+    int reuse_factor;    /* Newton: try the last factorisation (even from the previous solve)
+                            before refactoring; 1 by default */
 } vm_shape_params;
 
 /* The paper's values and the defaults above. */
@@ -101,6 +106,7 @@ typedef struct vm_shape_report {
     int iterations;         /* Newton steps, or L-BFGS energy evaluations */
     int converged;          /* 1 only when grad_inf <= gtol */
     int n_factorizations;   /* CHOLMOD numeric factorisations, failed ones included */
+    int n_reused;           /* Newton steps taken with an earlier factorisation */
     double factor_seconds;  /* wall time inside cholmod_factorize_p */
     double max_shift;       /* largest shift mu of H + mu I used (Newton) */
     int nlopt_result;       /* last NLopt result code (L-BFGS), 0 otherwise */

@@ -539,3 +539,16 @@ double vm_hessian_entry(const vm_hessian *h, int i, int j)
             return h->val[p];
     return 0.0;
 }
+
+void vm_hessian_mult(const vm_hessian *h, const double *v, double *out)
+{
+    memset(out, 0, sizeof(double) * (size_t)h->n);
+    for (int j = 0; j < h->n; j++)
+        for (int p = h->colp[j]; p < h->colp[j + 1]; p++) {
+            const int i = h->rowi[p];
+            const double a = h->val[p];
+            out[i] += a * v[j];
+            if (i != j)
+                out[j] += a * v[i];
+        }
+}

@@ -1,0 +1,5 @@
+/* Benchmark program for the shape solvers: runs `veinmorph bench shape` with the same
+ * arguments, so meson's `benchmark('shape', ...)` and the CLI print the same figures. */
+int vm_cli_bench_shape(int argc, char **argv);
+
+int main(int argc, char **argv) { return vm_cli_bench_shape(argc, argv); }

@@ -1,0 +1,7 @@
+# Benchmarks print figures; they never fail on a slow machine. Run: meson test -C build --benchmark
+bench_shape_exe = executable('bench_shape',
+  'bench_shape.c', cmd_bench_shape_source,
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps)
+benchmark('shape', bench_shape_exe, timeout : 1800)

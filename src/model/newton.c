@@ -1,0 +1,277 @@
+/* Newton's method on the CHOLMOD-factored Hessian, for starts that are indefinite (a flat
+ * sheet that wants to buckle) and with the six rigid zero modes.
+ *
+ * Each step factors H + mu I (cholmod_factorize_p's beta), raising mu tenfold until CHOLMOD
+ * reports a positive definite factor, so the step -(H + mu I)^{-1} g is a descent direction;
+ * a small floor on mu keeps the rigid modes factorable (the gradient has no component along
+ * them, so they never enter the step beyond rounding). An Armijo backtracking line search
+ * makes every accepted step lower the energy. mu falls tenfold after a full step and rises
+ * after heavy backtracking, so near a minimum the method is Newton's with a negligible
+ * shift and converges quadratically. The symbolic analysis is done once per workspace. */
+#include "shape_internal.h"
+
+#include <float.h>
+#include <math.h>
+#include <string.h>
+
+/* Armijo sufficient-decrease constant. */
+#define ARMIJO_C1 1e-4
+/* Largest displacement of any coordinate in one step, in units of rho0: a full Newton step
+ * from a near-singular start can be huge; capping it keeps trial shapes sane. */
+#define STEP_MAX_RHO0 2.0
+/* Shift floor relative to the larger modulus: far below any physical stiffness of the
+ * sheet, well above the rounding of the rigid zero modes. */
+#define MU_FLOOR_REL 1e-10
+/* First shift tried after a failed factorisation, relative to the larger modulus. */
+#define MU_FIRST_REL 1e-6
+/* Factor by which mu grows after a failed factorisation or a poor step (and shrinks after
+ * a good one). */
+#define MU_GROW 4.0
+/* Shrink of mu after a full step the quadratic model predicted well: fast, because a shift
+ * left above the softest bending modes' stiffness makes Newton crawl along them. */
+#ifndef MU_SHRINK
+#define MU_SHRINK 32.0
+#endif
+/* Growth of mu after a failed factorisation: coarse, since each try costs a factorisation. */
+#define MU_FAIL_GROW 10.0
+/* A step with an old factorisation is kept only if it cuts |g|_inf at least this much. */
+#define REUSE_CONTRACTION 0.5
+#define MAX_FACTOR_TRIES 60
+#define MAX_BACKTRACKS 40
+
+static double modulus_scale(const vm_shape *s) { return fmax(s->p.eps, s->p.kappa); }
+
+static vm_status cholmod_failure(vm_shape *s, const char *what, vm_error *err)
+{
+    return vm_error_set(err, s->cc.status == CHOLMOD_OUT_OF_MEMORY ? VM_ERR_NOMEM : VM_ERR_SOLVER,
+                        "CHOLMOD %s failed (Common->status = %d)", what, s->cc.status);
+}
+
+vm_status vm_newton_init(vm_shape *s, vm_error *err)
+{
+    vm_status st = vm_hessian_create(s->mesh, &s->H, err);
+    if (st != VM_OK)
+        return st;
+    if (!cholmod_start(&s->cc))
+        return vm_error_set(err, VM_ERR_SOLVER, "cholmod_start failed");
+    s->cc_started = 1;
+    /* The library never prints: CHOLMOD reports through Common->status only. */
+    s->cc.print = 0;
+    s->cc.error_handler = NULL;
+    /* LL' in every mode: simplicial LDL' does not flag an indefinite matrix (a negative D
+     * passes), and the shift loop depends on CHOLMOD_NOT_POSDEF. */
+    s->cc.final_ll = 1;
+    s->cc.supernodal = s->p.factor == VM_FACTOR_SIMPLICIAL    ? CHOLMOD_SIMPLICIAL
+                       : s->p.factor == VM_FACTOR_SUPERNODAL ? CHOLMOD_SUPERNODAL
+                                                              : CHOLMOD_AUTO;
+    /* One ordering (AMD), so the analysis is quick and the same on every run. */
+    s->cc.nmethods = 1;
+    s->cc.method[0].ordering = CHOLMOD_AMD;
+    s->cc.postorder = 1;
+
+    cholmod_sparse *A = vm_hessian_matrix(s->H);
+    s->L = cholmod_analyze(A, &s->cc);
+    if (!s->L || s->cc.status < 0)
+        return cholmod_failure(s, "analyze", err);
+    s->have_factor = 0;
+    s->B = cholmod_allocate_dense((size_t)s->n, 1, (size_t)s->n, CHOLMOD_REAL, &s->cc);
+    if (!s->B || s->cc.status < 0)
+        return cholmod_failure(s, "allocate_dense", err);
+    return VM_OK;
+}
+
+void vm_newton_free(vm_shape *s)
+{
+    if (s->cc_started) {
+        cholmod_free_factor(&s->L, &s->cc);
+        cholmod_free_dense(&s->B, &s->cc);
+        cholmod_free_dense(&s->X, &s->cc);
+        cholmod_free_dense(&s->Y, &s->cc);
+        cholmod_free_dense(&s->Ew, &s->cc);
+        cholmod_finish(&s->cc);
+        s->cc_started = 0;
+    }
+    vm_hessian_destroy(s->H);
+    s->H = NULL;
+}
+
+void vm_newton_begin(vm_shape *s)
+{
+    s->mu_floor = MU_FLOOR_REL * modulus_scale(s);
+    /* Successive solves of a time series start alike (new rest lengths, the old shape), so
+     * start a little below the shift the last solve's first factorisation needed. */
+    s->mu = fmax(s->mu_floor, s->mu_first / MU_GROW);
+    s->first_factor = 1;
+}
+
+/* Energy and gradient at the trial point; 0 when the energy is not defined there (a
+ * collapsed edge or face), which the line search treats as "too far". */
+static int eval_trial(vm_shape *s, vm_energy_parts *et)
+{
+    return vm_energy_eval(s->mesh, s->xt, s->rest, s->p.eps, s->p.kappa, et, s->gt, NULL) ==
+           VM_OK;
+}
+
+/* Solves (factored matrix) p = -g into s->X; returns g . p, or NAN on a CHOLMOD failure. */
+static double solve_step(vm_shape *s, vm_error *err, vm_status *st)
+{
+    double *b = s->B->x;
+    for (int i = 0; i < s->n; i++)
+        b[i] = -s->g[i];
+    if (!cholmod_solve2(CHOLMOD_A, s->L, s->B, NULL, &s->X, NULL, &s->Y, &s->Ew, &s->cc) ||
+        s->cc.status < 0) {
+        *st = cholmod_failure(s, "solve", err);
+        return NAN;
+    }
+    const double *p = s->X->x;
+    double gp = 0;
+    for (int i = 0; i < s->n; i++)
+        gp += s->g[i] * p[i];
+    *st = VM_OK;
+    return gp;
+}
+
+/* Tries x + alpha p, halving alpha up to max_halvings times. On acceptance (Armijo, or no
+ * change to rounding with a smaller gradient) leaves the trial in xt/gt and returns 1. */
+static int line_search(vm_shape *s, double gp, int max_halvings, double *alpha_io,
+                       vm_energy_parts *et, double *gt_inf)
+{
+    const double *p = s->X->x;
+    const double E0 = s->e.total;
+    double alpha = *alpha_io;
+    for (int ls = 0; ls <= max_halvings; ls++, alpha *= 0.5) {
+        for (int i = 0; i < s->n; i++)
+            s->xt[i] = s->x[i] + alpha * p[i];
+        if (!eval_trial(s, et))
+            continue;
+        *gt_inf = vm_inf_norm(s->gt, s->n);
+        const int armijo = et->total <= E0 + ARMIJO_C1 * alpha * gp;
+        /* Near the minimum the predicted decrease drops below the rounding of E (a sum of
+         * positive terms): then accept a step that leaves E unchanged to rounding and
+         * lowers the gradient. */
+        const int level = fabs(et->total - E0) <= 64 * DBL_EPSILON * fabs(E0) && *gt_inf < s->ginf;
+        if (armijo || level) {
+            *alpha_io = alpha;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static void commit(vm_shape *s, const vm_energy_parts *et, double gt_inf)
+{
+    double *t = s->x;
+    s->x = s->xt;
+    s->xt = t;
+    t = s->g;
+    s->g = s->gt;
+    s->gt = t;
+    s->e = *et;
+    s->ginf = gt_inf;
+    s->rep.iterations++;
+}
+
+vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
+{
+    vm_status st;
+    const int n = s->n;
+    vm_energy_parts et;
+    double gt_inf;
+
+    /* A step with the factorisation we already have (from an earlier iterate or the
+     * previous time's solve): a triangular solve costs far less than a factorisation. Kept
+     * only if it is a full step and cuts the gradient by REUSE_CONTRACTION. */
+    if (s->p.reuse_factor && s->have_factor) {
+        const double gp = solve_step(s, err, &st);
+        if (st != VM_OK)
+            return st;
+        if (gp < 0) {
+            double alpha = fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(s->X->x, n));
+            if (line_search(s, gp, 0, &alpha, &et, &gt_inf) &&
+                gt_inf <= REUSE_CONTRACTION * s->ginf) {
+                commit(s, &et, gt_inf);
+                s->rep.n_reused++;
+                return VM_OK;
+            }
+        }
+    }
+
+    st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
+    if (st != VM_OK)
+        return st;
+    cholmod_sparse *A = vm_hessian_matrix(s->H);
+    const double scale = modulus_scale(s);
+    double min_diag = HUGE_VAL;
+    {
+        const int *colp = A->p;
+        const double *val = A->x;
+        /* The diagonal entry closes each column (rows are sorted, upper triangle). */
+        for (int j = 0; j < n; j++)
+            min_diag = fmin(min_diag, val[colp[j + 1] - 1]);
+    }
+    const double E0 = s->e.total;
+    double mu = s->mu;
+    for (int attempt = 0; attempt < MAX_FACTOR_TRIES; attempt++) {
+        double beta[2] = {mu, 0.0};
+        const double t0 = vm_shape_now();
+        const int ok = cholmod_factorize_p(A, beta, NULL, 0, s->L, &s->cc);
+        s->rep.factor_seconds += vm_shape_now() - t0;
+        s->rep.n_factorizations++;
+        if (!ok || s->cc.status < 0) {
+            s->have_factor = 0;
+            return cholmod_failure(s, "factorize", err);
+        }
+        if (s->cc.status == CHOLMOD_NOT_POSDEF) {
+            /* Negative curvature (buckling) or the bare rigid modes: shift further. The
+             * first jump goes past a negative diagonal (Nocedal & Wright, Alg. 3.3). */
+            s->have_factor = 0;
+            mu = mu < MU_FIRST_REL * scale
+                     ? fmax(MU_FIRST_REL * scale, -min_diag + MU_FIRST_REL * scale)
+                     : MU_FAIL_GROW * mu;
+            continue;
+        }
+        s->have_factor = 1;
+        if (s->first_factor) {
+            s->mu_first = mu;
+            s->first_factor = 0;
+        }
+        const double gp = solve_step(s, err, &st);
+        if (st != VM_OK)
+            return st;
+        if (!(gp < 0)) {
+            /* Rounding can spoil descent when H + mu I is nearly singular. */
+            mu = fmax(MU_GROW * mu, MU_FIRST_REL * scale);
+            continue;
+        }
+        const double *p = s->X->x;
+        const double alpha0 = fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(p, n));
+        double alpha = alpha0;
+        if (line_search(s, gp, MAX_BACKTRACKS, &alpha, &et, &gt_inf)) {
+            /* Adapt mu as a trust-region multiplier: compare the decrease with the one the
+             * unshifted quadratic model predicts. */
+            vm_hessian_mult(s->H, p, s->hp);
+            double pHp = 0;
+            for (int i = 0; i < n; i++)
+                pHp += p[i] * s->hp[i];
+            const double pred = -(alpha * gp + 0.5 * alpha * alpha * pHp);
+            const double ratio = pred > 0 ? (E0 - et.total) / pred : 0.0;
+            s->rep.max_shift = fmax(s->rep.max_shift, mu);
+            if (alpha == alpha0 && ratio > 0.75)
+                s->mu = fmax(mu / MU_SHRINK, s->mu_floor);
+            else if (alpha < 0.25 * alpha0 || ratio < 0.25)
+                s->mu = MU_GROW * mu;
+            else
+                s->mu = mu;
+            commit(s, &et, gt_inf);
+            return VM_OK;
+        }
+        /* No decrease along this direction: make the step more like steepest descent. */
+        mu = fmax(10.0 * mu, MU_FIRST_REL * scale);
+    }
+    s->rep.iterations++;
+    return vm_error_set(err, VM_WARN_STOPPED,
+                        "no step lowers the energy (last shift mu = %.3g after %d "
+                        "factorisations); the energy is at its rounding floor or the state is "
+                        "degenerate",
+                        mu, MAX_FACTOR_TRIES);
+}

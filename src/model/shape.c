@@ -1,0 +1,363 @@
+/* The shape workspace: parameters, positions, rest lengths, the seeded start and the
+ * set/iterate/test driver that dispatches to a minimiser (newton.c, lbfgs.c). */
+#include "shape_internal.h"
+
+#include <gsl/gsl_errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+double vm_shape_now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+double vm_inf_norm(const double *a, int n)
+{
+    double r = 0;
+    for (int i = 0; i < n; i++) {
+        const double v = fabs(a[i]);
+        /* NaN must win, so that a broken gradient never passes the test. */
+        if (!(v <= r))
+            r = v;
+    }
+    return r;
+}
+
+double vm_shape_thickness(double eps, double kappa) { return 2.0 * sqrt(2.0 * kappa / eps); }
+
+vm_shape_params vm_shape_params_default(void)
+{
+    vm_shape_params p;
+    memset(&p, 0, sizeof p);
+    p.eps = 1.0;
+    p.kappa = 0.093636;
+    p.rho0 = 1.0;
+    p.m = 1.0;
+    p.minimizer = VM_MIN_NEWTON;
+    p.gtol = 1e-8;
+    p.max_iter = 500;
+    p.max_eval = 200000;
+    p.seed = 1;
+    p.perturbation = 1e-3;
+    p.factor = VM_FACTOR_SUPERNODAL;
+    p.reuse_factor = 1;
+    return p;
+}
+
+const char *vm_minimizer_name(vm_minimizer m)
+{
+    switch (m) {
+    case VM_MIN_NEWTON:
+        return "newton";
+    case VM_MIN_LBFGS:
+        return "lbfgs";
+    }
+    return NULL;
+}
+
+vm_status vm_minimizer_from_name(const char *name, vm_minimizer *out, vm_error *err)
+{
+    if (name && out) {
+        if (strcmp(name, "newton") == 0) {
+            *out = VM_MIN_NEWTON;
+            return VM_OK;
+        }
+        if (strcmp(name, "lbfgs") == 0) {
+            *out = VM_MIN_LBFGS;
+            return VM_OK;
+        }
+    }
+    return vm_error_set(err, VM_ERR_INVALID, "minimizer '%s' is unknown (allowed: newton, lbfgs)",
+                        name ? name : "(null)");
+}
+
+static vm_status check_params(const vm_shape_params *p, vm_error *err)
+{
+    if (!(p->eps > 0) || !isfinite(p->eps))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "mechanics.eps = %g: the stretching modulus must be finite and > 0",
+                            p->eps);
+    if (!(p->kappa >= 0) || !isfinite(p->kappa))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "mechanics.kappa = %g: the bending modulus must be finite and >= 0",
+                            p->kappa);
+    if (!(p->rho0 > 0) || !isfinite(p->rho0))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "mechanics.rho0 = %g: the rest length must be finite and > 0",
+                            p->rho0);
+    if (!isfinite(p->m))
+        return vm_error_set(err, VM_ERR_INVALID, "mechanics.m = %g must be finite", p->m);
+    if (!(p->gtol > 0) || !isfinite(p->gtol))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "mechanics.gtol = %g: the gradient tolerance must be > 0", p->gtol);
+    if (p->max_iter < 1 || p->max_eval < 1)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "max_iter = %d, max_eval = %d: both must be >= 1", p->max_iter,
+                            p->max_eval);
+    if (!(p->perturbation >= 0) || !isfinite(p->perturbation))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "mechanics.perturbation = %g must be finite and >= 0",
+                            p->perturbation);
+    if (!vm_minimizer_name(p->minimizer))
+        return vm_error_set(err, VM_ERR_INVALID, "minimizer %d is unknown (newton, lbfgs)",
+                            (int)p->minimizer);
+    if (p->factor != VM_FACTOR_SIMPLICIAL && p->factor != VM_FACTOR_SUPERNODAL &&
+        p->factor != VM_FACTOR_AUTO)
+        return vm_error_set(err, VM_ERR_INVALID, "factor kind %d is unknown", (int)p->factor);
+    return VM_OK;
+}
+
+void vm_shape_destroy(vm_shape *s)
+{
+    if (!s)
+        return;
+    vm_newton_free(s);
+    vm_lbfgs_free(s);
+    free(s->x);
+    free(s->g);
+    free(s->rest);
+    free(s->xt);
+    free(s->gt);
+    free(s->step);
+    free(s->xbest);
+    free(s->hp);
+    free(s);
+}
+
+/* splitmix64: a small, well-mixed generator with a 64-bit state; our own so the start is the
+ * same on every platform and thread. */
+static uint64_t splitmix64(uint64_t *state)
+{
+    uint64_t z = (*state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+}
+
+void vm_shape_reset(vm_shape *s)
+{
+    if (!s)
+        return;
+    uint64_t state = (uint64_t)s->p.seed;
+    const vm_mesh *m = s->mesh;
+    for (int v = 0; v < m->n_nodes; v++) {
+        const double u = (double)(splitmix64(&state) >> 11) * 0x1.0p-53; /* [0, 1) */
+        s->x[3 * v] = s->p.rho0 * m->xy[2 * v];
+        s->x[3 * v + 1] = s->p.rho0 * m->xy[2 * v + 1];
+        s->x[3 * v + 2] = s->p.perturbation * (2.0 * u - 1.0);
+    }
+    s->started = 0;
+}
+
+vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm_shape **out,
+                          vm_error *err)
+{
+    if (!out)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_shape_create: out is NULL");
+    *out = NULL;
+    if (!mesh || mesh->n_nodes < 2 || mesh->n_edges < 1)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "vm_shape_create: the mesh needs at least one edge");
+    const vm_shape_params p = params ? *params : vm_shape_params_default();
+    vm_status st = check_params(&p, err);
+    if (st != VM_OK)
+        return st;
+    gsl_set_error_handler_off();
+
+    vm_shape *s = calloc(1, sizeof *s);
+    if (!s)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory creating the shape workspace");
+    s->mesh = mesh;
+    s->p = p;
+    s->n = 3 * mesh->n_nodes;
+    const size_t n = (size_t)s->n;
+    s->x = malloc(sizeof(double) * n);
+    s->g = calloc(n, sizeof(double));
+    s->xt = malloc(sizeof(double) * n);
+    s->gt = malloc(sizeof(double) * n);
+    s->step = malloc(sizeof(double) * n);
+    s->xbest = malloc(sizeof(double) * n);
+    s->hp = malloc(sizeof(double) * n);
+    s->rest = malloc(sizeof(double) * (size_t)mesh->n_edges);
+    if (!s->x || !s->g || !s->xt || !s->gt || !s->step || !s->xbest || !s->hp || !s->rest) {
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory creating the shape workspace");
+        goto fail;
+    }
+    for (int e = 0; e < mesh->n_edges; e++)
+        s->rest[e] = p.rho0;
+    vm_shape_reset(s);
+    st = p.minimizer == VM_MIN_NEWTON ? vm_newton_init(s, err) : vm_lbfgs_init(s, err);
+    if (st != VM_OK)
+        goto fail;
+    *out = s;
+    return VM_OK;
+
+fail:
+    vm_shape_destroy(s);
+    return st;
+}
+
+vm_status vm_shape_set_fluid(vm_shape *s, const double *w, vm_error *err)
+{
+    if (!s || !w)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_shape_set_fluid: NULL argument");
+    /* Checked before anything is written, so a bad w leaves the rest lengths unchanged. */
+    const vm_mesh *m = s->mesh;
+    for (int v = 0; v < m->n_nodes; v++)
+        if (!isfinite(w[v]))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "relative fluid w[%d] (lattice k = %d, i = %d) is %g; the fluid "
+                                "field must be finite everywhere",
+                                v, m->lattice[2 * v], m->lattice[2 * v + 1], w[v]);
+    for (int e = 0; e < m->n_edges; e++) {
+        const int a = m->edges[2 * e], b = m->edges[2 * e + 1];
+        if (!(s->p.rho0 + 0.5 * s->p.m * (w[a] + w[b]) > 0))
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "rest length of edge %d (nodes %d, %d) would be %g = rho0 + m "
+                                "(w_a + w_b)/2 with w = %g, %g; it must be > 0",
+                                e, a, b, s->p.rho0 + 0.5 * s->p.m * (w[a] + w[b]), w[a], w[b]);
+    }
+    s->started = 0;
+    return vm_rest_lengths(m, w, s->p.rho0, s->p.m, s->rest, err);
+}
+
+vm_status vm_shape_set_rest(vm_shape *s, const double *rest, vm_error *err)
+{
+    if (!s || !rest)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_shape_set_rest: NULL argument");
+    for (int e = 0; e < s->mesh->n_edges; e++)
+        if (!(rest[e] > 0) || !isfinite(rest[e]))
+            return vm_error_set(err, isnan(rest[e]) ? VM_ERR_NUMERIC : VM_ERR_INVALID,
+                                "rest length of edge %d is %g; it must be finite and > 0", e,
+                                rest[e]);
+    memcpy(s->rest, rest, sizeof(double) * (size_t)s->mesh->n_edges);
+    s->started = 0;
+    return VM_OK;
+}
+
+const double *vm_shape_rest(const vm_shape *s) { return s ? s->rest : NULL; }
+const double *vm_shape_positions(const vm_shape *s) { return s ? s->x : NULL; }
+
+vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *err)
+{
+    if (!s || !x)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_shape_set_positions: NULL argument");
+    for (int i = 0; i < s->n; i++)
+        if (!isfinite(x[i]))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "position %d (node %d, coordinate %d) is %g; positions must be "
+                                "finite",
+                                i, i / 3, i % 3, x[i]);
+    memcpy(s->x, x, sizeof(double) * (size_t)s->n);
+    s->started = 0;
+    return VM_OK;
+}
+
+vm_status vm_shape_eval_current(vm_shape *s, vm_error *err)
+{
+    vm_status st =
+        vm_energy_eval(s->mesh, s->x, s->rest, s->p.eps, s->p.kappa, &s->e, s->g, err);
+    if (st != VM_OK)
+        return st;
+    s->ginf = vm_inf_norm(s->g, s->n);
+    return VM_OK;
+}
+
+static void fill_report(vm_shape *s)
+{
+    s->rep.energy = s->e.total;
+    s->rep.energy_stretch = s->e.stretch;
+    s->rep.energy_bend = s->e.bend;
+    s->rep.grad_inf = s->ginf;
+    s->rep.converged = s->ginf <= s->p.gtol;
+}
+
+vm_status vm_shape_start(vm_shape *s, vm_error *err)
+{
+    if (!s)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_shape_start: NULL workspace");
+    gsl_set_error_handler_off();
+    memset(&s->rep, 0, sizeof s->rep);
+    vm_status st = vm_shape_eval_current(s, err);
+    if (st != VM_OK) {
+        vm_error_prefix(err, "at the start of the shape solve: ");
+        return st;
+    }
+    if (s->p.minimizer == VM_MIN_NEWTON)
+        vm_newton_begin(s);
+    else
+        vm_lbfgs_begin(s);
+    s->started = 1;
+    fill_report(s);
+    return VM_OK;
+}
+
+vm_status vm_shape_iterate(vm_shape *s, vm_error *err)
+{
+    if (!s)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_shape_iterate: NULL workspace");
+    if (!s->started) {
+        vm_status st = vm_shape_start(s, err);
+        if (st != VM_OK)
+            return st;
+    }
+    vm_status st = s->p.minimizer == VM_MIN_NEWTON ? vm_newton_iterate(s, err)
+                                                   : vm_lbfgs_iterate(s, err);
+    fill_report(s);
+    return st;
+}
+
+vm_status vm_shape_test(const vm_shape *s)
+{
+    return s && s->started && s->ginf <= s->p.gtol ? VM_OK : VM_WARN_NOT_CONVERGED;
+}
+
+void vm_shape_get_report(const vm_shape *s, vm_shape_report *rep)
+{
+    if (s && rep)
+        *rep = s->rep;
+}
+
+vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
+{
+    vm_status st = vm_shape_start(s, err);
+    if (st != VM_OK)
+        return st;
+    while (vm_shape_test(s) != VM_OK) {
+        const int spent = s->p.minimizer == VM_MIN_NEWTON ? s->rep.iterations : s->evals;
+        const int budget = s->p.minimizer == VM_MIN_NEWTON ? s->p.max_iter : s->p.max_eval;
+        if (spent >= budget) {
+            st = vm_error_set(err, VM_WARN_NOT_CONVERGED,
+                              "%s did not converge in %d %s: gradient inf-norm %.3g > gtol %.3g "
+                              "(energy %.10g); raise max_iter/max_eval or gtol",
+                              vm_minimizer_name(s->p.minimizer), budget,
+                              s->p.minimizer == VM_MIN_NEWTON ? "iterations" : "evaluations",
+                              s->ginf, s->p.gtol, s->e.total);
+            break;
+        }
+        st = vm_shape_iterate(s, err);
+        if (st == VM_WARN_STOPPED) {
+            vm_error_prefix(err, "%s stopped without converging (gradient inf-norm %.3g > gtol "
+                                 "%.3g): ",
+                            vm_minimizer_name(s->p.minimizer), s->ginf, s->p.gtol);
+            st = VM_WARN_NOT_CONVERGED;
+            if (err)
+                err->status = st;
+            break;
+        }
+        if (st < 0)
+            break;
+        st = VM_OK;
+    }
+    if (s->p.minimizer == VM_MIN_LBFGS)
+        s->rep.iterations = s->evals;
+    fill_report(s);
+    if (rep)
+        *rep = s->rep;
+    return st;
+}

@@ -1,0 +1,63 @@
+/* Private body of the shape workspace, shared by the driver (shape.c) and the minimisers
+ * (newton.c, lbfgs.c). Nothing here is public API. */
+#ifndef VM_SHAPE_INTERNAL_H
+#define VM_SHAPE_INTERNAL_H
+
+#include "veinmorph/shape.h"
+
+#include <cholmod.h>
+#include <nlopt.h>
+
+struct vm_shape {
+    const vm_mesh *mesh;
+    vm_shape_params p;
+    int n;                 /* 3 n_nodes */
+    double *x, *g;         /* current positions and gradient */
+    double *rest;          /* rest lengths, n_edges */
+    double *xt, *gt;       /* trial point of the line search, and its gradient */
+    double *step;          /* Newton direction */
+    vm_energy_parts e;     /* energy at x */
+    double ginf;           /* |g|_inf at x */
+    int started;           /* vm_shape_start has run since the positions last changed */
+    vm_shape_report rep;   /* figures of the current solve */
+
+    /* Newton */
+    vm_hessian *H;
+    cholmod_common cc;
+    int cc_started;
+    cholmod_factor *L;
+    cholmod_dense *B, *X, *Y, *Ew; /* right side, solution and cholmod_solve2's workspace */
+    double mu;             /* current shift of H + mu I */
+    double mu_floor;       /* smallest shift: keeps the six rigid zero modes factorable */
+    double mu_first;       /* shift of the first good factorisation of the last solve */
+    int first_factor;      /* no factorisation has succeeded yet in this solve */
+    int have_factor;       /* L holds a positive definite factorisation (of an older H) */
+    double *hp;            /* H p, for the predicted decrease */
+
+    /* L-BFGS (NLopt) */
+    nlopt_opt opt;
+    double *xbest;         /* first evaluated point that passed the gradient test */
+    int have_conv;
+    int evals;             /* evaluations in the current solve */
+    vm_status eval_status; /* first failure inside the NLopt objective */
+    vm_error eval_err;
+    int stalls;            /* consecutive NLopt runs that did not lower the energy */
+};
+
+double vm_shape_now(void);
+double vm_inf_norm(const double *a, int n);
+
+/* Evaluates energy and gradient at s->x into s->e, s->g, s->ginf. */
+vm_status vm_shape_eval_current(vm_shape *s, vm_error *err);
+
+vm_status vm_newton_init(vm_shape *s, vm_error *err);
+void vm_newton_free(vm_shape *s);
+void vm_newton_begin(vm_shape *s);
+vm_status vm_newton_iterate(vm_shape *s, vm_error *err);
+
+vm_status vm_lbfgs_init(vm_shape *s, vm_error *err);
+void vm_lbfgs_free(vm_shape *s);
+void vm_lbfgs_begin(vm_shape *s);
+vm_status vm_lbfgs_iterate(vm_shape *s, vm_error *err);
+
+#endif
