@@ -223,7 +223,7 @@ int vm_cli_bench_shape(int argc, char **argv)
         p.factor = variants[k].factor;
         p.reuse_factor = variants[k].reuse;
         double *times = malloc(sizeof(double) * R);
-        series_stats st;
+        series_stats st = {0};
         for (int r = 0; r < R && !rc; r++) {
             rc = run_series(m, &p, T, &st);
             times[r] = st.seconds;

@@ -27,7 +27,7 @@ vm_status vm_gaussian_curvature(const vm_surface *surf, const double *x, double 
 {
     if (!surf || !x || !K || !surf->faces || !surf->node_face_ptr || !surf->node_faces)
         return vm_error_set(err, VM_ERR_INVALID, "vm_gaussian_curvature: NULL argument");
-    const double two_pi = 2.0 * M_PI;
+    const double two_pi = 6.28318530717958647692;
     for (int v = 0; v < surf->n_nodes; v++) {
         double angles = 0, a3 = 0;
         const double *pv = x + 3 * v;
