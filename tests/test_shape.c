@@ -295,6 +295,204 @@ static void test_not_converged(const vm_mesh *m)
     free(w);
 }
 
+static int cmp_double(const void *pa, const void *pb)
+{
+    const double a = *(const double *)pa, b = *(const double *)pb;
+    return (a > b) - (a < b);
+}
+
+/* Growth with a metric of constant curvature. Rest lengths from the conformal factor
+ * lambda(r) = c / (1 + K0 r^2 / 4) at edge midpoints (r from the sheet's centre), with
+ * c = 1 + K0 R^2 / 4 so that lambda >= 1 (the sheet only grows). The metric lambda^2 |dx|^2
+ * has curvature -Laplacian(ln lambda) / lambda^2 = K0 / c^2, which is the target. A thin
+ * sheet (kappa = 1e-3, h = 0.09) relaxes to a spherical cap; measured at nodes at least 3
+ * rings from the boundary (169 of 331), median and mean K within 1% of the target. */
+static void test_constant_curvature_growth(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(21, 10, &m, NULL);
+    const int N = m->n_nodes;
+    double cx = 0, cy = 0, R2 = 0;
+    for (int v = 0; v < N; v++) {
+        cx += m->xy[2 * v] / N;
+        cy += m->xy[2 * v + 1] / N;
+    }
+    for (int v = 0; v < N; v++)
+        R2 = fmax(R2, pow(m->xy[2 * v] - cx, 2) + pow(m->xy[2 * v + 1] - cy, 2));
+    const double K0 = 1.0 / 400.0, c = 1 + K0 * R2 / 4, Kt = K0 / (c * c);
+    double *rest = malloc(sizeof(double) * m->n_edges), *K = malloc(sizeof(double) * N);
+    double *sel = malloc(sizeof(double) * N);
+    for (int e = 0; e < m->n_edges; e++) {
+        const double *a = m->xy + 2 * m->edges[2 * e], *b = m->xy + 2 * m->edges[2 * e + 1];
+        const double mx = 0.5 * (a[0] + b[0]) - cx, my = 0.5 * (a[1] + b[1]) - cy;
+        rest[e] = c / (1 + K0 * (mx * mx + my * my) / 4);
+    }
+    vm_shape_params p = vm_shape_params_default();
+    p.kappa = 1e-3;
+    vm_shape *s = NULL;
+    vm_error err;
+    vm_shape_create(m, &p, &s, NULL);
+    CHECK(vm_shape_set_rest(s, rest, &err) == VM_OK, "%s", err.message);
+    vm_shape_report r;
+    CHECK(vm_shape_relax(s, &r, &err) == VM_OK && r.converged, "growth: %s", err.message);
+    vm_surface surf = vm_surface_from_mesh(m);
+    vm_gaussian_curvature(&surf, vm_shape_positions(s), K, NULL, NULL);
+    /* Ring distance from the boundary by relaxation over the adjacency. */
+    int *ring = malloc(sizeof(int) * N);
+    for (int v = 0; v < N; v++)
+        ring[v] = m->boundary[v] ? 0 : N;
+    for (int changed = 1; changed;) {
+        changed = 0;
+        for (int v = 0; v < N; v++)
+            for (int q = m->adj_ptr[v]; q < m->adj_ptr[v + 1]; q++)
+                if (ring[m->adj[q]] + 1 < ring[v]) {
+                    ring[v] = ring[m->adj[q]] + 1;
+                    changed = 1;
+                }
+    }
+    int n = 0;
+    double mean = 0;
+    for (int v = 0; v < N; v++)
+        if (ring[v] >= 3) {
+            sel[n++] = K[v] / Kt;
+            mean += K[v] / Kt;
+        }
+    mean /= n;
+    qsort(sel, (size_t)n, sizeof *sel, cmp_double);
+    const double med = sel[n / 2];
+    printf("constant-curvature growth: K/K_target over %d nodes >= 3 rings in: median %.4f, "
+           "mean %.4f, range [%.4f, %.4f]\n",
+           n, med, mean, sel[0], sel[n - 1]);
+    CHECK(n > 100, "too few nodes (%d)", n);
+    CHECK(fabs(med - 1) < 0.1 && fabs(mean - 1) < 0.1, "K/K_target median %g mean %g", med,
+          mean);
+    vm_shape_destroy(s);
+    free(rest);
+    free(K);
+    free(sel);
+    free(ring);
+    vm_mesh_destroy(m);
+}
+
+/* True when the report's convergence claim holds on an independent evaluation. */
+static int honest(const vm_mesh *m, const vm_shape *s, const vm_shape_params *p,
+                  const vm_shape_report *r)
+{
+    double *g = malloc(sizeof(double) * 3 * m->n_nodes);
+    vm_energy_parts e;
+    vm_energy_eval(m, vm_shape_positions(s), vm_shape_rest(s), p->eps, p->kappa, &e, g, NULL);
+    double gi = 0;
+    for (int i = 0; i < 3 * m->n_nodes; i++)
+        gi = fmax(gi, fabs(g[i]));
+    free(g);
+    return (r->converged == (gi <= p->gtol)) && fabs(e.total - r->energy) <= 1e-12 * e.total;
+}
+
+static void test_extremes(const vm_mesh *m)
+{
+    double *w = malloc(sizeof(double) * m->n_nodes);
+    double *x = malloc(sizeof(double) * 3 * m->n_nodes);
+    source_field(m, 5.0, w);
+    vm_error err;
+    vm_shape_report r;
+    struct {
+        const char *label;
+        double eps, kappa, m;
+    } cases[] = {{"kappa = 0", 1, 0, 1},   {"kappa = 1e3", 1, 1e3, 1},
+                 {"m = 10", 1, 0.093636, 10}, {"eps = 1e-8", 1e-8, 0.093636, 1}};
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        vm_shape_params p = vm_shape_params_default();
+        p.eps = cases[k].eps;
+        p.kappa = cases[k].kappa;
+        p.m = cases[k].m;
+        vm_shape *s = NULL;
+        CHECK(vm_shape_create(m, &p, &s, &err) == VM_OK, "%s: %s", cases[k].label, err.message);
+        vm_shape_set_fluid(s, w, NULL);
+        vm_shape_report r0;
+        vm_shape_start(s, NULL);
+        vm_shape_get_report(s, &r0);
+        const vm_status st = vm_shape_relax(s, &r, &err);
+        CHECK(st == VM_OK && r.converged, "%s: status %d: %s", cases[k].label, st, err.message);
+        CHECK(honest(m, s, &p, &r), "%s: report disagrees with the state", cases[k].label);
+        CHECK(r.energy < r0.energy, "%s: energy %g not below the start %g", cases[k].label,
+              r.energy, r0.energy);
+        if (cases[k].kappa == 0)
+            /* Without bending a spring net this sparse can realise the grown metric. */
+            CHECK(r.energy < 1e-12, "kappa = 0: energy %g", r.energy);
+        if (cases[k].kappa > 100)
+            /* Bending so stiff the sheet stays all but flat: the perturbation is ironed out,
+             * the misfit is taken up in-plane. */
+            CHECK(r.energy_bend < 1e-6 * r.energy_stretch, "kappa = 1e3: bend %g stretch %g",
+                  r.energy_bend, r.energy_stretch);
+        vm_shape_destroy(s);
+    }
+
+    /* Inverted triangles in the start: an interior node pushed across its neighbours. With
+     * w = 0 the sheet must untangle back to the flat sheet at rest. */
+    {
+        vm_shape_params p = vm_shape_params_default();
+        vm_shape *s = NULL;
+        vm_shape_create(m, &p, &s, NULL);
+        memcpy(x, vm_shape_positions(s), sizeof(double) * 3 * m->n_nodes);
+        const int v = vm_mesh_node(m, 0, 7);
+        x[3 * v] += 1.6;
+        x[3 * v + 1] += 0.3;
+        CHECK(vm_shape_set_positions(s, x, &err) == VM_OK, "%s", err.message);
+        const vm_status st = vm_shape_relax(s, &r, &err);
+        CHECK(st == VM_OK && r.converged && r.energy < 1e-12,
+              "inverted start: status %d energy %g: %s", st, r.energy, err.message);
+        CHECK(honest(m, s, &p, &r), "inverted start: report disagrees with the state");
+        vm_shape_destroy(s);
+    }
+
+    /* Input the solver must refuse, with a reason. */
+    {
+        vm_shape_params p = vm_shape_params_default();
+        vm_shape *s = NULL;
+        vm_shape_create(m, &p, &s, NULL);
+        w[10] = NAN;
+        CHECK(vm_shape_set_fluid(s, w, &err) == VM_ERR_NUMERIC && strstr(err.message, "w[10]"),
+              "NaN in w: %s", err.message);
+        w[10] = 0.5;
+        w[11] = INFINITY;
+        CHECK(vm_shape_set_fluid(s, w, &err) == VM_ERR_NUMERIC, "inf in w accepted");
+        w[11] = -3; /* rest length rho0 + m (w_a + w_b)/2 < 0 */
+        CHECK(vm_shape_set_fluid(s, w, &err) == VM_ERR_INVALID && strstr(err.message, "> 0"),
+              "negative rest length: %s", err.message);
+        memcpy(x, vm_shape_positions(s), sizeof(double) * 3 * m->n_nodes);
+        x[7] = NAN;
+        CHECK(vm_shape_set_positions(s, x, &err) == VM_ERR_NUMERIC, "NaN position accepted");
+        /* All nodes on one point: the energy has no gradient; relax says so. */
+        for (int i = 0; i < 3 * m->n_nodes; i++)
+            x[i] = 0;
+        vm_shape_set_positions(s, x, NULL);
+        CHECK(vm_shape_relax(s, &r, &err) == VM_ERR_NUMERIC && strstr(err.message, "zero length"),
+              "collapsed start: %s", err.message);
+        vm_shape_destroy(s);
+        const struct {
+            const char *what;
+            double eps, kappa, rho0, gtol, pert;
+        } bad[] = {{"eps", 0, 0.1, 1, 1e-8, 1e-3},      {"kappa", 1, -1, 1, 1e-8, 1e-3},
+                   {"rho0", 1, 0.1, 0, 1e-8, 1e-3},     {"gtol", 1, 0.1, 1, 0, 1e-3},
+                   {"perturbation", 1, 0.1, 1, 1e-8, NAN}};
+        for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+            p = vm_shape_params_default();
+            p.eps = bad[k].eps;
+            p.kappa = bad[k].kappa;
+            p.rho0 = bad[k].rho0;
+            p.gtol = bad[k].gtol;
+            p.perturbation = bad[k].pert;
+            s = NULL;
+            CHECK(vm_shape_create(m, &p, &s, &err) == VM_ERR_INVALID && !s &&
+                      strstr(err.message, bad[k].what),
+                  "bad %s accepted or unclear: %s", bad[k].what, err.message);
+        }
+        vm_shape_destroy(NULL);
+    }
+    free(w);
+    free(x);
+}
+
 static void test_names(void)
 {
     vm_minimizer m;
@@ -319,6 +517,8 @@ int main(void)
     test_reproducible(m);
     test_uniform_growth(m);
     test_not_converged(m);
+    test_constant_curvature_growth();
+    test_extremes(m);
     vm_mesh_destroy(m);
     return vm_test_summary("shape");
 }

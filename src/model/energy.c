@@ -134,7 +134,10 @@ static int hinge(const double *p[4], double kappa, double *energy, double g[12],
             n[F][c] = N[F][c] / len[F];
     }
     const double cosang = dot3(n[0], n[1]);
-    *energy = kappa * (1.0 - cosang);
+    /* 1 - n_a . n_b = |n_a - n_b|^2 / 2 for unit normals; the second form has no
+     * cancellation at small angles (where the sheet lives) and is never negative. */
+    const double dn[3] = {n[0][0] - n[1][0], n[0][1] - n[1][1], n[0][2] - n[1][2]};
+    *energy = 0.5 * kappa * dot3(dn, dn);
     if (!g && !H)
         return 1;
 
