@@ -151,6 +151,44 @@ static void test_buckling_newton(const vm_mesh *m)
     free(w);
 }
 
+/* The predictor: on a smooth series the third solve starts from 2 x_2 - x_1 and lands on the
+ * same minimum as without it; setting positions switches it off. */
+static void test_extrapolation(const vm_mesh *m)
+{
+    double *w0 = malloc(sizeof(double) * m->n_nodes), *w = malloc(sizeof(double) * m->n_nodes);
+    source_field(m, 5.0, w0);
+    double E[2][4];
+    int extrap[4] = {0, 0, 0, 0};
+    for (int k = 0; k < 2; k++) {
+        vm_shape_params p = vm_shape_params_default();
+        p.extrapolate = k;
+        vm_shape *s = NULL;
+        vm_shape_create(m, &p, &s, NULL);
+        for (int t = 0; t < 4; t++) {
+            for (int v = 0; v < m->n_nodes; v++)
+                w[v] = w0[v] * (1 + 0.03 * t);
+            vm_shape_set_fluid(s, w, NULL);
+            vm_shape_report r;
+            vm_error err;
+            CHECK(vm_shape_relax(s, &r, &err) == VM_OK, "series t %d: %s", t, err.message);
+            E[k][t] = r.energy;
+            if (k)
+                extrap[t] = r.extrapolated;
+        }
+        vm_shape_set_positions(s, vm_shape_positions(s), NULL);
+        vm_shape_report r;
+        vm_shape_relax(s, &r, NULL);
+        CHECK(!r.extrapolated, "extrapolated after set_positions");
+        vm_shape_destroy(s);
+    }
+    CHECK(!extrap[0] && !extrap[1] && extrap[2] && extrap[3], "predictor used at %d %d %d %d",
+          extrap[0], extrap[1], extrap[2], extrap[3]);
+    for (int t = 0; t < 4; t++)
+        CHECK_NEAR(E[1][t], E[0][t], 1e-10 * E[0][t]);
+    free(w0);
+    free(w);
+}
+
 static void test_newton_vs_lbfgs(const vm_mesh *m)
 {
     double *w = malloc(sizeof(double) * m->n_nodes);
@@ -514,6 +552,7 @@ int main(void)
     test_rhombus();
     test_buckling_newton(m);
     test_newton_vs_lbfgs(m);
+    test_extrapolation(m);
     test_reproducible(m);
     test_uniform_growth(m);
     test_not_converged(m);

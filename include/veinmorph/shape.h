@@ -94,6 +94,10 @@ typedef struct vm_shape_params {
     vm_factor_kind factor;   /* CHOLMOD factorisation (default supernodal) */
     int reuse_factor;    /* Newton: try the last factorisation (even from the previous solve)
                             before refactoring; 1 by default */
+    int extrapolate;     /* start a solve that follows two converged solves (positions not
+                            set in between) from 2 x_k - x_{k-1} when that has the lower
+                            energy under the new rest lengths; for equally spaced output
+                            times. 1 by default */
 } vm_shape_params;
 
 /* The paper's values and the defaults above. */
@@ -110,6 +114,7 @@ typedef struct vm_shape_report {
     double factor_seconds;  /* wall time inside cholmod_factorize_p */
     double max_shift;       /* largest shift mu of H + mu I used (Newton) */
     int nlopt_result;       /* last NLopt result code (L-BFGS), 0 otherwise */
+    int extrapolated;       /* 1 when the solve started from the extrapolated shape */
 } vm_shape_report;
 
 typedef struct vm_shape vm_shape;
@@ -135,7 +140,8 @@ VM_API vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *
 /* Back to the flat sheet plus the seeded perturbation (the same every time). */
 VM_API void vm_shape_reset(vm_shape *s);
 
-/* Minimises from the current positions with the chosen method. Returns VM_OK with
+/* Minimises from the current positions (or their extrapolation, see params.extrapolate)
+ * with the chosen method. Returns VM_OK with
  * rep->converged = 1 when grad_inf <= gtol; VM_WARN_NOT_CONVERGED with converged = 0 when the
  * iteration budget ran out or the method could make no more progress (the positions are the
  * best found, and err says why); an error (VM_ERR_NUMERIC, VM_ERR_SOLVER, ...) otherwise.

@@ -132,6 +132,7 @@ static void print_series(const char *label, const series_stats *st, int T)
            st->factorizations ? 1e3 * st->factor_seconds / st->factorizations : 0.0,
            100.0 * st->factor_seconds / st->seconds, st->iterations, st->reused, st->it_median,
            st->it_max, st->fac_median, st->fac_max, st->not_converged);
+    fflush(stdout);
 }
 
 /* One cold solve (flat start) at time t; positions and K out. */
@@ -274,6 +275,7 @@ int vm_cli_bench_shape(int argc, char **argv)
                        r.converged ? "converged    " : "NOT converged", dK, dK / Kscale,
                        fabs(r.energy - ref.energy), r.iterations, r.n_factorizations,
                        1e3 * median(sv, R));
+                fflush(stdout);
                 free(sv);
             }
     }

@@ -46,6 +46,7 @@ vm_shape_params vm_shape_params_default(void)
     p.perturbation = 1e-3;
     p.factor = VM_FACTOR_SUPERNODAL;
     p.reuse_factor = 1;
+    p.extrapolate = 1;
     return p;
 }
 
@@ -126,6 +127,8 @@ void vm_shape_destroy(vm_shape *s)
     free(s->step);
     free(s->xbest);
     free(s->hp);
+    free(s->xk);
+    free(s->xk1);
     free(s);
 }
 
@@ -152,6 +155,8 @@ void vm_shape_reset(vm_shape *s)
         s->x[3 * v + 2] = s->p.perturbation * (2.0 * u - 1.0);
     }
     s->started = 0;
+    s->hist = 0;
+    s->untouched = 0;
 }
 
 vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm_shape **out,
@@ -183,8 +188,10 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
     s->step = malloc(sizeof(double) * n);
     s->xbest = malloc(sizeof(double) * n);
     s->hp = malloc(sizeof(double) * n);
+    s->xk = malloc(sizeof(double) * n);
+    s->xk1 = malloc(sizeof(double) * n);
     s->rest = malloc(sizeof(double) * (size_t)mesh->n_edges);
-    if (!s->x || !s->g || !s->xt || !s->gt || !s->step || !s->xbest || !s->hp || !s->rest) {
+    if (!s->x || !s->g || !s->xt || !s->gt || !s->step || !s->xbest || !s->hp || !s->xk || !s->xk1 || !s->rest) {
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory creating the shape workspace");
         goto fail;
     }
@@ -255,6 +262,8 @@ vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *err)
                                 i, i / 3, i % 3, x[i]);
     memcpy(s->x, x, sizeof(double) * (size_t)s->n);
     s->started = 0;
+    s->hist = 0;
+    s->untouched = 0;
     return VM_OK;
 }
 
@@ -284,6 +293,26 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
     gsl_set_error_handler_off();
     memset(&s->rep, 0, sizeof s->rep);
     vm_status st = vm_shape_eval_current(s, err);
+    if (st == VM_OK && s->p.extrapolate && s->hist >= 2 && s->untouched) {
+        /* Linear predictor along the solution path: cuts Newton steps on smooth series. */
+        for (int i = 0; i < s->n; i++)
+            s->xt[i] = 2.0 * s->xk[i] - s->xk1[i];
+        vm_energy_parts et;
+        if (vm_energy_eval(s->mesh, s->xt, s->rest, s->p.eps, s->p.kappa, &et, s->gt, NULL) ==
+                VM_OK &&
+            et.total < s->e.total) {
+            double *t = s->x;
+            s->x = s->xt;
+            s->xt = t;
+            t = s->g;
+            s->g = s->gt;
+            s->gt = t;
+            s->e = et;
+            s->ginf = vm_inf_norm(s->g, s->n);
+            s->rep.extrapolated = 1;
+        }
+    }
+    s->untouched = 0;
     if (st != VM_OK) {
         vm_error_prefix(err, "at the start of the shape solve: ");
         return st;
@@ -357,6 +386,16 @@ vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
     if (s->p.minimizer == VM_MIN_LBFGS)
         s->rep.iterations = s->evals;
     fill_report(s);
+    if (st == VM_OK && s->rep.converged) {
+        double *t = s->xk1;
+        s->xk1 = s->xk;
+        s->xk = t;
+        memcpy(s->xk, s->x, sizeof(double) * (size_t)s->n);
+        s->hist = s->hist < 2 ? s->hist + 1 : 2;
+        s->untouched = 1;
+    } else {
+        s->hist = 0;
+    }
     if (rep)
         *rep = s->rep;
     return st;

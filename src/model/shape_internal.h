@@ -20,6 +20,9 @@ struct vm_shape {
     double ginf;           /* |g|_inf at x */
     int started;           /* vm_shape_start has run since the positions last changed */
     vm_shape_report rep;   /* figures of the current solve */
+    double *xk, *xk1;      /* the last two converged shapes, for the predictor */
+    int hist;              /* how many of them are valid (0..2) */
+    int untouched;         /* positions unchanged since the last converged solve */
 
     /* Newton */
     vm_hessian *H;
