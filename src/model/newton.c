@@ -1,13 +1,19 @@
 /* Newton's method on the CHOLMOD-factored Hessian, for starts that are indefinite (a flat
  * sheet that wants to buckle) and with the six rigid zero modes.
  *
- * Each step factors H + mu I (cholmod_factorize_p's beta), raising mu tenfold until CHOLMOD
- * reports a positive definite factor, so the step -(H + mu I)^{-1} g is a descent direction;
- * a small floor on mu keeps the rigid modes factorable (the gradient has no component along
- * them, so they never enter the step beyond rounding). An Armijo backtracking line search
- * makes every accepted step lower the energy. mu falls tenfold after a full step and rises
- * after heavy backtracking, so near a minimum the method is Newton's with a negligible
- * shift and converges quadratically. The symbolic analysis is done once per workspace. */
+ * Each step factors H + mu I (cholmod_factorize_p's beta), raising mu until CHOLMOD reports a
+ * positive definite LL' factor, so the step -(H + mu I)^{-1} g is a descent direction. A
+ * small floor on mu keeps the rigid modes factorable (the gradient has no component along
+ * them, so they enter the step only through rounding). An Armijo backtracking line search
+ * makes every accepted step lower the energy. mu is adapted like a trust-region multiplier:
+ * it shrinks after a full step that the quadratic model predicted well and grows after a
+ * poor one, so near a minimum the method is Newton's with a negligible shift and converges
+ * quadratically.
+ *
+ * Factorisations dominate the cost, so before refactoring each step first tries the factor
+ * it already holds (from an earlier step, or from the previous solve of a time series): a
+ * triangular solve costs a few per cent of a factorisation, and the step is kept only if it
+ * cuts the gradient by REUSE_CONTRACTION. The symbolic analysis is done once per workspace. */
 #include "shape_internal.h"
 
 #include <float.h>
@@ -24,14 +30,11 @@
 #define MU_FLOOR_REL 1e-10
 /* First shift tried after a failed factorisation, relative to the larger modulus. */
 #define MU_FIRST_REL 1e-6
-/* Factor by which mu grows after a failed factorisation or a poor step (and shrinks after
- * a good one). */
+/* Growth of mu after a poor step. */
 #define MU_GROW 4.0
 /* Shrink of mu after a full step the quadratic model predicted well: fast, because a shift
  * left above the softest bending modes' stiffness makes Newton crawl along them. */
-#ifndef MU_SHRINK
 #define MU_SHRINK 32.0
-#endif
 /* Growth of mu after a failed factorisation: coarse, since each try costs a factorisation. */
 #define MU_FAIL_GROW 10.0
 /* A step with an old factorisation is kept only if it cuts |g|_inf at least this much. */
