@@ -2,6 +2,7 @@
 model_sources = files(
   'model/status.c',
   'model/mesh.c',
+  'model/design.c',
 )
 
 io_sources = files(

@@ -1,6 +1,7 @@
 # One test program per module; each links the library and may reach internal functions.
 test_programs = {
   'mesh' : 'test_mesh.c',
+  'design' : 'test_design.c',
 }
 
 foreach name, src : test_programs
