@@ -6,6 +6,7 @@ model_sources = files(
 )
 
 io_sources = files(
+  'io/scene.c',
 )
 
 pipeline_sources = files(

@@ -2,6 +2,7 @@
 test_programs = {
   'mesh' : 'test_mesh.c',
   'design' : 'test_design.c',
+  'scene' : 'test_scene.c',
 }
 
 foreach name, src : test_programs
@@ -9,5 +10,6 @@ foreach name, src : test_programs
     include_directories : [inc, build_inc],
     link_with : libveinmorph,
     dependencies : deps)
-  test(name, exe, suite : 'unit', timeout : 300)
+  test(name, exe, suite : 'unit', timeout : 300,
+    env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
