@@ -316,14 +316,14 @@ static vm_status parse_real(const char *s, double *v, char *why, size_t n)
     const double x = strtod(s, &end);
     if (end == s)
         return snprintf(why, n, "not a number"), VM_ERR_INVALID;
-    if (!isfinite(x))
-        return snprintf(why, n, "not a finite number"), VM_ERR_INVALID;
     if (*end)
         return snprintf(why, n, "unexpected '%s' after the number", end), VM_ERR_INVALID;
     if (errno == ERANGE)
         return snprintf(why, n, "beyond the range of double (magnitudes %g .. %g)", 2.2250738585072014e-308,
                         1.7976931348623157e308),
                VM_ERR_INVALID;
+    if (!isfinite(x))
+        return snprintf(why, n, "not a finite number"), VM_ERR_INVALID;
     *v = x == 0.0 ? 0.0 : x; /* -0 reads as 0 */
     return VM_OK;
 }
@@ -814,9 +814,16 @@ static vm_status apply_override(scene_full *sf, const char *arg, vm_error *err)
         return vm_error_set(err, VM_ERR_PARSE, "--set %s: expected SECTION.KEY=VALUE, e.g. flow.dt=0.005",
                             arg);
     char section[64], key[64];
-    const size_t ns = (size_t)(dot - arg), nk = (size_t)(eq - dot - 1);
+    size_t ns = (size_t)(dot - arg), nk = (size_t)(eq - dot - 1);
+    const char *ks = dot + 1;
+    while (ns > 0 && isspace((unsigned char)*arg))
+        arg++, ns--;
+    while (ns > 0 && isspace((unsigned char)arg[ns - 1]))
+        ns--;
+    while (nk > 0 && isspace((unsigned char)ks[nk - 1]))
+        nk--;
     snprintf(section, sizeof section, "%.*s", (int)ns, arg);
-    snprintf(key, sizeof key, "%.*s", (int)nk, dot + 1);
+    snprintf(key, sizeof key, "%.*s", (int)nk, ks);
     const char *v = eq + 1;
     while (isspace((unsigned char)*v))
         v++;
@@ -1209,12 +1216,6 @@ static vm_status finish(scene_full *sf, vm_error *err)
                        "regression_t_min = %g must be <= regression_t_max = %g", an->regression_t_min,
                        an->regression_t_max);
     }
-    if (an->regression && !me->fluid_field_file && an->regression_t_min > fl->t_end)
-        return fail_at(sf, k_t0, sf->origin[k_t0], VM_ERR_INVALID, err,
-                       "the regression window starts after t_end = %g; lower regression_t_min or "
-                       "raise t_end",
-                       fl->t_end);
-
     /* Output. */
     if ((st = resolved_path(sf, KEY("output", "file"), &sc->output.file, err)) != VM_OK)
         return st;
