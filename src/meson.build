@@ -6,6 +6,7 @@ model_sources = files(
 )
 
 io_sources = files(
+  'io/ini_source.c',
   'io/scene.c',
 )
 

@@ -234,12 +234,13 @@ static void test_every_key_by_set(void)
         vm_scene_param_get(d, j, &p);
         char name[128];
         snprintf(name, sizeof name, "%s.%s", p.section, p.key);
-        int found = 0;
+        int found = -1;
         for (int c = 0; c < n_cases; c++)
-            found |= strcmp(cases[c].key, name) == 0;
-        CHECK(found, "key %s has no --set case", name);
-        CHECK(p.value[0] == '\0' || strcmp(p.value, cases[j < n_cases ? j : 0].value) != 0,
-              "%s: case value equals the default", name);
+            if (strcmp(cases[c].key, name) == 0)
+                found = c;
+        CHECK(found >= 0, "key %s has no --set case", name);
+        CHECK(found < 0 || strcmp(p.value, cases[found].value) != 0, "%s: case value equals the default",
+              name);
     }
     vm_scene_destroy(d);
 
@@ -275,7 +276,7 @@ static void test_every_key_by_set(void)
         "design.ratio=50", "design.spine=no", "design.rows=0 2,4", "flow.C=3", "flow.Rc=0.5",
         "flow.Rp=0.2", "flow.Pp=2", "flow.integrator=bdf2", "flow.dt=0.005",
         "flow.initial=zero_pressure", "flow.t_end=500", "flow.output_every=2.5",
-        "mechanics.enabled=false", "mechanics.eps=2", "mechanics.kappa=0.5", "mechanics.rho0=1.5",
+        "mechanics.enabled=yes", "mechanics.eps=2", "mechanics.kappa=0.5", "mechanics.rho0=1.5",
         "mechanics.m=-0.5", "mechanics.minimizer=lbfgs", "mechanics.gtol=1e-6",
         "mechanics.max_iter=50", "mechanics.seed=42", "mechanics.perturbation=0.01", a_h5,
         "mechanics.on_failure=stop", "analysis.curvature=no", "analysis.regression=off",
@@ -295,7 +296,7 @@ static void test_every_key_by_set(void)
                   s->flow.output_every == 2.5 && s->flow.n_outputs == 201,
               "flow (n_outputs %d)", s->flow.n_outputs);
         const vm_scene_mechanics *m = &s->mechanics;
-        CHECK(!m->enabled && m->eps == 2 && m->kappa == 0.5 && m->rho0 == 1.5 && m->m == -0.5 &&
+        CHECK(m->enabled && m->eps == 2 && m->kappa == 0.5 && m->rho0 == 1.5 && m->m == -0.5 &&
                   strcmp(m->minimizer, "lbfgs") == 0 && m->gtol == 1e-6 && m->max_iter == 50 &&
                   m->seed == 42 && m->perturbation == 0.01 && strcmp(m->on_failure, "stop") == 0,
               "mechanics");
@@ -433,6 +434,11 @@ static void test_errors(void)
     EXPECT_FAIL("nofield.ini", "[mechanics]\nfluid_field = gone.csv\n", O, "nofield.ini:2:", "gone.csv",
                 "cannot open");
     EXPECT_FAIL("field.ini", "[mechanics]\nfluid_field = w.h5\n", I, "field.ini:2:", "name the dataset");
+    put("w.csv", "0\n");
+    EXPECT_FAIL("field3.ini", "[mechanics]\nenabled = false\nfluid_field = w.csv\n", I, "field3.ini:3:",
+                "mechanics.enabled = false");
+    EXPECT_FAIL("outputs.ini", "[flow]\nt_end = 1e12\noutput_every = 1e-3\ndt = 1e-3\n", I,
+                "outputs.ini:3:", "more than");
     EXPECT_FAIL("field2.ini", "[mechanics]\nfluid_field = w.txt\n", I, "field2.ini:2:", "FILE.csv");
     EXPECT_FAIL("nores.ini", "[design]\nfamily = explicit\nresistance_file = r.csv\n", O, "nores.ini:3:",
                 "cannot open");

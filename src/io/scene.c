@@ -5,6 +5,8 @@
  * checked on its own as it is read so errors come in line order; the winner of every key is
  * then converted and the cross-key rules applied, each error naming the entry that broke it. */
 #include "veinmorph/scene.h"
+#include "ini_source.h"
+#include "scene_internal.h"
 
 #include <ctype.h>
 #include <errno.h>
@@ -91,7 +93,7 @@ static const key_def keys[] = {
      "design INI file ([design] keys); keys in this section override it"},
     {"design", "family", T_NAME, "uniform", 0, F_FAMILY, NULL, 0, "design family"},
     {"design", "R0", T_REAL, "0.2", 0, F_LO | F_LO_OPEN, NULL, OFF(design.R0),
-     "reference uniform resistance that fixes the vein cost"},
+     "reference uniform resistance that fixes the vein cost (uniform: R sets it)"},
     {"design", "ratio", T_REAL, "1000", 1, F_LO, NULL, OFF(design.ratio),
      "R_min / R_maj of a two-level design"},
     {"design", "R", T_REAL, NULL, 0, F_LO | F_LO_OPEN, NULL, OFF(design.R),
@@ -497,6 +499,37 @@ static vm_status check_value(const key_def *k, const char *s, char *why, size_t 
     return VM_ERR_INTERNAL;
 }
 
+vm_status vm_scene_check_entry(const char *section, const char *key, const char *value,
+                               char *why, size_t n)
+{
+    const int k = find_key(section, key);
+    if (k < 0) {
+        strbuf b = {why, 0, n};
+        why[0] = '\0';
+        if (!known_section(section)) {
+            sb_add(&b, "unknown section [%s] (allowed: ", section);
+            for (int s = 0; section_names[s]; s++)
+                sb_add(&b, "%s%s", s ? ", " : "", section_names[s]);
+        } else {
+            sb_add(&b, "unknown key %s.%s (allowed: ", section, key);
+            int first = 1;
+            for (int j = 0; j < N_KEYS; j++)
+                if (strcmp(keys[j].section, section) == 0) {
+                    sb_add(&b, "%s%s", first ? "" : ", ", keys[j].key);
+                    first = 0;
+                }
+        }
+        sb_add(&b, ")");
+        return VM_ERR_PARSE;
+    }
+    char w[384], allowed[384];
+    if (check_value(keys + k, value, w, sizeof w) == VM_OK)
+        return VM_OK;
+    allowed_text(keys + k, allowed, sizeof allowed);
+    snprintf(why, n, "%s (allowed: %s)", w, allowed);
+    return VM_ERR_INVALID;
+}
+
 /* ---------------------------------------------------------------- the loader */
 
 enum { LV_DESIGN, LV_SCENE, LV_SET, N_LEVELS };
@@ -557,61 +590,21 @@ static vm_status fail_value(const scene_full *sf, int k, int level, const char *
     return fail_at(sf, k, level, VM_ERR_INVALID, err, "%s (allowed: %s)", why, allowed);
 }
 
-/* State of one file being read. */
+/* State of one scene or design file being read. */
 typedef struct reader_ctx {
+    vm_ini_source src;
     scene_full *sf;
     int level;
-    const char *file; /* as shown in messages (owned by the scene) */
-    const char *buf;
-    size_t len, pos;
-    int line;         /* of the line last handed to inih */
-    int indented;     /* that line started with white space */
     int prev_key, prev_line; /* last key handled, for continuation lines */
     int pending_list; /* list key whose value may still continue, or -1 */
-    int err_line;     /* first error we recorded, 0 if none */
-    vm_status st;
-    vm_error *err;
 } reader_ctx;
-
-/* Hands inih one whole physical line per call, so inih's line count and ours agree and a
- * long line is an error here instead of being split by inih into two lines. */
-static char *line_reader(char *str, int num, void *stream)
-{
-    reader_ctx *r = stream;
-    if (r->err_line || r->pos >= r->len)
-        return NULL;
-    const char *s = r->buf + r->pos;
-    const char *nl = memchr(s, '\n', r->len - r->pos);
-    size_t n = nl ? (size_t)(nl - s) : r->len - r->pos;
-    r->pos += n + (nl != NULL);
-    r->line++;
-    r->indented = n > 0 && (s[0] == ' ' || s[0] == '\t');
-    if (n > 0 && s[n - 1] == '\r')
-        n--;
-    if (n + 2 > (size_t)num || memchr(s, '\0', n)) {
-        r->err_line = r->line;
-        r->st = memchr(s, '\0', n)
-                    ? vm_error_set(r->err, VM_ERR_PARSE, "%s:%d: the line holds a NUL byte (not a text file?)",
-                                   r->file, r->line)
-                    : vm_error_set(r->err, VM_ERR_PARSE,
-                                   "%s:%d: line of %zu characters is longer than %d; continue a long "
-                                   "list on indented lines",
-                                   r->file, r->line, n, num - 2);
-        str[0] = '\0';
-        return str;
-    }
-    memcpy(str, s, n);
-    str[n] = '\n';
-    str[n + 1] = '\0';
-    return str;
-}
 
 static vm_status check_slot(reader_ctx *r, int k)
 {
     char why[384];
     if (check_value(keys + k, r->sf->slots[k][r->level].text, why, sizeof why) != VM_OK) {
-        r->err_line = r->sf->slots[k][r->level].line;
-        return r->st = fail_value(r->sf, k, r->level, why, r->err);
+        r->src.err_line = r->sf->slots[k][r->level].line;
+        return r->src.st = fail_value(r->sf, k, r->level, why, r->src.err);
     }
     return VM_OK;
 }
@@ -620,32 +613,32 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
 {
     reader_ctx *r = user;
     scene_full *sf = r->sf;
-    if (r->err_line)
+    if (r->src.err_line)
         return 1;
     /* inih passes an indented line after a key as a continuation of that key. */
-    if (r->indented && r->prev_key >= 0 && r->prev_line < r->line &&
+    if (r->src.indented && r->prev_key >= 0 && r->prev_line < r->src.line &&
         strcmp(name, keys[r->prev_key].key) == 0 && strcmp(section, keys[r->prev_key].section) == 0) {
         const int k = r->prev_key;
         slot *s = &sf->slots[k][r->level];
         if (keys[k].type != T_INT_LIST && keys[k].type != T_EDGES && keys[k].type != T_NAME_LIST) {
-            r->err_line = r->line;
-            r->st = vm_error_set(r->err, VM_ERR_PARSE,
+            r->src.err_line = r->src.line;
+            r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE,
                                  "%s:%d: indented line '%s' reads as a continuation of [%s] %s (line %d), "
                                  "which takes one value; remove the leading white space",
-                                 r->file, r->line, value, section, name, s->line);
+                                 r->src.file, r->src.line, value, section, name, s->line);
             return 0;
         }
         const size_t a = strlen(s->text), b = strlen(value);
         char *t = realloc(s->text, a + b + 2);
         if (!t) {
-            r->err_line = r->line;
-            r->st = vm_error_set(r->err, VM_ERR_NOMEM, "out of memory reading %s", r->file);
+            r->src.err_line = r->src.line;
+            r->src.st = vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory reading %s", r->src.file);
             return 0;
         }
         t[a] = ' ';
         memcpy(t + a + 1, value, b + 1);
         s->text = t;
-        r->prev_line = r->line;
+        r->prev_line = r->src.line;
         return 1;
     }
     if (r->pending_list >= 0) {
@@ -655,10 +648,10 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
             return 1; /* reported at the list's own line, which is earlier */
     }
     if (!section[0]) {
-        r->err_line = r->line;
-        r->st = vm_error_set(r->err, VM_ERR_PARSE, "%s:%d: %s = %s: key outside any section; put it "
+        r->src.err_line = r->src.line;
+        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: %s = %s: key outside any section; put it "
                                                    "under a [section] header",
-                             r->file, r->line, name, value);
+                             r->src.file, r->src.line, name, value);
         return 0;
     }
     if (!known_section(section) || (r->level == LV_DESIGN && strcmp(section, "design") != 0)) {
@@ -670,9 +663,9 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
         else
             for (int s = 0; section_names[s]; s++)
                 sb_add(&b, "%s%s", s ? ", " : "", section_names[s]);
-        r->err_line = r->line;
-        r->st = vm_error_set(r->err, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown section [%s] (allowed: %s)",
-                             r->file, r->line, section, name, value, section, list);
+        r->src.err_line = r->src.line;
+        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown section [%s] (allowed: %s)",
+                             r->src.file, r->src.line, section, name, value, section, list);
         return 0;
     }
     const int k = find_key(section, name);
@@ -688,32 +681,32 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
                     snprintf(hint, sizeof hint, "; did you mean '%s'? keys are case-sensitive",
                              keys[j].key);
             }
-        r->err_line = r->line;
-        r->st = vm_error_set(r->err, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown key%s%s (allowed: %s)",
-                             r->file, r->line, section, name, value,
+        r->src.err_line = r->src.line;
+        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown key%s%s (allowed: %s)",
+                             r->src.file, r->src.line, section, name, value,
                              k >= 0 ? " in a design file, which cannot name another design file" : "",
                              hint, list);
         return 0;
     }
     slot *s = &sf->slots[k][r->level];
     if (s->text) {
-        r->err_line = r->line;
-        r->st = vm_error_set(r->err, VM_ERR_PARSE,
+        r->src.err_line = r->src.line;
+        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE,
                              "%s:%d: [%s] %s = %s: key given twice in this file (first on line %d); "
                              "keep one",
-                             r->file, r->line, section, name, value, s->line);
+                             r->src.file, r->src.line, section, name, value, s->line);
         return 0;
     }
     s->text = dup_s(value);
-    s->file = r->file;
-    s->line = r->line;
+    s->file = r->src.file;
+    s->line = r->src.line;
     if (!s->text) {
-        r->err_line = r->line;
-        r->st = vm_error_set(r->err, VM_ERR_NOMEM, "out of memory reading %s", r->file);
+        r->src.err_line = r->src.line;
+        r->src.st = vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory reading %s", r->src.file);
         return 0;
     }
     r->prev_key = k;
-    r->prev_line = r->line;
+    r->prev_line = r->src.line;
     if (keys[k].type == T_INT_LIST || keys[k].type == T_EDGES || keys[k].type == T_NAME_LIST)
         r->pending_list = k;
     else if (check_slot(r, k) != VM_OK)
@@ -721,89 +714,17 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
     return 1;
 }
 
-/* Reads a whole file into memory; VM_ERR_IO "FILE: cannot open: ..." on failure. `context`,
- * when not NULL, names who asked for the file. */
-static vm_status read_file(const char *path, const char *context, char **out, size_t *len,
-                           vm_error *err)
-{
-    *out = NULL;
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        const int e = errno;
-        if (context)
-            return vm_error_set(err, VM_ERR_IO, "%s: cannot open %s: %s", context, path, strerror(e));
-        return vm_error_set(err, VM_ERR_IO, "%s: cannot open: %s", path, strerror(e));
-    }
-    size_t cap = 4096, n = 0;
-    char *buf = malloc(cap);
-    vm_status st = VM_OK;
-    while (buf) {
-        n += fread(buf + n, 1, cap - n, f);
-        if (n < cap)
-            break;
-        char *nb = realloc(buf, cap * 2);
-        if (!nb) {
-            free(buf);
-            buf = NULL;
-            break;
-        }
-        buf = nb;
-        cap *= 2;
-    }
-    if (!buf)
-        st = vm_error_set(err, VM_ERR_NOMEM, "%s: out of memory reading it", path);
-    else if (ferror(f)) {
-        st = vm_error_set(err, VM_ERR_IO, "%s: cannot read: %s", path, strerror(errno));
-        free(buf);
-        buf = NULL;
-    }
-    fclose(f);
-    *out = buf;
-    *len = n;
-    return st;
-}
-
-/* The text of line `line` (1-based) of buf, for quoting a malformed line. */
-static void quote_line(const char *buf, size_t len, int line, char *out, size_t n)
-{
-    size_t p = 0;
-    for (int l = 1; l < line && p < len; p++)
-        if (buf[p] == '\n')
-            l++;
-    size_t q = p;
-    while (q < len && buf[q] != '\n' && buf[q] != '\r')
-        q++;
-    while (p < q && isspace((unsigned char)buf[p]))
-        p++;
-    snprintf(out, n, "%.*s", (int)(q - p > 120 ? 120 : q - p), buf + p);
-}
-
 static vm_status read_ini(scene_full *sf, int level, const char *file, const char *context,
                           vm_error *err)
 {
-    char *buf;
-    size_t len;
-    vm_status st = read_file(file, context, &buf, &len, err);
+    reader_ctx r = {.sf = sf, .level = level, .prev_key = -1, .pending_list = -1};
+    vm_status st = vm_ini_open(&r.src, file, context, err);
     if (st != VM_OK)
         return st;
-    reader_ctx r = {.sf = sf, .level = level, .file = file, .buf = buf, .len = len,
-                    .prev_key = -1, .pending_list = -1, .st = VM_OK, .err = err};
-    const int rc = ini_parse_stream(line_reader, &r, ini_handler_fn, &r);
-    if (!r.err_line && r.pending_list >= 0)
+    const int rc = ini_parse_stream(vm_ini_line_reader, &r.src, ini_handler_fn, &r);
+    if (!r.src.err_line && r.pending_list >= 0)
         check_slot(&r, r.pending_list);
-    if (rc > 0 && (!r.err_line || rc < r.err_line)) {
-        char text[128];
-        quote_line(buf, len, rc, text, sizeof text);
-        st = vm_error_set(err, VM_ERR_PARSE, "%s:%d: malformed line '%s': expected '[section]' or "
-                                             "'key = value'",
-                          file, rc, text);
-    } else if (r.err_line) {
-        st = r.st;
-    } else if (rc < 0) {
-        st = vm_error_set(err, VM_ERR_NOMEM, "%s: the INI reader failed (%d)", file, rc);
-    }
-    free(buf);
-    return st;
+    return vm_ini_close(&r.src, rc);
 }
 
 static vm_status apply_override(scene_full *sf, const char *arg, vm_error *err)
@@ -915,8 +836,9 @@ static vm_status check_readable(const scene_full *sf, int k, const char *path, v
         fclose(f);
         return VM_OK;
     }
-    const int e = errno;
-    return fail_at(sf, k, winner(sf, k), VM_ERR_IO, err, "cannot open %s: %s", path, strerror(e));
+    char reason[128];
+    vm_ini_strerror(errno, reason, sizeof reason);
+    return fail_at(sf, k, winner(sf, k), VM_ERR_IO, err, "cannot open %s: %s", path, reason);
 }
 
 /* Edges of the hexagonal patch (MODEL.md §1): each row's horizontal edges, and two edges
@@ -956,7 +878,7 @@ static vm_status load_resistances(scene_full *sf, int k, const char *path, long 
     size_t len;
     char ctx[512];
     where(sf, k, winner(sf, k), ctx, sizeof ctx);
-    vm_status st = read_file(path, ctx, &buf, &len, err);
+    vm_status st = vm_ini_read_file(path, ctx, &buf, &len, err);
     if (st != VM_OK)
         return st;
     sf->resistance = malloc(sizeof(double) * (size_t)(n_edges > 0 ? n_edges : 1));
@@ -1180,6 +1102,10 @@ static vm_status finish(scene_full *sf, vm_error *err)
                        "t_end = %g is not a whole number of output_every = %g (ratio %.9g; "
                        "allowed: an integer within 1e-9 relative)",
                        fl->t_end, fl->output_every, q);
+    if (q + 1 > INT_MAX)
+        return fail_at(sf, k_oe, sf->origin[k_oe], VM_ERR_INVALID, err,
+                       "t_end / output_every = %g outputs is more than %d; raise output_every", q,
+                       INT_MAX - 1);
     fl->n_outputs = (int)nearbyint(q) + 1;
     if (fl->dt > fl->output_every)
         return fail_at(sf, sf->origin[k_dt] >= 0 ? k_dt : k_oe, sf->origin[sf->origin[k_dt] >= 0 ? k_dt : k_oe],
@@ -1205,6 +1131,10 @@ static vm_status finish(scene_full *sf, vm_error *err)
             return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         if ((st = check_readable(sf, k_ff, me->fluid_field_file, err)) != VM_OK)
             return st;
+        if (!me->enabled)
+            return fail_at(sf, k_ff, sf->origin[k_ff], VM_ERR_INVALID, err,
+                           "a prescribed fluid field only feeds the mechanics, and "
+                           "mechanics.enabled = false; enable the mechanics or remove fluid_field");
     }
 
     /* Analysis window. */
