@@ -147,7 +147,7 @@ static const key_def keys[] = {
     {"mechanics", "perturbation", T_REAL, "1e-3", 0, F_LO, NULL, OFF(mechanics.perturbation),
      "amplitude of the initial out-of-plane perturbation"},
     {"mechanics", "fluid_field", T_FIELD, NULL, NONE, NULL, 0,
-     "prescribed relative fluid, FILE.h5:/dataset or FILE.csv (no flow network then)"},
+     "prescribed relative fluid per node (no flow network then)"},
     {"mechanics", "on_failure", T_NAME, "continue", 0, 0, on_failure_names, OFF(mechanics.on_failure),
      "when a shape solve does not converge"},
 
@@ -164,7 +164,7 @@ static const key_def keys[] = {
 
     {"output", "file", T_PATH, NULL, NONE, NULL, 0, "result file (-o on the command line wins)"},
     {"output", "store", T_NAME_LIST, "all", 0, 0, store_names, 0,
-     "per-time fields to keep, or all, or none"},
+     "per-time fields to keep"},
 };
 
 #define N_KEYS ((int)(sizeof keys / sizeof keys[0]))
@@ -1280,19 +1280,61 @@ vm_status vm_scene_param_get(const vm_scene *scene, int index, vm_scene_param *o
     return VM_OK;
 }
 
+/* The compact form of a key's type and allowed values, for the listing. */
+static void spec_text(const key_def *d, char *out, size_t cap)
+{
+    strbuf b = {out, 0, cap};
+    out[0] = '\0';
+    switch (d->type) {
+    case T_REAL:
+    case T_INT:
+    case T_INT_LIST:
+        sb_add(&b, "%s", type_names[d->type]);
+        if (d->flags & F_LO)
+            sb_add(&b, " %s %g", d->flags & F_LO_OPEN ? ">" : ">=", d->lo);
+        break;
+    case T_BOOL:
+        sb_add(&b, "true|false");
+        break;
+    case T_NAME:
+    case T_NAME_LIST:
+        if (d->type == T_NAME_LIST)
+            sb_add(&b, "list of ");
+        for (int i = 0; key_name_at(d, i); i++)
+            sb_add(&b, "%s%s", i ? "|" : "", key_name_at(d, i));
+        if (d->type == T_NAME_LIST)
+            sb_add(&b, ", or all|none");
+        break;
+    case T_PATH:
+        sb_add(&b, "path");
+        break;
+    case T_EDGES:
+        sb_add(&b, "edges k,i-k,i ...");
+        break;
+    case T_FIELD:
+        sb_add(&b, "FILE.csv|FILE.h5:/dataset");
+        break;
+    }
+}
+
 void vm_scene_print_keys(FILE *stream)
 {
     const char *section = "";
     for (int k = 0; k < N_KEYS; k++) {
         const key_def *d = keys + k;
-        char allowed[384], head[96];
+        char spec[384], head[96];
         if (strcmp(d->section, section) != 0) {
             section = d->section;
             fprintf(stream, "%s[%s]\n", k ? "\n" : "", section);
         }
-        allowed_text(d, allowed, sizeof allowed);
+        spec_text(d, spec, sizeof spec);
         snprintf(head, sizeof head, "%s = %s", d->key, d->def ? d->def : "");
-        fprintf(stream, "  %-28s %-9s %s\n  %-28s %-9s (allowed: %s)\n", head, type_names[d->type],
-                d->help, "", "", allowed);
+        if (strlen(spec) > 22) /* a long list of names: help on its own line */
+            fprintf(stream, "  %-26s %s\n  %-26s %-22s %s\n", head, spec, "", "", d->help);
+        else
+            fprintf(stream, "  %-26s %-22s %s\n", head, spec, d->help);
     }
+    fprintf(stream, "\nPaths are relative to the file that names them (--set: to the current "
+                    "directory).\nThe scene's [design] keys override those of its design file; "
+                    "--set overrides both.\n");
 }
