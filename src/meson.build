@@ -8,6 +8,7 @@ model_sources = files(
 io_sources = files(
   'io/ini_source.c',
   'io/scene.c',
+  'io/sweep.c',
 )
 
 pipeline_sources = files(

@@ -624,8 +624,10 @@ static void test_shipped_files(void)
                 continue;
             char path[2048];
             snprintf(path, sizeof path, "%s/%s", dpath, ent->d_name);
+            if (strcmp(ent->d_name, "paper.ini") == 0)
+                continue; /* a sweep file, checked in test_sweep */
             vm_scene *s = load_ok(path, NULL, 0, __LINE__);
-            if (s && di == 1 && strcmp(ent->d_name, "paper.ini") != 0) {
+            if (s && di == 1) {
                 n_exp++;
                 const int uniform = s->design.family == VM_FAMILY_UNIFORM;
                 CHECK(s->design_file != NULL, "%s names no design file", ent->d_name);
@@ -645,6 +647,122 @@ static void test_shipped_files(void)
         closedir(dir);
     }
     CHECK(n_exp == 17, "%d experiment scenes (want 16 designs + default)", n_exp);
+}
+
+static vm_sweep *sweep_ok(const char *path, int line)
+{
+    vm_sweep *sw = NULL;
+    vm_error err;
+    vm_error_clear(&err);
+    CHECK(vm_sweep_load(path, &sw, &err) == VM_OK && sw, "sweep at line %d: %s", line, err.message);
+    return sw;
+}
+
+static void sweep_fail(const char *name, const char *text, vm_status want, const char *n1,
+                       const char *n2, int line)
+{
+    vm_sweep *sw = (vm_sweep *)1;
+    vm_error err;
+    vm_error_clear(&err);
+    const vm_status st = vm_sweep_load(put(name, text), &sw, &err);
+    CHECK(st == want && sw == NULL, "sweep test at line %d: status %d want %d: %s", line, st, want,
+          err.message);
+    CHECK(contains(err.message, name) && contains(err.message, n1) && (!n2 || contains(err.message, n2)),
+          "sweep test at line %d: message '%s' lacks '%s' / '%s'", line, err.message, n1, n2 ? n2 : "");
+}
+
+static void test_sweep(void)
+{
+    char dir[512];
+    snprintf(dir, sizeof dir, "%s/sw", tmpdir);
+    if (access(dir, F_OK) != 0 && mkdir(dir, 0700) != 0)
+        CHECK(0, "mkdir %s", dir);
+    put("sw/a.ini", "[flow]\nC = 2\n");
+    put("sw/b.ini", "[flow]\nC = 5\n");
+    /* A list of scenes: names are the stems, paths relative to the sweep file. */
+    vm_sweep *sw = sweep_ok(put("sw/list.ini", "[sweep]\nscenes = a.ini\n  b.ini\n"), __LINE__);
+    if (sw) {
+        char want[600];
+        snprintf(want, sizeof want, "%s/sw/b.ini", tmpdir);
+        CHECK(sw->n_cases == 2 && strcmp(sw->cases[0].name, "a") == 0 && strcmp(sw->cases[1].name, "b") == 0 &&
+                  strcmp(sw->cases[1].scene_path, want) == 0 && sw->cases[1].n_overrides == 0,
+              "scene list cases");
+        vm_scene *s = NULL;
+        vm_error err;
+        const char *const cli[] = {"flow.Rc=3"};
+        CHECK(vm_sweep_case_load(sw, 1, cli, 1, &s, &err) == VM_OK, "%s", err.message);
+        CHECK(s && s->flow.C == 5 && s->flow.Rc == 3, "case b with the command line's --set");
+        vm_scene_destroy(s);
+        vm_sweep_destroy(sw);
+    }
+    /* base + vary: the Cartesian product, first key slowest, vary beating the command line. */
+    sw = sweep_ok(put("sw/vary.ini", "[sweep]\nbase = a.ini\n[vary]\nflow.Rp = 0.001 0.2\n"
+                                     "design.ratio = 10 100 1000\n"),
+                  __LINE__);
+    if (sw) {
+        CHECK(sw->n_cases == 6, "%d cases", sw->n_cases);
+        static const char *const names[] = {"a_Rp=0.001_ratio=10", "a_Rp=0.001_ratio=100",
+                                            "a_Rp=0.001_ratio=1000", "a_Rp=0.2_ratio=10",
+                                            "a_Rp=0.2_ratio=100", "a_Rp=0.2_ratio=1000"};
+        for (int c = 0; c < sw->n_cases && c < 6; c++)
+            CHECK(strcmp(sw->cases[c].name, names[c]) == 0, "case %d named %s", c, sw->cases[c].name);
+        CHECK(sw->n_cases == 6 && sw->cases[4].n_overrides == 2 &&
+                  strcmp(sw->cases[4].overrides[0], "flow.Rp=0.2") == 0 &&
+                  strcmp(sw->cases[4].overrides[1], "design.ratio=100") == 0,
+              "case overrides");
+        vm_scene *s = NULL;
+        vm_error err;
+        const char *const cli[] = {"flow.Rp=0.5", "mechanics.enabled=false"};
+        CHECK(vm_sweep_case_load(sw, 4, cli, 2, &s, &err) == VM_OK, "%s", err.message);
+        CHECK(s && s->flow.Rp == 0.2 && s->design.ratio == 100 && !s->mechanics.enabled && s->flow.C == 2,
+              "case 4 values");
+        vm_scene_destroy(s);
+        /* A case error names the case. */
+        const char *const bad[] = {"flow.C=-1"};
+        CHECK(vm_sweep_case_load(sw, 0, bad, 1, &s, &err) == VM_ERR_INVALID && !s &&
+                  contains(err.message, "sweep case a_Rp=0.001_ratio=10: --set flow.C=-1"),
+              "case error: %s", err.message);
+        vm_sweep_destroy(sw);
+    }
+    sweep_fail("sw/both.ini", "[sweep]\nscenes = a.ini\nbase = b.ini\n", VM_ERR_INVALID, ":3:", "not both", __LINE__);
+    sweep_fail("sw/none.ini", "; nothing\n", VM_ERR_INVALID, "needs [sweep]", NULL, __LINE__);
+    sweep_fail("sw/vs.ini", "[sweep]\nscenes = a.ini\n[vary]\nflow.C = 1 2\n", VM_ERR_INVALID, ":4:",
+               "base", __LINE__);
+    sweep_fail("sw/vk.ini", "[sweep]\nbase = a.ini\n[vary]\nflow.dx = 1 2\n", VM_ERR_PARSE, ":4:",
+               "unknown key flow.dx", __LINE__);
+    sweep_fail("sw/vv.ini", "[sweep]\nbase = a.ini\n[vary]\n\nflow.C = 1 -2\n", VM_ERR_INVALID, ":5:",
+               "value '-2': must be > 0", __LINE__);
+    sweep_fail("sw/vd.ini", "[sweep]\nbase = a.ini\n[vary]\nflow.C = 1 2 1\n", VM_ERR_INVALID, ":4:",
+               "listed twice", __LINE__);
+    sweep_fail("sw/miss.ini", "[sweep]\nscenes = a.ini gone.ini\n", VM_ERR_IO, ":2:", "gone.ini", __LINE__);
+    sweep_fail("sw/dupname.ini", "[sweep]\nscenes = a.ini ../sw/a.ini\n", VM_ERR_INVALID, "two cases are named a",
+               NULL, __LINE__);
+    sweep_fail("sw/sec.ini", "[sweep]\nbase = a.ini\n[vray]\nflow.C = 1\n", VM_ERR_PARSE, ":4:",
+               "unknown section [vray]", __LINE__);
+    sweep_fail("sw/dupkey.ini", "[sweep]\nbase = a.ini\n[vary]\nflow.C = 1\nflow.C = 2\n", VM_ERR_PARSE,
+               ":5:", "first on line 4", __LINE__);
+
+    /* The paper's sweep: one case per lettered design, each loading. */
+    const char *src = getenv("VM_SOURCE_DIR");
+    if (!src)
+        return;
+    char path[1024];
+    snprintf(path, sizeof path, "%s/experiments/paper.ini", src);
+    sw = sweep_ok(path, __LINE__);
+    if (sw) {
+        CHECK(sw->n_cases == 16 && strcmp(sw->cases[0].name, "uniform_a") == 0 &&
+                  strcmp(sw->cases[15].name, "loop_d") == 0,
+              "paper sweep: %d cases", sw->n_cases);
+        for (int c = 0; c < sw->n_cases; c++) {
+            vm_scene *s = NULL;
+            vm_error err;
+            CHECK(vm_sweep_case_load(sw, c, NULL, 0, &s, &err) == VM_OK, "%s", err.message);
+            CHECK(s && s->design_file && strstr(s->design_file, sw->cases[c].name), "case %s design",
+                  sw->cases[c].name);
+            vm_scene_destroy(s);
+        }
+        vm_sweep_destroy(sw);
+    }
 }
 
 static void test_print_keys(void)
@@ -686,6 +804,7 @@ int main(void)
     test_values_accepted();
     test_design_files();
     test_shipped_files();
+    test_sweep();
     test_print_keys();
     /* The files are small; leave removal to the temp cleaner only on failure, for inspection. */
     if (!vm_test_failed) {

@@ -155,4 +155,45 @@ VM_API void vm_scene_print_keys(FILE *stream);
 /* Flow integrator names a scene accepts, NULL-terminated; the first is the default. */
 VM_API const char *const *vm_scene_integrator_names(void);
 
+/* ---- Sweep files: many scenes in one run (INTERFACE.md "Sweep files").
+ *
+ *   [sweep]
+ *   scenes = fork_a.ini fork_b.ini     ; paths relative to the sweep file; case = file stem
+ * or
+ *   [sweep]
+ *   base = fork_c.ini
+ *   [vary]
+ *   flow.Rp = 0.001 0.2                ; scene keys, space-separated values
+ *   design.ratio = 100 1000            ; the Cartesian product, first key slowest
+ *
+ * A vary case is named after the base's stem and each varied key and value,
+ * "fork_c_Rp=0.2_ratio=100" ('/' in a value becomes '_'). A varied value cannot hold spaces,
+ * so lists (rows, major, store) cannot be varied. Lists continue on indented lines. */
+typedef struct vm_sweep_case {
+    char *name;       /* the group name in the result file */
+    char *scene_path; /* resolved path of the scene file */
+    int n_overrides;
+    char **overrides; /* "section.key=value", applied after the scene file */
+} vm_sweep_case;
+
+typedef struct vm_sweep {
+    char *path;       /* the sweep file as given */
+    int n_cases;
+    vm_sweep_case *cases; /* everything owned by the sweep */
+} vm_sweep;
+
+/* Reads a sweep file: checks its syntax, that every scene file exists, that varied keys are
+ * scene keys with valid values and that case names are unique. Scene values are checked
+ * when a case is loaded; load every case before a long run to fail early. */
+VM_API vm_status vm_sweep_load(const char *path, vm_sweep **out, vm_error *err);
+
+/* Frees the sweep; accepts NULL. */
+VM_API void vm_sweep_destroy(vm_sweep *sweep);
+
+/* Loads case `index`: its scene file with the command line's `overrides` first and the
+ * case's own overrides after them, so that what the sweep varies wins. An error message is
+ * prefixed with "sweep case NAME: ". */
+VM_API vm_status vm_sweep_case_load(const vm_sweep *sweep, int index, const char *const *overrides,
+                                    int n_overrides, vm_scene **out, vm_error *err);
+
 #endif

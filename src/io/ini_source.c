@@ -151,3 +151,19 @@ vm_status vm_ini_close(vm_ini_source *src, int rc)
     src->buf = NULL;
     return st;
 }
+
+/* `path` relative to the directory of `base_file` (NULL or no '/': as is). */
+char *vm_ini_resolve_path(const char *base_file, const char *path)
+{
+    const char *slash = base_file ? strrchr(base_file, '/') : NULL;
+    if (path[0] == '/' || !slash)
+        return strdup(path);
+    const size_t nd = (size_t)(slash - base_file) + 1, np = strlen(path);
+    char *r = malloc(nd + np + 1);
+    if (r) {
+        memcpy(r, base_file, nd);
+        memcpy(r + nd, path, np + 1);
+    }
+    return r;
+}
+

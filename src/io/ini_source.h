@@ -44,6 +44,10 @@ int vm_ini_fail(vm_ini_source *src, vm_status st, const char *fmt, ...) VM_PRINT
  * order (VM_OK when none). */
 vm_status vm_ini_close(vm_ini_source *src, int rc);
 
+/* `path` resolved against the directory of `base_file` (as is when absolute, or when
+ * base_file is NULL or has no directory part). Returns a new string, NULL when out of memory. */
+char *vm_ini_resolve_path(const char *base_file, const char *path);
+
 /* Thread-safe strerror. */
 const char *vm_ini_strerror(int errnum, char *buf, size_t n);
 

@@ -273,21 +273,6 @@ static char *dup_s(const char *s)
     return dup_n(s, strlen(s));
 }
 
-/* `path` relative to the directory of `base_file` (NULL or no '/': as is). */
-static char *resolve_path(const char *base_file, const char *path)
-{
-    const char *slash = base_file ? strrchr(base_file, '/') : NULL;
-    if (path[0] == '/' || !slash)
-        return dup_s(path);
-    const size_t nd = (size_t)(slash - base_file) + 1, np = strlen(path);
-    char *r = malloc(nd + np + 1);
-    if (r) {
-        memcpy(r, base_file, nd);
-        memcpy(r + nd, path, np + 1);
-    }
-    return r;
-}
-
 /* Splits `text` at spaces/tabs (and commas when `commas`): token t of n is [*b, *e). */
 static const char *next_token(const char *p, int commas, const char **end)
 {
@@ -824,7 +809,7 @@ static vm_status resolved_path(scene_full *sf, int k, char **out, vm_error *err)
         snprintf(buf, sizeof buf, "%.*s", (int)n, text);
         text = buf;
     }
-    *out = resolve_path(s->file, text);
+    *out = vm_ini_resolve_path(s->file, text);
     return *out ? VM_OK : vm_error_set(err, VM_ERR_NOMEM, "out of memory");
 }
 
@@ -1240,7 +1225,7 @@ vm_status vm_scene_load(const char *path, const char *const *overrides, int n_ov
     if (l >= 0) {
         char ctx[512];
         where(sf, k_file, l, ctx, sizeof ctx);
-        if (!(sf->design_path = resolve_path(sf->slots[k_file][l].file, sf->slots[k_file][l].text))) {
+        if (!(sf->design_path = vm_ini_resolve_path(sf->slots[k_file][l].file, sf->slots[k_file][l].text))) {
             st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
             goto fail;
         }
