@@ -6,6 +6,7 @@ model_sources = files(
 )
 
 io_sources = files(
+  'io/h5.c',
 )
 
 pipeline_sources = files(
@@ -13,6 +14,7 @@ pipeline_sources = files(
 
 cli_sources = files(
   'cli/main.c',
+  'cli/cmd_info.c',
 )
 
 libveinmorph = static_library('veinmorph',

@@ -1,16 +1,85 @@
-/* veinmorph: the command-line face. Turns arguments into calls and status codes into one
- * clear line on stderr. */
+/* veinmorph: the command-line face. Dispatches subcommands and turns status codes into
+ * one clear line on stderr with a non-zero exit. */
+#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
+#include "cli/cli.h"
 #include "vm_config.h"
+
+static const char main_help[] =
+    "usage: veinmorph COMMAND [ARGS...]\n"
+    "\n"
+    "Simulates a thin sheet fed by a vein network: an RC flow network fills capacitors,\n"
+    "spring rest lengths grow with the stored fluid, and at each output time the sheet\n"
+    "takes its least-energy shape. Measures Gaussian curvature and its regression on\n"
+    "the relative fluid content.\n"
+    "\n"
+    "commands:\n"
+    "  run SCENE.ini [-o OUT.h5] [--set S.K=V ...] [--quiet]   run one scene\n"
+    "  info OUT.h5                                            describe a result file\n"
+    "  export-spice SCENE.ini -o NET.cir                      the flow network as SPICE\n"
+    "  bench flow|shape [options]                             error-versus-time tables\n"
+    "\n"
+    "  veinmorph COMMAND --help   options of one command\n"
+    "  veinmorph --version        the program version\n"
+    "\n"
+    "Exit status: 0 success, 1 the run failed, 2 bad usage or input.\n";
+
+int vm_cli_fail(const vm_error *err)
+{
+    fprintf(stderr, "veinmorph: %s\n",
+            err && err->message[0] ? err->message : vm_strerror(err ? err->status : VM_ERR_INTERNAL));
+    if (!err)
+        return VM_EXIT_FAILED;
+    switch (err->status) {
+    case VM_ERR_INVALID:
+    case VM_ERR_PARSE:
+    case VM_ERR_UNSTABLE:
+        return VM_EXIT_USAGE;
+    default:
+        return VM_EXIT_FAILED;
+    }
+}
+
+int vm_cli_usage(const char *cmd, const char *fmt, ...)
+{
+    fprintf(stderr, "veinmorph %s: ", cmd);
+    va_list ap;
+    va_start(ap, fmt);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputc('\n', stderr);
+    return VM_EXIT_USAGE;
+}
+
+typedef struct command {
+    const char *name;
+    int (*run)(int argc, char **argv);
+} command;
+
+static const command commands[] = {
+    {"info", vm_cli_info},
+};
 
 int main(int argc, char **argv)
 {
-    if (argc > 1 && strcmp(argv[1], "--version") == 0) {
-        printf("veinmorph %s\n", VM_VERSION_STRING);
-        return 0;
+    if (argc < 2) {
+        fputs(main_help, stderr);
+        return VM_EXIT_USAGE;
     }
-    fprintf(stderr, "veinmorph: no command given (try 'veinmorph --help')\n");
-    return 2;
+    if (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0 ||
+        strcmp(argv[1], "help") == 0) {
+        fputs(main_help, stdout);
+        return VM_EXIT_OK;
+    }
+    if (strcmp(argv[1], "--version") == 0) {
+        printf("veinmorph %s\n", VM_VERSION_STRING);
+        return VM_EXIT_OK;
+    }
+    for (size_t c = 0; c < sizeof commands / sizeof commands[0]; c++)
+        if (strcmp(argv[1], commands[c].name) == 0)
+            return commands[c].run(argc - 2, argv + 2);
+    fprintf(stderr, "veinmorph: unknown command '%s' (try 'veinmorph --help')\n", argv[1]);
+    return VM_EXIT_USAGE;
 }

@@ -1,0 +1,22 @@
+/* Shared pieces of the command-line face: each subcommand is a function taking the
+ * arguments after its name, returning the process exit code. */
+#ifndef VM_CLI_H
+#define VM_CLI_H
+
+#include <stdio.h>
+
+#include "veinmorph/status.h"
+
+/* Exit codes: 0 success, 1 the run failed, 2 bad usage or input. */
+enum { VM_EXIT_OK = 0, VM_EXIT_FAILED = 1, VM_EXIT_USAGE = 2 };
+
+/* Prints "veinmorph: MESSAGE" (one line) to stderr and returns the exit code that fits
+ * the status: VM_EXIT_USAGE for bad input, VM_EXIT_FAILED otherwise. */
+int vm_cli_fail(const vm_error *err);
+
+/* Prints "veinmorph CMD: message" for a usage problem and returns VM_EXIT_USAGE. */
+int vm_cli_usage(const char *cmd, const char *fmt, ...) VM_PRINTF(2, 3);
+
+int vm_cli_info(int argc, char **argv);
+
+#endif

@@ -1,0 +1,47 @@
+/* Internal HDF5 helpers for result files: whole arrays, attributes, and time series that
+ * grow one output time at a time (chunked, extendible), so a run that stops early leaves
+ * every finished time readable. Every call checks HDF5's return value and reports through
+ * vm_error; none prints. */
+#ifndef VM_IO_H5_H
+#define VM_IO_H5_H
+
+#include <hdf5.h>
+
+#include "veinmorph/status.h"
+
+/* Silences HDF5's own error-stack printing; call once before any other HDF5 call. */
+void vm_h5_quiet(void);
+
+/* Creates (truncating) a result file; the caller closes it with H5Fclose. */
+vm_status vm_h5_create(const char *path, hid_t *file, vm_error *err);
+
+/* Creates group `name` under loc (e.g. "mesh"); close with H5Gclose. */
+vm_status vm_h5_group(hid_t loc, const char *name, hid_t *group, vm_error *err);
+
+/* Writes a whole array of `rank` dims; type is a native memory type (H5T_NATIVE_DOUBLE,
+ * H5T_NATIVE_INT32, H5T_NATIVE_UINT8), stored as the matching little-endian file type. */
+vm_status vm_h5_write(hid_t loc, const char *name, hid_t type, int rank, const hsize_t *dims,
+                      const void *data, vm_error *err);
+
+vm_status vm_h5_attr_double(hid_t loc, const char *name, double value, vm_error *err);
+vm_status vm_h5_attr_int(hid_t loc, const char *name, long long value, vm_error *err);
+vm_status vm_h5_attr_string(hid_t loc, const char *name, const char *value, vm_error *err);
+
+/* A dataset that grows along its first axis, one row (the trailing dims) per append. */
+typedef struct vm_h5_series {
+    hid_t dset;
+    hid_t type;
+    int rank;               /* 1 + number of trailing dims */
+    hsize_t dims[3];        /* current size; dims[0] rows */
+} vm_h5_series;
+
+vm_status vm_h5_series_create(hid_t loc, const char *name, hid_t type, int n_tail,
+                              const hsize_t *tail, vm_h5_series *series, vm_error *err);
+vm_status vm_h5_series_append(vm_h5_series *series, const void *row, vm_error *err);
+/* A series that owns nothing yet; closing it is a no-op. */
+#define VM_H5_SERIES_INIT {.dset = H5I_INVALID_HID}
+
+/* Closes the dataset; safe on VM_H5_SERIES_INIT. */
+void vm_h5_series_close(vm_h5_series *series);
+
+#endif
