@@ -7,6 +7,7 @@ model_sources = files(
 
 io_sources = files(
   'io/h5.c',
+  'io/field.c',
 )
 
 pipeline_sources = files(

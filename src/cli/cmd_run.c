@@ -1,0 +1,157 @@
+/* veinmorph run: one scene to one result file, with progress on stderr and a clean stop on
+ * SIGINT/SIGTERM (a second signal ends the process at once). */
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "cli/cli.h"
+#include "veinmorph/run.h"
+#include "veinmorph/scene.h"
+
+static const char run_help[] =
+    "usage: veinmorph run SCENE.ini [-o OUT.h5] [--set SECTION.KEY=VALUE ...] [--quiet]\n"
+    "\n"
+    "Runs one scene: the flow network to t_end, and at every output time (unless\n"
+    "[mechanics] enabled = false) the sheet's least-energy shape, its Gaussian\n"
+    "curvature and the regression of curvature on relative fluid content.\n"
+    "\n"
+    "  -o, --output OUT.h5   result file (default: the scene's [output] file)\n"
+    "  --set S.K=VALUE       override scene key K of section S (repeatable),\n"
+    "                        e.g. --set flow.t_end=50 --set design.ratio=100\n"
+    "  -q, --quiet           no progress lines\n"
+    "  -h, --help            this text and every scene key\n"
+    "\n"
+    "The result file holds /mesh, /design, /flow, /shape and /regression (see the\n"
+    "README); its root attribute 'complete' is 1 only when the run finished. Ctrl-C\n"
+    "stops after the current output time and keeps what was computed (complete = 0);\n"
+    "a second Ctrl-C ends at once.\n"
+    "\n"
+    "Exit status: 0 success, 1 the run failed or was stopped, 2 bad usage or input.\n"
+    "\n"
+    "Scene keys:\n";
+
+static volatile sig_atomic_t stop_requested;
+
+static void on_signal(int sig)
+{
+    if (stop_requested) {
+        signal(sig, SIG_DFL);
+        raise(sig);
+        return;
+    }
+    stop_requested = 1;
+}
+
+typedef struct progress_state {
+    int quiet, tty;
+    double last_print;
+} progress_state;
+
+static void print_progress(void *user, const vm_run_progress *p)
+{
+    progress_state *ps = user;
+    if (ps->quiet)
+        return;
+    const int last = p->index + 1 == p->n_outputs;
+    /* A terminal gets a line redrawn in place; a log gets a line every few seconds. */
+    if (!ps->tty && !last && p->elapsed - ps->last_print < 5.0 && p->index != 0)
+        return;
+    ps->last_print = p->elapsed;
+    fprintf(stderr, "%st = %-8g [%d/%d] mean w %.4f", ps->tty ? "\r" : "", p->t, p->index + 1,
+            p->n_outputs, p->mean_w);
+    if (p->shape_done)
+        fprintf(stderr, "  shape: %d it%s", p->iterations,
+                p->converged ? "" : " NOT CONVERGED");
+    fprintf(stderr, "  %.1f s%s", p->elapsed, ps->tty && !last ? "   " : "\n");
+}
+
+int vm_cli_run(int argc, char **argv)
+{
+    const char *scene_path = NULL, *out = NULL;
+    int quiet = 0, n_set = 0;
+    const char **sets = calloc((size_t)argc + 1, sizeof *sets);
+    if (!sets)
+        return VM_EXIT_FAILED;
+    int code = VM_EXIT_OK;
+    for (int a = 0; a < argc; a++) {
+        const char *arg = argv[a];
+        if (strcmp(arg, "-h") == 0 || strcmp(arg, "--help") == 0) {
+            fputs(run_help, stdout);
+            vm_scene_print_keys(stdout);
+            free(sets);
+            return VM_EXIT_OK;
+        } else if (strcmp(arg, "-q") == 0 || strcmp(arg, "--quiet") == 0) {
+            quiet = 1;
+        } else if (strcmp(arg, "-o") == 0 || strcmp(arg, "--output") == 0) {
+            if (++a == argc) {
+                code = vm_cli_usage("run", "%s needs a file name", arg);
+                goto done;
+            }
+            out = argv[a];
+        } else if (strcmp(arg, "--set") == 0) {
+            if (++a == argc) {
+                code = vm_cli_usage("run", "--set needs SECTION.KEY=VALUE");
+                goto done;
+            }
+            sets[n_set++] = argv[a];
+        } else if (strncmp(arg, "--set=", 6) == 0) {
+            sets[n_set++] = arg + 6;
+        } else if (arg[0] == '-' && arg[1] != '\0') {
+            code = vm_cli_usage("run", "unknown option %s (see --help)", arg);
+            goto done;
+        } else if (!scene_path) {
+            scene_path = arg;
+        } else {
+            code = vm_cli_usage("run", "one scene file at a time (got %s and %s)", scene_path, arg);
+            goto done;
+        }
+    }
+    if (!scene_path) {
+        code = vm_cli_usage("run", "no scene file given (see --help)");
+        goto done;
+    }
+
+    vm_error err;
+    vm_error_clear(&err);
+    vm_scene *scene = NULL;
+    if (vm_scene_load(scene_path, sets, n_set, &scene, &err) != VM_OK) {
+        code = vm_cli_fail(&err);
+        goto done;
+    }
+    if (!out)
+        out = scene->output.file;
+    if (!out) {
+        vm_scene_destroy(scene);
+        code = vm_cli_usage("run", "no output file: give -o OUT.h5 or [output] file in %s",
+                            scene_path);
+        goto done;
+    }
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+
+    progress_state ps = {.quiet = quiet, .tty = isatty(STDERR_FILENO)};
+    vm_run_hooks hooks = {.progress = print_progress, .user = &ps, .stop = &stop_requested};
+    vm_run_summary sum;
+    const vm_status st = vm_run(scene, out, &hooks, &sum, &err);
+    if (st != VM_OK) {
+        code = vm_cli_fail(&err);
+        if (code == VM_EXIT_USAGE && sum.n_outputs > 0)
+            code = VM_EXIT_FAILED;
+    } else if (!quiet) {
+        fprintf(stderr, "wrote %s: %d output times", out, sum.n_outputs);
+        if (sum.n_shapes)
+            fprintf(stderr, ", %d/%d shapes converged", sum.n_converged, sum.n_shapes);
+        if (sum.tau == sum.tau)
+            fprintf(stderr, ", tau = %.4g", sum.tau);
+        fprintf(stderr, " (%.2f s)\n", sum.wall_total);
+    }
+    vm_scene_destroy(scene);
+done:
+    free(sets);
+    return code;
+}

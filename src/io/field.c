@@ -1,0 +1,155 @@
+/* Prescribed fluid fields from CSV or HDF5 (see field.h). */
+#include "io/field.h"
+
+#include <errno.h>
+#include <hdf5.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static vm_status check_finite(const char *file, const double *v, int n_rows, int n_nodes,
+                              vm_error *err)
+{
+    for (long j = 0; j < (long)n_rows * n_nodes; j++)
+        if (!isfinite(v[j]))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "%s: row %ld, node %ld: value %g is not finite", file,
+                                j / n_nodes + 1, j % n_nodes, v[j]);
+    return VM_OK;
+}
+
+static vm_status read_csv(const char *file, int n_nodes, double **values, int *n_rows,
+                          vm_error *err)
+{
+    FILE *f = fopen(file, "r");
+    if (!f)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot open: %s", file, strerror(errno));
+    vm_status st = VM_OK;
+    size_t cap = 0, rows = 0;
+    double *v = NULL;
+    char *line = NULL;
+    size_t line_cap = 0;
+    long lineno = 0;
+    while (getline(&line, &line_cap, f) >= 0) {
+        lineno++;
+        char *p = line;
+        while (*p == ' ' || *p == '\t')
+            p++;
+        if (*p == '#' || *p == '\n' || *p == '\r' || *p == '\0')
+            continue;
+        if (rows == cap) {
+            cap = cap ? 2 * cap : 4;
+            double *grown = realloc(v, sizeof(double) * cap * (size_t)n_nodes);
+            if (!grown) {
+                st = vm_error_set(err, VM_ERR_NOMEM, "%s: out of memory", file);
+                goto done;
+            }
+            v = grown;
+        }
+        int count = 0;
+        for (;;) {
+            while (*p == ' ' || *p == '\t' || *p == ',')
+                p++;
+            if (*p == '\n' || *p == '\r' || *p == '\0')
+                break;
+            char *end;
+            errno = 0;
+            const double x = strtod(p, &end);
+            if (end == p || (errno == ERANGE && fabs(x) > 1.0)) {
+                st = vm_error_set(err, VM_ERR_PARSE, "%s:%ld: value %d is not a number", file,
+                                  lineno, count + 1);
+                goto done;
+            }
+            if (count < n_nodes)
+                v[rows * (size_t)n_nodes + (size_t)count] = x;
+            count++;
+            p = end;
+        }
+        if (count != n_nodes) {
+            st = vm_error_set(err, VM_ERR_INVALID,
+                              "%s:%ld: %d values, but the mesh has %d nodes (one value per "
+                              "node per line)",
+                              file, lineno, count, n_nodes);
+            goto done;
+        }
+        rows++;
+    }
+    if (rows == 0)
+        st = vm_error_set(err, VM_ERR_INVALID, "%s: no values (expected %d per line)", file,
+                          n_nodes);
+done:
+    free(line);
+    fclose(f);
+    if (st == VM_OK)
+        st = check_finite(file, v, (int)rows, n_nodes, err);
+    if (st != VM_OK) {
+        free(v);
+        return st;
+    }
+    *values = v;
+    *n_rows = (int)rows;
+    return VM_OK;
+}
+
+static vm_status read_h5(const char *file, const char *dataset, int n_nodes, double **values,
+                         int *n_rows, vm_error *err)
+{
+    vm_status st = VM_OK;
+    double *v = NULL;
+    hid_t space = H5I_INVALID_HID, dset = H5I_INVALID_HID;
+    hid_t fid = H5Fopen(file, H5F_ACC_RDONLY, H5P_DEFAULT);
+    if (fid < 0)
+        return vm_error_set(err, VM_ERR_IO, "%s: not a readable HDF5 file", file);
+    if (H5Lexists(fid, dataset, H5P_DEFAULT) <= 0 ||
+        (dset = H5Dopen2(fid, dataset, H5P_DEFAULT)) < 0) {
+        st = vm_error_set(err, VM_ERR_INVALID, "%s: no dataset %s", file, dataset);
+        goto done;
+    }
+    space = H5Dget_space(dset);
+    hsize_t dims[2] = {0, 0};
+    const int rank = space >= 0 ? H5Sget_simple_extent_ndims(space) : -1;
+    if (rank < 1 || rank > 2 || H5Sget_simple_extent_dims(space, dims, NULL) < 0) {
+        st = vm_error_set(err, VM_ERR_INVALID, "%s:%s: expected N or T x N values", file, dataset);
+        goto done;
+    }
+    const hsize_t rows = rank == 2 ? dims[0] : 1, cols = rank == 2 ? dims[1] : dims[0];
+    if (cols != (hsize_t)n_nodes || rows == 0 || rows > 100000000) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s:%s: %llu x %llu values, but the mesh has %d nodes", file, dataset,
+                          (unsigned long long)rows, (unsigned long long)cols, n_nodes);
+        goto done;
+    }
+    v = malloc(sizeof(double) * rows * cols);
+    if (!v) {
+        st = vm_error_set(err, VM_ERR_NOMEM, "%s: out of memory", file);
+        goto done;
+    }
+    if (H5Dread(dset, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v) < 0) {
+        st = vm_error_set(err, VM_ERR_IO, "%s:%s: cannot read (corrupt file?)", file, dataset);
+        goto done;
+    }
+    st = check_finite(file, v, (int)rows, n_nodes, err);
+    *n_rows = (int)rows;
+done:
+    if (space >= 0)
+        H5Sclose(space);
+    if (dset >= 0)
+        H5Dclose(dset);
+    H5Fclose(fid);
+    if (st != VM_OK) {
+        free(v);
+        return st;
+    }
+    *values = v;
+    return VM_OK;
+}
+
+vm_status vm_field_read(const char *file, const char *dataset, int n_nodes, double **values,
+                        int *n_rows, vm_error *err)
+{
+    *values = NULL;
+    *n_rows = 0;
+    return dataset ? read_h5(file, dataset, n_nodes, values, n_rows, err)
+                   : read_csv(file, n_nodes, values, n_rows, err);
+}

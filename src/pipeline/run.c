@@ -1,0 +1,527 @@
+/* One run, from a loaded scene to a result file (see run.h). The stages are built first,
+ * so every error that input can cause is reported before a file exists; then output
+ * times are computed and appended one by one. */
+#include "pipeline/run_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "io/field.h"
+#include "io/h5.h"
+#include "veinmorph/analysis.h"
+#include "veinmorph/design.h"
+#include "veinmorph/flow.h"
+#include "veinmorph/mesh.h"
+#include "veinmorph/shape.h"
+#include "vm_config.h"
+
+struct vm_run_state {
+    const vm_scene *scene;
+    vm_mesh *mesh;
+    vm_design *design;        /* NULL with a prescribed field */
+    vm_flow *flow;            /* NULL with a prescribed field */
+    vm_flow_params flow_params;
+    double *field;            /* prescribed w, n_field_rows x N; NULL otherwise */
+    int n_field_rows;
+    vm_shape *shape;          /* NULL when mechanics is off */
+    vm_shape_params shape_params;
+    int n_outputs;
+    double dt_out;
+    int stop_on_failure;
+};
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+void vm_run_state_destroy(vm_run_state *s)
+{
+    if (!s)
+        return;
+    vm_shape_destroy(s->shape);
+    vm_flow_destroy(s->flow);
+    free(s->field);
+    vm_design_destroy(s->design);
+    vm_mesh_destroy(s->mesh);
+    free(s);
+}
+
+static vm_status flow_params_from_scene(const vm_scene *sc, vm_flow_params *fp, vm_error *err)
+{
+    vm_flow_params_default(fp);
+    fp->C = sc->flow.C;
+    fp->Rc = sc->flow.Rc;
+    fp->Rp = sc->flow.Rp;
+    fp->Pp = sc->flow.Pp;
+    fp->dt = sc->flow.dt;
+    fp->output_every = sc->flow.output_every;
+    if (strcmp(sc->flow.integrator, "auto") != 0 &&
+        vm_integrator_from_name(sc->flow.integrator, &fp->integrator) != VM_OK)
+        return vm_error_set(err, VM_ERR_INVALID, "flow.integrator = %s is not known",
+                            sc->flow.integrator);
+    if (strcmp(sc->flow.initial, "zero_pressure") == 0)
+        fp->initial = VM_INITIAL_ZERO_PRESSURE;
+    else
+        fp->initial = VM_INITIAL_EMPTY;
+    return VM_OK;
+}
+
+static vm_status shape_params_from_scene(const vm_scene *sc, vm_shape_params *sp, vm_error *err)
+{
+    *sp = vm_shape_params_default();
+    sp->eps = sc->mechanics.eps;
+    sp->kappa = sc->mechanics.kappa;
+    sp->rho0 = sc->mechanics.rho0;
+    sp->m = sc->mechanics.m;
+    sp->gtol = sc->mechanics.gtol;
+    sp->max_iter = sc->mechanics.max_iter;
+    sp->seed = (unsigned long long)sc->mechanics.seed;
+    sp->perturbation = sc->mechanics.perturbation;
+    return vm_minimizer_from_name(sc->mechanics.minimizer, &sp->minimizer, err);
+}
+
+vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
+{
+    *out = NULL;
+    vm_run_state *s = calloc(1, sizeof *s);
+    if (!s)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    s->scene = sc;
+    vm_status st = vm_mesh_create(sc->mesh.midline, sc->mesh.half_rows, &s->mesh, err);
+    if (st != VM_OK)
+        goto fail;
+    const int N = s->mesh->n_nodes;
+    s->dt_out = sc->flow.output_every;
+    s->stop_on_failure = strcmp(sc->mechanics.on_failure, "stop") == 0;
+
+    if (sc->mechanics.fluid_field_file) {
+        /* Prescribed growth: no design and no flow network. */
+        st = vm_field_read(sc->mechanics.fluid_field_file, sc->mechanics.fluid_field_dataset, N,
+                           &s->field, &s->n_field_rows, err);
+        if (st != VM_OK)
+            goto fail;
+        s->n_outputs = s->n_field_rows;
+    } else {
+        st = vm_design_build(s->mesh, &sc->design, &s->design, err);
+        if (st != VM_OK)
+            goto fail;
+        st = flow_params_from_scene(sc, &s->flow_params, err);
+        if (st == VM_OK)
+            st = vm_flow_create(s->mesh, s->design->resistance, &s->flow_params, &s->flow, err);
+        if (st != VM_OK)
+            goto fail;
+        s->n_outputs = sc->flow.n_outputs;
+    }
+    if (sc->mechanics.enabled) {
+        st = shape_params_from_scene(sc, &s->shape_params, err);
+        if (st == VM_OK)
+            st = vm_shape_create(s->mesh, &s->shape_params, &s->shape, err);
+        if (st != VM_OK)
+            goto fail;
+    }
+    *out = s;
+    return VM_OK;
+fail:
+    vm_run_state_destroy(s);
+    return st;
+}
+
+/* Writes every scene parameter as a root attribute "section.key": numbers as float64,
+ * everything else as text; `defaulted` lists the keys that took their default. */
+static vm_status write_params(const vm_scene *sc, hid_t loc, vm_error *err)
+{
+    const int n = vm_scene_n_params(sc);
+    size_t cap = 64, len = 0;
+    char *defaulted = malloc(cap);
+    if (!defaulted)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    defaulted[0] = '\0';
+    vm_status st = VM_OK;
+    for (int j = 0; j < n && st == VM_OK; j++) {
+        vm_scene_param p;
+        if (vm_scene_param_get(sc, j, &p) != VM_OK) {
+            st = vm_error_set(err, VM_ERR_INTERNAL, "scene parameter %d of %d missing", j, n);
+            break;
+        }
+        char name[128];
+        snprintf(name, sizeof name, "%s.%s", p.section, p.key);
+        char *end;
+        const double x = strtod(p.value, &end);
+        if (p.value[0] != '\0' && *end == '\0' && isfinite(x))
+            st = vm_h5_attr_double(loc, name, x, err);
+        else
+            st = vm_h5_attr_string(loc, name, p.value, err);
+        if (!p.given) {
+            const size_t need = len + strlen(name) + 2;
+            if (need > cap) {
+                cap = 2 * need;
+                char *grown = realloc(defaulted, cap);
+                if (!grown) {
+                    st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+                    break;
+                }
+                defaulted = grown;
+            }
+            len += (size_t)sprintf(defaulted + len, "%s%s", len ? " " : "", name);
+        }
+    }
+    if (st == VM_OK)
+        st = vm_h5_attr_string(loc, "defaulted", defaulted, err);
+    free(defaulted);
+    return st;
+}
+
+static vm_status write_mesh(const vm_mesh *m, hid_t loc, vm_error *err)
+{
+    hid_t g;
+    vm_status st = vm_h5_group(loc, "mesh", &g, err);
+    if (st != VM_OK)
+        return st;
+    const hsize_t n2[2] = {(hsize_t)m->n_nodes, 2}, e2[2] = {(hsize_t)m->n_edges, 2},
+                  f3[2] = {(hsize_t)m->n_faces, 3}, n1[1] = {(hsize_t)m->n_nodes};
+    if ((st = vm_h5_write(g, "xy", H5T_NATIVE_DOUBLE, 2, n2, m->xy, err)) == VM_OK &&
+        (st = vm_h5_write(g, "lattice", H5T_NATIVE_INT32, 2, n2, m->lattice, err)) == VM_OK &&
+        (st = vm_h5_write(g, "edges", H5T_NATIVE_INT32, 2, e2, m->edges, err)) == VM_OK &&
+        (st = vm_h5_write(g, "faces", H5T_NATIVE_INT32, 2, f3, m->faces, err)) == VM_OK &&
+        (st = vm_h5_write(g, "boundary", H5T_NATIVE_UINT8, 1, n1, m->boundary, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "source", m->source, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "midline", m->midline, err)) == VM_OK)
+        st = vm_h5_attr_int(g, "half_rows", m->half_rows, err);
+    H5Gclose(g);
+    return st;
+}
+
+static vm_status write_design(const vm_design *d, hid_t loc, vm_error *err)
+{
+    hid_t g;
+    vm_status st = vm_h5_group(loc, "design", &g, err);
+    if (st != VM_OK)
+        return st;
+    const hsize_t e1[1] = {(hsize_t)d->n_edges};
+    if ((st = vm_h5_write(g, "resistance", H5T_NATIVE_DOUBLE, 1, e1, d->resistance, err)) ==
+            VM_OK &&
+        (st = vm_h5_write(g, "major", H5T_NATIVE_UINT8, 1, e1, d->major, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "R0", d->R0, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "ratio", d->ratio, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "R_min", d->R_min, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "R_maj", d->R_maj, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_major", d->n_major, err)) == VM_OK)
+        st = vm_h5_attr_double(g, "cost", d->cost, err);
+    H5Gclose(g);
+    return st;
+}
+
+/* The open datasets of a run, so one cleanup closes them all. */
+typedef struct run_files {
+    hid_t g_flow, g_shape, g_reg;
+    vm_h5_series time, pressure, fluid, relative;
+    vm_h5_series positions, energy, e_stretch, e_bend, gnorm, iters, converged, curvature;
+    vm_h5_series r_time, r_slope, r_intercept, r_r;
+} run_files;
+
+static void run_files_close(run_files *f)
+{
+    vm_h5_series *all[] = {&f->time,   &f->pressure,  &f->fluid,     &f->relative, &f->positions,
+                           &f->energy, &f->e_stretch, &f->e_bend,    &f->gnorm,    &f->iters,
+                           &f->converged, &f->curvature, &f->r_time, &f->r_slope, &f->r_intercept,
+                           &f->r_r};
+    for (size_t j = 0; j < sizeof all / sizeof all[0]; j++)
+        vm_h5_series_close(all[j]);
+    if (f->g_flow >= 0)
+        H5Gclose(f->g_flow);
+    if (f->g_shape >= 0)
+        H5Gclose(f->g_shape);
+    if (f->g_reg >= 0)
+        H5Gclose(f->g_reg);
+}
+
+static void run_files_init(run_files *f)
+{
+    const vm_h5_series none = VM_H5_SERIES_INIT;
+    f->g_flow = f->g_shape = f->g_reg = H5I_INVALID_HID;
+    f->time = f->pressure = f->fluid = f->relative = none;
+    f->positions = f->energy = f->e_stretch = f->e_bend = f->gnorm = none;
+    f->iters = f->converged = f->curvature = none;
+    f->r_time = f->r_slope = f->r_intercept = f->r_r = none;
+}
+
+static vm_status open_series(const vm_run_state *s, hid_t loc, run_files *f, vm_error *err)
+{
+    const vm_scene *sc = s->scene;
+    const unsigned store = sc->output.store;
+    const hsize_t N = (hsize_t)s->mesh->n_nodes, N3[2] = {N, 3};
+    vm_status st;
+#define SERIES(loc_, name, type, n_tail, tail, dst)                                         \
+    do {                                                                                    \
+        if ((st = vm_h5_series_create(loc_, name, type, n_tail, tail, dst, err)) != VM_OK) \
+            return st;                                                                      \
+    } while (0)
+    if ((st = vm_h5_group(loc, "flow", &f->g_flow, err)) != VM_OK)
+        return st;
+    SERIES(f->g_flow, "time", H5T_NATIVE_DOUBLE, 0, NULL, &f->time);
+    if (s->flow && (store & VM_STORE_PRESSURE))
+        SERIES(f->g_flow, "pressure", H5T_NATIVE_DOUBLE, 1, &N, &f->pressure);
+    if (s->flow && (store & VM_STORE_FLUID))
+        SERIES(f->g_flow, "fluid", H5T_NATIVE_DOUBLE, 1, &N, &f->fluid);
+    if (store & VM_STORE_RELATIVE_FLUID)
+        SERIES(f->g_flow, "relative_fluid", H5T_NATIVE_DOUBLE, 1, &N, &f->relative);
+    if (s->shape) {
+        if ((st = vm_h5_group(loc, "shape", &f->g_shape, err)) != VM_OK)
+            return st;
+        if (store & VM_STORE_POSITIONS)
+            SERIES(f->g_shape, "positions", H5T_NATIVE_DOUBLE, 2, N3, &f->positions);
+        SERIES(f->g_shape, "energy", H5T_NATIVE_DOUBLE, 0, NULL, &f->energy);
+        SERIES(f->g_shape, "energy_stretch", H5T_NATIVE_DOUBLE, 0, NULL, &f->e_stretch);
+        SERIES(f->g_shape, "energy_bend", H5T_NATIVE_DOUBLE, 0, NULL, &f->e_bend);
+        SERIES(f->g_shape, "gradient_norm", H5T_NATIVE_DOUBLE, 0, NULL, &f->gnorm);
+        SERIES(f->g_shape, "iterations", H5T_NATIVE_INT32, 0, NULL, &f->iters);
+        SERIES(f->g_shape, "converged", H5T_NATIVE_UINT8, 0, NULL, &f->converged);
+        if (sc->analysis.curvature && (store & VM_STORE_GAUSSIAN_CURVATURE))
+            SERIES(f->g_shape, "gaussian_curvature", H5T_NATIVE_DOUBLE, 1, &N, &f->curvature);
+        if ((st = vm_h5_attr_double(f->g_shape, "h",
+                                    vm_shape_thickness(s->shape_params.eps, s->shape_params.kappa),
+                                    err)) != VM_OK)
+            return st;
+        if (sc->analysis.curvature && sc->analysis.regression) {
+            if ((st = vm_h5_group(loc, "regression", &f->g_reg, err)) != VM_OK)
+                return st;
+            SERIES(f->g_reg, "time", H5T_NATIVE_DOUBLE, 0, NULL, &f->r_time);
+            SERIES(f->g_reg, "slope", H5T_NATIVE_DOUBLE, 0, NULL, &f->r_slope);
+            SERIES(f->g_reg, "intercept", H5T_NATIVE_DOUBLE, 0, NULL, &f->r_intercept);
+            SERIES(f->g_reg, "r", H5T_NATIVE_DOUBLE, 0, NULL, &f->r_r);
+        }
+    }
+#undef SERIES
+    return VM_OK;
+}
+
+/* Appends one value to a series when it is open. */
+static vm_status put(vm_h5_series *s, const void *row, vm_error *err)
+{
+    return s->dset >= 0 ? vm_h5_series_append(s, row, err) : VM_OK;
+}
+
+static int in_window(const vm_scene *sc, double t)
+{
+    /* Output times are multiples of output_every; compare with a relative slack so that
+     * 0.1 * 10 counts as 1. */
+    const double slack = 1e-9 * fmax(1.0, fabs(t));
+    return t >= sc->analysis.regression_t_min - slack && t <= sc->analysis.regression_t_max + slack;
+}
+
+vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_run_hooks *hooks,
+                         vm_run_summary *summary, vm_error *err)
+{
+    const vm_scene *sc = s->scene;
+    const vm_mesh *mesh = s->mesh;
+    const int N = mesh->n_nodes, T = s->n_outputs;
+    vm_run_summary sum;
+    memset(&sum, 0, sizeof sum);
+    sum.tau = sum.tau_a = sum.tau_B = sum.tau_residual = NAN;
+    sum.peak_r = sum.peak_r_time = NAN;
+    const double t_start = now();
+
+    run_files f;
+    run_files_init(&f);
+    double *times = malloc(sizeof(double) * (size_t)T);
+    double *mean_w = malloc(sizeof(double) * (size_t)T);
+    double *K = malloc(sizeof(double) * (size_t)N);
+    vm_status st = VM_OK;
+    if (!times || !mean_w || !K) {
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        goto done;
+    }
+
+    if ((st = vm_h5_attr_int(loc, "complete", 0, err)) != VM_OK ||
+        (st = vm_h5_attr_string(loc, "version", VM_VERSION_STRING, err)) != VM_OK ||
+        (st = write_params(sc, loc, err)) != VM_OK || (st = write_mesh(mesh, loc, err)) != VM_OK)
+        goto done;
+    if (s->design && (st = write_design(s->design, loc, err)) != VM_OK)
+        goto done;
+    if ((st = open_series(s, loc, &f, err)) != VM_OK)
+        goto done;
+    if (s->flow) {
+        if ((st = vm_h5_attr_string(f.g_flow, "integrator",
+                                    vm_integrator_name(s->flow_params.integrator), err)) != VM_OK ||
+            (st = vm_h5_attr_double(f.g_flow, "dt", s->flow_params.dt, err)) != VM_OK ||
+            (st = vm_h5_attr_string(f.g_flow, "initial", sc->flow.initial, err)) != VM_OK)
+            goto done;
+    } else if ((st = vm_h5_attr_string(f.g_flow, "source", "prescribed", err)) != VM_OK) {
+        goto done;
+    }
+
+    double last_flush = now();
+    int stopped = 0;
+    for (int j = 0; j < T; j++) {
+        const double t = j * s->dt_out;
+        const double *w;
+        double t0 = now();
+        if (s->flow) {
+            if ((st = vm_flow_advance(s->flow, t, err)) != VM_OK)
+                goto done;
+            w = vm_flow_relative_fluid(s->flow);
+        } else {
+            w = s->field + (size_t)j * (size_t)N;
+        }
+        double mw = 0.0;
+        for (int v = 0; v < N; v++)
+            mw += w[v];
+        mw /= N;
+        times[j] = t;
+        mean_w[j] = mw;
+        if ((st = put(&f.time, &t, err)) != VM_OK)
+            goto done;
+        if (s->flow && ((st = put(&f.pressure, vm_flow_pressure(s->flow), err)) != VM_OK ||
+                        (st = put(&f.fluid, vm_flow_fluid(s->flow), err)) != VM_OK))
+            goto done;
+        if ((st = put(&f.relative, w, err)) != VM_OK)
+            goto done;
+        sum.wall_flow += now() - t0;
+
+        vm_run_progress prog = {.index = j, .n_outputs = T, .t = t, .mean_w = mw};
+        if (s->shape) {
+            t0 = now();
+            vm_shape_report rep;
+            if ((st = vm_shape_set_fluid(s->shape, w, err)) != VM_OK)
+                goto done;
+            vm_error serr;
+            vm_error_clear(&serr);
+            const vm_status rs = vm_shape_relax(s->shape, &rep, &serr);
+            if (rs < 0) {
+                st = vm_error_set(err, rs, "t = %g: shape solve failed: %s", t, serr.message);
+                goto done;
+            }
+            sum.n_shapes++;
+            sum.n_converged += rep.converged;
+            prog.shape_done = 1;
+            prog.converged = rep.converged;
+            prog.iterations = rep.iterations;
+            const unsigned char conv = (unsigned char)rep.converged;
+            const int iters = rep.iterations;
+            if ((st = put(&f.positions, vm_shape_positions(s->shape), err)) != VM_OK ||
+                (st = put(&f.energy, &rep.energy, err)) != VM_OK ||
+                (st = put(&f.e_stretch, &rep.energy_stretch, err)) != VM_OK ||
+                (st = put(&f.e_bend, &rep.energy_bend, err)) != VM_OK ||
+                (st = put(&f.gnorm, &rep.grad_inf, err)) != VM_OK ||
+                (st = put(&f.iters, &iters, err)) != VM_OK ||
+                (st = put(&f.converged, &conv, err)) != VM_OK)
+                goto done;
+            sum.wall_shape += now() - t0;
+            if (!rep.converged && s->stop_on_failure) {
+                st = vm_error_set(err, VM_WARN_NOT_CONVERGED,
+                                  "t = %g: shape solve did not converge (gradient %.3g > gtol "
+                                  "%.3g after %d iterations): %s; stopping as "
+                                  "mechanics.on_failure = stop",
+                                  t, rep.grad_inf, s->shape_params.gtol, rep.iterations,
+                                  serr.message);
+                goto done;
+            }
+            t0 = now();
+            if (sc->analysis.curvature) {
+                if ((st = vm_gaussian_curvature(mesh, vm_shape_positions(s->shape), K, err)) !=
+                        VM_OK ||
+                    (st = put(&f.curvature, K, err)) != VM_OK)
+                    goto done;
+                if (f.r_time.dset >= 0 && in_window(sc, t)) {
+                    vm_regression reg;
+                    if ((st = vm_regression_fit(mesh, w, K, &reg, err)) != VM_OK)
+                        goto done;
+                    if ((st = put(&f.r_time, &t, err)) != VM_OK ||
+                        (st = put(&f.r_slope, &reg.slope, err)) != VM_OK ||
+                        (st = put(&f.r_intercept, &reg.intercept, err)) != VM_OK ||
+                        (st = put(&f.r_r, &reg.r, err)) != VM_OK)
+                        goto done;
+                    if (isfinite(reg.r) && !(reg.r <= sum.peak_r)) {
+                        sum.peak_r = reg.r;
+                        sum.peak_r_time = t;
+                    }
+                }
+            }
+            sum.wall_analysis += now() - t0;
+        }
+        sum.n_outputs = j + 1;
+        prog.elapsed = now() - t_start;
+        if (hooks && hooks->progress)
+            hooks->progress(hooks->user, &prog);
+        if (flush_file >= 0 && now() - last_flush > 1.0) {
+            H5Fflush(flush_file, H5F_SCOPE_GLOBAL);
+            last_flush = now();
+        }
+        if (hooks && hooks->stop && *hooks->stop) {
+            stopped = 1;
+            break;
+        }
+    }
+
+    /* Time constant of the mean fluid content, over the output times t >= 1 (MODEL §2). */
+    if (s->flow && sc->analysis.tau_fit && !stopped) {
+        int first = 0;
+        while (first < sum.n_outputs && times[first] < 1.0 - 1e-9)
+            first++;
+        vm_tau_fit fit;
+        vm_error ferr;
+        if (sum.n_outputs - first >= 4 &&
+            vm_fit_tau(times + first, mean_w + first, sum.n_outputs - first, &fit, &ferr) ==
+                VM_OK) {
+            sum.tau = fit.tau;
+            sum.tau_a = fit.a;
+            sum.tau_B = fit.B;
+            sum.tau_residual = fit.residual;
+        }
+        if ((st = vm_h5_attr_double(f.g_flow, "tau", sum.tau, err)) != VM_OK ||
+            (st = vm_h5_attr_double(f.g_flow, "tau_a", sum.tau_a, err)) != VM_OK ||
+            (st = vm_h5_attr_double(f.g_flow, "tau_B", sum.tau_B, err)) != VM_OK ||
+            (st = vm_h5_attr_double(f.g_flow, "tau_residual", sum.tau_residual, err)) != VM_OK)
+            goto done;
+    }
+    sum.wall_total = now() - t_start;
+    if ((st = vm_h5_attr_double(loc, "wall_flow", sum.wall_flow, err)) != VM_OK ||
+        (st = vm_h5_attr_double(loc, "wall_shape", sum.wall_shape, err)) != VM_OK ||
+        (st = vm_h5_attr_double(loc, "wall_analysis", sum.wall_analysis, err)) != VM_OK ||
+        (st = vm_h5_attr_double(loc, "wall_total", sum.wall_total, err)) != VM_OK)
+        goto done;
+    if (s->shape && (st = vm_h5_attr_double(loc, "h", vm_shape_thickness(s->shape_params.eps,
+                                                                         s->shape_params.kappa),
+                                            err)) != VM_OK)
+        goto done;
+    if (stopped) {
+        st = vm_error_set(err, VM_ERR_INTERRUPTED,
+                          "interrupted after t = %g (%d of %d output times kept; the file is "
+                          "marked incomplete)",
+                          times[sum.n_outputs - 1], sum.n_outputs, T);
+        goto done;
+    }
+    st = vm_h5_attr_int(loc, "complete", 1, err);
+done:
+    run_files_close(&f);
+    free(times);
+    free(mean_w);
+    free(K);
+    if (summary)
+        *summary = sum;
+    return st;
+}
+
+vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks *hooks,
+                 vm_run_summary *summary, vm_error *err)
+{
+    vm_run_state *s = NULL;
+    vm_status st = vm_run_prepare(scene, &s, err);
+    if (st != VM_OK)
+        return st;
+    vm_h5_quiet();
+    hid_t file;
+    st = vm_h5_create(out_path, &file, err);
+    if (st == VM_OK) {
+        st = vm_run_execute(s, file, file, hooks, summary, err);
+        if (H5Fclose(file) < 0 && st == VM_OK)
+            st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
+    }
+    vm_run_state_destroy(s);
+    return st;
+}

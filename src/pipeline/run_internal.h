@@ -1,0 +1,24 @@
+/* The run pipeline's internal entry: write one run into an open HDF5 location (the file's
+ * root for `veinmorph run`, a group per case for a sweep). */
+#ifndef VM_PIPELINE_RUN_INTERNAL_H
+#define VM_PIPELINE_RUN_INTERNAL_H
+
+#include <hdf5.h>
+
+#include "veinmorph/run.h"
+
+/* Everything that can fail before anything is written: mesh, design, flow or prescribed
+ * field, shape workspace. Opaque; built by vm_run_prepare, consumed by vm_run_execute. */
+typedef struct vm_run_state vm_run_state;
+
+vm_status vm_run_prepare(const vm_scene *scene, vm_run_state **out, vm_error *err);
+
+/* Runs a prepared scene, writing into `loc`. Sets the `complete` attribute of `loc` to 0
+ * first and to 1 at the end. `flush_file` (may be < 0) is flushed after output times so a
+ * killed run leaves readable data. */
+vm_status vm_run_execute(vm_run_state *state, hid_t loc, hid_t flush_file,
+                         const vm_run_hooks *hooks, vm_run_summary *summary, vm_error *err);
+
+void vm_run_state_destroy(vm_run_state *state);
+
+#endif
