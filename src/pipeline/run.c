@@ -53,7 +53,7 @@ void vm_run_state_destroy(vm_run_state *s)
 
 static vm_status flow_params_from_scene(const vm_scene *sc, vm_flow_params *fp, vm_error *err)
 {
-    vm_flow_params_default(fp);
+    *fp = vm_flow_params_default();
     fp->C = sc->flow.C;
     fp->Rc = sc->flow.Rc;
     fp->Rp = sc->flow.Rp;
@@ -62,13 +62,12 @@ static vm_status flow_params_from_scene(const vm_scene *sc, vm_flow_params *fp, 
     fp->output_every = sc->flow.output_every;
     if (strcmp(sc->flow.integrator, "auto") != 0 &&
         vm_integrator_from_name(sc->flow.integrator, &fp->integrator) != VM_OK)
-        return vm_error_set(err, VM_ERR_INVALID, "flow.integrator = %s is not known",
-                            sc->flow.integrator);
-    if (strcmp(sc->flow.initial, "zero_pressure") == 0)
-        fp->initial = VM_INITIAL_ZERO_PRESSURE;
-    else
-        fp->initial = VM_INITIAL_EMPTY;
-    return VM_OK;
+        return vm_error_set(err, VM_ERR_INVALID, "flow.integrator = %s is not known (allowed: %s)",
+                            sc->flow.integrator, VM_INTEGRATOR_NAMES);
+    if (vm_initial_from_name(sc->flow.initial, &fp->initial) != VM_OK)
+        return vm_error_set(err, VM_ERR_INVALID, "flow.initial = %s is not known (allowed: %s)",
+                            sc->flow.initial, VM_INITIAL_NAMES);
+    return vm_flow_params_check(fp, err);
 }
 
 static vm_status shape_params_from_scene(const vm_scene *sc, vm_shape_params *sp, vm_error *err)
