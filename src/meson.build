@@ -6,6 +6,8 @@ model_sources = files(
 )
 
 io_sources = files(
+  'io/h5.c',
+  'io/field.c',
   'io/ini_source.c',
   'io/scene.c',
   'io/sweep.c',
@@ -16,6 +18,7 @@ pipeline_sources = files(
 
 cli_sources = files(
   'cli/main.c',
+  'cli/cmd_info.c',
 )
 
 libveinmorph = static_library('veinmorph',
