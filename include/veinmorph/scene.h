@@ -103,7 +103,9 @@ typedef struct vm_scene_output {
     unsigned store; /* OR of vm_store_field bits */
 } vm_scene_output;
 
-/* A loaded scene. Every pointer belongs to the scene and lives until vm_scene_destroy. */
+/* A loaded scene. Every pointer belongs to the scene and lives until vm_scene_destroy. Only
+ * vm_scene_load/vm_scene_default make one (the object is larger than this struct: it also
+ * holds where each value came from), so never destroy a copy. */
 typedef struct vm_scene {
     char *path;         /* the scene file as given, or NULL for vm_scene_default */
     vm_scene_mesh mesh;
