@@ -496,6 +496,63 @@ static void test_values_accepted(void)
     vm_scene_destroy(s);
 }
 
+/* CRLF line ends and a UTF-8 byte-order mark; a list continued over many lines past the
+ * single-line limit; the resistance count agrees with the mesh module on several sizes. */
+static void test_file_forms(void)
+{
+    const char *p = put("crlf.ini", "\xEF\xBB\xBF[mesh]\r\nmidline = 9\r\nhalf_rows = 2\r\n[design]\r\n"
+                                    "family = fork\r\nrows = 0\r\n  2\r\n");
+    vm_scene *s = load_ok(p, NULL, 0, __LINE__);
+    CHECK(s && s->mesh.midline == 9 && s->design.n_rows == 2 && s->design.rows[1] == 2, "CRLF + BOM");
+    vm_scene_destroy(s);
+
+    /* 36 midline edges, 4 per line: 9 lines, about 400 characters in all. */
+    char text[2048] = "[design]\nfamily = explicit\nmajor =";
+    for (int i = 0; i < 36; i++)
+        snprintf(text + strlen(text), sizeof text - strlen(text), "%s%d,%d-%d,%d", i % 4 == 0 ? "\n    " : " ",
+                 0, i, 0, i + 1);
+    strcat(text, "\n[flow]\nC = 3\n");
+    s = load_ok(put("long_list.ini", text), NULL, 0, __LINE__);
+    CHECK(s && s->design.n_major_edges == 36 && s->design.major_edges[35].i1 == 36 && s->flow.C == 3,
+          "continued edge list: %d edges", s ? s->design.n_major_edges : -1);
+    if (s) {
+        vm_mesh *mesh = NULL;
+        vm_design *d = NULL;
+        vm_error err;
+        vm_mesh_create(37, 16, &mesh, NULL);
+        CHECK(mesh && vm_design_build(mesh, &s->design, &d, &err) == VM_OK && d->n_major == 36,
+              "midline design: %s", err.message);
+        vm_design_destroy(d);
+        vm_mesh_destroy(mesh);
+    }
+    vm_scene_destroy(s);
+
+    const int sizes[][2] = {{37, 16}, {5, 0}, {2, 1}, {10, 7}};
+    for (size_t j = 0; j < sizeof sizes / sizeof sizes[0]; j++) {
+        vm_mesh *mesh = NULL;
+        vm_mesh_create(sizes[j][0], sizes[j][1], &mesh, NULL);
+        if (!mesh)
+            continue;
+        char path[512];
+        snprintf(path, sizeof path, "%s/count.csv", tmpdir);
+        FILE *f = fopen(path, "w");
+        for (int e = 0; f && e < mesh->n_edges; e++)
+            fprintf(f, "%g\n", 0.1 + e);
+        if (f)
+            fclose(f);
+        char set[3][600];
+        snprintf(set[0], sizeof set[0], "mesh.midline=%d", sizes[j][0]);
+        snprintf(set[1], sizeof set[1], "mesh.half_rows=%d", sizes[j][1]);
+        snprintf(set[2], sizeof set[2], "design.resistance_file=%s", path);
+        const char *const args[] = {"design.family=explicit", set[0], set[1], set[2]};
+        s = load_ok(NULL, args, 4, __LINE__);
+        CHECK(s && s->design.edge_resistance[mesh->n_edges - 1] == 0.1 + (mesh->n_edges - 1),
+              "mesh %d,%d: %d edges", sizes[j][0], sizes[j][1], mesh->n_edges);
+        vm_scene_destroy(s);
+        vm_mesh_destroy(mesh);
+    }
+}
+
 static void test_design_files(void)
 {
     /* Layout: tmp/designs/d.ini (with its own resistance path), tmp/sub/scene.ini naming
@@ -802,6 +859,7 @@ int main(void)
     test_every_key_by_set();
     test_errors();
     test_values_accepted();
+    test_file_forms();
     test_design_files();
     test_shipped_files();
     test_sweep();
