@@ -59,7 +59,6 @@ typedef struct command {
 } command;
 
 static const command commands[] = {
-    {"run", vm_cli_run},
     {"info", vm_cli_info},
 };
 
