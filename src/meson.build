@@ -2,6 +2,7 @@
 model_sources = files(
   'model/status.c',
   'model/mesh.c',
+  'model/design.c',
   'model/energy.c',
   'model/shape.c',
   'model/newton.c',
@@ -10,6 +11,11 @@ model_sources = files(
 )
 
 io_sources = files(
+  'io/h5.c',
+  'io/field.c',
+  'io/ini_source.c',
+  'io/scene.c',
+  'io/sweep.c',
 )
 
 pipeline_sources = files(
@@ -17,6 +23,7 @@ pipeline_sources = files(
 
 cli_sources = files(
   'cli/main.c',
+  'cli/cmd_info.c',
   'cli/cmd_bench_shape.c',
 )
 

@@ -1,6 +1,8 @@
 # One test program per module; each links the library and may reach internal functions.
 test_programs = {
   'mesh' : 'test_mesh.c',
+  'design' : 'test_design.c',
+  'scene' : 'test_scene.c',
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
@@ -11,5 +13,6 @@ foreach name, src : test_programs
     include_directories : [inc, build_inc],
     link_with : libveinmorph,
     dependencies : deps)
-  test(name, exe, suite : 'unit', timeout : 300)
+  test(name, exe, suite : 'unit', timeout : 300,
+    env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
