@@ -330,8 +330,10 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
     double *times = malloc(sizeof(double) * (size_t)T);
     double *mean_w = malloc(sizeof(double) * (size_t)T);
     double *K = malloc(sizeof(double) * (size_t)N);
+    double *work = malloc(sizeof(double) * 2 * (size_t)N);
+    const vm_surface surf = vm_surface_from_mesh(mesh);
     vm_status st = VM_OK;
-    if (!times || !mean_w || !K) {
+    if (!times || !mean_w || !K || !work) {
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         goto done;
     }
@@ -422,14 +424,22 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             }
             t0 = now();
             if (sc->analysis.curvature) {
-                if ((st = vm_gaussian_curvature(mesh, vm_shape_positions(s->shape), K, err)) !=
-                        VM_OK ||
+                if ((st = vm_gaussian_curvature(&surf, vm_shape_positions(s->shape), K, NULL,
+                                                err)) != VM_OK ||
                     (st = put(&f.curvature, K, err)) != VM_OK)
                     goto done;
                 if (f.r_time.dset >= 0 && in_window(sc, t)) {
                     vm_regression reg;
-                    if ((st = vm_regression_fit(mesh, w, K, &reg, err)) != VM_OK)
+                    vm_error rerr;
+                    const vm_status rs2 =
+                        vm_regression_fit(w, K, mesh->boundary, N, work, &reg, &rerr);
+                    if (rs2 == VM_ERR_NUMERIC) {
+                        /* w does not vary over the interior: the line is undefined. */
+                        reg.slope = reg.intercept = reg.r = NAN;
+                    } else if (rs2 != VM_OK) {
+                        st = vm_error_set(err, rs2, "t = %g: regression: %s", t, rerr.message);
                         goto done;
+                    }
                     if ((st = put(&f.r_time, &t, err)) != VM_OK ||
                         (st = put(&f.r_slope, &reg.slope, err)) != VM_OK ||
                         (st = put(&f.r_intercept, &reg.intercept, err)) != VM_OK ||
@@ -501,6 +511,7 @@ done:
     free(times);
     free(mean_w);
     free(K);
+    free(work);
     if (summary)
         *summary = sum;
     return st;
