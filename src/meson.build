@@ -5,9 +5,20 @@ model_sources = files(
   'model/flow.c',
   'model/flow_integrators.c',
   'model/tau_fit.c',
+  'model/design.c',
+  'model/energy.c',
+  'model/shape.c',
+  'model/newton.c',
+  'model/lbfgs.c',
+  'model/curvature.c',
 )
 
 io_sources = files(
+  'io/h5.c',
+  'io/field.c',
+  'io/ini_source.c',
+  'io/scene.c',
+  'io/sweep.c',
 )
 
 pipeline_sources = files(
@@ -15,6 +26,8 @@ pipeline_sources = files(
 
 cli_sources = files(
   'cli/main.c',
+  'cli/cmd_info.c',
+  'cli/cmd_bench_shape.c',
 )
 
 libveinmorph = static_library('veinmorph',
@@ -23,3 +36,6 @@ libveinmorph = static_library('veinmorph',
   dependencies : deps,
   gnu_symbol_visibility : 'hidden',
   install : true)
+
+# The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.
+cmd_bench_shape_source = files('cli/cmd_bench_shape.c')

@@ -2,6 +2,11 @@
 test_programs = {
   'mesh' : 'test_mesh.c',
   'flow' : 'test_flow.c',
+  'design' : 'test_design.c',
+  'scene' : 'test_scene.c',
+  'energy' : 'test_energy.c',
+  'shape' : 'test_shape.c',
+  'curvature' : 'test_curvature.c',
 }
 
 foreach name, src : test_programs
@@ -9,5 +14,6 @@ foreach name, src : test_programs
     include_directories : [inc, build_inc],
     link_with : libveinmorph,
     dependencies : deps)
-  test(name, exe, suite : 'unit', timeout : 300)
+  test(name, exe, suite : 'unit', timeout : 300,
+    env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
