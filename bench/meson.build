@@ -5,3 +5,9 @@ bench_shape_exe = executable('bench_shape',
   link_with : libveinmorph,
   dependencies : deps)
 benchmark('shape', bench_shape_exe, timeout : 1800)
+bench_flow_exe = executable('bench_flow',
+  'bench_flow.c', cmd_bench_flow_source,
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps)
+benchmark('flow', bench_flow_exe, timeout : 1800)

@@ -28,6 +28,7 @@ cli_sources = files(
   'cli/main.c',
   'cli/cmd_info.c',
   'cli/cmd_bench_shape.c',
+  'cli/cmd_bench_flow.c',
 )
 
 libveinmorph = static_library('veinmorph',
@@ -39,3 +40,5 @@ libveinmorph = static_library('veinmorph',
 
 # The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.
 cmd_bench_shape_source = files('cli/cmd_bench_shape.c')
+# The flow benchmark's body, shared by `veinmorph bench flow` and bench/bench_flow.c.
+cmd_bench_flow_source = files('cli/cmd_bench_flow.c')
