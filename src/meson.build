@@ -22,11 +22,14 @@ io_sources = files(
 )
 
 pipeline_sources = files(
+  'pipeline/run.c',
 )
 
 cli_sources = files(
   'cli/main.c',
   'cli/cmd_info.c',
+  'cli/cmd_run.c',
+  'cli/cmd_bench.c',
   'cli/cmd_bench_shape.c',
   'cli/cmd_bench_flow.c',
 )

@@ -391,7 +391,7 @@ static void test_errors(void)
                 "allowed: true, false");
     /* Names. */
     EXPECT_FAIL("integ.ini", "[flow]\nintegrator = rk4\n", I, "integ.ini:2:", "[flow] integrator = rk4",
-                "allowed: auto, euler, backward_euler, crank_nicolson, bdf2, trbdf2, exact");
+                "allowed: auto, euler, backward_euler, crank_nicolson, bdf2, exact, chebyshev");
     EXPECT_FAIL("family.ini", "[design]\nfamily = tree\n", I, "family.ini:2:", "family = tree",
                 "allowed: uniform, fork, leaf, loop, explicit");
     EXPECT_FAIL("store.ini", "[output]\nstore = pressure shape\n", I, "store.ini:2:", "'shape'");

@@ -70,7 +70,7 @@ typedef struct vm_scene_flow {
     double C, Rc, Rp, Pp;   /* capacitance, capacitor resistance, source resistance and
                                pressure (MODEL.md §2); all > 0 */
     const char *integrator; /* "auto" (the flow library's default), "euler", "backward_euler",
-                               "crank_nicolson", "bdf2", "trbdf2", "exact"; static storage */
+                               "crank_nicolson", "bdf2", "exact", "chebyshev"; static storage */
     double dt;              /* time step, > 0, divides output_every */
     const char *initial;    /* "empty" (V(0) = 0) or "zero_pressure" (the paper's P(0) = 0) */
     double t_end;           /* last output time, > 0 */

@@ -59,7 +59,9 @@ typedef struct command {
 } command;
 
 static const command commands[] = {
+    {"run", vm_cli_run},
     {"info", vm_cli_info},
+    {"bench", vm_cli_bench},
 };
 
 int main(int argc, char **argv)

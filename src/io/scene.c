@@ -25,7 +25,7 @@
  * fastest accurate default); change INTEGRATOR_DEFAULT to make another name the default. */
 #define INTEGRATOR_DEFAULT "auto"
 static const char *const integrator_names[] = {
-    "auto", "euler", "backward_euler", "crank_nicolson", "bdf2", "trbdf2", "exact", NULL,
+    "auto", "euler", "backward_euler", "crank_nicolson", "bdf2", "exact", "chebyshev", NULL,
 };
 static const char *const initial_names[] = {"empty", "zero_pressure", NULL};
 static const char *const minimizer_names[] = {"newton", "lbfgs", NULL};
