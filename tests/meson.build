@@ -3,6 +3,7 @@ test_programs = {
   'mesh' : 'test_mesh.c',
   'flow' : 'test_flow.c',
   'design' : 'test_design.c',
+  'run' : 'test_run.c',
   'scene' : 'test_scene.c',
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',

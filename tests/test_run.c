@@ -1,0 +1,289 @@
+/* The run pipeline end to end on small scenes: the result layout, agreement with the flow
+ * module called directly, stopping midway, refusing bad input before any file exists,
+ * reproducibility, flow-only and prescribed-field scenes. */
+#include <hdf5.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "veinmorph/design.h"
+#include "veinmorph/flow.h"
+#include "veinmorph/mesh.h"
+#include "veinmorph/run.h"
+#include "veinmorph/scene.h"
+#include "vmtest.h"
+
+static char dir[256];
+
+static const char *path_in(const char *name)
+{
+    static char buf[4][512];
+    static int next;
+    char *p = buf[next++ % 4];
+    snprintf(p, 512, "%s/%s", dir, name);
+    return p;
+}
+
+static void write_text(const char *name, const char *text)
+{
+    FILE *f = fopen(path_in(name), "w");
+    if (f) {
+        fputs(text, f);
+        fclose(f);
+    }
+}
+
+static const char small_scene[] = "[mesh]\nmidline = 9\nhalf_rows = 4\n"
+                                  "[design]\nfamily = fork\nrows = 0 4\n"
+                                  "[flow]\nt_end = 10\n"
+                                  "[analysis]\nregression_t_min = 1\nregression_t_max = 5\n";
+
+static vm_scene *load(const char *name, const char *const *sets, int n_sets)
+{
+    vm_scene *sc = NULL;
+    vm_error err;
+    if (vm_scene_load(path_in(name), sets, n_sets, &sc, &err) != VM_OK)
+        fprintf(stderr, "load %s: %s\n", name, err.message);
+    return sc;
+}
+
+/* Reads a whole dataset as doubles; returns the element count (0 when absent). */
+static long read_all(hid_t file, const char *name, double **out, hsize_t dims[3])
+{
+    *out = NULL;
+    if (H5Lexists(file, name, H5P_DEFAULT) <= 0)
+        return 0;
+    hid_t d = H5Dopen2(file, name, H5P_DEFAULT);
+    hid_t s = H5Dget_space(d);
+    dims[0] = dims[1] = dims[2] = 1;
+    H5Sget_simple_extent_dims(s, dims, NULL);
+    const long n = (long)H5Sget_simple_extent_npoints(s);
+    *out = malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+    H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, *out);
+    H5Sclose(s);
+    H5Dclose(d);
+    return n;
+}
+
+static long long root_int(hid_t file, const char *name)
+{
+    long long v = -1;
+    if (H5Aexists(file, name) > 0) {
+        hid_t a = H5Aopen(file, name, H5P_DEFAULT);
+        H5Aread(a, H5T_NATIVE_LLONG, &v);
+        H5Aclose(a);
+    }
+    return v;
+}
+
+static void test_layout_and_flow_agreement(void)
+{
+    write_text("small.ini", small_scene);
+    vm_scene *sc = load("small.ini", NULL, 0);
+    if (!sc)
+        return;
+    vm_error err;
+    vm_run_summary sum;
+    const char *out = path_in("small.h5");
+    CHECK(vm_run(sc, out, NULL, &sum, &err) == VM_OK, "%s", err.message);
+    CHECK(sum.n_outputs == 11 && sum.n_shapes == 11 && sum.n_converged == 11,
+          "outputs %d shapes %d converged %d", sum.n_outputs, sum.n_shapes, sum.n_converged);
+
+    hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
+    CHECK(f >= 0, "cannot open %s", out);
+    if (f < 0) {
+        vm_scene_destroy(sc);
+        return;
+    }
+    CHECK(root_int(f, "complete") == 1, "complete = %lld", root_int(f, "complete"));
+    double *t, *w, *x, *conv, *rt, *K;
+    hsize_t d[3];
+    CHECK(read_all(f, "/flow/time", &t, d) == 11 && t[10] == 10.0, "time");
+    const long nw = read_all(f, "/flow/relative_fluid", &w, d);
+    vm_mesh *mesh = NULL;
+    vm_mesh_create(9, 4, &mesh, NULL);
+    const int N = mesh->n_nodes;
+    CHECK(nw == 11L * N && d[0] == 11 && d[1] == (hsize_t)N, "relative_fluid %ld", nw);
+    CHECK(read_all(f, "/shape/positions", &x, d) == 11L * N * 3 && d[2] == 3, "positions");
+    CHECK(read_all(f, "/shape/converged", &conv, d) == 11, "converged");
+    CHECK(read_all(f, "/regression/time", &rt, d) == 5 && rt[0] == 1.0 && rt[4] == 5.0,
+          "regression window");
+    CHECK(read_all(f, "/shape/gaussian_curvature", &K, d) == 11L * N, "curvature");
+
+    /* The stored w is what the flow module gives for the same design and parameters. */
+    vm_design *des = NULL;
+    vm_flow *flow = NULL;
+    vm_flow_params fp = vm_flow_params_default();
+    if (w && vm_design_build(mesh, &sc->design, &des, &err) == VM_OK &&
+        vm_flow_create(mesh, des->resistance, &fp, &flow, &err) == VM_OK) {
+        double worst = 0.0;
+        for (int j = 0; j <= 10; j++) {
+            vm_flow_advance(flow, j, &err);
+            const double *wf = vm_flow_relative_fluid(flow);
+            for (int v = 0; v < N; v++)
+                worst = fmax(worst, fabs(wf[v] - w[(size_t)j * N + v]));
+        }
+        CHECK(worst == 0.0, "stored w differs from the flow's by %.3g", worst);
+    }
+    /* Curvature is zero on the boundary, and the sheet has buckled (nonzero K) by t = 10. */
+    double kmax = 0.0, kbound = 0.0;
+    for (int v = 0; K && v < N; v++) {
+        kmax = fmax(kmax, fabs(K[10L * N + v]));
+        if (mesh->boundary[v])
+            kbound = fmax(kbound, fabs(K[10L * N + v]));
+    }
+    CHECK(kbound == 0.0 && kmax > 1e-4, "K boundary %.3g, max %.3g", kbound, kmax);
+    vm_flow_destroy(flow);
+    vm_design_destroy(des);
+    vm_mesh_destroy(mesh);
+    free(t), free(w), free(x), free(conv), free(rt), free(K);
+    H5Fclose(f);
+
+    /* Same scene, same seed: the same positions, bit for bit. */
+    const char *out2 = path_in("small2.h5");
+    CHECK(vm_run(sc, out2, NULL, NULL, &err) == VM_OK, "%s", err.message);
+    hid_t f1 = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
+    hid_t f2 = H5Fopen(out2, H5F_ACC_RDONLY, H5P_DEFAULT);
+    double *x1, *x2;
+    const long n1 = read_all(f1, "/shape/positions", &x1, d);
+    const long n2 = read_all(f2, "/shape/positions", &x2, d);
+    CHECK(n1 == n2 && n1 > 0 && memcmp(x1, x2, sizeof(double) * (size_t)n1) == 0,
+          "positions differ between two identical runs");
+    free(x1), free(x2);
+    H5Fclose(f1);
+    H5Fclose(f2);
+    vm_scene_destroy(sc);
+}
+
+static void stop_at_three(void *user, const vm_run_progress *p)
+{
+    volatile sig_atomic_t *stop = user;
+    if (p->index == 3)
+        *stop = 1;
+}
+
+static void test_stop_midway(void)
+{
+    vm_scene *sc = load("small.ini", NULL, 0);
+    if (!sc)
+        return;
+    volatile sig_atomic_t stop = 0;
+    vm_run_hooks hooks = {.progress = stop_at_three, .user = (void *)&stop, .stop = &stop};
+    vm_error err;
+    vm_run_summary sum;
+    const char *out = path_in("stopped.h5");
+    CHECK(vm_run(sc, out, &hooks, &sum, &err) == VM_ERR_INTERRUPTED, "status: %s", err.message);
+    CHECK(sum.n_outputs == 4, "kept %d output times", sum.n_outputs);
+    hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
+    CHECK(f >= 0, "stopped run left no readable file");
+    if (f >= 0) {
+        double *t, *x;
+        hsize_t d[3];
+        CHECK(root_int(f, "complete") == 0, "complete = %lld", root_int(f, "complete"));
+        CHECK(read_all(f, "/flow/time", &t, d) == 4, "times kept");
+        CHECK(read_all(f, "/shape/positions", &x, d) > 0 && d[0] == 4, "positions kept %llu",
+              (unsigned long long)d[0]);
+        free(t), free(x);
+        H5Fclose(f);
+    }
+    vm_scene_destroy(sc);
+}
+
+static void test_refusals_leave_no_file(void)
+{
+    /* Explicit Euler far beyond its stability bound (about 2 C Rc = 2e-4 here) is refused
+     * when the flow is built, before any file exists. */
+    const char *sets[] = {"flow.integrator=euler", "flow.C=0.01", "flow.Rc=0.01"};
+    vm_scene *sc = load("small.ini", sets, 3);
+    CHECK(sc != NULL, "scene with euler did not load");
+    if (sc) {
+        vm_error err;
+        const char *out = path_in("unstable.h5");
+        const vm_status st = vm_run(sc, out, NULL, NULL, &err);
+        CHECK(st == VM_ERR_UNSTABLE && strstr(err.message, "bdf2"), "euler: %d %s", st,
+              err.message);
+        CHECK(access(out, F_OK) != 0, "a refused run left %s", out);
+        vm_scene_destroy(sc);
+    }
+    /* An output folder that does not exist: a clear error naming the path. */
+    sc = load("small.ini", NULL, 0);
+    if (sc) {
+        vm_error err;
+        const vm_status st = vm_run(sc, "/nonexistent-dir/x.h5", NULL, NULL, &err);
+        CHECK(st == VM_ERR_IO && strstr(err.message, "/nonexistent-dir/x.h5"), "%s", err.message);
+        vm_scene_destroy(sc);
+    }
+}
+
+static void test_flow_only_and_prescribed(void)
+{
+    const char *sets[] = {"mechanics.enabled=false", "output.store=relative_fluid"};
+    vm_scene *sc = load("small.ini", sets, 2);
+    if (sc) {
+        vm_error err;
+        const char *out = path_in("flowonly.h5");
+        CHECK(vm_run(sc, out, NULL, NULL, &err) == VM_OK, "%s", err.message);
+        hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
+        CHECK(H5Lexists(f, "/shape", H5P_DEFAULT) == 0, "flow-only scene wrote /shape");
+        CHECK(H5Lexists(f, "/flow/pressure", H5P_DEFAULT) == 0, "store excluded pressure");
+        CHECK(H5Lexists(f, "/flow/relative_fluid", H5P_DEFAULT) > 0, "relative_fluid missing");
+        H5Fclose(f);
+        vm_scene_destroy(sc);
+    }
+
+    /* A prescribed uniform field: no flow network, no design; uniform growth keeps the sheet
+     * flat, so K is zero to rounding everywhere. */
+    vm_mesh *mesh = NULL;
+    vm_mesh_create(9, 4, &mesh, NULL);
+    FILE *csv = fopen(path_in("field.csv"), "w");
+    for (int v = 0; csv && v < mesh->n_nodes; v++)
+        fprintf(csv, "%s0.5", v ? "," : "");
+    if (csv) {
+        fputc('\n', csv);
+        fclose(csv);
+    }
+    char scene[512];
+    snprintf(scene, sizeof scene,
+             "[mesh]\nmidline = 9\nhalf_rows = 4\n[mechanics]\nfluid_field = field.csv\n");
+    write_text("prescribed.ini", scene);
+    sc = load("prescribed.ini", NULL, 0);
+    if (sc) {
+        vm_error err;
+        const char *out = path_in("prescribed.h5");
+        CHECK(vm_run(sc, out, NULL, NULL, &err) == VM_OK, "%s", err.message);
+        hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
+        double *K;
+        hsize_t d[3];
+        const long n = read_all(f, "/shape/gaussian_curvature", &K, d);
+        double kmax = 0.0;
+        for (long j = 0; j < n; j++)
+            kmax = fmax(kmax, fabs(K[j]));
+        CHECK(n == mesh->n_nodes && kmax < 1e-8, "n %ld, max |K| %.3g", n, kmax);
+        CHECK(H5Lexists(f, "/design", H5P_DEFAULT) == 0 &&
+                  H5Lexists(f, "/flow/pressure", H5P_DEFAULT) == 0,
+              "prescribed scene built a flow network");
+        free(K);
+        H5Fclose(f);
+        vm_scene_destroy(sc);
+    }
+    vm_mesh_destroy(mesh);
+}
+
+int main(void)
+{
+    snprintf(dir, sizeof dir, "/tmp/vm_test_run_XXXXXX");
+    if (!mkdtemp(dir)) {
+        perror("mkdtemp");
+        return 1;
+    }
+    test_layout_and_flow_agreement();
+    test_stop_midway();
+    test_refusals_leave_no_file();
+    test_flow_only_and_prescribed();
+    const int rc = vm_test_summary("test_run");
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    if (rc == 0 && system(cmd) != 0)
+        fprintf(stderr, "could not remove %s\n", dir);
+    return rc;
+}
