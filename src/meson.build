@@ -14,6 +14,7 @@ model_sources = files(
 )
 
 io_sources = files(
+  'io/spice.c',
   'io/h5.c',
   'io/field.c',
   'io/ini_source.c',

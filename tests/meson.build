@@ -2,6 +2,7 @@
 test_programs = {
   'mesh' : 'test_mesh.c',
   'flow' : 'test_flow.c',
+  'spice' : 'test_spice.c',
   'design' : 'test_design.c',
   'scene' : 'test_scene.c',
   'energy' : 'test_energy.c',

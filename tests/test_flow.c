@@ -354,14 +354,19 @@ static void test_orders(void)
 static void test_default_vs_exact(const vm_mesh *m)
 {
     const int rows[] = {0, 8, 16};
-    double *ru = uniform_r(m, 0.2), *rf = fork_r(m, rows, 3, 1000);
-    const double du = max_diff(m, ru, params(VM_INTEGRATOR_CHEBYSHEV, 0.01),
+    /* One dense eigendecomposition of 949 nodes takes seconds with GSL: fork_c (the
+     * stiffer, 1000:1 design) here, uniform on a smaller mesh. */
+    vm_mesh *small;
+    vm_mesh_create(21, 9, &small, NULL);
+    double *ru = uniform_r(small, 0.2), *rf = fork_r(m, rows, 3, 1000);
+    const double du = max_diff(small, ru, params(VM_INTEGRATOR_CHEBYSHEV, 0.01),
                                params(VM_INTEGRATOR_EXACT, 0.01), 100);
+    vm_mesh_destroy(small);
     const double df = max_diff(m, rf, params(VM_INTEGRATOR_CHEBYSHEV, 0.01),
                                params(VM_INTEGRATOR_EXACT, 0.01), 100);
-    CHECK(du < 1e-9, "chebyshev vs exact, uniform R = 0.2: %g", du);
+    CHECK(du < 1e-9, "chebyshev vs exact, uniform R = 0.2 (mesh 21/9): %g", du);
     CHECK(df < 1e-9, "chebyshev vs exact, fork_c: %g", df);
-    printf("chebyshev vs exact, t = 0..100: uniform %.3g, fork_c %.3g\n", du, df);
+    printf("chebyshev vs exact, t = 0..100: uniform (mesh 21/9) %.3g, fork_c %.3g\n", du, df);
     free(ru);
     free(rf);
 }
