@@ -11,6 +11,10 @@ io_sources = files(
 )
 
 pipeline_sources = files(
+  'pipeline/inverse_space.c',
+  'pipeline/inverse_target.c',
+  'pipeline/inverse_eval.c',
+  'pipeline/inverse_search.c',
 )
 
 cli_sources = files(

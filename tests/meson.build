@@ -2,6 +2,7 @@
 test_programs = {
   'mesh' : 'test_mesh.c',
   'design' : 'test_design.c',
+  'inverse' : 'test_inverse.c',
 }
 
 foreach name, src : test_programs

@@ -1,0 +1,311 @@
+/* Inverse design: search the major-vein layout, under the conserved vein cost, so that the
+ * sheet takes a target Gaussian-curvature field at one or more times.
+ *
+ * Pieces, each usable alone (tests call them with plain arrays):
+ *   - a target (vm_target): K* on the mesh nodes at n_times times, with weights;
+ *   - a search space (vm_space): continuous parameters -> a major-edge mask on the lattice;
+ *     every candidate becomes a design through vm_design_from_mask, so the cost
+ *     sum_e 1/sqrt(R_e) = E / sqrt(R0) holds by construction;
+ *   - a forward model behind one function pointer (vm_forward_model): design -> K and w at
+ *     the target times; the real one (flow + shape + curvature) and a cheap mock;
+ *   - the objective: sum_j weight_j ||K_j - K*_j|| / ||K*_j|| over interior nodes;
+ *   - the NLopt multistart driver (vm_search), starts in parallel with OpenMP, each thread
+ *     with its own NLopt object, forward workspace and mask cache;
+ *   - an HDF5 trial log written as trials finish (the pipeline's vm_inverse_run).
+ *
+ * Gaussian curvature is invariant under rigid motions and mirror images, so an up-down flip
+ * of the buckled sheet costs nothing in the objective.
+ *
+ * Units: curvature in 1 / (lattice unit)^2, times in the flow's time unit, wall times in
+ * seconds. Every array named in a struct below belongs to that struct unless it says
+ * otherwise. Nothing here holds global state; read-only objects (target, space, model
+ * config) may be shared between threads, workspaces may not. */
+#ifndef VEINMORPH_INVERSE_H
+#define VEINMORPH_INVERSE_H
+
+#include <signal.h>
+
+#include "veinmorph/design.h"
+#include "veinmorph/mesh.h"
+#include "veinmorph/status.h"
+
+/* ---------- targets ---------- */
+
+#define VM_TARGET_MAX_TIMES 16
+
+typedef enum vm_target_preset {
+    VM_PRESET_BOWL,       /* K* = +amplitude on every interior node */
+    VM_PRESET_SADDLE,     /* K* = -amplitude */
+    VM_PRESET_ALTERNATING /* K* = amplitude cos(2 pi periods (x - x_min) / (x_max - x_min)):
+                             changes sign along the midline (and is constant across it) */
+} vm_target_preset;
+
+/* "bowl", "saddle", "alternating"; NULL for an unknown value. */
+VM_API const char *vm_target_preset_name(vm_target_preset preset);
+VM_API vm_status vm_target_preset_from_name(const char *name, vm_target_preset *out);
+
+typedef struct vm_target {
+    int n_nodes, n_times;
+    double times[VM_TARGET_MAX_TIMES];   /* increasing, > 0 */
+    double weights[VM_TARGET_MAX_TIMES]; /* >= 0, sum > 0 */
+    double norm[VM_TARGET_MAX_TIMES];    /* ||K*_j|| over interior nodes, > 0 */
+    double *K;                /* n_times x n_nodes; boundary entries are set to 0 */
+    unsigned char *interior;  /* n_nodes: 1 for the nodes the objective sums over */
+} vm_target;
+
+/* A target from values (n_times x mesh->n_nodes, row-major, copied). weights may be NULL
+ * (all 1). Fails with a message on: n_times outside 1..VM_TARGET_MAX_TIMES, times not
+ * increasing or not > 0, a negative or non-finite weight or all weights 0, a non-finite
+ * value (naming node and time), a field that is zero on every interior node. */
+VM_API vm_status vm_target_create(const vm_mesh *mesh, int n_times, const double *times,
+                                  const double *weights, const double *K, vm_target **out,
+                                  vm_error *err);
+
+/* A preset field at every given time (the same field at each). amplitude != 0, finite;
+ * periods (alternating only) > 0. */
+VM_API vm_status vm_target_from_preset(const vm_mesh *mesh, vm_target_preset preset,
+                                       double amplitude, double periods, int n_times,
+                                       const double *times, const double *weights,
+                                       vm_target **out, vm_error *err);
+
+/* From a result file: `dataset` (T x N, e.g. /shape/gaussian_curvature), the rows whose
+ * /flow/time equals each requested time (to 1e-9 relative). The file's node count, and its
+ * /mesh/lattice when present, must match `mesh`. */
+VM_API vm_status vm_target_read_h5(const vm_mesh *mesh, const char *file, const char *dataset,
+                                   int n_times, const double *times, const double *weights,
+                                   vm_target **out, vm_error *err);
+
+/* From a CSV file of per-node values: one row (used at every time) or one row per time. */
+VM_API vm_status vm_target_read_csv(const vm_mesh *mesh, const char *file, int n_times,
+                                    const double *times, const double *weights,
+                                    vm_target **out, vm_error *err);
+
+VM_API void vm_target_destroy(vm_target *target);
+
+/* ||K - K*_j|| / ||K*_j|| over the interior nodes, for K with n_nodes entries. */
+VM_API double vm_target_relative_error(const vm_target *target, int j, const double *K);
+
+/* ---------- search spaces ---------- */
+
+typedef enum vm_space_kind {
+    VM_SPACE_FAMILY,  /* fork, leaf or loop generator with continuous parameters */
+    VM_SPACE_SEGMENTS /* n straight major-vein segments, each start, direction and length */
+} vm_space_kind;
+
+/* How major veins that do not reach the source are handled. */
+typedef enum vm_connect {
+    VM_CONNECT_PATH, /* each piece is joined to the source's network by a shortest lattice path
+                        (those edges become major too): every candidate is a valid design */
+    VM_CONNECT_NONE  /* left as drawn (vm_design_from_mask accepts floating veins) */
+} vm_connect;
+
+VM_API const char *vm_space_kind_name(vm_space_kind kind);
+VM_API vm_status vm_space_kind_from_name(const char *name, vm_space_kind *out);
+VM_API const char *vm_connect_name(vm_connect connect);
+VM_API vm_status vm_connect_from_name(const char *name, vm_connect *out);
+
+#define VM_SPACE_MAX_SEGMENTS 16
+#define VM_SPACE_MAX_DIM 72
+
+typedef struct vm_space_params {
+    vm_space_kind kind;
+    vm_family family;   /* VM_FAMILY_FORK, _LEAF or _LOOP for VM_SPACE_FAMILY */
+    int n_segments;     /* 1 .. VM_SPACE_MAX_SEGMENTS for VM_SPACE_SEGMENTS */
+    vm_connect connect;
+    double R0;          /* cost reference (paper 0.2) */
+    double ratio;       /* R_min / R_maj when the ratio is not searched (paper 1000) */
+    /* When ratio_lo < ratio_hi, the ratio is searched too, as a parameter named "ratio"
+     * (log-uniform between the two). */
+    double ratio_lo, ratio_hi;
+} vm_space_params;
+
+/* family space, fork, connect = path, R0 = 0.2, ratio = 1000 (not searched), 4 segments. */
+VM_API void vm_space_params_default(vm_space_params *params);
+
+/* A search space on one mesh: read-only after creation and the bound settings, so threads
+ * may share it. Parameters (names as the [bounds] section of an inverse-design file uses):
+ *   fork:  row_spacing [1, H+1], row_offset [0, 1) (fraction of the spacing),
+ *          row_extent [0, 1] (rows reach |k| <= extent * H); the left-boundary spine is major.
+ *   leaf:  spacing [1, M-1] (columns between branches), offset [0, 1) (fraction of spacing),
+ *          angle [30, 150] degrees from the midline (60 is the lattice's up-right direction;
+ *          the lower branch mirrors it), length [0, 1] (fraction of the way to the boundary);
+ *          the midline is major.
+ *   loop:  leaf's four plus row_spacing [1, H+1], row_offset [0, 1).
+ *   segments: for each segment s = 1..n: x_s [x range of the sheet], y_s [y range],
+ *          angle_s [-180, 180] degrees, length_s [0, M - 1] (lattice units).
+ *   ratio: as above, when searched.
+ * Real-valued parameters are mapped onto the lattice by rounding (counts, rows, columns)
+ * and by drawing straight lines onto lattice edges, so many parameter values give one mask. */
+typedef struct vm_space vm_space;
+
+VM_API vm_status vm_space_create(const vm_mesh *mesh, const vm_space_params *params,
+                                 vm_space **out, vm_error *err);
+VM_API void vm_space_destroy(vm_space *space);
+
+VM_API int vm_space_dim(const vm_space *space);
+/* Name of parameter j ("spacing", "x_2", ...); NULL outside 0 .. dim-1. */
+VM_API const char *vm_space_param_name(const vm_space *space, int j);
+/* Current bounds (dim entries each; caller's arrays). */
+VM_API void vm_space_bounds(const vm_space *space, double *lo, double *hi);
+/* Narrows the bounds of the parameters called `name`; for segments, "x" (no suffix) sets
+ * every x_s. Fails on an unknown name, non-finite or lo > hi, or bounds outside the
+ * parameter's allowed range (the message gives it). lo == hi fixes the parameter. */
+VM_API vm_status vm_space_set_bounds(vm_space *space, const char *name, double lo, double hi,
+                                     vm_error *err);
+VM_API const vm_mesh *vm_space_mesh(const vm_space *space);
+VM_API const vm_space_params *vm_space_get_params(const vm_space *space);
+
+/* Per-thread scratch of the mapping (queues for drawing and connecting). */
+typedef struct vm_space_work vm_space_work;
+VM_API vm_status vm_space_work_create(const vm_space *space, vm_space_work **out,
+                                      vm_error *err);
+VM_API void vm_space_work_destroy(vm_space_work *work);
+
+/* Maps the parameters x (dim values, clamped to the bounds) to a major-edge mask
+ * (n_edges, caller's) and the ratio to use. Never allocates. */
+VM_API void vm_space_mask(const vm_space *space, vm_space_work *work, const double *x,
+                          unsigned char *mask, double *ratio);
+
+/* The design of x: vm_space_mask then vm_design_from_mask with the space's R0. */
+VM_API vm_status vm_space_design(const vm_space *space, vm_space_work *work, const double *x,
+                                 vm_design **out, vm_error *err);
+
+/* Draws the straight segment from (x0, y0) along `angle` (degrees) for `length` onto lattice
+ * edges: the sequence of nearest lattice nodes along it, consecutive ones joined by an edge.
+ * Stops at the sheet's edge. Marks the edges in mask; returns how many it marked. */
+VM_API int vm_lattice_draw_segment(const vm_mesh *mesh, double x0, double y0, double angle,
+                                   double length, unsigned char *mask);
+
+/* ---------- forward models ---------- */
+
+/* What a forward model returns for one design: K and w at each target time. */
+typedef struct vm_forward_out {
+    double *K;     /* n_times x n_nodes, filled by the model (caller-owned storage) */
+    double *w;     /* n_times x n_nodes relative fluid, same */
+    int converged; /* 1 when every shape solve the evaluation made converged */
+    int n_solves;  /* shape solves made */
+} vm_forward_out;
+
+/* A forward model: create builds one thread's workspace for a mesh and target times, eval
+ * is the one function the search calls, destroy frees the workspace (accepts NULL).
+ * `config` is read-only and shared. */
+typedef struct vm_forward_model {
+    vm_status (*create)(const void *config, const vm_mesh *mesh, const vm_target *target,
+                        void **work, vm_error *err);
+    vm_status (*eval)(void *work, const vm_design *design, vm_forward_out *out,
+                      vm_error *err);
+    void (*destroy)(void *work);
+    const void *config;
+} vm_forward_model;
+
+/* A cheap stand-in for tests of the driver: w_i = exp(-d_i / (length * t)), d_i the
+ * shortest-path distance from the source with edge lengths proportional to sqrt(R_e)
+ * (a major vein is a fast road), and K = gain * (w - mean w). Deterministic. */
+typedef struct vm_mock_config {
+    double length; /* > 0 */
+    double gain;
+} vm_mock_config;
+VM_API vm_forward_model vm_forward_mock(const vm_mock_config *config);
+
+/* ---------- objective ---------- */
+
+typedef struct vm_eval_result {
+    double objective;                       /* sum_j weight_j err_j; +inf on failure */
+    double error[VM_TARGET_MAX_TIMES];      /* relative L2 error per target time */
+    double slope[VM_TARGET_MAX_TIMES];      /* K = slope w + intercept over interior nodes */
+    double intercept[VM_TARGET_MAX_TIMES];
+    double r[VM_TARGET_MAX_TIMES];          /* Pearson r */
+    double cost;                            /* sum_e 1/sqrt(R_e) of the design */
+    int n_major;
+    int converged;
+    int cached;                             /* 1 when it came from the mask cache */
+    double wall;                            /* seconds spent (0 for a cache hit) */
+} vm_eval_result;
+
+/* Objective and regression summaries from K and w (n_times x n_nodes). */
+VM_API void vm_objective_from_fields(const vm_target *target, const double *K, const double *w,
+                                     vm_eval_result *res);
+
+/* ---------- search ---------- */
+
+typedef struct vm_search_params {
+    char algorithm[32];  /* NLopt name without the NLOPT_ prefix: GN_CRS2_LM, GN_ISRES,
+                            GN_DIRECT_L, LN_SBPLX, LN_BOBYQA, LN_COBYLA, LN_NELDERMEAD */
+    int n_starts;        /* >= 1 */
+    int max_evals;       /* per start, >= 1 */
+    double max_time;     /* seconds for the whole search; 0 = no limit */
+    unsigned long seed;  /* start points and stochastic algorithms */
+    int n_threads;       /* >= 1 */
+    int cache_size;      /* per-thread mask cache entries; 0 = no cache */
+    double xtol_rel;     /* NLopt's relative x tolerance; 0 = off */
+    double initial_step; /* local algorithms' first step, as a fraction of each bound
+                            interval (0 = NLopt's choice) */
+} vm_search_params;
+
+/* LN_SBPLX, 4 starts, 200 evaluations each, no time limit, seed 1, 1 thread, cache 4096,
+ * xtol_rel 1e-4, initial step 0.25. */
+VM_API void vm_search_params_default(vm_search_params *params);
+
+/* Checks the parameters; an unknown algorithm name lists the allowed ones. */
+VM_API vm_status vm_search_params_check(const vm_search_params *params, vm_error *err);
+
+/* One finished evaluation, as the driver reports it. */
+typedef struct vm_trial {
+    int start, eval;          /* start index, evaluation index within the start (0-based) */
+    int dim;
+    const double *x;          /* dim parameters */
+    const unsigned char *mask;/* n_edges */
+    int n_edges;
+    const vm_eval_result *res;
+    double elapsed;           /* seconds since the search began */
+} vm_trial;
+
+/* A trial the driver may replay instead of evaluating (--resume). */
+typedef struct vm_replay {
+    int n;
+    const int *start, *eval;  /* n each */
+    const double *x;          /* n x dim */
+    const vm_eval_result *res;/* n */
+} vm_replay;
+
+typedef struct vm_search_hooks {
+    /* Called for every finished evaluation, one at a time (the driver serialises the calls
+     * in one critical section, so it may write HDF5). A status < 0 stops the search. */
+    vm_status (*trial)(void *user, const vm_trial *trial, vm_error *err);
+    void *user;
+    /* When non-NULL and it becomes nonzero the search stops after the evaluations in
+     * flight, keeping every result so far (Ctrl-C). */
+    volatile sig_atomic_t *stop;
+    const vm_replay *replay;  /* may be NULL */
+} vm_search_hooks;
+
+typedef struct vm_search_summary {
+    double best_objective;
+    int best_start;
+    double best_x[VM_SPACE_MAX_DIM];
+    vm_eval_result best;
+    long n_evals;          /* objective calls, cache hits and replays included */
+    long n_forward;        /* forward-model evaluations actually run */
+    long n_cache_hits;
+    long n_replayed;
+    long n_failed;         /* evaluations whose forward solve failed (objective +inf) */
+    double wall;           /* seconds */
+    double evals_per_second;  /* forward evaluations per wall second */
+    int stopped;           /* 1 when stopped by the hook, the time limit or a trial error */
+    int nlopt_result[64];  /* per start (first 64) */
+} vm_search_summary;
+
+/* Runs the multistart search on `space` against `target` with `model`. Start s begins at a
+ * point drawn from (seed, s) alone, uniform in the bounds, so results do not depend on the
+ * thread count. A forward evaluation that fails counts as +inf (and n_failed) rather than
+ * stopping the search. Returns VM_OK, VM_WARN_STOPPED when stopped early (the summary
+ * holds the best so far), or an error. */
+VM_API vm_status vm_search(const vm_space *space, const vm_target *target,
+                           const vm_forward_model *model, const vm_search_params *params,
+                           const vm_search_hooks *hooks, vm_search_summary *summary,
+                           vm_error *err);
+
+/* The start point of start s (dim values, caller's array). */
+VM_API void vm_search_start_point(const vm_space *space, unsigned long seed, int s, double *x);
+
+#endif

@@ -1,0 +1,611 @@
+/* The NLopt multistart driver of the inverse design. Starts run in parallel under OpenMP;
+ * each thread owns its NLopt object (one per start), its forward-model workspace, its
+ * mapping scratch and its mask cache, so threads share nothing mutable except the trial
+ * hook, which is called inside one named critical section (HDF5 from Debian is not
+ * thread-safe, and the hook writes the trial log). A start's sequence of evaluations
+ * depends only on (seed, start), so the result is the same for any thread count. */
+#include <math.h>
+#include <nlopt.h>
+#include <omp.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "veinmorph/inverse.h"
+
+/* What NLopt sees for a failed forward solve: finite, so that every algorithm copes, and far
+ * above any relative error a real layout reaches. */
+#define FAILED_OBJECTIVE 1e6
+
+static const char *const allowed_algorithms[] = {
+    "GN_CRS2_LM", "GN_ISRES",  "GN_DIRECT_L", "GN_DIRECT",     "GN_ESCH",
+    "LN_SBPLX",   "LN_BOBYQA", "LN_COBYLA",   "LN_NELDERMEAD", "LN_PRAXIS",
+    "LN_NEWUOA_BOUND",
+};
+#define N_ALLOWED (int)(sizeof allowed_algorithms / sizeof allowed_algorithms[0])
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+void vm_search_params_default(vm_search_params *p)
+{
+    memset(p, 0, sizeof *p);
+    snprintf(p->algorithm, sizeof p->algorithm, "LN_SBPLX");
+    p->n_starts = 4;
+    p->max_evals = 200;
+    p->max_time = 0;
+    p->seed = 1;
+    p->n_threads = 1;
+    p->cache_size = 4096;
+    p->xtol_rel = 1e-4;
+    p->initial_step = 0.25;
+}
+
+static int algorithm_allowed(const char *name, nlopt_algorithm *alg)
+{
+    for (int j = 0; j < N_ALLOWED; j++)
+        if (strcmp(name, allowed_algorithms[j]) == 0) {
+            *alg = nlopt_algorithm_from_string(name);
+            return (int)*alg >= 0;
+        }
+    return 0;
+}
+
+vm_status vm_search_params_check(const vm_search_params *p, vm_error *err)
+{
+    nlopt_algorithm alg;
+    if (!algorithm_allowed(p->algorithm, &alg)) {
+        char list[400] = "";
+        size_t len = 0;
+        for (int j = 0; j < N_ALLOWED; j++)
+            len += (size_t)snprintf(list + len, sizeof list - len, "%s%s", j ? ", " : "",
+                                    allowed_algorithms[j]);
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.algorithm = %s is not known (allowed: %s)", p->algorithm,
+                            list);
+    }
+    if (p->n_starts < 1 || p->n_starts > 100000)
+        return vm_error_set(err, VM_ERR_INVALID, "search.starts = %d (allowed: 1 .. 100000)",
+                            p->n_starts);
+    if (p->max_evals < 1)
+        return vm_error_set(err, VM_ERR_INVALID, "search.max_evals = %d must be >= 1",
+                            p->max_evals);
+    if (!(isfinite(p->max_time) && p->max_time >= 0))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.max_time = %g must be >= 0 seconds (0: no limit)",
+                            p->max_time);
+    if (p->n_threads < 1 || p->n_threads > 1024)
+        return vm_error_set(err, VM_ERR_INVALID, "threads = %d (allowed: 1 .. 1024)",
+                            p->n_threads);
+    if (p->cache_size < 0)
+        return vm_error_set(err, VM_ERR_INVALID, "search.cache = %d must be >= 0",
+                            p->cache_size);
+    if (!(isfinite(p->xtol_rel) && p->xtol_rel >= 0))
+        return vm_error_set(err, VM_ERR_INVALID, "search.xtol_rel = %g must be >= 0",
+                            p->xtol_rel);
+    if (!(isfinite(p->initial_step) && p->initial_step >= 0 && p->initial_step <= 1))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.initial_step = %g (allowed: 0 .. 1, a fraction of each "
+                            "bound interval)",
+                            p->initial_step);
+    return VM_OK;
+}
+
+/* splitmix64: a counter-based generator, so start s's point needs no shared state. */
+static uint64_t splitmix(uint64_t *state)
+{
+    uint64_t z = (*state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+}
+
+void vm_search_start_point(const vm_space *space, unsigned long seed, int s, double *x)
+{
+    const int D = vm_space_dim(space);
+    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM];
+    vm_space_bounds(space, lo, hi);
+    uint64_t state = (uint64_t)seed * 0x100000001b3ULL + (uint64_t)s * 0x9e3779b97f4a7c15ULL;
+    for (int j = 0; j < D; j++) {
+        const double u = (double)(splitmix(&state) >> 11) * 0x1.0p-53;
+        x[j] = lo[j] + u * (hi[j] - lo[j]);
+    }
+}
+
+/* ---------- per-thread mask cache ---------- */
+
+typedef struct cache_entry {
+    uint64_t hash;
+    double ratio;
+    int used;
+    vm_eval_result res;
+} cache_entry;
+
+typedef struct mask_cache {
+    int size, bytes;          /* slots; bytes of one packed mask */
+    cache_entry *entry;
+    unsigned char *packed;    /* size x bytes */
+} mask_cache;
+
+static void cache_free(mask_cache *c)
+{
+    free(c->entry);
+    free(c->packed);
+}
+
+static int cache_init(mask_cache *c, int size, int n_edges)
+{
+    memset(c, 0, sizeof *c);
+    c->size = size;
+    c->bytes = (n_edges + 7) / 8;
+    if (size == 0)
+        return 1;
+    c->entry = calloc((size_t)size, sizeof *c->entry);
+    c->packed = malloc((size_t)size * (size_t)c->bytes);
+    return c->entry && c->packed;
+}
+
+static void pack(const unsigned char *mask, int n, unsigned char *out)
+{
+    memset(out, 0, (size_t)(n + 7) / 8);
+    for (int e = 0; e < n; e++)
+        if (mask[e])
+            out[e >> 3] |= (unsigned char)(1u << (e & 7));
+}
+
+static uint64_t hash_bytes(const unsigned char *p, int n, double ratio)
+{
+    uint64_t h = 0xcbf29ce484222325ULL; /* FNV-1a */
+    for (int j = 0; j < n; j++) {
+        h ^= p[j];
+        h *= 0x100000001b3ULL;
+    }
+    uint64_t rb;
+    memcpy(&rb, &ratio, sizeof rb);
+    h ^= rb;
+    h *= 0x100000001b3ULL;
+    return h;
+}
+
+/* Linear probing over a short window; a full window overwrites its first slot, so the
+ * cache never allocates after creation. */
+#define PROBE 8
+
+static const vm_eval_result *cache_find(const mask_cache *c, uint64_t h, double ratio,
+                                        const unsigned char *packed)
+{
+    for (int j = 0; c->size && j < PROBE; j++) {
+        const int slot = (int)((h + (uint64_t)j) % (uint64_t)c->size);
+        const cache_entry *e = &c->entry[slot];
+        if (!e->used)
+            return NULL;
+        if (e->hash == h && e->ratio == ratio &&
+            memcmp(c->packed + (size_t)slot * c->bytes, packed, (size_t)c->bytes) == 0)
+            return &e->res;
+    }
+    return NULL;
+}
+
+static void cache_put(mask_cache *c, uint64_t h, double ratio, const unsigned char *packed,
+                      const vm_eval_result *res)
+{
+    if (!c->size)
+        return;
+    int slot = (int)(h % (uint64_t)c->size);
+    for (int j = 0; j < PROBE; j++) {
+        const int s = (int)((h + (uint64_t)j) % (uint64_t)c->size);
+        if (!c->entry[s].used) {
+            slot = s;
+            break;
+        }
+    }
+    cache_entry *e = &c->entry[slot];
+    e->hash = h;
+    e->ratio = ratio;
+    e->used = 1;
+    e->res = *res;
+    memcpy(c->packed + (size_t)slot * c->bytes, packed, (size_t)c->bytes);
+}
+
+/* ---------- one thread's state ---------- */
+
+typedef struct search_shared {
+    const vm_space *space;
+    const vm_target *target;
+    const vm_forward_model *model;
+    const vm_search_params *params;
+    const vm_search_hooks *hooks;
+    double t_start, deadline;     /* deadline: INFINITY without max_time */
+    int dim, n_free;
+    int free_index[VM_SPACE_MAX_DIM];
+    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM];
+    int *replay_index;            /* n_starts x replay_width, -1 for none; NULL without replay */
+    int replay_width;
+    volatile int abort_all;       /* set (inside the critical section) when a hook failed */
+    vm_error hook_err;
+} search_shared;
+
+typedef struct thread_state {
+    search_shared *sh;
+    void *model_work;
+    vm_space_work *space_work;
+    unsigned char *mask, *packed;
+    double *K, *w;
+    mask_cache cache;
+    /* the start in progress */
+    nlopt_opt opt;
+    int start, eval;
+    int replay_ok;
+    double x_full[VM_SPACE_MAX_DIM];
+    double best_obj, best_x[VM_SPACE_MAX_DIM];
+    vm_eval_result best_res;
+    long n_evals, n_forward, n_hits, n_replayed, n_failed;
+    double forward_wall;
+    int stopped;
+} thread_state;
+
+static void thread_free(thread_state *ts)
+{
+    if (ts->model_work)
+        ts->sh->model->destroy(ts->model_work);
+    vm_space_work_destroy(ts->space_work);
+    free(ts->mask);
+    free(ts->packed);
+    free(ts->K);
+    free(ts->w);
+    cache_free(&ts->cache);
+}
+
+static vm_status thread_init(thread_state *ts, search_shared *sh, vm_error *err)
+{
+    memset(ts, 0, sizeof *ts);
+    ts->sh = sh;
+    const vm_mesh *mesh = vm_space_mesh(sh->space);
+    const size_t NT = (size_t)mesh->n_nodes * (size_t)sh->target->n_times;
+    ts->mask = malloc((size_t)mesh->n_edges);
+    ts->packed = malloc((size_t)(mesh->n_edges + 7) / 8);
+    ts->K = malloc(sizeof(double) * NT);
+    ts->w = malloc(sizeof(double) * NT);
+    if (!ts->mask || !ts->packed || !ts->K || !ts->w ||
+        !cache_init(&ts->cache, sh->params->cache_size, mesh->n_edges))
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory for a search thread");
+    vm_status st = vm_space_work_create(sh->space, &ts->space_work, err);
+    if (st == VM_OK)
+        st = sh->model->create(sh->model->config, mesh, sh->target, &ts->model_work, err);
+    return st;
+}
+
+static int replay_lookup(const search_shared *sh, int start, int eval)
+{
+    if (!sh->replay_index || eval >= sh->replay_width)
+        return -1;
+    return sh->replay_index[(size_t)start * sh->replay_width + eval];
+}
+
+/* Evaluates the full parameter vector ts->x_full into *res (cache, then the model). */
+static void evaluate(thread_state *ts, vm_eval_result *res)
+{
+    search_shared *sh = ts->sh;
+    const vm_mesh *mesh = vm_space_mesh(sh->space);
+    double ratio;
+    vm_space_mask(sh->space, ts->space_work, ts->x_full, ts->mask, &ratio);
+    pack(ts->mask, mesh->n_edges, ts->packed);
+    const uint64_t h = hash_bytes(ts->packed, ts->cache.bytes, ratio);
+    const vm_eval_result *hit = cache_find(&ts->cache, h, ratio, ts->packed);
+    if (hit) {
+        *res = *hit;
+        res->cached = 1;
+        res->wall = 0.0;
+        ts->n_hits++;
+        return;
+    }
+    const double t0 = now();
+    memset(res, 0, sizeof *res);
+    vm_design *d = NULL;
+    vm_error e;
+    vm_error_clear(&e);
+    vm_status st = vm_design_from_mask(mesh, ts->mask, vm_space_get_params(sh->space)->R0, ratio,
+                                       &d, &e);
+    if (st == VM_OK) {
+        res->cost = d->cost;
+        res->n_major = d->n_major;
+        vm_forward_out fo = {.K = ts->K, .w = ts->w};
+        st = sh->model->eval(ts->model_work, d, &fo, &e);
+        if (st >= 0) {
+            vm_objective_from_fields(sh->target, ts->K, ts->w, res);
+            res->converged = fo.converged;
+        }
+    }
+    vm_design_destroy(d);
+    ts->n_forward++;
+    if (st < 0 || !isfinite(res->objective)) {
+        res->objective = INFINITY;
+        for (int j = 0; j < VM_TARGET_MAX_TIMES; j++)
+            res->error[j] = res->slope[j] = res->intercept[j] = res->r[j] = NAN;
+        res->converged = 0;
+        ts->n_failed++;
+    }
+    res->wall = now() - t0;
+    ts->forward_wall += res->wall;
+    cache_put(&ts->cache, h, ratio, ts->packed, res);
+}
+
+static double objective(unsigned n, const double *xf, double *grad, void *data)
+{
+    (void)grad;
+    thread_state *ts = data;
+    search_shared *sh = ts->sh;
+    for (unsigned j = 0; j < n; j++)
+        ts->x_full[sh->free_index[j]] = xf[j];
+    if (sh->abort_all || now() > sh->deadline ||
+        (sh->hooks && sh->hooks->stop && *sh->hooks->stop)) {
+        ts->stopped = 1;
+        nlopt_force_stop(ts->opt);
+        return FAILED_OBJECTIVE;
+    }
+    vm_eval_result res;
+    int replayed = 0;
+    if (ts->replay_ok) {
+        const int r = replay_lookup(sh, ts->start, ts->eval);
+        const vm_replay *rp = sh->hooks->replay;
+        if (r >= 0) {
+            int same = 1;
+            for (int j = 0; j < sh->dim && same; j++) {
+                const double a = rp->x[(size_t)r * sh->dim + j], b = ts->x_full[j];
+                same = fabs(a - b) <= 1e-12 * fmax(1.0, fabs(b));
+            }
+            if (same) {
+                res = rp->res[r];
+                replayed = 1;
+                ts->n_replayed++;
+            } else {
+                ts->replay_ok = 0; /* the path diverged (e.g. another algorithm): go live */
+            }
+        } else {
+            ts->replay_ok = 0;
+        }
+    }
+    if (!replayed)
+        evaluate(ts, &res);
+    ts->n_evals++;
+    if (res.objective < ts->best_obj) {
+        ts->best_obj = res.objective;
+        memcpy(ts->best_x, ts->x_full, sizeof(double) * (size_t)sh->dim);
+        ts->best_res = res;
+    }
+    if (!replayed && sh->hooks && sh->hooks->trial) {
+        const vm_mesh *mesh = vm_space_mesh(sh->space);
+        vm_trial tr = {.start = ts->start,
+                       .eval = ts->eval,
+                       .dim = sh->dim,
+                       .x = ts->x_full,
+                       .mask = ts->mask,
+                       .n_edges = mesh->n_edges,
+                       .res = &res,
+                       .elapsed = now() - sh->t_start};
+#pragma omp critical(vm_hdf5)
+        {
+            if (!sh->abort_all) {
+                vm_error e;
+                vm_error_clear(&e);
+                if (sh->hooks->trial(sh->hooks->user, &tr, &e) < 0) {
+                    sh->abort_all = 1;
+                    sh->hook_err = e;
+                }
+            }
+        }
+    }
+    ts->eval++;
+    return isfinite(res.objective) ? res.objective : FAILED_OBJECTIVE;
+}
+
+/* Runs start s on this thread. */
+static void run_start(thread_state *ts, int s, int *nlopt_code)
+{
+    search_shared *sh = ts->sh;
+    const vm_search_params *p = sh->params;
+    ts->start = s;
+    ts->eval = 0;
+    ts->replay_ok = sh->replay_index != NULL;
+    double x0[VM_SPACE_MAX_DIM];
+    vm_search_start_point(sh->space, p->seed, s, x0);
+    memcpy(ts->x_full, x0, sizeof(double) * (size_t)sh->dim);
+    for (int j = 0; j < sh->dim; j++)
+        if (sh->lo[j] == sh->hi[j])
+            ts->x_full[j] = sh->lo[j];
+    if (sh->n_free == 0) {
+        objective(0, NULL, NULL, ts);
+        *nlopt_code = NLOPT_SUCCESS;
+        return;
+    }
+    nlopt_algorithm alg = NLOPT_LN_SBPLX;
+    algorithm_allowed(p->algorithm, &alg);
+    const unsigned n = (unsigned)sh->n_free;
+    ts->opt = nlopt_create(alg, n);
+    if (!ts->opt) {
+        *nlopt_code = NLOPT_OUT_OF_MEMORY;
+        return;
+    }
+    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM], xf[VM_SPACE_MAX_DIM], dx[VM_SPACE_MAX_DIM];
+    for (unsigned j = 0; j < n; j++) {
+        const int k = sh->free_index[j];
+        lo[j] = sh->lo[k];
+        hi[j] = sh->hi[k];
+        xf[j] = x0[k];
+        dx[j] = p->initial_step * (hi[j] - lo[j]);
+    }
+    /* Stochastic algorithms draw from NLopt's generator, which is thread-local in Debian's
+     * build: seeding it per start makes the start's path independent of the thread. */
+    nlopt_srand(p->seed * 7919UL + (unsigned long)s);
+    nlopt_set_lower_bounds(ts->opt, lo);
+    nlopt_set_upper_bounds(ts->opt, hi);
+    nlopt_set_min_objective(ts->opt, objective, ts);
+    nlopt_set_maxeval(ts->opt, p->max_evals);
+    if (p->xtol_rel > 0)
+        nlopt_set_xtol_rel(ts->opt, p->xtol_rel);
+    if (p->initial_step > 0 && alg != NLOPT_GN_CRS2_LM && alg != NLOPT_GN_ISRES &&
+        alg != NLOPT_GN_DIRECT_L && alg != NLOPT_GN_DIRECT && alg != NLOPT_GN_ESCH)
+        nlopt_set_initial_step(ts->opt, dx);
+    /* The time limit is enforced by the objective through the shared deadline rather than
+     * nlopt_set_maxtime, so that all starts stop together. */
+    double f = 0.0;
+    *nlopt_code = (int)nlopt_optimize(ts->opt, xf, &f);
+    nlopt_destroy(ts->opt);
+    ts->opt = NULL;
+}
+
+vm_status vm_search(const vm_space *space, const vm_target *target,
+                    const vm_forward_model *model, const vm_search_params *params,
+                    const vm_search_hooks *hooks, vm_search_summary *summary, vm_error *err)
+{
+    vm_status st = vm_search_params_check(params, err);
+    if (st != VM_OK)
+        return st;
+    if (!space || !target || !model || !model->eval || !summary)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_search: NULL argument");
+    if (target->n_nodes != vm_space_mesh(space)->n_nodes)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "target has %d nodes, the search space's mesh %d", target->n_nodes,
+                            vm_space_mesh(space)->n_nodes);
+    memset(summary, 0, sizeof *summary);
+    summary->best_objective = INFINITY;
+    summary->best_start = -1;
+
+    search_shared sh;
+    memset(&sh, 0, sizeof sh);
+    sh.space = space;
+    sh.target = target;
+    sh.model = model;
+    sh.params = params;
+    sh.hooks = hooks;
+    sh.dim = vm_space_dim(space);
+    vm_space_bounds(space, sh.lo, sh.hi);
+    for (int j = 0; j < sh.dim; j++)
+        if (sh.hi[j] > sh.lo[j])
+            sh.free_index[sh.n_free++] = j;
+    const int S = params->n_starts;
+    if (hooks && hooks->replay && hooks->replay->n > 0) {
+        const vm_replay *rp = hooks->replay;
+        int width = 0;
+        for (int r = 0; r < rp->n; r++)
+            if (rp->eval[r] + 1 > width)
+                width = rp->eval[r] + 1;
+        sh.replay_width = width;
+        sh.replay_index = malloc(sizeof(int) * (size_t)S * (size_t)width);
+        if (!sh.replay_index)
+            return vm_error_set(err, VM_ERR_NOMEM, "out of memory for the replay index");
+        for (size_t j = 0; j < (size_t)S * (size_t)width; j++)
+            sh.replay_index[j] = -1;
+        for (int r = 0; r < rp->n; r++)
+            if (rp->start[r] >= 0 && rp->start[r] < S && rp->eval[r] >= 0)
+                sh.replay_index[(size_t)rp->start[r] * width + rp->eval[r]] = r;
+    }
+    sh.t_start = now();
+    sh.deadline = params->max_time > 0 ? sh.t_start + params->max_time : INFINITY;
+
+    int *codes = malloc(sizeof(int) * (size_t)S);
+    double *start_best = malloc(sizeof(double) * (size_t)S);
+    double *start_x = malloc(sizeof(double) * (size_t)S * VM_SPACE_MAX_DIM);
+    vm_eval_result *start_res = malloc(sizeof(vm_eval_result) * (size_t)S);
+    if (!codes || !start_best || !start_x || !start_res) {
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        goto done;
+    }
+    for (int s = 0; s < S; s++) {
+        codes[s] = 0;
+        start_best[s] = INFINITY;
+    }
+    vm_status thread_status = VM_OK;
+    vm_error thread_err;
+    vm_error_clear(&thread_err);
+    long n_evals = 0, n_forward = 0, n_hits = 0, n_replayed = 0, n_failed = 0;
+    int any_stopped = 0;
+    const int T = params->n_threads < S ? params->n_threads : S;
+
+#pragma omp parallel num_threads(T) reduction(+ : n_evals, n_forward, n_hits, n_replayed, \
+                                                  n_failed) reduction(| : any_stopped)
+    {
+        thread_state ts;
+        vm_error e;
+        vm_error_clear(&e);
+        const vm_status ist = thread_init(&ts, &sh, &e);
+        if (ist != VM_OK) {
+#pragma omp critical(vm_search_err)
+            {
+                thread_status = ist;
+                thread_err = e;
+            }
+        }
+#pragma omp barrier
+        if (thread_status == VM_OK) {
+#pragma omp for schedule(dynamic, 1)
+            for (int s = 0; s < S; s++) {
+                if (sh.abort_all || now() > sh.deadline ||
+                    (hooks && hooks->stop && *hooks->stop)) {
+                    any_stopped = 1;
+                    continue;
+                }
+                ts.best_obj = INFINITY;
+                ts.stopped = 0;
+                run_start(&ts, s, &codes[s]);
+                start_best[s] = ts.best_obj;
+                memcpy(start_x + (size_t)s * VM_SPACE_MAX_DIM, ts.best_x,
+                       sizeof(double) * (size_t)sh.dim);
+                start_res[s] = ts.best_res;
+                any_stopped |= ts.stopped;
+            }
+        }
+        n_evals += ts.n_evals;
+        n_forward += ts.n_forward;
+        n_hits += ts.n_hits;
+        n_replayed += ts.n_replayed;
+        n_failed += ts.n_failed;
+        thread_free(&ts);
+    }
+    if (thread_status != VM_OK) {
+        st = thread_status;
+        if (err)
+            *err = thread_err;
+        goto done;
+    }
+    summary->wall = now() - sh.t_start;
+    summary->n_evals = n_evals;
+    summary->n_forward = n_forward;
+    summary->n_cache_hits = n_hits;
+    summary->n_replayed = n_replayed;
+    summary->n_failed = n_failed;
+    summary->evals_per_second = summary->wall > 0 ? n_forward / summary->wall : 0;
+    summary->stopped = any_stopped || sh.abort_all;
+    for (int s = 0; s < S; s++) {
+        if (s < 64)
+            summary->nlopt_result[s] = codes[s];
+        /* Lowest start wins a tie, so the answer does not depend on scheduling. */
+        if (start_best[s] < summary->best_objective) {
+            summary->best_objective = start_best[s];
+            summary->best_start = s;
+            memcpy(summary->best_x, start_x + (size_t)s * VM_SPACE_MAX_DIM,
+                   sizeof(double) * (size_t)sh.dim);
+            summary->best = start_res[s];
+        }
+    }
+    if (sh.abort_all) {
+        st = sh.hook_err.status < 0 ? sh.hook_err.status : VM_ERR_IO;
+        if (err)
+            *err = sh.hook_err;
+    } else {
+        st = summary->stopped ? VM_WARN_STOPPED : VM_OK;
+    }
+done:
+    free(sh.replay_index);
+    free(codes);
+    free(start_best);
+    free(start_x);
+    free(start_res);
+    return st;
+}

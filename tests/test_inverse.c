@@ -1,0 +1,651 @@
+/* Tests of the inverse design: search spaces keep the vein cost and reproduce the lettered
+ * designs, lattice drawing, targets and their errors, the objective, and the multistart
+ * driver (thread-count independence, cache, stop, replay) on the mock forward model. */
+#include <hdf5.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "veinmorph/design.h"
+#include "veinmorph/inverse.h"
+#include "veinmorph/mesh.h"
+#include "vmtest.h"
+
+static double urand(unsigned long long *s)
+{
+    *s = *s * 6364136223846793005ULL + 1442695040888963407ULL;
+    return (double)(*s >> 11) * 0x1.0p-53;
+}
+
+/* 1 when every major edge reaches the source through major edges. */
+static int connected(const vm_mesh *m, const unsigned char *mask)
+{
+    int *stack = malloc(sizeof(int) * (size_t)m->n_nodes);
+    unsigned char *seen = calloc((size_t)m->n_nodes, 1);
+    int top = 0, ok = 1;
+    stack[top++] = m->source;
+    seen[m->source] = 1;
+    while (top) {
+        const int v = stack[--top];
+        for (int p = m->adj_ptr[v]; p < m->adj_ptr[v + 1]; p++)
+            if (mask[m->adj_edge[p]] && !seen[m->adj[p]]) {
+                seen[m->adj[p]] = 1;
+                stack[top++] = m->adj[p];
+            }
+    }
+    for (int e = 0; e < m->n_edges; e++)
+        if (mask[e] && !seen[m->edges[2 * e]])
+            ok = 0;
+    free(stack);
+    free(seen);
+    return ok;
+}
+
+static vm_space *make_space(const vm_mesh *m, vm_space_kind kind, vm_family fam, int nseg,
+                            int search_ratio)
+{
+    vm_space_params p;
+    vm_space_params_default(&p);
+    p.kind = kind;
+    p.family = fam;
+    p.n_segments = nseg;
+    if (search_ratio) {
+        p.ratio_lo = 10;
+        p.ratio_hi = 3000;
+    }
+    vm_space *s = NULL;
+    vm_error err;
+    const vm_status st = vm_space_create(m, &p, &s, &err);
+    CHECK(st == VM_OK, "space create: %s", err.message);
+    return s;
+}
+
+/* The conserved cost holds for every candidate of every space, and path-connected spaces
+ * give designs whose veins all reach the source. */
+static void test_cost_conserved(const vm_mesh *m)
+{
+    const double target_cost = m->n_edges / sqrt(0.2);
+    struct {
+        vm_space_kind kind;
+        vm_family fam;
+        int nseg, ratio;
+    } cases[] = {{VM_SPACE_FAMILY, VM_FAMILY_FORK, 0, 0},   {VM_SPACE_FAMILY, VM_FAMILY_LEAF, 0, 0},
+                 {VM_SPACE_FAMILY, VM_FAMILY_LOOP, 0, 1},   {VM_SPACE_SEGMENTS, VM_FAMILY_FORK, 4, 0},
+                 {VM_SPACE_SEGMENTS, VM_FAMILY_FORK, 7, 1}};
+    unsigned long long seed = 42;
+    unsigned char *mask = malloc((size_t)m->n_edges);
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        vm_space *s = make_space(m, cases[c].kind, cases[c].fam, cases[c].nseg, cases[c].ratio);
+        vm_space_work *w = NULL;
+        vm_space_work_create(s, &w, NULL);
+        const int D = vm_space_dim(s);
+        double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM], x[VM_SPACE_MAX_DIM];
+        vm_space_bounds(s, lo, hi);
+        double worst = 0.0;
+        int all_connected = 1, min_major = m->n_edges, max_major = 0;
+        for (int trial = 0; trial < 200; trial++) {
+            for (int j = 0; j < D; j++)
+                x[j] = lo[j] + urand(&seed) * (hi[j] - lo[j]);
+            vm_design *d = NULL;
+            vm_error err;
+            const vm_status st = vm_space_design(s, w, x, &d, &err);
+            CHECK(st == VM_OK, "design: %s", err.message);
+            if (!d)
+                continue;
+            worst = fmax(worst, fabs(d->cost - target_cost) / target_cost);
+            double ratio;
+            vm_space_mask(s, w, x, mask, &ratio);
+            all_connected &= connected(m, mask);
+            min_major = d->n_major < min_major ? d->n_major : min_major;
+            max_major = d->n_major > max_major ? d->n_major : max_major;
+            if (cases[c].ratio)
+                CHECK(ratio >= 10 && ratio <= 3000, "ratio %g outside its bounds", ratio);
+            vm_design_destroy(d);
+        }
+        CHECK(worst < 1e-12, "case %zu: cost off by %.3g relative", c, worst);
+        CHECK(all_connected, "case %zu: a candidate has veins cut off from the source", c);
+        CHECK(max_major > min_major, "case %zu: every candidate has %d major edges", c,
+              min_major);
+        vm_space_work_destroy(w);
+        vm_space_destroy(s);
+    }
+    free(mask);
+}
+
+static int same_mask_as_design(const vm_mesh *m, vm_space *s, const double *x,
+                               const vm_design_params *dp)
+{
+    vm_space_work *w = NULL;
+    vm_space_work_create(s, &w, NULL);
+    unsigned char *mask = malloc((size_t)m->n_edges);
+    double ratio;
+    vm_space_mask(s, w, x, mask, &ratio);
+    vm_design *d = NULL;
+    vm_error err;
+    int same = vm_design_build(m, dp, &d, &err) == VM_OK;
+    CHECK(same, "design build: %s", err.message);
+    int diff = 0;
+    for (int e = 0; same && e < m->n_edges; e++)
+        diff += (mask[e] != 0) != (d->major[e] != 0);
+    if (diff)
+        fprintf(stderr, "  %d edges differ\n", diff);
+    vm_design_destroy(d);
+    free(mask);
+    vm_space_work_destroy(w);
+    return same && diff == 0;
+}
+
+/* At the right parameters the family spaces give exactly the lettered designs. */
+static void test_family_letters(const vm_mesh *m)
+{
+    vm_space *fork = make_space(m, VM_SPACE_FAMILY, VM_FAMILY_FORK, 0, 0);
+    vm_space *leaf = make_space(m, VM_SPACE_FAMILY, VM_FAMILY_LEAF, 0, 0);
+    vm_space *loop = make_space(m, VM_SPACE_FAMILY, VM_FAMILY_LOOP, 0, 0);
+    vm_design_params dp;
+
+    vm_design_params_default(&dp); /* fork c: rows 0, 8, 16 */
+    dp.family = VM_FAMILY_FORK;
+    dp.n_rows = 3;
+    dp.rows[0] = 0, dp.rows[1] = 8, dp.rows[2] = 16;
+    CHECK(same_mask_as_design(m, fork, (double[]){8.2, 0.05, 1.0}, &dp), "fork c");
+    dp.n_rows = 2; /* fork d: rows 4, 12 */
+    dp.rows[0] = 4, dp.rows[1] = 12;
+    CHECK(same_mask_as_design(m, fork, (double[]){7.8, 0.5, 0.98}, &dp), "fork d");
+    dp.n_rows = 9; /* fork a: every 2nd row */
+    for (int r = 0; r < 9; r++)
+        dp.rows[r] = 2 * r;
+    CHECK(same_mask_as_design(m, fork, (double[]){2.0, 0.2, 1.0}, &dp), "fork a");
+
+    vm_design_params_default(&dp);
+    dp.family = VM_FAMILY_LEAF;
+    dp.spacing = 2;
+    CHECK(same_mask_as_design(m, leaf, (double[]){2.0, 0.0, 60.0, 1.0}, &dp), "leaf a");
+    dp.spacing = 12;
+    CHECK(same_mask_as_design(m, leaf, (double[]){12.3, 0.0, 60.0, 1.0}, &dp), "leaf d");
+
+    vm_design_params_default(&dp); /* loop b: leaf s = 6, rows 6, 12 */
+    dp.family = VM_FAMILY_LOOP;
+    dp.spacing = 6;
+    dp.n_rows = 2;
+    dp.rows[0] = 6, dp.rows[1] = 12;
+    CHECK(same_mask_as_design(m, loop, (double[]){6, 0, 60, 1, 6, 0, 1}, &dp), "loop b");
+    vm_space_destroy(fork);
+    vm_space_destroy(leaf);
+    vm_space_destroy(loop);
+}
+
+static void test_draw(const vm_mesh *m)
+{
+    unsigned char *mask = calloc((size_t)m->n_edges, 1);
+    /* Along the midline: exactly the row edges (0,0)-(0,1) ... (0,4)-(0,5). */
+    CHECK(vm_lattice_draw_segment(m, 0, 0, 0, 5.0, mask) == 5, "midline segment");
+    int ok = 1, count = 0;
+    for (int i = 0; i < 5; i++)
+        ok &= mask[vm_mesh_edge(m, vm_mesh_node(m, 0, i), vm_mesh_node(m, 0, i + 1))];
+    for (int e = 0; e < m->n_edges; e++)
+        count += mask[e];
+    CHECK(ok && count == 5, "midline segment marks %d edges", count);
+    /* Along the 60-degree lattice direction from (0, 3): (k, 3) for k = 0..3. */
+    memset(mask, 0, (size_t)m->n_edges);
+    CHECK(vm_lattice_draw_segment(m, 3, 0, 60, 3.0, mask) == 3, "60-degree segment");
+    ok = 1;
+    for (int k = 0; k < 3; k++)
+        ok &= mask[vm_mesh_edge(m, vm_mesh_node(m, k, 3), vm_mesh_node(m, k + 1, 3))];
+    CHECK(ok, "60-degree segment follows (k, 3)");
+    /* An off-lattice direction: a connected path whose far end is within one step of the
+     * ideal end point, and whose length in edges is between length and 2 x length. */
+    memset(mask, 0, (size_t)m->n_edges);
+    const double ang = 17.0, len = 12.0;
+    const int n = vm_lattice_draw_segment(m, 2, 0, ang, len, mask);
+    CHECK(n >= 12 && n <= 24, "17-degree segment of length 12 marks %d edges", n);
+    double far = 0.0, ex = 2 + len * cos(ang * 3.14159265358979 / 180),
+           ey = len * sin(ang * 3.14159265358979 / 180);
+    double dmin = INFINITY;
+    for (int e = 0; e < m->n_edges; e++)
+        if (mask[e])
+            for (int q = 0; q < 2; q++) {
+                const int v = m->edges[2 * e + q];
+                const double dx = m->xy[2 * v] - ex, dy = m->xy[2 * v + 1] - ey;
+                dmin = fmin(dmin, sqrt(dx * dx + dy * dy));
+                far = fmax(far, fabs((m->xy[2 * v + 1]) * cos(ang * 3.14159265358979 / 180) -
+                                     (m->xy[2 * v] - 2) * sin(ang * 3.14159265358979 / 180)));
+            }
+    CHECK(dmin <= 0.6, "segment ends %g from its ideal end", dmin);
+    CHECK(far <= 0.6, "segment strays %g from its line", far);
+    /* Leaving the sheet stops the segment. */
+    memset(mask, 0, (size_t)m->n_edges);
+    CHECK(vm_lattice_draw_segment(m, 0, 0, 180, 10.0, mask) == 0, "segment off the sheet");
+    free(mask);
+}
+
+static void test_bounds(const vm_mesh *m)
+{
+    vm_space *s = make_space(m, VM_SPACE_SEGMENTS, VM_FAMILY_FORK, 3, 0);
+    vm_error err;
+    CHECK(vm_space_dim(s) == 12, "3 segments: %d parameters", vm_space_dim(s));
+    CHECK(vm_space_set_bounds(s, "length", 2, 8, &err) == VM_OK, "%s", err.message);
+    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM];
+    vm_space_bounds(s, lo, hi);
+    CHECK(lo[3] == 2 && hi[3] == 8 && lo[11] == 2 && hi[11] == 8, "length bounds on all");
+    CHECK(vm_space_set_bounds(s, "angle_2", 10, 20, &err) == VM_OK, "%s", err.message);
+    vm_space_bounds(s, lo, hi);
+    CHECK(lo[6] == 10 && lo[2] == -180, "angle_2 alone");
+    CHECK(vm_space_set_bounds(s, "spacing", 1, 2, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "not a parameter"),
+          "unknown name: %s", err.message);
+    CHECK(vm_space_set_bounds(s, "length", 5, 3, &err) == VM_ERR_INVALID, "lo > hi");
+    CHECK(vm_space_set_bounds(s, "length", NAN, 3, &err) == VM_ERR_INVALID, "NaN bound");
+    CHECK(vm_space_set_bounds(s, "angle", -400, 3, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "allowed range"),
+          "out of range: %s", err.message);
+    vm_space_destroy(s);
+    vm_space_params p;
+    vm_space_params_default(&p);
+    p.kind = VM_SPACE_SEGMENTS;
+    p.n_segments = 0;
+    vm_space *bad = NULL;
+    CHECK(vm_space_create(m, &p, &bad, &err) == VM_ERR_INVALID && !bad, "0 segments");
+    p.kind = VM_SPACE_FAMILY;
+    p.family = VM_FAMILY_UNIFORM;
+    CHECK(vm_space_create(m, &p, &bad, &err) == VM_ERR_INVALID && !bad, "uniform family");
+}
+
+/* Segments far from the source are joined to it by a shortest path. */
+static void test_connect(const vm_mesh *m)
+{
+    vm_space *s = make_space(m, VM_SPACE_SEGMENTS, VM_FAMILY_FORK, 1, 0);
+    vm_space_work *w = NULL;
+    vm_space_work_create(s, &w, NULL);
+    unsigned char *mask = malloc((size_t)m->n_edges);
+    double ratio;
+    /* From (0, 10) along the midline for 4: 4 drawn edges, 10 more to reach (0, 0). */
+    vm_space_mask(s, w, (double[]){10, 0, 0, 4}, mask, &ratio);
+    int n = 0;
+    for (int e = 0; e < m->n_edges; e++)
+        n += mask[e];
+    CHECK(n == 14 && connected(m, mask), "segment plus connection: %d edges", n);
+    CHECK(ratio == 1000, "fixed ratio %g", ratio);
+    vm_space_work_destroy(w);
+    vm_space_destroy(s);
+    free(mask);
+}
+
+static void test_targets(const vm_mesh *m)
+{
+    vm_error err;
+    vm_target *t = NULL;
+    const double times[2] = {10, 25};
+    CHECK(vm_target_from_preset(m, VM_PRESET_BOWL, 0.01, 0, 2, times, NULL, &t, &err) == VM_OK,
+          "%s", err.message);
+    const int N = m->n_nodes, n_int = m->n_nodes - m->n_boundary;
+    CHECK_NEAR(t->norm[0], 0.01 * sqrt(n_int), 1e-12);
+    double *K = malloc(sizeof(double) * (size_t)N);
+    for (int v = 0; v < N; v++)
+        K[v] = 2 * t->K[v] + (m->boundary[v] ? 5.0 : 0.0); /* boundary values are ignored */
+    CHECK_NEAR(vm_target_relative_error(t, 0, K), 1.0, 1e-12);
+    CHECK_NEAR(vm_target_relative_error(t, 1, t->K + N), 0.0, 0.0);
+    vm_target_destroy(t);
+
+    CHECK(vm_target_from_preset(m, VM_PRESET_ALTERNATING, 0.02, 1.5, 1, times + 1, NULL, &t,
+                                &err) == VM_OK,
+          "%s", err.message);
+    int pos = 0, neg = 0;
+    for (int v = 0; v < N; v++)
+        if (m->lattice[2 * v] == 0 && t->interior[v])
+            pos += t->K[v] > 0, neg += t->K[v] < 0;
+    CHECK(pos > 5 && neg > 5, "alternating: %d positive, %d negative on the midline", pos, neg);
+    vm_target_destroy(t);
+    CHECK(vm_target_from_preset(m, VM_PRESET_SADDLE, 0.0, 0, 1, times, NULL, &t, &err) ==
+                  VM_ERR_INVALID &&
+              !t,
+          "zero amplitude");
+
+    /* Bad values. */
+    for (int v = 0; v < N; v++)
+        K[v] = 0.0;
+    CHECK(vm_target_create(m, 1, times, NULL, K, &t, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "zero"),
+          "zero field: %s", err.message);
+    int interior = 0;
+    while (m->boundary[interior])
+        interior++;
+    K[interior] = NAN;
+    CHECK(vm_target_create(m, 1, times, NULL, K, &t, &err) == VM_ERR_NUMERIC, "NaN target");
+    K[interior] = 1.0;
+    const double back[2] = {25, 10}, wneg[2] = {1, -1}, wzero[2] = {0, 0};
+    double K2[2 * 2000];
+    for (int j = 0; j < 2 * N; j++)
+        K2[j] = 0.1;
+    CHECK(vm_target_create(m, 2, back, NULL, K2, &t, &err) == VM_ERR_INVALID, "times order");
+    CHECK(vm_target_create(m, 2, times, wneg, K2, &t, &err) == VM_ERR_INVALID, "neg weight");
+    CHECK(vm_target_create(m, 2, times, wzero, K2, &t, &err) == VM_ERR_INVALID, "zero weights");
+
+    /* CSV: right and wrong node counts. */
+    char path[] = "/tmp/vm_target_XXXXXX";
+    int fd = mkstemp(path);
+    FILE *f = fdopen(fd, "w");
+    for (int v = 0; v < N; v++)
+        fprintf(f, "%s%.17g", v ? "," : "", 0.001 * (v % 7) + 0.001);
+    fputc('\n', f);
+    fclose(f);
+    CHECK(vm_target_read_csv(m, path, 2, times, NULL, &t, &err) == VM_OK, "%s", err.message);
+    if (t)
+        CHECK(t->K[N + interior] == 0.001 * (interior % 7) + 0.001, "csv value");
+    vm_target_destroy(t);
+    f = fopen(path, "w");
+    for (int v = 0; v < N - 1; v++)
+        fprintf(f, "%s%g", v ? "," : "", 0.5);
+    fputc('\n', f);
+    fclose(f);
+    CHECK(vm_target_read_csv(m, path, 1, times, NULL, &t, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "nodes"),
+          "csv node count: %s", err.message);
+    f = fopen(path, "w");
+    for (int v = 0; v < N; v++)
+        fprintf(f, "%s%s", v ? "," : "", v == interior ? "nan" : "0.5");
+    fputc('\n', f);
+    fclose(f);
+    CHECK(vm_target_read_csv(m, path, 1, times, NULL, &t, &err) < 0 && !t, "csv NaN: %s",
+          err.message);
+    unlink(path);
+
+    /* HDF5: a result-like file with /flow/time, /mesh/lattice and a T x N field. */
+    char h5path[] = "/tmp/vm_target_h5_XXXXXX";
+    fd = mkstemp(h5path);
+    close(fd);
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+    hid_t fid = H5Fcreate(h5path, H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    H5Gclose(H5Gcreate2(fid, "/flow", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+    H5Gclose(H5Gcreate2(fid, "/mesh", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+    H5Gclose(H5Gcreate2(fid, "/shape", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+    const double ft[3] = {0, 10, 25};
+    hsize_t d1 = 3, d2[2] = {3, (hsize_t)N}, dl[2] = {(hsize_t)N, 2};
+    hid_t sp = H5Screate_simple(1, &d1, NULL);
+    hid_t ds = H5Dcreate2(fid, "/flow/time", H5T_IEEE_F64LE, sp, H5P_DEFAULT, H5P_DEFAULT,
+                          H5P_DEFAULT);
+    H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, ft);
+    H5Dclose(ds);
+    H5Sclose(sp);
+    double *field = malloc(sizeof(double) * 3 * (size_t)N);
+    for (int r = 0; r < 3; r++)
+        for (int v = 0; v < N; v++)
+            field[r * N + v] = r * 0.01 + 1e-5 * v;
+    sp = H5Screate_simple(2, d2, NULL);
+    ds = H5Dcreate2(fid, "/shape/gaussian_curvature", H5T_IEEE_F64LE, sp, H5P_DEFAULT,
+                    H5P_DEFAULT, H5P_DEFAULT);
+    H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, field);
+    H5Dclose(ds);
+    H5Sclose(sp);
+    int *lat = malloc(sizeof(int) * 2 * (size_t)N);
+    memcpy(lat, m->lattice, sizeof(int) * 2 * (size_t)N);
+    lat[2 * 5 + 1] += 1; /* one node named differently */
+    sp = H5Screate_simple(2, dl, NULL);
+    ds = H5Dcreate2(fid, "/mesh/lattice", H5T_STD_I32LE, sp, H5P_DEFAULT, H5P_DEFAULT,
+                    H5P_DEFAULT);
+    H5Dwrite(ds, H5T_NATIVE_INT, H5S_ALL, H5S_ALL, H5P_DEFAULT, lat);
+    H5Fclose(fid);
+    CHECK(vm_target_read_h5(m, h5path, "/shape/gaussian_curvature", 1, times + 1, NULL, &t,
+                            &err) == VM_ERR_INVALID &&
+              strstr(err.message, "same mesh"),
+          "lattice mismatch: %s", err.message);
+    fid = H5Fopen(h5path, H5F_ACC_RDWR, H5P_DEFAULT);
+    ds = H5Dopen2(fid, "/mesh/lattice", H5P_DEFAULT);
+    H5Dwrite(ds, H5T_NATIVE_INT, H5S_ALL, H5S_ALL, H5P_DEFAULT, m->lattice);
+    H5Dclose(ds);
+    H5Fclose(fid);
+    H5Sclose(sp);
+    CHECK(vm_target_read_h5(m, h5path, "/shape/gaussian_curvature", 2, times, NULL, &t, &err) ==
+              VM_OK,
+          "%s", err.message);
+    if (t) {
+        CHECK(t->K[interior] == 0.01 + 1e-5 * interior, "row of t = 10");
+        CHECK(t->K[N + interior] == 0.02 + 1e-5 * interior, "row of t = 25");
+    }
+    vm_target_destroy(t);
+    const double t7 = 7;
+    CHECK(vm_target_read_h5(m, h5path, "/shape/gaussian_curvature", 1, &t7, NULL, &t, &err) ==
+                  VM_ERR_INVALID &&
+              strstr(err.message, "no row"),
+          "missing time: %s", err.message);
+    vm_mesh *small = NULL;
+    vm_mesh_create(9, 4, &small, NULL);
+    CHECK(vm_target_read_h5(small, h5path, "/shape/gaussian_curvature", 1, times, NULL, &t,
+                            &err) == VM_ERR_INVALID,
+          "node count mismatch: %s", err.message);
+    vm_mesh_destroy(small);
+    unlink(h5path);
+    free(field);
+    free(lat);
+    free(K);
+}
+
+static void test_search_params(void)
+{
+    vm_search_params p;
+    vm_search_params_default(&p);
+    vm_error err;
+    CHECK(vm_search_params_check(&p, &err) == VM_OK, "%s", err.message);
+    snprintf(p.algorithm, sizeof p.algorithm, "LN_FOO");
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID && strstr(err.message, "LN_SBPLX"),
+          "unknown algorithm: %s", err.message);
+    snprintf(p.algorithm, sizeof p.algorithm, "LD_LBFGS");
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "gradient algorithm refused");
+    snprintf(p.algorithm, sizeof p.algorithm, "GN_CRS2_LM");
+    p.max_evals = 0;
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "0 evaluations");
+    p.max_evals = 10;
+    p.max_time = -1;
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "negative time");
+}
+
+/* ---------- driver on the mock model ---------- */
+
+typedef struct logged {
+    int start, eval;
+    double x[VM_SPACE_MAX_DIM];
+    vm_eval_result res;
+} logged;
+
+typedef struct trial_log {
+    int n, cap, dim;
+    logged *t;
+    int stop_after;                 /* sets *stop when n reaches it (0: never) */
+    volatile sig_atomic_t *stop;
+} trial_log;
+
+static vm_status record(void *user, const vm_trial *tr, vm_error *err)
+{
+    (void)err;
+    trial_log *L = user;
+    if (L->n == L->cap) {
+        L->cap = L->cap ? 2 * L->cap : 256;
+        L->t = realloc(L->t, sizeof(logged) * (size_t)L->cap);
+    }
+    logged *l = &L->t[L->n++];
+    l->start = tr->start;
+    l->eval = tr->eval;
+    memcpy(l->x, tr->x, sizeof(double) * (size_t)tr->dim);
+    l->res = *tr->res;
+    L->dim = tr->dim;
+    if (L->stop_after && L->n >= L->stop_after)
+        *L->stop = 1;
+    return VM_OK;
+}
+
+static int cmp_logged(const void *a, const void *b)
+{
+    const logged *x = a, *y = b;
+    return x->start != y->start ? x->start - y->start : x->eval - y->eval;
+}
+
+static vm_target *mock_target(const vm_mesh *m, const vm_forward_model *model, double *xs,
+                              const vm_space *space)
+{
+    /* K of a known layout of the space, from the same model. */
+    vm_space_work *w = NULL;
+    vm_space_work_create(space, &w, NULL);
+    vm_design *d = NULL;
+    vm_space_design(space, w, xs, &d, NULL);
+    const double t25 = 25;
+    vm_target *t0 = NULL;
+    double *K = malloc(sizeof(double) * (size_t)m->n_nodes),
+           *W = malloc(sizeof(double) * (size_t)m->n_nodes);
+    for (int v = 0; v < m->n_nodes; v++)
+        K[v] = 1;
+    vm_target_create(m, 1, &t25, NULL, K, &t0, NULL);
+    void *work = NULL;
+    model->create(model->config, m, t0, &work, NULL);
+    vm_forward_out fo = {.K = K, .w = W};
+    model->eval(work, d, &fo, NULL);
+    vm_target *t = NULL;
+    vm_target_create(m, 1, &t25, NULL, K, &t, NULL);
+    model->destroy(work);
+    vm_target_destroy(t0);
+    vm_design_destroy(d);
+    vm_space_work_destroy(w);
+    free(K);
+    free(W);
+    return t;
+}
+
+static void test_driver(const vm_mesh *m)
+{
+    vm_mock_config mc = {.length = 0.4, .gain = 0.05};
+    const vm_forward_model model = vm_forward_mock(&mc);
+    vm_space *space = make_space(m, VM_SPACE_FAMILY, VM_FAMILY_FORK, 0, 0);
+    vm_target *target = mock_target(m, &model, (double[]){8, 0.55, 1}, space);
+    CHECK(target != NULL, "mock target");
+    if (!target)
+        return;
+    vm_error err;
+
+    const char *algs[2] = {"GN_CRS2_LM", "LN_SBPLX"};
+    for (int a = 0; a < 2; a++) {
+        trial_log L1 = {0}, L2 = {0};
+        vm_search_params p;
+        vm_search_params_default(&p);
+        snprintf(p.algorithm, sizeof p.algorithm, "%s", algs[a]);
+        p.n_starts = 5;
+        p.max_evals = 120;
+        p.seed = 7;
+        vm_search_hooks h1 = {.trial = record, .user = &L1}, h2 = {.trial = record, .user = &L2};
+        vm_search_summary s1, s2;
+        p.n_threads = 1;
+        vm_status st1 = vm_search(space, target, &model, &p, &h1, &s1, &err);
+        CHECK(st1 == VM_OK, "%s -j1: %s", algs[a], err.message);
+        p.n_threads = 2;
+        vm_status st2 = vm_search(space, target, &model, &p, &h2, &s2, &err);
+        CHECK(st2 == VM_OK, "%s -j2: %s", algs[a], err.message);
+        CHECK(L1.n == L2.n && L1.n == s1.n_evals && L1.n > p.n_starts, "%s: %d vs %d trials",
+              algs[a], L1.n, L2.n);
+        qsort(L1.t, (size_t)L1.n, sizeof(logged), cmp_logged);
+        qsort(L2.t, (size_t)L2.n, sizeof(logged), cmp_logged);
+        int same = L1.n == L2.n;
+        for (int j = 0; same && j < L1.n; j++) {
+            same &= L1.t[j].start == L2.t[j].start && L1.t[j].eval == L2.t[j].eval &&
+                    L1.t[j].res.objective == L2.t[j].res.objective;
+            for (int k = 0; k < L1.dim; k++)
+                same &= L1.t[j].x[k] == L2.t[j].x[k];
+        }
+        CHECK(same, "%s: -j 1 and -j 2 made different trials", algs[a]);
+        CHECK(s1.best_objective == s2.best_objective && s1.best_start == s2.best_start,
+              "%s: best %g (start %d) vs %g (start %d)", algs[a], s1.best_objective,
+              s1.best_start, s2.best_objective, s2.best_start);
+        /* Cache: every evaluation is a hit or a forward run, and a hit repeats the result. */
+        CHECK(s1.n_cache_hits + s1.n_forward == s1.n_evals && s1.n_cache_hits > 0,
+              "%s: %ld hits + %ld runs != %ld", algs[a], s1.n_cache_hits, s1.n_forward,
+              s1.n_evals);
+        /* Recovery on the mock: the target's mask is in the space, so the error reaches 0. */
+        CHECK(s1.best_objective < 1e-12, "%s: best error %g", algs[a], s1.best_objective);
+        /* Starts are not at the answer (they begin from random points). */
+        int first_zero = 0;
+        for (int j = 0; j < L1.n; j++)
+            first_zero += L1.t[j].eval == 0 && L1.t[j].res.objective < 1e-12;
+        CHECK(first_zero == 0, "%s: %d starts began at the answer", algs[a], first_zero);
+        double best_logged = INFINITY;
+        for (int j = 0; j < L1.n; j++)
+            best_logged = fmin(best_logged, L1.t[j].res.objective);
+        CHECK(best_logged == s1.best_objective, "best logged %g vs summary %g", best_logged,
+              s1.best_objective);
+
+        /* Replay: a search that is handed the first half of the log re-evaluates only the
+         * rest and ends with the same trials. */
+        if (a == 1) {
+            const int half = L1.n / 2;
+            int *rs = malloc(sizeof(int) * (size_t)half), *re = malloc(sizeof(int) * (size_t)half);
+            double *rx = malloc(sizeof(double) * (size_t)half * L1.dim);
+            vm_eval_result *rr = malloc(sizeof(vm_eval_result) * (size_t)half);
+            for (int j = 0; j < half; j++) {
+                rs[j] = L1.t[j].start;
+                re[j] = L1.t[j].eval;
+                memcpy(rx + (size_t)j * L1.dim, L1.t[j].x, sizeof(double) * (size_t)L1.dim);
+                rr[j] = L1.t[j].res;
+            }
+            vm_replay rp = {.n = half, .start = rs, .eval = re, .x = rx, .res = rr};
+            trial_log L3 = {0};
+            vm_search_hooks h3 = {.trial = record, .user = &L3, .replay = &rp};
+            vm_search_summary s3;
+            p.n_threads = 2;
+            CHECK(vm_search(space, target, &model, &p, &h3, &s3, &err) == VM_OK, "%s",
+                  err.message);
+            CHECK(s3.n_replayed == half && L3.n == L1.n - half,
+                  "replay: %ld replayed, %d new (expected %d, %d)", s3.n_replayed, L3.n, half,
+                  L1.n - half);
+            qsort(L3.t, (size_t)L3.n, sizeof(logged), cmp_logged);
+            int same3 = L3.n == L1.n - half;
+            for (int j = 0; same3 && j < L3.n; j++)
+                same3 &= L3.t[j].start == L1.t[half + j].start &&
+                         L3.t[j].eval == L1.t[half + j].eval &&
+                         L3.t[j].res.objective == L1.t[half + j].res.objective;
+            CHECK(same3, "replay: the continued trials differ from an uninterrupted search");
+            CHECK(s3.best_objective == s1.best_objective, "replay best %g vs %g",
+                  s3.best_objective, s1.best_objective);
+            free(rs);
+            free(re);
+            free(rx);
+            free(rr);
+            free(L3.t);
+        }
+        free(L1.t);
+        free(L2.t);
+    }
+
+    /* Stop: the search ends early, says so, and keeps what it found. */
+    {
+        volatile sig_atomic_t stop = 0;
+        trial_log L = {.stop_after = 15, .stop = &stop};
+        vm_search_params p;
+        vm_search_params_default(&p);
+        p.n_starts = 6;
+        p.max_evals = 100;
+        p.n_threads = 2;
+        vm_search_hooks h = {.trial = record, .user = &L, .stop = &stop};
+        vm_search_summary s;
+        const vm_status st = vm_search(space, target, &model, &p, &h, &s, &err);
+        CHECK(st == VM_WARN_STOPPED && s.stopped, "stop: status %d", st);
+        CHECK(L.n >= 15 && L.n <= 17 && isfinite(s.best_objective),
+              "stop: %d trials, best %g", L.n, s.best_objective);
+        free(L.t);
+    }
+    vm_target_destroy(target);
+    vm_space_destroy(space);
+}
+
+int main(void)
+{
+    vm_mesh *m = NULL;
+    if (vm_mesh_create(37, 16, &m, NULL) != VM_OK)
+        return 1;
+    test_cost_conserved(m);
+    test_family_letters(m);
+    test_draw(m);
+    test_bounds(m);
+    test_connect(m);
+    test_targets(m);
+    test_search_params();
+    test_driver(m);
+    vm_mesh_destroy(m);
+    return vm_test_summary("inverse");
+}
