@@ -15,6 +15,7 @@ pipeline_sources = files(
   'pipeline/inverse_target.c',
   'pipeline/inverse_eval.c',
   'pipeline/inverse_search.c',
+  'pipeline/inverse_log.c',
 )
 
 cli_sources = files(

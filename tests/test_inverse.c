@@ -6,7 +6,13 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
+
+#include "io/h5.h"
+#include "pipeline/inverse_internal.h"
 
 #include "veinmorph/design.h"
 #include "veinmorph/inverse.h"
@@ -633,11 +639,126 @@ static void test_driver(const vm_mesh *m)
     vm_space_destroy(space);
 }
 
+
+/* ---------- trial log: kill and resume ---------- */
+
+/* The mock, slowed down so that a search lasts long enough to be killed in the middle. */
+static vm_forward_model slow_base;
+static vm_status slow_eval(void *work, const vm_design *d, vm_forward_out *out, vm_error *err)
+{
+    const struct timespec pause = {0, 2000000};
+    nanosleep(&pause, NULL);
+    return slow_base.eval(work, d, out, err);
+}
+
+static vm_status log_trial(void *user, const vm_trial *tr, vm_error *err)
+{
+    return vm_trial_log_append(user, tr, err);
+}
+
+static void kill_search_params(vm_search_params *p)
+{
+    vm_search_params_default(p);
+    p->n_starts = 4;
+    p->max_evals = 60;
+    p->xtol_rel = 0;
+    p->seed = 3;
+    p->n_threads = 1;
+}
+
+static void test_kill_resume(const vm_mesh *m)
+{
+    vm_mock_config mc = {.length = 0.4, .gain = 0.05};
+    slow_base = vm_forward_mock(&mc);
+    vm_forward_model slow = slow_base;
+    slow.eval = slow_eval;
+    vm_space *space = make_space(m, VM_SPACE_FAMILY, VM_FAMILY_LOOP, 0, 0);
+    vm_target *target = mock_target(m, &slow_base, (double[]){6, 0, 60, 1, 6, 0, 1}, space);
+    const int D = vm_space_dim(space);
+    char path[] = "/tmp/vm_trials_XXXXXX";
+    close(mkstemp(path));
+    vm_search_params p;
+    kill_search_params(&p);
+
+    /* The uninterrupted search, in memory, as the reference. */
+    trial_log ref = {0};
+    vm_search_hooks hr = {.trial = record, .user = &ref};
+    vm_search_summary sref;
+    vm_error err;
+    CHECK(vm_search(space, target, &slow, &p, &hr, &sref, &err) == VM_OK, "%s", err.message);
+
+    fflush(NULL);
+    const pid_t child = fork();
+    if (child == 0) {
+        vm_h5_quiet();
+        hid_t file;
+        if (vm_h5_create(path, &file, NULL) != VM_OK)
+            _exit(3);
+        vm_trial_log *L = NULL;
+        if (vm_trial_log_open(file, file, D, m->n_edges, 1, 0, &L, NULL) != VM_OK)
+            _exit(4);
+        vm_search_hooks h = {.trial = log_trial, .user = L};
+        vm_search_summary s;
+        vm_search(space, target, &slow, &p, &h, &s, NULL);
+        _exit(5); /* finishing before the kill makes the test fail below */
+    }
+    const struct timespec wait = {0, 250000000};
+    nanosleep(&wait, NULL);
+    kill(child, SIGKILL);
+    int status = 0;
+    waitpid(child, &status, 0);
+    CHECK(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL, "child was not killed (status %d)",
+          status);
+
+    /* The killed file opens and holds finished trials that agree with the reference. */
+    vm_h5_quiet();
+    hid_t file = H5Fopen(path, H5F_ACC_RDWR, H5P_DEFAULT);
+    CHECK(file >= 0, "killed log %s does not open", path);
+    if (file < 0)
+        goto out;
+    vm_replay rp;
+    CHECK(vm_trial_log_read(file, D, 1, &rp, &err) == VM_OK, "%s", err.message);
+    CHECK(rp.n > 10 && rp.n < ref.n, "killed log holds %d of %d trials", rp.n, ref.n);
+    qsort(ref.t, (size_t)ref.n, sizeof(logged), cmp_logged);
+    int agree = 1;
+    for (int j = 0; j < rp.n; j++) {
+        const logged *q = bsearch(&(logged){.start = rp.start[j], .eval = rp.eval[j]}, ref.t,
+                                  (size_t)ref.n, sizeof(logged), cmp_logged);
+        agree &= q && q->res.objective == rp.res[j].objective && q->x[0] == rp.x[(size_t)j * D];
+    }
+    CHECK(agree, "killed log rows differ from the uninterrupted search");
+
+    /* Resume: replay the log, append the rest, end with the reference's trials. */
+    vm_trial_log *L = NULL;
+    CHECK(vm_trial_log_open(file, file, D, m->n_edges, 1, 1, &L, &err) == VM_OK, "%s",
+          err.message);
+    if (L) {
+        vm_search_hooks h = {.trial = log_trial, .user = L, .replay = &rp};
+        vm_search_summary s;
+        CHECK(vm_search(space, target, &slow, &p, &h, &s, &err) == VM_OK, "%s", err.message);
+        CHECK(s.n_replayed == rp.n && vm_trial_log_rows(L) == ref.n,
+              "resume: %ld replayed, %ld rows, reference %d", s.n_replayed, vm_trial_log_rows(L),
+              ref.n);
+        CHECK(s.best_objective == sref.best_objective, "resumed best %g vs %g",
+              s.best_objective, sref.best_objective);
+        vm_trial_log_close(L);
+    }
+    vm_replay_free(&rp);
+    H5Fclose(file);
+out:
+    unlink(path);
+    free(ref.t);
+    vm_target_destroy(target);
+    vm_space_destroy(space);
+}
+
 int main(void)
 {
     vm_mesh *m = NULL;
     if (vm_mesh_create(37, 16, &m, NULL) != VM_OK)
         return 1;
+    /* First, while no OpenMP thread exists yet: it forks. */
+    test_kill_resume(m);
     test_cost_conserved(m);
     test_family_letters(m);
     test_draw(m);
