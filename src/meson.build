@@ -8,6 +8,9 @@ model_sources = files(
 io_sources = files(
   'io/h5.c',
   'io/field.c',
+  'io/ini_source.c',
+  'io/scene.c',
+  'io/sweep.c',
 )
 
 pipeline_sources = files(
