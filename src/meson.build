@@ -19,6 +19,7 @@ pipeline_sources = files(
   'pipeline/inverse_eval.c',
   'pipeline/inverse_search.c',
   'pipeline/inverse_log.c',
+  'pipeline/inverse_config.c',
 )
 
 cli_sources = files(

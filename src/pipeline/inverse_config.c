@@ -1,0 +1,422 @@
+/* Inverse-design files (INI, through libinih with the scene reader's line-exact source):
+ * the forward scene, the target, the search and its bounds, the output. Every value is
+ * checked where it is read, so an error names the file, line and key. */
+#include <errno.h>
+#include <ini.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "io/ini_source.h"
+#include "veinmorph/inverse.h"
+
+static const char *const sections[] = {"scene", "target", "search", "bounds", "output", NULL};
+static const char *const scene_sections[] = {"mesh", "design", "flow", "mechanics", "analysis",
+                                             NULL};
+
+/* Keys per section ("" ends a list); [bounds] takes any parameter name. */
+static const char *const keys_scene[] = {"file", ""};
+static const char *const keys_target[] = {"source", "preset", "amplitude", "periods", "file",
+                                          "dataset", "times", "weights", ""};
+static const char *const keys_search[] = {"space",   "family",    "segments",  "connect",
+                                          "algorithm", "max_evals", "max_time",  "starts",
+                                          "seed",    "cache",     "xtol_rel",  "initial_step",
+                                          "warm_every", ""};
+static const char *const keys_output[] = {"file", "forward", ""};
+
+typedef struct reader {
+    vm_ini_source src;
+    vm_inverse_config *cfg;
+    const char *where;   /* "FILE:LINE" text for messages, or "--set" */
+    char seen[64][48];   /* section.key given in this file, to refuse duplicates */
+    int n_seen;
+    int from_set;
+} reader;
+
+static int in_list(const char *const *list, const char *s)
+{
+    for (int j = 0; list[j] && list[j][0]; j++)
+        if (strcmp(list[j], s) == 0)
+            return 1;
+    return 0;
+}
+
+static void join_list(const char *const *list, char *out, size_t n)
+{
+    size_t len = 0;
+    out[0] = '\0';
+    for (int j = 0; list[j] && list[j][0] && len + 2 < n; j++)
+        len += (size_t)snprintf(out + len, n - len, "%s%s", j ? ", " : "", list[j]);
+}
+
+/* An error at the entry in hand: "FILE:LINE: [s] k = v: what". */
+static vm_status bad(reader *r, vm_status st, const char *section, const char *key,
+                     const char *value, const char *what)
+{
+    if (r->from_set)
+        return vm_error_set(r->src.err, st, "--set %s.%s=%s: %s", section, key, value, what);
+    vm_ini_fail(&r->src, st, "%s:%d: [%s] %s = %s: %s", r->src.file, r->src.line, section, key,
+                value, what);
+    return st;
+}
+
+static int parse_real(const char *v, double *out)
+{
+    char *end;
+    errno = 0;
+    const double x = strtod(v, &end);
+    while (*end == ' ' || *end == '\t')
+        end++;
+    if (end == v || *end || errno == ERANGE || !isfinite(x))
+        return 0;
+    *out = x;
+    return 1;
+}
+
+static int parse_int(const char *v, long lo, long hi, int *out)
+{
+    char *end;
+    errno = 0;
+    const long x = strtol(v, &end, 10);
+    while (*end == ' ' || *end == '\t')
+        end++;
+    if (end == v || *end || errno == ERANGE || x < lo || x > hi)
+        return 0;
+    *out = (int)x;
+    return 1;
+}
+
+static int parse_bool(const char *v, int *out)
+{
+    if (!strcmp(v, "true") || !strcmp(v, "yes") || !strcmp(v, "on") || !strcmp(v, "1")) {
+        *out = 1;
+        return 1;
+    }
+    if (!strcmp(v, "false") || !strcmp(v, "no") || !strcmp(v, "off") || !strcmp(v, "0")) {
+        *out = 0;
+        return 1;
+    }
+    return 0;
+}
+
+/* Space- or comma-separated reals; returns the count or -1 on a bad item or too many. */
+static int parse_reals(const char *v, double *out, int max)
+{
+    int n = 0;
+    const char *p = v;
+    for (;;) {
+        while (*p == ' ' || *p == '\t' || *p == ',')
+            p++;
+        if (!*p)
+            return n;
+        char *end;
+        errno = 0;
+        const double x = strtod(p, &end);
+        if (end == p || errno == ERANGE || !isfinite(x) || n == max)
+            return -1;
+        if (*end && *end != ' ' && *end != '\t' && *end != ',')
+            return -1;
+        out[n++] = x;
+        p = end;
+    }
+}
+
+static vm_status set_path(reader *r, char **dst, const char *value)
+{
+    free(*dst);
+    *dst = r->from_set ? strdup(value) : vm_ini_resolve_path(r->src.file, value);
+    return *dst ? VM_OK : vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory");
+}
+
+/* One entry; returns VM_OK or the error (already recorded). */
+static vm_status entry(reader *r, const char *section, const char *key, const char *value)
+{
+    vm_inverse_config *c = r->cfg;
+    char msg[512];
+    if (!in_list(sections, section)) {
+        char list[200];
+        join_list(sections, list, sizeof list);
+        snprintf(msg, sizeof msg,
+                 "unknown section [%s] (allowed: %s; scene keys belong in the scene file)",
+                 section, list);
+        return bad(r, VM_ERR_PARSE, section, key, value, msg);
+    }
+    const char *const *keys = !strcmp(section, "scene")    ? keys_scene
+                              : !strcmp(section, "target") ? keys_target
+                              : !strcmp(section, "search") ? keys_search
+                              : !strcmp(section, "output") ? keys_output
+                                                           : NULL;
+    if (keys && !in_list(keys, key)) {
+        char list[400];
+        join_list(keys, list, sizeof list);
+        snprintf(msg, sizeof msg, "unknown key (allowed: %s)", list);
+        return bad(r, VM_ERR_PARSE, section, key, value, msg);
+    }
+    if (!r->from_set) {
+        char sk[48];
+        snprintf(sk, sizeof sk, "%s.%s", section, key);
+        for (int j = 0; j < r->n_seen; j++)
+            if (!strcmp(r->seen[j], sk))
+                return bad(r, VM_ERR_PARSE, section, key, value,
+                           "key given twice in this file; keep one");
+        if (r->n_seen < 64)
+            snprintf(r->seen[r->n_seen++], sizeof r->seen[0], "%s", sk);
+    }
+    const int line = r->from_set ? 0 : r->src.line;
+    if (!strcmp(section, "bounds")) {
+        double v[3];
+        if (parse_reals(value, v, 3) != 2)
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "expected two numbers LO HI (use LO = HI to fix the parameter)");
+        if (v[0] > v[1])
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "empty range: LO must not exceed HI");
+        if (!strcmp(key, "ratio")) {
+            if (v[0] < 1)
+                return bad(r, VM_ERR_INVALID, section, key, value,
+                           "the ratio R_min / R_maj must be >= 1");
+            c->space.ratio_lo = v[0];
+            c->space.ratio_hi = v[1];
+            return VM_OK;
+        }
+        int j = 0;
+        while (j < c->n_bounds && strcmp(c->bounds[j].name, key) != 0)
+            j++;
+        if (j == VM_SPACE_MAX_DIM || strlen(key) >= sizeof c->bounds[0].name)
+            return bad(r, VM_ERR_INVALID, section, key, value, "too many bounds");
+        if (j == c->n_bounds)
+            c->n_bounds++;
+        snprintf(c->bounds[j].name, sizeof c->bounds[j].name, "%s", key);
+        c->bounds[j].lo = v[0];
+        c->bounds[j].hi = v[1];
+        c->bounds[j].line = line;
+        return VM_OK;
+    }
+    if (!strcmp(section, "scene"))
+        return set_path(r, &c->scene_file, value);
+    if (!strcmp(section, "output")) {
+        if (!strcmp(key, "file"))
+            return set_path(r, &c->output_file, value);
+        if (!parse_bool(value, &c->forward))
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "expected a boolean (true/false, yes/no, on/off, 1/0)");
+        return VM_OK;
+    }
+    if (!strcmp(section, "target")) {
+        if (!strcmp(key, "source")) {
+            if (!strcmp(value, "preset"))
+                c->source = VM_TARGET_PRESET;
+            else if (!strcmp(value, "file"))
+                c->source = VM_TARGET_FILE;
+            else if (!strcmp(value, "csv"))
+                c->source = VM_TARGET_CSV;
+            else
+                return bad(r, VM_ERR_INVALID, section, key, value,
+                           "unknown source (allowed: preset, file, csv)");
+        } else if (!strcmp(key, "preset")) {
+            if (vm_target_preset_from_name(value, &c->preset) != VM_OK)
+                return bad(r, VM_ERR_INVALID, section, key, value,
+                           "unknown preset (allowed: bowl, saddle, alternating)");
+        } else if (!strcmp(key, "amplitude")) {
+            if (!parse_real(value, &c->amplitude) || c->amplitude == 0)
+                return bad(r, VM_ERR_INVALID, section, key, value,
+                           "expected a finite nonzero number (curvature, 1/length^2)");
+        } else if (!strcmp(key, "periods")) {
+            if (!parse_real(value, &c->periods) || !(c->periods > 0))
+                return bad(r, VM_ERR_INVALID, section, key, value, "expected a number > 0");
+        } else if (!strcmp(key, "file")) {
+            return set_path(r, &c->target_file, value);
+        } else if (!strcmp(key, "dataset")) {
+            free(c->dataset);
+            c->dataset = strdup(value);
+            if (!c->dataset)
+                return vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory");
+        } else if (!strcmp(key, "times")) {
+            const int n = parse_reals(value, c->times, VM_TARGET_MAX_TIMES);
+            if (n < 1) {
+                snprintf(msg, sizeof msg, "expected 1 .. %d increasing times > 0",
+                         VM_TARGET_MAX_TIMES);
+                return bad(r, VM_ERR_INVALID, section, key, value, msg);
+            }
+            c->n_times = n;
+        } else { /* weights */
+            const int n = parse_reals(value, c->weights, VM_TARGET_MAX_TIMES);
+            if (n < 1)
+                return bad(r, VM_ERR_INVALID, section, key, value,
+                           "expected one weight >= 0 per target time");
+            c->n_weights = n;
+        }
+        return VM_OK;
+    }
+    /* [search] */
+    vm_search_params *sp = &c->search;
+    int ok = 1;
+    if (!strcmp(key, "space")) {
+        ok = vm_space_kind_from_name(value, &c->space.kind) == VM_OK;
+        if (!ok)
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "unknown space (allowed: family, segments)");
+    } else if (!strcmp(key, "family")) {
+        vm_family f;
+        ok = vm_family_from_name(value, &f) == VM_OK &&
+             (f == VM_FAMILY_FORK || f == VM_FAMILY_LEAF || f == VM_FAMILY_LOOP);
+        if (!ok)
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "unknown family for a search (allowed: fork, leaf, loop)");
+        c->space.family = f;
+    } else if (!strcmp(key, "segments")) {
+        if (!parse_int(value, 1, VM_SPACE_MAX_SEGMENTS, &c->space.n_segments)) {
+            snprintf(msg, sizeof msg, "expected an integer 1 .. %d", VM_SPACE_MAX_SEGMENTS);
+            return bad(r, VM_ERR_INVALID, section, key, value, msg);
+        }
+    } else if (!strcmp(key, "connect")) {
+        if (vm_connect_from_name(value, &c->space.connect) != VM_OK)
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "unknown value (allowed: path, none)");
+    } else if (!strcmp(key, "algorithm")) {
+        if (strlen(value) >= sizeof sp->algorithm)
+            return bad(r, VM_ERR_INVALID, section, key, value, "name too long");
+        snprintf(sp->algorithm, sizeof sp->algorithm, "%s", value);
+        vm_error e;
+        if (vm_search_params_check(sp, &e) != VM_OK && strstr(e.message, "algorithm"))
+            return bad(r, VM_ERR_INVALID, section, key, value, strstr(e.message, "is not"));
+    } else if (!strcmp(key, "max_evals")) {
+        ok = parse_int(value, 1, 100000000, &sp->max_evals);
+    } else if (!strcmp(key, "starts")) {
+        ok = parse_int(value, 1, 100000, &sp->n_starts);
+    } else if (!strcmp(key, "seed")) {
+        int s = 0;
+        ok = parse_int(value, 0, 2147483647, &s);
+        sp->seed = (unsigned long)s;
+    } else if (!strcmp(key, "cache")) {
+        ok = parse_int(value, 0, 10000000, &sp->cache_size);
+    } else if (!strcmp(key, "warm_every")) {
+        ok = parse_int(value, 1, 1000000, &c->warm_every);
+    } else {
+        double x;
+        ok = parse_real(value, &x) && x >= 0;
+        if (ok && !strcmp(key, "max_time"))
+            sp->max_time = x;
+        else if (ok && !strcmp(key, "xtol_rel"))
+            sp->xtol_rel = x;
+        else if (ok) {
+            ok = x <= 1;
+            sp->initial_step = x;
+        }
+    }
+    if (!ok)
+        return bad(r, VM_ERR_INVALID, section, key, value,
+                   !strcmp(key, "initial_step") ? "expected a number in [0, 1]"
+                   : (!strcmp(key, "max_time") || !strcmp(key, "xtol_rel"))
+                       ? "expected a number >= 0"
+                       : "expected an integer in range (starts, max_evals, warm_every >= 1; "
+                         "seed, cache >= 0)");
+    return VM_OK;
+}
+
+static int handler(void *user, const char *section, const char *name, const char *value)
+{
+    reader *r = user;
+    if (r->src.err_line)
+        return 0;
+    if (!section[0])
+        return vm_ini_fail(&r->src, VM_ERR_PARSE,
+                           "%s:%d: %s = %s: key outside any section; put it under a [section] "
+                           "header",
+                           r->src.file, r->src.line, name, value);
+    return entry(r, section, name, value) == VM_OK;
+}
+
+void vm_inverse_config_destroy(vm_inverse_config *c)
+{
+    if (!c)
+        return;
+    free(c->path);
+    free(c->scene_file);
+    for (int j = 0; j < c->n_scene_overrides; j++)
+        free(c->scene_overrides[j]);
+    free(c->scene_overrides);
+    free(c->target_file);
+    free(c->dataset);
+    free(c->output_file);
+    free(c);
+}
+
+vm_status vm_inverse_config_load(const char *path, const char *const *overrides,
+                                 int n_overrides, vm_inverse_config **out, vm_error *err)
+{
+    *out = NULL;
+    vm_inverse_config *c = calloc(1, sizeof *c);
+    if (!c)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    c->path = strdup(path);
+    c->source = VM_TARGET_PRESET;
+    c->preset = VM_PRESET_BOWL;
+    c->amplitude = 0.01;
+    c->periods = 1.5;
+    c->dataset = strdup("/shape/gaussian_curvature");
+    c->n_times = 1;
+    c->times[0] = 25;
+    vm_space_params_default(&c->space);
+    vm_search_params_default(&c->search);
+    c->warm_every = 1;
+    c->forward = 1;
+    c->scene_overrides = calloc((size_t)(n_overrides > 0 ? n_overrides : 1), sizeof(char *));
+    vm_status st = VM_OK;
+    if (!c->path || !c->dataset || !c->scene_overrides) {
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        goto fail;
+    }
+    reader r;
+    memset(&r, 0, sizeof r);
+    r.cfg = c;
+    if ((st = vm_ini_open(&r.src, path, NULL, err)) != VM_OK)
+        goto fail;
+    r.src.err = err;
+    const int rc = ini_parse_stream(vm_ini_line_reader, &r.src, handler, &r);
+    if ((st = vm_ini_close(&r.src, rc)) != VM_OK)
+        goto fail;
+    r.from_set = 1;
+    r.src.err = err;
+    for (int j = 0; j < n_overrides; j++) {
+        const char *arg = overrides[j];
+        const char *eq = strchr(arg, '='), *dot = strchr(arg, '.');
+        if (!eq || !dot || dot > eq) {
+            st = vm_error_set(err, VM_ERR_PARSE,
+                              "--set %s: expected SECTION.KEY=VALUE, e.g. search.max_evals=50",
+                              arg);
+            goto fail;
+        }
+        char section[64], key[64];
+        snprintf(section, sizeof section, "%.*s", (int)(dot - arg), arg);
+        snprintf(key, sizeof key, "%.*s", (int)(eq - dot - 1), dot + 1);
+        if (in_list(scene_sections, section)) {
+            if (!(c->scene_overrides[c->n_scene_overrides++] = strdup(arg))) {
+                st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+                goto fail;
+            }
+            continue;
+        }
+        if ((st = entry(&r, section, key, eq + 1)) != VM_OK)
+            goto fail;
+    }
+    /* Cross-key rules. */
+    if (c->n_weights && c->n_weights != c->n_times) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s: [target] weights: %d weights for %d times (give one per time)",
+                          path, c->n_weights, c->n_times);
+        goto fail;
+    }
+    if (c->source != VM_TARGET_PRESET && !c->target_file) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s: [target] source = %s needs [target] file = PATH", path,
+                          c->source == VM_TARGET_FILE ? "file" : "csv");
+        goto fail;
+    }
+    *out = c;
+    return VM_OK;
+fail:
+    vm_inverse_config_destroy(c);
+    return st;
+}
