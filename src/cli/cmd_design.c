@@ -1,0 +1,185 @@
+/* veinmorph design: the inverse design from an inverse-design file, with progress on stderr,
+ * -j threads for the multistart, --resume from a trial log, and a clean stop on Ctrl-C that
+ * keeps every trial and still writes the best layout found. */
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "cli/cli.h"
+#include "veinmorph/inverse.h"
+
+static const char design_help[] =
+    "usage: veinmorph design INVERSE.ini [-o OUT.h5] [-j THREADS] [--set S.K=V ...]\n"
+    "                        [--quiet] [--resume]\n"
+    "\n"
+    "Searches the major-vein layout, at the conserved vein cost, so that the sheet's\n"
+    "Gaussian curvature matches a target field at the target times. Every evaluation is\n"
+    "logged to OUT.h5 (/trials) as it finishes; at the end OUT.h5 holds /target, /best and\n"
+    "/forward (a run of the best layout), and OUT_best.ini (the layout as a design file)\n"
+    "and OUT_best_scene.ini (veinmorph run OUT_best_scene.ini reproduces it) are written\n"
+    "beside it.\n"
+    "\n"
+    "  -o, --output OUT.h5   output file (default: the file's [output] file)\n"
+    "  -j, --threads N       starts run N at a time (default 1)\n"
+    "  --set S.K=VALUE       override a key: sections target, search, bounds, output,\n"
+    "                        scene of the inverse file; mesh, design, flow, mechanics,\n"
+    "                        analysis of the forward scene (repeatable)\n"
+    "  --resume              continue the search logged in OUT.h5 (same file and keys)\n"
+    "  -q, --quiet           no progress lines\n"
+    "  -h, --help            this text\n"
+    "\n"
+    "Inverse-design file sections: [scene] file; [target] source = preset|file|csv,\n"
+    "preset = bowl|saddle|alternating, amplitude, periods, file, dataset, times, weights;\n"
+    "[search] space = family|segments, family = fork|leaf|loop, segments, connect =\n"
+    "path|none, algorithm (GN_CRS2_LM, GN_ISRES, GN_DIRECT_L, LN_SBPLX, LN_BOBYQA,\n"
+    "LN_COBYLA, ...), max_evals (per start), max_time (s), starts, seed, cache,\n"
+    "xtol_rel, initial_step, warm_every; [bounds] PARAM = LO HI; [output] file, forward.\n"
+    "\n"
+    "Exit status: 0 success, 1 failed or stopped, 2 bad usage or input.\n";
+
+static volatile sig_atomic_t stop_requested;
+
+static void on_signal(int sig)
+{
+    if (stop_requested) {
+        signal(sig, SIG_DFL);
+        raise(sig);
+        return;
+    }
+    stop_requested = 1;
+}
+
+typedef struct progress {
+    int quiet, tty;
+    double last, best;
+} progress;
+
+static void on_trial(void *user, const vm_trial *t, long n_done)
+{
+    progress *p = user;
+    if (t->res->objective < p->best)
+        p->best = t->res->objective;
+    if (p->quiet || (!p->tty && t->elapsed - p->last < 5.0))
+        return;
+    p->last = t->elapsed;
+    fprintf(stderr, "%strial %ld (start %d, eval %d): objective %.4g, best %.4g  %.1f s%s",
+            p->tty ? "\r" : "", n_done, t->start, t->eval, t->res->objective, p->best,
+            t->elapsed, p->tty ? "   " : "\n");
+}
+
+static void on_stage(void *user, const char *msg)
+{
+    progress *p = user;
+    if (!p->quiet)
+        fprintf(stderr, "%s%s\n", p->tty && p->last > 0 ? "\n" : "", msg);
+}
+
+int vm_cli_design(int argc, char **argv)
+{
+    const char *path = NULL, *out = NULL;
+    int quiet = 0, resume = 0, n_set = 0, threads = 1;
+    const char **sets = calloc((size_t)argc + 1, sizeof *sets);
+    if (!sets)
+        return VM_EXIT_FAILED;
+    int code = VM_EXIT_OK;
+    for (int a = 0; a < argc; a++) {
+        const char *arg = argv[a];
+        if (!strcmp(arg, "-h") || !strcmp(arg, "--help")) {
+            fputs(design_help, stdout);
+            free(sets);
+            return VM_EXIT_OK;
+        } else if (!strcmp(arg, "-q") || !strcmp(arg, "--quiet")) {
+            quiet = 1;
+        } else if (!strcmp(arg, "--resume")) {
+            resume = 1;
+        } else if (!strcmp(arg, "-o") || !strcmp(arg, "--output")) {
+            if (++a == argc) {
+                code = vm_cli_usage("design", "%s needs a file name", arg);
+                goto done;
+            }
+            out = argv[a];
+        } else if (!strcmp(arg, "-j") || !strcmp(arg, "--threads")) {
+            char *end;
+            const long n = ++a < argc ? strtol(argv[a], &end, 10) : 0;
+            if (a == argc || *end || n < 1 || n > 1024) {
+                code = vm_cli_usage("design", "%s needs a thread count 1 .. 1024", arg);
+                goto done;
+            }
+            threads = (int)n;
+        } else if (!strcmp(arg, "--set")) {
+            if (++a == argc) {
+                code = vm_cli_usage("design", "--set needs SECTION.KEY=VALUE");
+                goto done;
+            }
+            sets[n_set++] = argv[a];
+        } else if (!strncmp(arg, "--set=", 6)) {
+            sets[n_set++] = arg + 6;
+        } else if (arg[0] == '-' && arg[1] != '\0') {
+            code = vm_cli_usage("design", "unknown option %s (see --help)", arg);
+            goto done;
+        } else if (!path) {
+            path = arg;
+        } else {
+            code = vm_cli_usage("design", "one inverse-design file at a time (got %s and %s)",
+                                path, arg);
+            goto done;
+        }
+    }
+    if (!path) {
+        code = vm_cli_usage("design", "no inverse-design file given (see --help)");
+        goto done;
+    }
+    vm_error err;
+    vm_error_clear(&err);
+    vm_inverse_config *cfg = NULL;
+    if (vm_inverse_config_load(path, sets, n_set, &cfg, &err) != VM_OK) {
+        code = vm_cli_fail(&err);
+        goto done;
+    }
+    if (!out)
+        out = cfg->output_file;
+    if (!out) {
+        vm_inverse_config_destroy(cfg);
+        code = vm_cli_usage("design", "no output file: give -o OUT.h5 or [output] file in %s",
+                            path);
+        goto done;
+    }
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    progress pr = {.quiet = quiet, .tty = isatty(STDERR_FILENO), .best = 1e300};
+    vm_inverse_hooks hooks = {
+        .trial = on_trial, .stage = on_stage, .user = &pr, .stop = &stop_requested};
+    vm_inverse_summary sum;
+    const vm_status st = vm_inverse_run(cfg, out, threads, resume, &hooks, &sum, &err);
+    if (st < 0) {
+        code = vm_cli_fail(&err);
+    } else {
+        const vm_search_summary *s = &sum.search;
+        if (!quiet) {
+            fprintf(stderr,
+                    "%s%s: best objective %.6g (start %d), %ld evaluations (%ld forward, %ld "
+                    "cache hits, %ld replayed, %ld failed), %.1f s, %.2f evaluations/s\n",
+                    pr.tty ? "\n" : "", st == VM_WARN_STOPPED ? "stopped" : "done",
+                    s->best_objective, s->best_start, s->n_evals, s->n_forward,
+                    s->n_cache_hits, s->n_replayed, s->n_failed, s->wall, s->evals_per_second);
+            for (int j = 0; j < cfg->n_times; j++)
+                fprintf(stderr,
+                        "  t = %g: relative error %.4g (forward run %.4g), slope %.4g, "
+                        "intercept %.4g, r %.4f\n",
+                        cfg->times[j], s->best.error[j], sum.forward_error[j], s->best.slope[j],
+                        s->best.intercept[j], s->best.r[j]);
+            fprintf(stderr, "wrote %s, %s, %s\n", out, sum.design_file, sum.scene_file);
+        }
+        if (st == VM_WARN_STOPPED)
+            code = VM_EXIT_FAILED;
+    }
+    vm_inverse_config_destroy(cfg);
+done:
+    free(sets);
+    return code;
+}

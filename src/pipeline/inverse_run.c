@@ -1,0 +1,499 @@
+/* The whole inverse design (vm_inverse_run): scene, target and space from the inverse-design
+ * file, the multistart search with the real forward model logging every trial, then the
+ * best layout as a design file and a runnable scene, and a forward run of it through the
+ * same pipeline as `veinmorph run`, stored in /forward and scored against the target. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "io/h5.h"
+#include "pipeline/inverse_internal.h"
+#include "pipeline/run_internal.h"
+#include "veinmorph/inverse_forward.h"
+#include "veinmorph/scene.h"
+#include "vm_config.h"
+
+typedef struct log_ctx {
+    vm_trial_log *log;
+    const vm_inverse_hooks *hooks;
+} log_ctx;
+
+static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
+{
+    log_ctx *c = user;
+    const vm_status st = vm_trial_log_append(c->log, tr, err);
+    if (st == VM_OK && c->hooks && c->hooks->trial)
+        c->hooks->trial(c->hooks->user, tr, vm_trial_log_rows(c->log));
+    return st;
+}
+
+static void stage(const vm_inverse_hooks *h, const char *msg)
+{
+    if (h && h->stage)
+        h->stage(h->user, msg);
+}
+
+static vm_status forward_config_from_scene(const vm_scene *sc, int warm_every,
+                                           vm_forward_config *fc, vm_error *err)
+{
+    memset(fc, 0, sizeof *fc);
+    fc->flow = vm_flow_params_default();
+    fc->flow.C = sc->flow.C;
+    fc->flow.Rc = sc->flow.Rc;
+    fc->flow.Rp = sc->flow.Rp;
+    fc->flow.Pp = sc->flow.Pp;
+    fc->flow.dt = sc->flow.dt;
+    fc->flow.output_every = sc->flow.output_every;
+    if (strcmp(sc->flow.integrator, "auto") != 0 &&
+        vm_integrator_from_name(sc->flow.integrator, &fc->flow.integrator) != VM_OK)
+        return vm_error_set(err, VM_ERR_INVALID, "flow.integrator = %s is not known (allowed: %s)",
+                            sc->flow.integrator, VM_INTEGRATOR_NAMES);
+    if (vm_initial_from_name(sc->flow.initial, &fc->flow.initial) != VM_OK)
+        return vm_error_set(err, VM_ERR_INVALID, "flow.initial = %s is not known",
+                            sc->flow.initial);
+    vm_status st = vm_flow_params_check(&fc->flow, err);
+    if (st != VM_OK)
+        return st;
+    fc->shape = vm_shape_params_default();
+    fc->shape.eps = sc->mechanics.eps;
+    fc->shape.kappa = sc->mechanics.kappa;
+    fc->shape.rho0 = sc->mechanics.rho0;
+    fc->shape.m = sc->mechanics.m;
+    fc->shape.gtol = sc->mechanics.gtol;
+    fc->shape.max_iter = sc->mechanics.max_iter;
+    fc->shape.seed = (unsigned long long)sc->mechanics.seed;
+    fc->shape.perturbation = sc->mechanics.perturbation;
+    if ((st = vm_minimizer_from_name(sc->mechanics.minimizer, &fc->shape.minimizer, err)) != VM_OK)
+        return st;
+    fc->output_every = sc->flow.output_every;
+    fc->warm_every = warm_every;
+    return VM_OK;
+}
+
+static vm_status build_target(const vm_inverse_config *c, const vm_mesh *mesh, vm_target **t,
+                              vm_error *err)
+{
+    const double *w = c->n_weights ? c->weights : NULL;
+    vm_status st;
+    switch (c->source) {
+    case VM_TARGET_PRESET:
+        st = vm_target_from_preset(mesh, c->preset, c->amplitude, c->periods, c->n_times,
+                                   c->times, w, t, err);
+        break;
+    case VM_TARGET_FILE:
+        st = vm_target_read_h5(mesh, c->target_file, c->dataset, c->n_times, c->times, w, t,
+                               err);
+        break;
+    default:
+        st = vm_target_read_csv(mesh, c->target_file, c->n_times, c->times, w, t, err);
+    }
+    if (st != VM_OK)
+        vm_error_prefix(err, "%s: [target]: ", c->path);
+    return st;
+}
+
+/* The path beside out_path with `suffix` in place of its extension. */
+static void sibling(const char *out_path, const char *suffix, char *buf, size_t n)
+{
+    const char *slash = strrchr(out_path, '/');
+    const char *dot = strrchr(out_path, '.');
+    const size_t stem = dot && (!slash || dot > slash) ? (size_t)(dot - out_path)
+                                                       : strlen(out_path);
+    snprintf(buf, n, "%.*s%s", (int)stem, out_path, suffix);
+}
+
+/* The best layout as a design file: explicit major edges by lattice coordinates, lines kept
+ * under the scene reader's limit by indented continuations. */
+static vm_status write_design_file(const char *path, const vm_mesh *mesh, const vm_design *d,
+                                   const vm_inverse_config *c, double objective, vm_error *err)
+{
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot create the design file", path);
+    fprintf(f, "# Found by 'veinmorph design %s' (objective %.6g: sum of relative L2 errors of\n"
+               "# the Gaussian curvature against the target). Cost sum 1/sqrt(R) = %.10g.\n",
+            c->path, objective, d->cost);
+    fprintf(f, "[design]\nfamily = explicit\nR0 = %.17g\nratio = %.17g\nmajor =", d->R0,
+            d->ratio);
+    int col = 7, first = 1;
+    for (int e = 0; e < mesh->n_edges; e++) {
+        if (!d->major[e])
+            continue;
+        const int *a = mesh->lattice + 2 * mesh->edges[2 * e];
+        const int *b = mesh->lattice + 2 * mesh->edges[2 * e + 1];
+        char item[64];
+        const int len = snprintf(item, sizeof item, "%d,%d-%d,%d", a[0], a[1], b[0], b[1]);
+        if (!first && col + 1 + len > 150) {
+            fputs("\n   ", f);
+            col = 3;
+        }
+        fprintf(f, " %s", item);
+        col += 1 + len;
+        first = 0;
+    }
+    fputc('\n', f);
+    if (fclose(f) != 0)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot write (disk full?)", path);
+    return VM_OK;
+}
+
+/* A scene that runs the layout: every non-design key the forward scene was given, then
+ * [design] file = the design file. */
+static vm_status write_scene_file(const char *path, const char *design_path, const vm_scene *sc,
+                                  vm_error *err)
+{
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot create the scene file", path);
+    fprintf(f, "# The forward scene of the inverse design with its best layout: veinmorph run "
+               "%s\n",
+            path);
+    const char *section = "";
+    const int n = vm_scene_n_params(sc);
+    for (int j = 0; j < n; j++) {
+        vm_scene_param p;
+        if (vm_scene_param_get(sc, j, &p) != VM_OK || !p.given)
+            continue;
+        if (!strcmp(p.section, "design") || !strcmp(p.section, "output"))
+            continue;
+        if (strcmp(section, p.section) != 0) {
+            fprintf(f, "[%s]\n", p.section);
+            section = p.section;
+        }
+        fprintf(f, "%s = %s\n", p.key, p.value);
+    }
+    const char *slash = strrchr(design_path, '/');
+    fprintf(f, "[design]\nfile = %s\n[output]\nstore = relative_fluid gaussian_curvature\n",
+            slash ? slash + 1 : design_path);
+    if (fclose(f) != 0)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot write (disk full?)", path);
+    return VM_OK;
+}
+
+static vm_status write_rows(hid_t loc, const char *name, int rows, int cols, const double *v,
+                            vm_error *err)
+{
+    const hsize_t d[2] = {(hsize_t)rows, (hsize_t)cols};
+    return vm_h5_write(loc, name, H5T_NATIVE_DOUBLE, cols ? 2 : 1, d, v, err);
+}
+
+static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_mesh *mesh,
+                              const vm_target *t, const vm_space *space, vm_error *err)
+{
+    vm_status st;
+    hid_t g;
+    if ((st = vm_h5_attr_int(file, "complete", 0, err)) != VM_OK ||
+        (st = vm_h5_attr_string(file, "version", VM_VERSION_STRING, err)) != VM_OK ||
+        (st = vm_h5_attr_string(file, "kind", "inverse design", err)) != VM_OK ||
+        (st = vm_h5_attr_string(file, "inverse_file", c->path, err)) != VM_OK)
+        return st;
+    if ((st = vm_h5_group(file, "mesh", &g, err)) != VM_OK)
+        return st;
+    const hsize_t n2[2] = {(hsize_t)mesh->n_nodes, 2}, e2[2] = {(hsize_t)mesh->n_edges, 2},
+                  f3[2] = {(hsize_t)mesh->n_faces, 3}, n1[1] = {(hsize_t)mesh->n_nodes};
+    if ((st = vm_h5_write(g, "xy", H5T_NATIVE_DOUBLE, 2, n2, mesh->xy, err)) == VM_OK &&
+        (st = vm_h5_write(g, "lattice", H5T_NATIVE_INT32, 2, n2, mesh->lattice, err)) == VM_OK &&
+        (st = vm_h5_write(g, "edges", H5T_NATIVE_INT32, 2, e2, mesh->edges, err)) == VM_OK &&
+        (st = vm_h5_write(g, "faces", H5T_NATIVE_INT32, 2, f3, mesh->faces, err)) == VM_OK &&
+        (st = vm_h5_write(g, "boundary", H5T_NATIVE_UINT8, 1, n1, mesh->boundary, err)) == VM_OK)
+        st = vm_h5_attr_int(g, "source", mesh->source, err);
+    H5Gclose(g);
+    if (st != VM_OK || (st = vm_h5_group(file, "target", &g, err)) != VM_OK)
+        return st;
+    if ((st = write_rows(g, "time", t->n_times, 0, t->times, err)) == VM_OK &&
+        (st = write_rows(g, "weight", t->n_times, 0, t->weights, err)) == VM_OK &&
+        (st = write_rows(g, "gaussian_curvature", t->n_times, t->n_nodes, t->K, err)) == VM_OK)
+        st = vm_h5_attr_string(g, "source",
+                               c->source == VM_TARGET_PRESET ? vm_target_preset_name(c->preset)
+                               : c->target_file                ? c->target_file
+                                                               : "",
+                               err);
+    H5Gclose(g);
+    if (st != VM_OK || (st = vm_h5_group(file, "search", &g, err)) != VM_OK)
+        return st;
+    const vm_space_params *sp = vm_space_get_params(space);
+    char names[VM_SPACE_MAX_DIM * 24] = "";
+    size_t len = 0;
+    for (int j = 0; j < vm_space_dim(space); j++)
+        len += (size_t)snprintf(names + len, sizeof names - len, "%s%s", j ? " " : "",
+                                vm_space_param_name(space, j));
+    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM];
+    vm_space_bounds(space, lo, hi);
+    if ((st = vm_h5_attr_string(g, "space", vm_space_kind_name(sp->kind), err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "family", vm_family_name(sp->family), err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "segments", sp->n_segments, err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "connect", vm_connect_name(sp->connect), err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "algorithm", c->search.algorithm, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "starts", c->search.n_starts, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "max_evals", c->search.max_evals, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "max_time", c->search.max_time, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "seed", (long long)c->search.seed, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "warm_every", c->warm_every, err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "param_names", names, err)) == VM_OK &&
+        (st = write_rows(g, "lower", vm_space_dim(space), 0, lo, err)) == VM_OK)
+        st = write_rows(g, "upper", vm_space_dim(space), 0, hi, err);
+    H5Gclose(g);
+    return st;
+}
+
+static vm_status write_best(hid_t file, const vm_search_summary *s, const vm_space *space,
+                            const vm_design *d, const vm_target *t, const char *design_file,
+                            vm_error *err)
+{
+    hid_t g;
+    vm_status st;
+    if (H5Lexists(file, "best", H5P_DEFAULT) > 0)
+        H5Ldelete(file, "best", H5P_DEFAULT);
+    if ((st = vm_h5_group(file, "best", &g, err)) != VM_OK)
+        return st;
+    const hsize_t e1[1] = {(hsize_t)d->n_edges};
+    if ((st = write_rows(g, "params", vm_space_dim(space), 0, s->best_x, err)) == VM_OK &&
+        (st = vm_h5_write(g, "major", H5T_NATIVE_UINT8, 1, e1, d->major, err)) == VM_OK &&
+        (st = vm_h5_write(g, "resistance", H5T_NATIVE_DOUBLE, 1, e1, d->resistance, err)) ==
+            VM_OK &&
+        (st = write_rows(g, "error", t->n_times, 0, s->best.error, err)) == VM_OK &&
+        (st = write_rows(g, "slope", t->n_times, 0, s->best.slope, err)) == VM_OK &&
+        (st = write_rows(g, "intercept", t->n_times, 0, s->best.intercept, err)) == VM_OK &&
+        (st = write_rows(g, "r", t->n_times, 0, s->best.r, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "objective", s->best_objective, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "start", s->best_start, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "cost", d->cost, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_major", d->n_major, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "ratio", d->ratio, err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "design_file", design_file, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_evals", s->n_evals, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_forward", s->n_forward, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_cache_hits", s->n_cache_hits, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_replayed", s->n_replayed, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_failed", s->n_failed, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "wall", s->wall, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "evals_per_second", s->evals_per_second, err)) == VM_OK)
+        st = vm_h5_attr_int(g, "stopped", s->stopped, err);
+    H5Gclose(g);
+    return st;
+}
+
+/* Reads the forward run's K at the target times and scores it. */
+static vm_status score_forward(hid_t g, const vm_target *t, vm_inverse_summary *sum,
+                               vm_error *err)
+{
+    const int N = t->n_nodes;
+    hid_t dt = H5Dopen2(g, "flow/time", H5P_DEFAULT);
+    hid_t dk = H5Dopen2(g, "shape/gaussian_curvature", H5P_DEFAULT);
+    vm_status st = VM_OK;
+    double *times = NULL, *K = NULL;
+    if (dt < 0 || dk < 0) {
+        st = vm_error_set(err, VM_ERR_INTERNAL, "forward run: no flow/time or curvature stored");
+        goto done;
+    }
+    hid_t sp = H5Dget_space(dt);
+    hsize_t T = 0;
+    H5Sget_simple_extent_dims(sp, &T, NULL);
+    H5Sclose(sp);
+    times = malloc(sizeof(double) * (T ? T : 1));
+    K = malloc(sizeof(double) * (T ? T : 1) * (size_t)N);
+    if (!times || !K) {
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        goto done;
+    }
+    if (T && (H5Dread(dt, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, times) < 0 ||
+              H5Dread(dk, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, K) < 0)) {
+        st = vm_error_set(err, VM_ERR_IO, "forward run: cannot read its curvature");
+        goto done;
+    }
+    double obj = 0.0;
+    for (int j = 0; j < t->n_times; j++) {
+        int row = -1;
+        for (hsize_t r = 0; r < T; r++)
+            if (fabs(times[r] - t->times[j]) <= 1e-9 * fmax(1.0, t->times[j]))
+                row = (int)r;
+        sum->forward_error[j] = row >= 0 ? vm_target_relative_error(t, j, K + (size_t)row * N)
+                                         : NAN;
+        obj += t->weights[j] * sum->forward_error[j];
+    }
+    sum->forward_objective = obj;
+    st = vm_h5_attr_double(g, "objective", obj, err);
+    if (st == VM_OK)
+        st = write_rows(g, "target_error", t->n_times, 0, sum->forward_error, err);
+done:
+    if (dt >= 0)
+        H5Dclose(dt);
+    if (dk >= 0)
+        H5Dclose(dk);
+    free(times);
+    free(K);
+    return st;
+}
+
+vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
+                         int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
+                         vm_error *err)
+{
+    memset(sum, 0, sizeof *sum);
+    sum->forward_objective = NAN;
+    vm_scene *scene = NULL, *best_scene = NULL;
+    vm_mesh *mesh = NULL;
+    vm_target *target = NULL;
+    vm_space *space = NULL;
+    vm_space_work *work = NULL;
+    vm_design *best = NULL;
+    vm_trial_log *log = NULL;
+    vm_replay replay;
+    memset(&replay, 0, sizeof replay);
+    vm_run_state *run = NULL;
+    hid_t file = H5I_INVALID_HID;
+    vm_status search_st = VM_OK;
+
+    vm_status st = vm_scene_load(c->scene_file, (const char *const *)c->scene_overrides,
+                                 c->n_scene_overrides, &scene, err);
+    if (st != VM_OK)
+        goto done;
+    if (!scene->mechanics.enabled || scene->mechanics.fluid_field_file) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s: the forward scene %s must solve shapes from its own flow network "
+                          "(mechanics.enabled = true, no mechanics.fluid_field)",
+                          c->path, c->scene_file ? c->scene_file : "(defaults)");
+        goto done;
+    }
+    if ((st = vm_mesh_create(scene->mesh.midline, scene->mesh.half_rows, &mesh, err)) != VM_OK ||
+        (st = build_target(c, mesh, &target, err)) != VM_OK)
+        goto done;
+    for (int j = 0; j < target->n_times; j++) {
+        const double q = target->times[j] / scene->flow.output_every;
+        if (fabs(q - round(q)) > 1e-9 * fmax(1.0, q) ||
+            target->times[j] > scene->flow.t_end * (1 + 1e-12)) {
+            st = vm_error_set(err, VM_ERR_INVALID,
+                              "%s: [target] times: t = %g must be an output time of the scene "
+                              "(a multiple of flow.output_every = %g, at most flow.t_end = %g)",
+                              c->path, target->times[j], scene->flow.output_every,
+                              scene->flow.t_end);
+            goto done;
+        }
+    }
+    vm_space_params spp = c->space;
+    spp.R0 = scene->design.R0;
+    spp.ratio = scene->design.ratio;
+    if (!(spp.ratio_hi > spp.ratio_lo))
+        spp.ratio_lo = spp.ratio_hi = spp.ratio;
+    if ((st = vm_space_create(mesh, &spp, &space, err)) != VM_OK) {
+        vm_error_prefix(err, "%s: [search]: ", c->path);
+        goto done;
+    }
+    for (int b = 0; b < c->n_bounds; b++)
+        if ((st = vm_space_set_bounds(space, c->bounds[b].name, c->bounds[b].lo, c->bounds[b].hi,
+                                      err)) != VM_OK) {
+            if (c->bounds[b].line)
+                vm_error_prefix(err, "%s:%d: [bounds] %s: ", c->path, c->bounds[b].line,
+                                c->bounds[b].name);
+            else
+                vm_error_prefix(err, "--set bounds.%s: ", c->bounds[b].name);
+            goto done;
+        }
+    vm_forward_config fc;
+    if ((st = forward_config_from_scene(scene, c->warm_every, &fc, err)) != VM_OK)
+        goto done;
+    const vm_forward_model model = vm_forward_real(&fc);
+    vm_search_params sp = c->search;
+    sp.n_threads = n_threads;
+    if ((st = vm_search_params_check(&sp, err)) != VM_OK)
+        goto done;
+
+    /* The output file: new, or the log of the search to resume. */
+    vm_h5_quiet();
+    const int D = vm_space_dim(space);
+    if (resume) {
+        file = H5Fopen(out_path, H5F_ACC_RDWR, H5P_DEFAULT);
+        if (file < 0) {
+            st = vm_error_set(err, VM_ERR_IO, "%s: cannot open the trial log to resume", out_path);
+            goto done;
+        }
+        if ((st = vm_trial_log_read(file, D, target->n_times, &replay, err)) != VM_OK ||
+            (st = vm_trial_log_open(file, file, D, mesh->n_edges, target->n_times, 1, &log,
+                                    err)) != VM_OK) {
+            vm_error_prefix(err, "%s: resume: ", out_path);
+            goto done;
+        }
+        for (const char *g = "forward"; g; g = NULL)
+            if (H5Lexists(file, g, H5P_DEFAULT) > 0)
+                H5Ldelete(file, g, H5P_DEFAULT);
+    } else {
+        if ((st = vm_h5_create(out_path, &file, err)) != VM_OK ||
+            (st = write_header(file, c, mesh, target, space, err)) != VM_OK ||
+            (st = vm_trial_log_open(file, file, D, mesh->n_edges, target->n_times, 0, &log,
+                                    err)) != VM_OK)
+            goto done;
+        H5Fflush(file, H5F_SCOPE_GLOBAL);
+    }
+
+    stage(hooks, "searching");
+    log_ctx lc = {log, hooks};
+    vm_search_hooks sh = {.trial = on_trial,
+                          .user = &lc,
+                          .stop = hooks ? hooks->stop : NULL,
+                          .replay = replay.n ? &replay : NULL};
+    search_st = vm_search(space, target, &model, &sp, &sh, &sum->search, err);
+    if (search_st < 0) {
+        st = search_st;
+        goto done;
+    }
+    if (!isfinite(sum->search.best_objective)) {
+        st = vm_error_set(err, VM_ERR_NUMERIC,
+                          "no candidate layout could be evaluated (%ld evaluations, %ld failed)",
+                          sum->search.n_evals, sum->search.n_failed);
+        goto done;
+    }
+
+    /* The best layout, as data, a design file and a scene. */
+    if ((st = vm_space_work_create(space, &work, err)) != VM_OK ||
+        (st = vm_space_design(space, work, sum->search.best_x, &best, err)) != VM_OK)
+        goto done;
+    sibling(out_path, "_best.ini", sum->design_file, sizeof sum->design_file);
+    sibling(out_path, "_best_scene.ini", sum->scene_file, sizeof sum->scene_file);
+    if ((st = write_design_file(sum->design_file, mesh, best, c, sum->search.best_objective,
+                                err)) != VM_OK ||
+        (st = write_scene_file(sum->scene_file, sum->design_file, scene, err)) != VM_OK ||
+        (st = write_best(file, &sum->search, space, best, target, sum->design_file, err)) !=
+            VM_OK)
+        goto done;
+    H5Fflush(file, H5F_SCOPE_GLOBAL);
+
+    /* A forward run of it, exactly as `veinmorph run BEST_SCENE` does it. */
+    if (c->forward) {
+        stage(hooks, "forward run of the best layout");
+        hid_t g;
+        if ((st = vm_scene_load(sum->scene_file, NULL, 0, &best_scene, err)) != VM_OK) {
+            vm_error_prefix(err, "reading back the best layout: ");
+            goto done;
+        }
+        if ((st = vm_run_prepare(best_scene, &run, err)) != VM_OK ||
+            (st = vm_h5_group(file, "forward", &g, err)) != VM_OK)
+            goto done;
+        vm_run_hooks rh = {.stop = NULL};
+        vm_run_summary rs;
+        st = vm_run_execute(run, g, file, &rh, &rs, err);
+        if (st == VM_OK)
+            st = score_forward(g, target, sum, err);
+        H5Gclose(g);
+        if (st != VM_OK)
+            goto done;
+    }
+    st = vm_h5_attr_int(file, "complete", search_st == VM_OK, err);
+done:
+    if (st == VM_OK && search_st == VM_WARN_STOPPED)
+        st = VM_WARN_STOPPED;
+    vm_run_state_destroy(run);
+    vm_scene_destroy(best_scene);
+    vm_trial_log_close(log);
+    vm_replay_free(&replay);
+    if (file >= 0 && H5Fclose(file) < 0 && st >= 0)
+        st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
+    vm_design_destroy(best);
+    vm_space_work_destroy(work);
+    vm_space_destroy(space);
+    vm_target_destroy(target);
+    vm_mesh_destroy(mesh);
+    vm_scene_destroy(scene);
+    return st;
+}
