@@ -27,6 +27,23 @@ cli_sources = files(
   'cli/cmd_info.c',
 )
 
+# The inverse design's real forward evaluation, its whole run and 'veinmorph design' need the
+# flow and shape solvers and the run pipeline (src/pipeline/run.c); until those are in the
+# build only the search machinery is (it runs on the mock forward model).
+fs = import('fs')
+have_forward = (fs.exists('model/flow.c') and fs.exists('model/shape.c') and
+                fs.exists('model/curvature.c'))
+if have_forward
+  pipeline_sources += files(
+    'pipeline/inverse_forward.c',
+    'pipeline/inverse_run.c',
+  )
+  cli_sources += files(
+    'cli/cmd_design.c',
+  )
+  add_project_arguments('-DVM_HAVE_DESIGN', language : 'c')
+endif
+
 libveinmorph = static_library('veinmorph',
   model_sources + io_sources + pipeline_sources,
   include_directories : [inc, build_inc],

@@ -6,6 +6,11 @@ test_programs = {
   'scene' : 'test_scene.c',
 }
 
+# The inverse design against the real forward model, once flow and shape are in the build.
+if have_forward
+  test_programs += {'inverse_forward' : 'test_inverse_forward.c'}
+endif
+
 foreach name, src : test_programs
   exe = executable('test_' + name, src,
     include_directories : [inc, build_inc],

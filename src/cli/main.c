@@ -18,6 +18,7 @@ static const char main_help[] =
     "commands:\n"
     "  run SCENE.ini [-o OUT.h5] [--set S.K=V ...] [--quiet]   run one scene\n"
     "  info OUT.h5                                            describe a result file\n"
+    "  design INVERSE.ini [-o OUT.h5] [-j N] [--resume]       inverse design of the layout\n"
     "  export-spice SCENE.ini -o NET.cir                      the flow network as SPICE\n"
     "  bench flow|shape [options]                             error-versus-time tables\n"
     "\n"
@@ -60,6 +61,9 @@ typedef struct command {
 
 static const command commands[] = {
     {"info", vm_cli_info},
+#ifdef VM_HAVE_DESIGN
+    {"design", vm_cli_design},
+#endif
 };
 
 int main(int argc, char **argv)

@@ -77,6 +77,7 @@ static vm_status real_create(const void *config, const vm_mesh *mesh, const vm_t
             r->target_of[r->n_steps++] = j++;
         }
     }
+    /* Checks the shape parameters now, so a bad scene fails before the search starts. */
     if ((st = vm_shape_create(mesh, &cfg->shape, &r->shape, err)) != VM_OK)
         goto fail;
     *out = r;
@@ -94,7 +95,16 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
     vm_status st = vm_flow_create(r->mesh, d->resistance, &r->cfg->flow, &flow, err);
     if (st != VM_OK)
         return st;
-    vm_shape_reset(r->shape);
+    /* A fresh shape workspace per evaluation: a reused one carries solver state (factor
+     * reuse, shifts) from earlier designs, and the result of an evaluation must depend on
+     * its design alone, or the search would depend on the thread count. The set-up
+     * (pattern, symbolic analysis) is small beside the solves. */
+    vm_shape_destroy(r->shape);
+    r->shape = NULL;
+    if ((st = vm_shape_create(r->mesh, &r->cfg->shape, &r->shape, err)) != VM_OK) {
+        vm_flow_destroy(flow);
+        return st;
+    }
     out->converged = 1;
     out->n_solves = 0;
     for (int s = 0; s < r->n_steps; s++) {

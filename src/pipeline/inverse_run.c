@@ -333,6 +333,8 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
 {
     memset(sum, 0, sizeof *sum);
     sum->forward_objective = NAN;
+    for (int j = 0; j < VM_TARGET_MAX_TIMES; j++)
+        sum->forward_error[j] = NAN;
     vm_scene *scene = NULL, *best_scene = NULL;
     vm_mesh *mesh = NULL;
     vm_target *target = NULL;
