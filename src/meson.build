@@ -3,6 +3,11 @@ model_sources = files(
   'model/status.c',
   'model/mesh.c',
   'model/design.c',
+  'model/energy.c',
+  'model/shape.c',
+  'model/newton.c',
+  'model/lbfgs.c',
+  'model/curvature.c',
 )
 
 io_sources = files(
@@ -25,6 +30,7 @@ pipeline_sources = files(
 cli_sources = files(
   'cli/main.c',
   'cli/cmd_info.c',
+  'cli/cmd_bench_shape.c',
 )
 
 # The inverse design's real forward evaluation, its whole run and 'veinmorph design' need the
@@ -50,3 +56,6 @@ libveinmorph = static_library('veinmorph',
   dependencies : deps,
   gnu_symbol_visibility : 'hidden',
   install : true)
+
+# The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.
+cmd_bench_shape_source = files('cli/cmd_bench_shape.c')

@@ -4,6 +4,9 @@ test_programs = {
   'design' : 'test_design.c',
   'inverse' : 'test_inverse.c',
   'scene' : 'test_scene.c',
+  'energy' : 'test_energy.c',
+  'shape' : 'test_shape.c',
+  'curvature' : 'test_curvature.c',
 }
 
 # The inverse design against the real forward model, once flow and shape are in the build.
