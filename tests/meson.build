@@ -22,3 +22,12 @@ foreach name, src : test_programs
   test(name, exe, suite : 'unit', timeout : 300,
     env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
+
+# The inverse design's benchmark (figures, not pass/fail): meson test --benchmark -C build
+if have_forward
+  bench_inverse = executable('bench_inverse', '../bench/bench_inverse.c',
+    include_directories : [inc, build_inc],
+    link_with : libveinmorph,
+    dependencies : deps)
+  benchmark('inverse', bench_inverse, timeout : 3600)
+endif
