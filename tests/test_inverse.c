@@ -752,6 +752,88 @@ out:
     vm_space_destroy(space);
 }
 
+/* ---------- inverse-design files ---------- */
+
+static vm_status load_text(const char *text, vm_inverse_config **cfg, vm_error *err)
+{
+    char path[] = "/tmp/vm_inverse_ini_XXXXXX";
+    FILE *f = fdopen(mkstemp(path), "w");
+    fputs(text, f);
+    fclose(f);
+    const vm_status st = vm_inverse_config_load(path, NULL, 0, cfg, err);
+    unlink(path);
+    return st;
+}
+
+static void test_config(void)
+{
+    vm_inverse_config *c = NULL;
+    vm_error err;
+    CHECK(load_text("[scene]\nfile = s.ini\n[target]\nsource = preset\npreset = saddle\n"
+                    "amplitude = 0.02\ntimes = 10 25\nweights = 1 2\n[search]\nspace = segments\n"
+                    "segments = 3\nalgorithm = GN_ISRES\nmax_evals = 50\nstarts = 3\n"
+                    "[bounds]\nlength = 2 9\nratio = 100 1000\n",
+                    &c, &err) == VM_OK,
+          "%s", err.message);
+    if (c) {
+        CHECK(c->preset == VM_PRESET_SADDLE && c->amplitude == 0.02 && c->n_times == 2 &&
+                  c->times[1] == 25 && c->weights[1] == 2,
+              "target keys");
+        CHECK(c->space.kind == VM_SPACE_SEGMENTS && c->space.n_segments == 3 &&
+                  !strcmp(c->search.algorithm, "GN_ISRES") && c->search.max_evals == 50 &&
+                  c->search.n_starts == 3,
+              "search keys");
+        CHECK(c->n_bounds == 1 && c->bounds[0].lo == 2 && c->bounds[0].line == 16 &&
+                  c->space.ratio_lo == 100 && c->space.ratio_hi == 1000,
+              "bounds");
+        CHECK(c->scene_file && strstr(c->scene_file, "/tmp/s.ini"), "scene path resolved: %s",
+              c->scene_file);
+    }
+    vm_inverse_config_destroy(c);
+    struct {
+        const char *text, *needle;
+    } bad[] = {
+        {"[search]\nalgorithm = LN_FOO\n", ":2: [search] algorithm = LN_FOO"},
+        {"[search]\nalgorithm = LN_FOO\n", "LN_SBPLX"},
+        {"[bounds]\nlength = 5 3\n", "empty range"},
+        {"[bounds]\nlength = 5\n", "two numbers"},
+        {"[target]\ntimes = 10\nweights = 1 2\n", "2 weights for 1 times"},
+        {"[target]\nsource = file\n", "needs [target] file"},
+        {"[target]\namplitude = 0\n", "nonzero"},
+        {"[search]\nstarts = 0\n", "[search] starts = 0"},
+        {"[search]\nfamily = uniform\n", "fork, leaf, loop"},
+        {"[search]\nspeed = 3\n", "unknown key"},
+        {"[flow]\ndt = 1\n", "unknown section [flow]"},
+        {"[search]\nstarts = 2\nstarts = 3\n", "twice"},
+    };
+    for (size_t j = 0; j < sizeof bad / sizeof bad[0]; j++) {
+        c = NULL;
+        vm_error_clear(&err);
+        const vm_status st = load_text(bad[j].text, &c, &err);
+        CHECK(st < 0 && !c && strstr(err.message, bad[j].needle), "case %zu: %s", j,
+              err.message);
+        vm_inverse_config_destroy(c);
+    }
+    /* --set: inverse keys are taken, scene keys passed on. */
+    char path[] = "/tmp/vm_inverse_ini_XXXXXX";
+    FILE *f = fdopen(mkstemp(path), "w");
+    fputs("[search]\nstarts = 2\n", f);
+    fclose(f);
+    const char *sets[3] = {"search.starts=5", "flow.t_end=30", "bounds.row_offset=0 0"};
+    CHECK(vm_inverse_config_load(path, sets, 3, &c, &err) == VM_OK, "%s", err.message);
+    if (c)
+        CHECK(c->search.n_starts == 5 && c->n_scene_overrides == 1 &&
+                  !strcmp(c->scene_overrides[0], "flow.t_end=30") && c->n_bounds == 1,
+              "--set");
+    vm_inverse_config_destroy(c);
+    const char *badset[1] = {"search.algorithm=GN_FOO"};
+    c = NULL;
+    CHECK(vm_inverse_config_load(path, badset, 1, &c, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "--set search.algorithm=GN_FOO"),
+          "--set error: %s", err.message);
+    unlink(path);
+}
+
 int main(void)
 {
     vm_mesh *m = NULL;
@@ -766,6 +848,7 @@ int main(void)
     test_connect(m);
     test_targets(m);
     test_search_params();
+    test_config();
     test_driver(m);
     vm_mesh_destroy(m);
     return vm_test_summary("inverse");
