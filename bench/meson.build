@@ -11,3 +11,8 @@ bench_flow_exe = executable('bench_flow',
   link_with : libveinmorph,
   dependencies : deps)
 benchmark('flow', bench_flow_exe, timeout : 1800)
+bench_inverse_exe = executable('bench_inverse', 'bench_inverse.c',
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps)
+benchmark('inverse', bench_inverse_exe, timeout : 3600)

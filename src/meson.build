@@ -24,6 +24,14 @@ io_sources = files(
 
 pipeline_sources = files(
   'pipeline/run.c',
+  'pipeline/inverse_space.c',
+  'pipeline/inverse_target.c',
+  'pipeline/inverse_eval.c',
+  'pipeline/inverse_search.c',
+  'pipeline/inverse_log.c',
+  'pipeline/inverse_config.c',
+  'pipeline/inverse_forward.c',
+  'pipeline/inverse_run.c',
 )
 
 cli_sources = files(
@@ -33,6 +41,7 @@ cli_sources = files(
   'cli/cmd_bench.c',
   'cli/cmd_bench_shape.c',
   'cli/cmd_bench_flow.c',
+  'cli/cmd_design.c',
 )
 
 libveinmorph = static_library('veinmorph',

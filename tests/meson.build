@@ -5,10 +5,12 @@ test_programs = {
   'spice' : 'test_spice.c',
   'design' : 'test_design.c',
   'run' : 'test_run.c',
+  'inverse' : 'test_inverse.c',
   'scene' : 'test_scene.c',
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
+  'inverse_forward' : 'test_inverse_forward.c',
 }
 
 foreach name, src : test_programs
@@ -19,3 +21,4 @@ foreach name, src : test_programs
   test(name, exe, suite : 'unit', timeout : 300,
     env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
+

@@ -22,5 +22,6 @@ int vm_cli_run(int argc, char **argv);
 int vm_cli_bench(int argc, char **argv);
 int vm_cli_bench_flow(int argc, char **argv);
 int vm_cli_bench_shape(int argc, char **argv);
+int vm_cli_design(int argc, char **argv);
 
 #endif
