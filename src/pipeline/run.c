@@ -313,6 +313,95 @@ static int in_window(const vm_scene *sc, double t)
     return t >= sc->analysis.regression_t_min - slack && t <= sc->analysis.regression_t_max + slack;
 }
 
+/* What one output time produced, gathered before it is written. */
+typedef struct time_record {
+    double t;
+    const double *pressure, *fluid, *w;  /* NULL when not computed */
+    int shape_done;
+    vm_shape_report rep;
+    const double *positions;
+    const double *K;                     /* NULL when curvature is off */
+    int regressed;
+    vm_regression reg;
+} time_record;
+
+/* Appends one output time to every open series. Called inside the HDF5 critical section. */
+static vm_status write_time(run_files *f, const time_record *r, vm_error *err)
+{
+    vm_status st;
+    if ((st = put(&f->time, &r->t, err)) != VM_OK)
+        return st;
+    if (r->pressure && ((st = put(&f->pressure, r->pressure, err)) != VM_OK ||
+                        (st = put(&f->fluid, r->fluid, err)) != VM_OK))
+        return st;
+    if ((st = put(&f->relative, r->w, err)) != VM_OK)
+        return st;
+    if (r->shape_done) {
+        const unsigned char conv = (unsigned char)r->rep.converged;
+        const int iters = r->rep.iterations;
+        if ((st = put(&f->positions, r->positions, err)) != VM_OK ||
+            (st = put(&f->energy, &r->rep.energy, err)) != VM_OK ||
+            (st = put(&f->e_stretch, &r->rep.energy_stretch, err)) != VM_OK ||
+            (st = put(&f->e_bend, &r->rep.energy_bend, err)) != VM_OK ||
+            (st = put(&f->gnorm, &r->rep.grad_inf, err)) != VM_OK ||
+            (st = put(&f->iters, &iters, err)) != VM_OK ||
+            (st = put(&f->converged, &conv, err)) != VM_OK)
+            return st;
+    }
+    if (r->K && (st = put(&f->curvature, r->K, err)) != VM_OK)
+        return st;
+    if (r->regressed && ((st = put(&f->r_time, &r->t, err)) != VM_OK ||
+                         (st = put(&f->r_slope, &r->reg.slope, err)) != VM_OK ||
+                         (st = put(&f->r_intercept, &r->reg.intercept, err)) != VM_OK ||
+                         (st = put(&f->r_r, &r->reg.r, err)) != VM_OK))
+        return st;
+    return VM_OK;
+}
+
+/* Everything written before the first output time. Inside the HDF5 critical section. */
+static vm_status write_head(const vm_run_state *s, hid_t loc, run_files *f, vm_error *err)
+{
+    const vm_scene *sc = s->scene;
+    vm_status st;
+    if ((st = vm_h5_attr_int(loc, "complete", 0, err)) != VM_OK ||
+        (st = vm_h5_attr_string(loc, "version", VM_VERSION_STRING, err)) != VM_OK ||
+        (st = write_params(sc, loc, err)) != VM_OK || (st = write_mesh(s->mesh, loc, err)) != VM_OK)
+        return st;
+    if (s->design && (st = write_design(s->design, loc, err)) != VM_OK)
+        return st;
+    if ((st = open_series(s, loc, f, err)) != VM_OK)
+        return st;
+    if (!s->flow)
+        return vm_h5_attr_string(f->g_flow, "source", "prescribed", err);
+    if ((st = vm_h5_attr_string(f->g_flow, "integrator",
+                                vm_integrator_name(s->flow_params.integrator), err)) != VM_OK ||
+        (st = vm_h5_attr_double(f->g_flow, "dt", s->flow_params.dt, err)) != VM_OK)
+        return st;
+    return vm_h5_attr_string(f->g_flow, "initial", sc->flow.initial, err);
+}
+
+/* Summary attributes written after the last output time. Inside the HDF5 critical section. */
+static vm_status write_tail(const vm_run_state *s, hid_t loc, const run_files *f,
+                            const vm_run_summary *sum, int fitted, vm_error *err)
+{
+    vm_status st;
+    if (fitted && ((st = vm_h5_attr_double(f->g_flow, "tau", sum->tau, err)) != VM_OK ||
+                   (st = vm_h5_attr_double(f->g_flow, "tau_a", sum->tau_a, err)) != VM_OK ||
+                   (st = vm_h5_attr_double(f->g_flow, "tau_B", sum->tau_B, err)) != VM_OK ||
+                   (st = vm_h5_attr_double(f->g_flow, "tau_residual", sum->tau_residual, err)) !=
+                       VM_OK))
+        return st;
+    if ((st = vm_h5_attr_double(loc, "wall_flow", sum->wall_flow, err)) != VM_OK ||
+        (st = vm_h5_attr_double(loc, "wall_shape", sum->wall_shape, err)) != VM_OK ||
+        (st = vm_h5_attr_double(loc, "wall_analysis", sum->wall_analysis, err)) != VM_OK ||
+        (st = vm_h5_attr_double(loc, "wall_total", sum->wall_total, err)) != VM_OK)
+        return st;
+    if (s->shape)
+        return vm_h5_attr_double(
+            loc, "h", vm_shape_thickness(s->shape_params.eps, s->shape_params.kappa), err);
+    return VM_OK;
+}
+
 vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_run_hooks *hooks,
                          vm_run_summary *summary, vm_error *err)
 {
@@ -337,130 +426,107 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         goto done;
     }
-
-    if ((st = vm_h5_attr_int(loc, "complete", 0, err)) != VM_OK ||
-        (st = vm_h5_attr_string(loc, "version", VM_VERSION_STRING, err)) != VM_OK ||
-        (st = write_params(sc, loc, err)) != VM_OK || (st = write_mesh(mesh, loc, err)) != VM_OK)
+    /* HDF5 from Debian is not thread-safe: every HDF5 call of the library happens inside
+     * this one named critical section, so sweeps may run cases in parallel threads. */
+#pragma omp critical(vm_hdf5)
+    st = write_head(s, loc, &f, err);
+    if (st != VM_OK)
         goto done;
-    if (s->design && (st = write_design(s->design, loc, err)) != VM_OK)
-        goto done;
-    if ((st = open_series(s, loc, &f, err)) != VM_OK)
-        goto done;
-    if (s->flow) {
-        if ((st = vm_h5_attr_string(f.g_flow, "integrator",
-                                    vm_integrator_name(s->flow_params.integrator), err)) != VM_OK ||
-            (st = vm_h5_attr_double(f.g_flow, "dt", s->flow_params.dt, err)) != VM_OK ||
-            (st = vm_h5_attr_string(f.g_flow, "initial", sc->flow.initial, err)) != VM_OK)
-            goto done;
-    } else if ((st = vm_h5_attr_string(f.g_flow, "source", "prescribed", err)) != VM_OK) {
-        goto done;
-    }
 
     double last_flush = now();
     int stopped = 0;
     for (int j = 0; j < T; j++) {
-        const double t = j * s->dt_out;
-        const double *w;
+        time_record rec;
+        memset(&rec, 0, sizeof rec);
+        rec.t = j * s->dt_out;
         double t0 = now();
         if (s->flow) {
-            if ((st = vm_flow_advance(s->flow, t, err)) != VM_OK)
+            if ((st = vm_flow_advance(s->flow, rec.t, err)) != VM_OK)
                 goto done;
-            w = vm_flow_relative_fluid(s->flow);
+            rec.w = vm_flow_relative_fluid(s->flow);
+            rec.pressure = vm_flow_pressure(s->flow);
+            rec.fluid = vm_flow_fluid(s->flow);
         } else {
-            w = s->field + (size_t)j * (size_t)N;
+            rec.w = s->field + (size_t)j * (size_t)N;
         }
         double mw = 0.0;
         for (int v = 0; v < N; v++)
-            mw += w[v];
+            mw += rec.w[v];
         mw /= N;
-        times[j] = t;
+        times[j] = rec.t;
         mean_w[j] = mw;
-        if ((st = put(&f.time, &t, err)) != VM_OK)
-            goto done;
-        if (s->flow && ((st = put(&f.pressure, vm_flow_pressure(s->flow), err)) != VM_OK ||
-                        (st = put(&f.fluid, vm_flow_fluid(s->flow), err)) != VM_OK))
-            goto done;
-        if ((st = put(&f.relative, w, err)) != VM_OK)
-            goto done;
         sum.wall_flow += now() - t0;
 
-        vm_run_progress prog = {.index = j, .n_outputs = T, .t = t, .mean_w = mw};
+        vm_run_progress prog = {.index = j, .n_outputs = T, .t = rec.t, .mean_w = mw};
+        int give_up = 0;
+        vm_error serr;
+        vm_error_clear(&serr);
         if (s->shape) {
             t0 = now();
-            vm_shape_report rep;
-            if ((st = vm_shape_set_fluid(s->shape, w, err)) != VM_OK)
+            if ((st = vm_shape_set_fluid(s->shape, rec.w, err)) != VM_OK)
                 goto done;
-            vm_error serr;
-            vm_error_clear(&serr);
-            const vm_status rs = vm_shape_relax(s->shape, &rep, &serr);
+            const vm_status rs = vm_shape_relax(s->shape, &rec.rep, &serr);
             if (rs < 0) {
-                st = vm_error_set(err, rs, "t = %g: shape solve failed: %s", t, serr.message);
+                st = vm_error_set(err, rs, "t = %g: shape solve failed: %s", rec.t, serr.message);
                 goto done;
             }
+            rec.shape_done = 1;
+            rec.positions = vm_shape_positions(s->shape);
             sum.n_shapes++;
-            sum.n_converged += rep.converged;
+            sum.n_converged += rec.rep.converged;
             prog.shape_done = 1;
-            prog.converged = rep.converged;
-            prog.iterations = rep.iterations;
-            const unsigned char conv = (unsigned char)rep.converged;
-            const int iters = rep.iterations;
-            if ((st = put(&f.positions, vm_shape_positions(s->shape), err)) != VM_OK ||
-                (st = put(&f.energy, &rep.energy, err)) != VM_OK ||
-                (st = put(&f.e_stretch, &rep.energy_stretch, err)) != VM_OK ||
-                (st = put(&f.e_bend, &rep.energy_bend, err)) != VM_OK ||
-                (st = put(&f.gnorm, &rep.grad_inf, err)) != VM_OK ||
-                (st = put(&f.iters, &iters, err)) != VM_OK ||
-                (st = put(&f.converged, &conv, err)) != VM_OK)
-                goto done;
+            prog.converged = rec.rep.converged;
+            prog.iterations = rec.rep.iterations;
             sum.wall_shape += now() - t0;
-            if (!rep.converged && s->stop_on_failure) {
-                st = vm_error_set(err, VM_WARN_NOT_CONVERGED,
-                                  "t = %g: shape solve did not converge (gradient %.3g > gtol "
-                                  "%.3g after %d iterations): %s; stopping as "
-                                  "mechanics.on_failure = stop",
-                                  t, rep.grad_inf, s->shape_params.gtol, rep.iterations,
-                                  serr.message);
-                goto done;
-            }
+            give_up = !rec.rep.converged && s->stop_on_failure;
             t0 = now();
-            if (sc->analysis.curvature) {
-                if ((st = vm_gaussian_curvature(&surf, vm_shape_positions(s->shape), K, NULL,
-                                                err)) != VM_OK ||
-                    (st = put(&f.curvature, K, err)) != VM_OK)
+            if (sc->analysis.curvature && !give_up) {
+                if ((st = vm_gaussian_curvature(&surf, rec.positions, K, NULL, err)) != VM_OK)
                     goto done;
-                if (f.r_time.dset >= 0 && in_window(sc, t)) {
-                    vm_regression reg;
+                rec.K = K;
+                if (f.r_time.dset >= 0 && in_window(sc, rec.t)) {
                     vm_error rerr;
                     const vm_status rs2 =
-                        vm_regression_fit(w, K, mesh->boundary, N, work, &reg, &rerr);
+                        vm_regression_fit(rec.w, K, mesh->boundary, N, work, &rec.reg, &rerr);
                     if (rs2 == VM_ERR_NUMERIC) {
                         /* w does not vary over the interior: the line is undefined. */
-                        reg.slope = reg.intercept = reg.r = NAN;
+                        rec.reg.slope = rec.reg.intercept = rec.reg.r = NAN;
                     } else if (rs2 != VM_OK) {
-                        st = vm_error_set(err, rs2, "t = %g: regression: %s", t, rerr.message);
+                        st = vm_error_set(err, rs2, "t = %g: regression: %s", rec.t, rerr.message);
                         goto done;
                     }
-                    if ((st = put(&f.r_time, &t, err)) != VM_OK ||
-                        (st = put(&f.r_slope, &reg.slope, err)) != VM_OK ||
-                        (st = put(&f.r_intercept, &reg.intercept, err)) != VM_OK ||
-                        (st = put(&f.r_r, &reg.r, err)) != VM_OK)
-                        goto done;
-                    if (isfinite(reg.r) && !(reg.r <= sum.peak_r)) {
-                        sum.peak_r = reg.r;
-                        sum.peak_r_time = t;
+                    rec.regressed = 1;
+                    if (isfinite(rec.reg.r) && !(rec.reg.r <= sum.peak_r)) {
+                        sum.peak_r = rec.reg.r;
+                        sum.peak_r_time = rec.t;
                     }
                 }
             }
             sum.wall_analysis += now() - t0;
         }
+        const int flush = flush_file >= 0 && now() - last_flush > 1.0;
+#pragma omp critical(vm_hdf5)
+        {
+            st = write_time(&f, &rec, err);
+            if (st == VM_OK && flush)
+                H5Fflush(flush_file, H5F_SCOPE_GLOBAL);
+        }
+        if (st != VM_OK)
+            goto done;
+        if (flush)
+            last_flush = now();
         sum.n_outputs = j + 1;
+        if (give_up) {
+            st = vm_error_set(err, VM_WARN_NOT_CONVERGED,
+                              "t = %g: shape solve did not converge (gradient %.3g > gtol %.3g "
+                              "after %d iterations): %s; stopping as mechanics.on_failure = stop",
+                              rec.t, rec.rep.grad_inf, s->shape_params.gtol, rec.rep.iterations,
+                              serr.message);
+            goto done;
+        }
         prog.elapsed = now() - t_start;
         if (hooks && hooks->progress)
             hooks->progress(hooks->user, &prog);
-        if (flush_file >= 0 && now() - last_flush > 1.0) {
-            H5Fflush(flush_file, H5F_SCOPE_GLOBAL);
-            last_flush = now();
-        }
         if (hooks && hooks->stop && *hooks->stop) {
             stopped = 1;
             break;
@@ -468,12 +534,14 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
     }
 
     /* Time constant of the mean fluid content, over the output times t >= 1 (MODEL §2). */
+    int fitted = 0;
     if (s->flow && sc->analysis.tau_fit && !stopped) {
         int first = 0;
         while (first < sum.n_outputs && times[first] < 1.0 - 1e-9)
             first++;
         vm_tau_fit fit;
         vm_error ferr;
+        fitted = 1;
         if (sum.n_outputs - first >= 4 &&
             vm_fit_tau(times + first, mean_w + first, sum.n_outputs - first, &fit, &ferr) ==
                 VM_OK) {
@@ -482,21 +550,11 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             sum.tau_B = fit.B;
             sum.tau_residual = fit.residual;
         }
-        if ((st = vm_h5_attr_double(f.g_flow, "tau", sum.tau, err)) != VM_OK ||
-            (st = vm_h5_attr_double(f.g_flow, "tau_a", sum.tau_a, err)) != VM_OK ||
-            (st = vm_h5_attr_double(f.g_flow, "tau_B", sum.tau_B, err)) != VM_OK ||
-            (st = vm_h5_attr_double(f.g_flow, "tau_residual", sum.tau_residual, err)) != VM_OK)
-            goto done;
     }
     sum.wall_total = now() - t_start;
-    if ((st = vm_h5_attr_double(loc, "wall_flow", sum.wall_flow, err)) != VM_OK ||
-        (st = vm_h5_attr_double(loc, "wall_shape", sum.wall_shape, err)) != VM_OK ||
-        (st = vm_h5_attr_double(loc, "wall_analysis", sum.wall_analysis, err)) != VM_OK ||
-        (st = vm_h5_attr_double(loc, "wall_total", sum.wall_total, err)) != VM_OK)
-        goto done;
-    if (s->shape && (st = vm_h5_attr_double(loc, "h", vm_shape_thickness(s->shape_params.eps,
-                                                                         s->shape_params.kappa),
-                                            err)) != VM_OK)
+#pragma omp critical(vm_hdf5)
+    st = write_tail(s, loc, &f, &sum, fitted, err);
+    if (st != VM_OK)
         goto done;
     if (stopped) {
         st = vm_error_set(err, VM_ERR_INTERRUPTED,
@@ -505,8 +563,10 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
                           times[sum.n_outputs - 1], sum.n_outputs, T);
         goto done;
     }
+#pragma omp critical(vm_hdf5)
     st = vm_h5_attr_int(loc, "complete", 1, err);
 done:
+#pragma omp critical(vm_hdf5)
     run_files_close(&f);
     free(times);
     free(mean_w);
