@@ -24,6 +24,7 @@ io_sources = files(
 
 pipeline_sources = files(
   'pipeline/run.c',
+  'pipeline/sweep.c',
   'pipeline/inverse_space.c',
   'pipeline/inverse_target.c',
   'pipeline/inverse_eval.c',
@@ -38,6 +39,8 @@ cli_sources = files(
   'cli/main.c',
   'cli/cmd_info.c',
   'cli/cmd_run.c',
+  'cli/cmd_sweep.c',
+  'cli/cmd_export_spice.c',
   'cli/cmd_bench.c',
   'cli/cmd_bench_shape.c',
   'cli/cmd_bench_flow.c',

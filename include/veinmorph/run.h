@@ -39,6 +39,10 @@ typedef struct vm_run_summary {
     int n_shapes, n_converged;
     double tau, tau_a, tau_B, tau_residual; /* NaN when not fitted */
     double peak_r, peak_r_time;             /* largest r in the regression window; NaN if none */
+    double peak_slope, peak_intercept;      /* the regression line at peak_r_time */
+    double max_abs_K;                       /* largest |K| over interior nodes and times */
+    double max_extent;                      /* largest out-of-plane extent: the spread of the
+                                               positions along their least principal axis */
     double wall_flow, wall_shape, wall_analysis, wall_total; /* seconds */
 } vm_run_summary;
 

@@ -19,6 +19,8 @@ int vm_cli_usage(const char *cmd, const char *fmt, ...) VM_PRINTF(2, 3);
 
 int vm_cli_info(int argc, char **argv);
 int vm_cli_run(int argc, char **argv);
+int vm_cli_sweep(int argc, char **argv);
+int vm_cli_export_spice(int argc, char **argv);
 int vm_cli_bench(int argc, char **argv);
 int vm_cli_bench_flow(int argc, char **argv);
 int vm_cli_bench_shape(int argc, char **argv);

@@ -17,6 +17,7 @@ static const char main_help[] =
     "\n"
     "commands:\n"
     "  run SCENE.ini [-o OUT.h5] [--set S.K=V ...] [--quiet]   run one scene\n"
+    "  sweep SWEEP.ini [-o OUT.h5] [-j N] [--set S.K=V ...]     many scenes in parallel\n"
     "  info OUT.h5                                            describe a result file\n"
     "  design INVERSE.ini [-o OUT.h5] [-j N] [--resume]       inverse design of the layout\n"
     "  export-spice SCENE.ini -o NET.cir                      the flow network as SPICE\n"
@@ -61,7 +62,9 @@ typedef struct command {
 
 static const command commands[] = {
     {"run", vm_cli_run},
+    {"sweep", vm_cli_sweep},
     {"info", vm_cli_info},
+    {"export-spice", vm_cli_export_spice},
     {"bench", vm_cli_bench},
     {"design", vm_cli_design},
 };

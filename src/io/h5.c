@@ -2,6 +2,7 @@
 #include "io/h5.h"
 
 #include <errno.h>
+#include <stdlib.h>
 #include <string.h>
 
 void vm_h5_quiet(void)
@@ -70,6 +71,38 @@ done:
         H5Dclose(dset);
     if (space >= 0)
         H5Sclose(space);
+    return st;
+}
+
+vm_status vm_h5_write_strings(hid_t loc, const char *name, int n, const char *const *strings,
+                              vm_error *err)
+{
+    size_t width = 1;
+    for (int j = 0; j < n; j++)
+        if (strlen(strings[j]) + 1 > width)
+            width = strlen(strings[j]) + 1;
+    char *buf = calloc((size_t)(n > 0 ? n : 1), width);
+    if (!buf)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory writing %s", name);
+    for (int j = 0; j < n; j++)
+        memcpy(buf + (size_t)j * width, strings[j], strlen(strings[j]));
+    vm_status st = VM_OK;
+    hid_t type = H5Tcopy(H5T_C_S1);
+    const hsize_t dims[1] = {(hsize_t)n};
+    hid_t space = H5Screate_simple(1, dims, NULL);
+    hid_t dset = H5I_INVALID_HID;
+    if (type < 0 || space < 0 || H5Tset_size(type, width) < 0 ||
+        H5Tset_strpad(type, H5T_STR_NULLTERM) < 0 ||
+        (dset = H5Dcreate2(loc, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT)) < 0 ||
+        (n > 0 && H5Dwrite(dset, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf) < 0))
+        st = vm_error_set(err, VM_ERR_IO, "HDF5: cannot write string dataset %s", name);
+    if (dset >= 0)
+        H5Dclose(dset);
+    if (space >= 0)
+        H5Sclose(space);
+    if (type >= 0)
+        H5Tclose(type);
+    free(buf);
     return st;
 }
 

@@ -23,6 +23,10 @@ vm_status vm_h5_group(hid_t loc, const char *name, hid_t *group, vm_error *err);
 vm_status vm_h5_write(hid_t loc, const char *name, hid_t type, int rank, const hsize_t *dims,
                       const void *data, vm_error *err);
 
+/* Writes n strings as a 1-D dataset of fixed-length strings (the longest sets the size). */
+vm_status vm_h5_write_strings(hid_t loc, const char *name, int n, const char *const *strings,
+                              vm_error *err);
+
 vm_status vm_h5_attr_double(hid_t loc, const char *name, double value, vm_error *err);
 vm_status vm_h5_attr_int(hid_t loc, const char *name, long long value, vm_error *err);
 vm_status vm_h5_attr_string(hid_t loc, const char *name, const char *value, vm_error *err);

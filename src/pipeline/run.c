@@ -3,6 +3,8 @@
  * times are computed and appended one by one. */
 #include "pipeline/run_internal.h"
 
+#include <gsl/gsl_eigen.h>
+#include <gsl/gsl_errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -51,7 +53,7 @@ void vm_run_state_destroy(vm_run_state *s)
     free(s);
 }
 
-static vm_status flow_params_from_scene(const vm_scene *sc, vm_flow_params *fp, vm_error *err)
+vm_status vm_run_flow_params(const vm_scene *sc, vm_flow_params *fp, vm_error *err)
 {
     *fp = vm_flow_params_default();
     fp->C = sc->flow.C;
@@ -100,6 +102,7 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
 
     if (sc->mechanics.fluid_field_file) {
         /* Prescribed growth: no design and no flow network. */
+#pragma omp critical(vm_hdf5)
         st = vm_field_read(sc->mechanics.fluid_field_file, sc->mechanics.fluid_field_dataset, N,
                            &s->field, &s->n_field_rows, err);
         if (st != VM_OK)
@@ -109,7 +112,7 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
         st = vm_design_build(s->mesh, &sc->design, &s->design, err);
         if (st != VM_OK)
             goto fail;
-        st = flow_params_from_scene(sc, &s->flow_params, err);
+        st = vm_run_flow_params(sc, &s->flow_params, err);
         if (st == VM_OK)
             st = vm_flow_create(s->mesh, s->design->resistance, &s->flow_params, &s->flow, err);
         if (st != VM_OK)
@@ -313,6 +316,43 @@ static int in_window(const vm_scene *sc, double t)
     return t >= sc->analysis.regression_t_min - slack && t <= sc->analysis.regression_t_max + slack;
 }
 
+/* Spread of the positions along their least principal axis: how far the sheet has left
+ * its best-fitting plane, whatever rigid motion it made. */
+static double out_of_plane_extent(const double *x, int n)
+{
+    double c[3] = {0, 0, 0}, cov[9] = {0};
+    for (int v = 0; v < n; v++)
+        for (int a = 0; a < 3; a++)
+            c[a] += x[3 * v + a] / n;
+    for (int v = 0; v < n; v++)
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                cov[3 * a + b] += (x[3 * v + a] - c[a]) * (x[3 * v + b] - c[b]);
+    gsl_matrix_view m = gsl_matrix_view_array(cov, 3, 3);
+    double eval[3], evec[9];
+    gsl_vector_view ev = gsl_vector_view_array(eval, 3);
+    gsl_matrix_view V = gsl_matrix_view_array(evec, 3, 3);
+    gsl_eigen_symmv_workspace *ws = gsl_eigen_symmv_alloc(3);
+    if (!ws || gsl_eigen_symmv(&m.matrix, &ev.vector, &V.matrix, ws) != GSL_SUCCESS) {
+        gsl_eigen_symmv_free(ws);
+        return NAN;
+    }
+    gsl_eigen_symmv_free(ws);
+    int least = 0;
+    for (int a = 1; a < 3; a++)
+        if (eval[a] < eval[least])
+            least = a;
+    double lo = INFINITY, hi = -INFINITY;
+    for (int v = 0; v < n; v++) {
+        double d = 0.0;
+        for (int a = 0; a < 3; a++)
+            d += (x[3 * v + a] - c[a]) * evec[3 * a + least];
+        lo = fmin(lo, d);
+        hi = fmax(hi, d);
+    }
+    return hi - lo;
+}
+
 /* What one output time produced, gathered before it is written. */
 typedef struct time_record {
     double t;
@@ -411,7 +451,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
     vm_run_summary sum;
     memset(&sum, 0, sizeof sum);
     sum.tau = sum.tau_a = sum.tau_B = sum.tau_residual = NAN;
-    sum.peak_r = sum.peak_r_time = NAN;
+    sum.peak_r = sum.peak_r_time = sum.peak_slope = sum.peak_intercept = NAN;
     const double t_start = now();
 
     run_files f;
@@ -477,6 +517,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             prog.shape_done = 1;
             prog.converged = rec.rep.converged;
             prog.iterations = rec.rep.iterations;
+            sum.max_extent = fmax(sum.max_extent, out_of_plane_extent(rec.positions, N));
             sum.wall_shape += now() - t0;
             give_up = !rec.rep.converged && s->stop_on_failure;
             t0 = now();
@@ -484,6 +525,8 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
                 if ((st = vm_gaussian_curvature(&surf, rec.positions, K, NULL, err)) != VM_OK)
                     goto done;
                 rec.K = K;
+                for (int v = 0; v < N; v++)
+                    sum.max_abs_K = fmax(sum.max_abs_K, fabs(K[v]));
                 if (f.r_time.dset >= 0 && in_window(sc, rec.t)) {
                     vm_error rerr;
                     const vm_status rs2 =
@@ -499,6 +542,8 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
                     if (isfinite(rec.reg.r) && !(rec.reg.r <= sum.peak_r)) {
                         sum.peak_r = rec.reg.r;
                         sum.peak_r_time = rec.t;
+                        sum.peak_slope = rec.reg.slope;
+                        sum.peak_intercept = rec.reg.intercept;
                     }
                 }
             }

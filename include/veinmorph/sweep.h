@@ -1,0 +1,43 @@
+/* Sweeps: many scenes run in parallel threads into one result file, a group per case laid
+ * out like a run, plus a /summary table with one row per case.
+ *
+ * Each case has its own workspaces and is computed exactly as `veinmorph run` computes it,
+ * so the data do not depend on the thread count. */
+#ifndef VEINMORPH_SWEEP_H
+#define VEINMORPH_SWEEP_H
+
+#include <signal.h>
+
+#include "veinmorph/run.h"
+#include "veinmorph/scene.h"
+#include "veinmorph/status.h"
+
+/* Told to the driver when a case finishes (called from the worker thread, serialised). */
+typedef struct vm_sweep_progress {
+    int done, n_cases;             /* cases finished so far, and their count */
+    int index;                     /* the case's index in the sweep */
+    const char *name;
+    vm_status status;              /* VM_OK, or why the case failed */
+    const char *message;           /* the failure's message ("" on success) */
+    const vm_run_summary *summary;
+    double elapsed;                /* wall seconds since the sweep started */
+} vm_sweep_progress;
+
+typedef struct vm_sweep_hooks {
+    void (*case_done)(void *user, const vm_sweep_progress *p); /* may be NULL */
+    void *user;
+    /* When it becomes nonzero, running cases stop after their current output time, no new
+     * case starts, and the file is closed valid with complete = 0. */
+    volatile sig_atomic_t *stop;
+} vm_sweep_hooks;
+
+/* Runs every case of `sweep` with `threads` threads (>= 1), applying the command line's
+ * `n_overrides` --set strings to every case, and writes `out_path`. Every case's scene is
+ * loaded before anything runs, so a bad scene fails the sweep before a file exists. A case
+ * that fails at run time is recorded in /summary (status, message) and the others go on;
+ * the sweep then returns that failure and the file's `complete` stays 0. */
+VM_API vm_status vm_sweep_run(const vm_sweep *sweep, const char *const *overrides,
+                              int n_overrides, const char *out_path, int threads,
+                              const vm_sweep_hooks *hooks, vm_error *err);
+
+#endif

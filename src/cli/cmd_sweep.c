@@ -1,0 +1,151 @@
+/* veinmorph sweep: many scenes in parallel into one file, a progress line per case. */
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli/cli.h"
+#include "veinmorph/sweep.h"
+
+static const char sweep_help[] =
+    "usage: veinmorph sweep SWEEP.ini [-o OUT.h5] [-j THREADS] [--set S.K=V ...] [--quiet]\n"
+    "\n"
+    "Runs every case of a sweep file in parallel and writes one HDF5 file: a group per\n"
+    "case, laid out like a 'veinmorph run' result, and /summary with one row per case\n"
+    "(name, tau, peak r and its time, slope and intercept there, max |K|, max out-of-\n"
+    "plane extent, converged fraction, wall time). Results do not depend on -j.\n"
+    "\n"
+    "A sweep file names scenes, or a base scene with lists of values (all combinations):\n"
+    "  [sweep]                         [sweep]\n"
+    "  scenes = fork_a.ini fork_b.ini  base = fork_c.ini\n"
+    "                                  [vary]\n"
+    "                                  design.ratio = 10 100 1000\n"
+    "                                  mechanics.seed = 1 2\n"
+    "Paths are relative to the sweep file. experiments/paper.ini is the paper's sweep.\n"
+    "\n"
+    "  -o, --output OUT.h5   result file (default: SWEEP.h5 beside the working directory)\n"
+    "  -j, --threads N       cases run at once (default 1)\n"
+    "  --set S.K=VALUE       override a scene key in every case (repeatable)\n"
+    "  -q, --quiet           no progress lines\n"
+    "\n"
+    "Ctrl-C lets running cases stop after their current output time and keeps them\n"
+    "(the file is marked incomplete); a second Ctrl-C ends at once.\n"
+    "Exit status: 0 success, 1 a case failed or the sweep was stopped, 2 bad input.\n";
+
+static volatile sig_atomic_t stop_requested;
+
+static void on_signal(int sig)
+{
+    if (stop_requested) {
+        signal(sig, SIG_DFL);
+        raise(sig);
+        return;
+    }
+    stop_requested = 1;
+}
+
+static void print_case(void *user, const vm_sweep_progress *p)
+{
+    if (*(const int *)user)
+        return;
+    if (p->status == VM_OK) {
+        const vm_run_summary *s = p->summary;
+        fprintf(stderr, "[%d/%d] %-14s tau %-8.4g peak r %-7.3f at t = %-5g %d/%d converged  %.1f s\n",
+                p->done, p->n_cases, p->name, s->tau, s->peak_r, s->peak_r_time, s->n_converged,
+                s->n_shapes, s->wall_total);
+    } else {
+        fprintf(stderr, "[%d/%d] %-14s FAILED: %s\n", p->done, p->n_cases, p->name, p->message);
+    }
+}
+
+/* SWEEP.ini -> SWEEP.h5 in the working directory. */
+static char *default_output(const char *path)
+{
+    const char *base = strrchr(path, '/');
+    base = base ? base + 1 : path;
+    const size_t len = strcspn(base, ".");
+    char *out = malloc(len + 4);
+    if (out)
+        snprintf(out, len + 4, "%.*s.h5", (int)len, base);
+    return out;
+}
+
+int vm_cli_sweep(int argc, char **argv)
+{
+    const char *path = NULL, *out = NULL;
+    int quiet = 0, n_set = 0, threads = 1;
+    const char **sets = calloc((size_t)argc + 1, sizeof *sets);
+    char *out_default = NULL;
+    vm_sweep *sw = NULL;
+    int code = VM_EXIT_OK;
+    if (!sets)
+        return VM_EXIT_FAILED;
+    for (int a = 0; a < argc; a++) {
+        const char *arg = argv[a];
+        if (strcmp(arg, "-h") == 0 || strcmp(arg, "--help") == 0) {
+            fputs(sweep_help, stdout);
+            goto done;
+        } else if (strcmp(arg, "-q") == 0 || strcmp(arg, "--quiet") == 0) {
+            quiet = 1;
+        } else if (strcmp(arg, "-o") == 0 || strcmp(arg, "--output") == 0 ||
+                   strcmp(arg, "-j") == 0 || strcmp(arg, "--threads") == 0 ||
+                   strcmp(arg, "--set") == 0) {
+            if (a + 1 == argc) {
+                code = vm_cli_usage("sweep", "%s needs a value", arg);
+                goto done;
+            }
+            const char *val = argv[++a];
+            if (arg[1] == 'o' || arg[2] == 'o')
+                out = val;
+            else if (arg[1] == 'j' || arg[2] == 't') {
+                char *end;
+                const long j = strtol(val, &end, 10);
+                if (*end != '\0' || j < 1 || j > 1024) {
+                    code = vm_cli_usage("sweep", "-j %s: a whole number of threads, 1 .. 1024", val);
+                    goto done;
+                }
+                threads = (int)j;
+            } else
+                sets[n_set++] = val;
+        } else if (arg[0] == '-' && arg[1] != '\0') {
+            code = vm_cli_usage("sweep", "unknown option %s (see --help)", arg);
+            goto done;
+        } else if (!path) {
+            path = arg;
+        } else {
+            code = vm_cli_usage("sweep", "one sweep file at a time (got %s and %s)", path, arg);
+            goto done;
+        }
+    }
+    if (!path) {
+        code = vm_cli_usage("sweep", "no sweep file given (see --help)");
+        goto done;
+    }
+    vm_error err;
+    vm_error_clear(&err);
+    if (vm_sweep_load(path, &sw, &err) != VM_OK) {
+        code = vm_cli_fail(&err);
+        goto done;
+    }
+    if (!out)
+        out = out_default = default_output(path);
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    if (!quiet)
+        fprintf(stderr, "sweep %s: %d cases on %d thread%s -> %s\n", path, sw->n_cases, threads,
+                threads > 1 ? "s" : "", out);
+    const vm_sweep_hooks hooks = {.case_done = print_case, .user = &quiet, .stop = &stop_requested};
+    if (vm_sweep_run(sw, sets, n_set, out, threads, &hooks, &err) != VM_OK) {
+        code = vm_cli_fail(&err);
+    } else if (!quiet) {
+        fprintf(stderr, "wrote %s\n", out);
+    }
+done:
+    vm_sweep_destroy(sw);
+    free(out_default);
+    free(sets);
+    return code;
+}
