@@ -1,0 +1,149 @@
+#!/usr/bin/python3
+"""3D renders of a run's shapes at chosen times: a front view (top row) and a side view
+(bottom row) per time, surface triangles coloured by relative fluid content w (one colour
+bar for all panels), equal aspect, tau in the title.
+
+Each shape is centred and rotated into its principal frame (largest-variance axis = x,
+smallest = up), with signs tied to the flat sheet, so the views compare across times.
+All panels share one box (the largest extent over the chosen times), so sizes compare too.
+
+  plot_shapes.py RESULT.h5 OUT_PREFIX [--case fork_c] [--times 5 10 25 50]
+writes OUT_PREFIX.png and OUT_PREFIX.pdf.
+"""
+import argparse
+import sys
+import os
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import vmresult as vr  # noqa: E402
+
+vr.use_agg()
+import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import colors as mcolors  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+
+# (elevation, azimuth) in degrees.  Front: across the long axis from slightly above;
+# side: along the long axis (source end away from the viewer), which shows the profile.
+FRONT_VIEW = (28.0, -62.0)
+SIDE_VIEW = (6.0, 0.0)
+W_CMAP = "viridis"
+
+
+def canonical_shape(run, j):
+    return vr.canonical_frame(run.positions(j), run.xy)
+
+
+def shared_limits(shapes, pad=0.02):
+    """One box for several shapes: centred, half-widths the largest over all of them, with
+    the up extent kept at least 4 % of the long one so a flat sheet still has a box."""
+    half = np.max([np.abs(p).max(axis=0) for p in shapes], axis=0) * (1 + pad)
+    half[2] = max(half[2], 0.04 * half[0])
+    return [(-h, h) for h in half]
+
+
+def face_colours(run, w, norm, cmap, tri_pos, shade=True):
+    """RGBA per face from the mean w of its nodes; with `shade`, a gentle Lambert term
+    (70-100 % brightness) so the relief reads without changing the hue much."""
+    fw = w[run.faces].mean(axis=1)
+    rgba = plt.get_cmap(cmap)(norm(fw))
+    if shade:
+        n = np.cross(tri_pos[:, 1] - tri_pos[:, 0], tri_pos[:, 2] - tri_pos[:, 0])
+        n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-300
+        light = np.array([-0.4, -0.5, 0.77])
+        light /= np.linalg.norm(light)
+        lam = np.abs(n @ light)
+        rgba[:, :3] *= (0.7 + 0.3 * lam)[:, None]
+    return rgba
+
+
+def draw_shape(ax, run, pos, w, norm, cmap, limits, view, shade=True, zoom=1.45):
+    """Draws one shape (canonical coordinates, N x 3) on a 3D axis."""
+    tri = pos[run.faces]
+    fc = face_colours(run, w, norm, cmap, tri, shade)
+    # Edges in the face colour close the hairline gaps antialiasing leaves between faces.
+    pc = Poly3DCollection(tri, facecolors=fc, edgecolors=fc, linewidths=0.3)
+    ax.add_collection3d(pc)
+    ax.set_xlim(*limits[0])
+    ax.set_ylim(*limits[1])
+    ax.set_zlim(*limits[2])
+    # Zoom: matplotlib leaves a wide empty margin around a 3D box by default.
+    ax.set_box_aspect([hi - lo for lo, hi in limits], zoom=zoom)
+    ax.view_init(elev=view[0], azim=view[1])
+    ax.set_axis_off()
+    ax.set_proj_type("ortho")
+
+
+def w_norm(run, idx, wlim):
+    if wlim:
+        return mcolors.Normalize(*wlim), "neither"
+    lo = min(float(run.relative_fluid(j).min()) for j in idx)
+    hi = max(float(run.relative_fluid(j).max()) for j in idx)
+    ext = {(False, False): "neither", (True, False): "min", (False, True): "max",
+           (True, True): "both"}[(lo < -1e-9, hi > 1 + 1e-9)]
+    return mcolors.Normalize(0.0, 1.0), ext
+
+
+def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=SIDE_VIEW,
+                shade=True, panel=2.6):
+    idx = [run.time_index(t, "shape/positions") for t in times]
+    shapes = [canonical_shape(run, j) for j in idx]
+    limits = shared_limits(shapes)
+    norm, extend = w_norm(run, idx, wlim)
+    n = len(idx)
+    aspect = (limits[0][1] - limits[0][0]) / (limits[1][1] - limits[1][0])
+    # The side view of a long sheet is low: give its row less height than the front row.
+    fig = plt.figure(figsize=(panel * n + 1.0, panel * 1.55 / max(1.0, aspect / 1.3) + 0.8))
+    gs = fig.add_gridspec(2, n, height_ratios=[1, 0.6], left=0.02, right=0.9, top=0.88,
+                          bottom=0.03, wspace=0.02, hspace=0.0)
+    for c, (j, p) in enumerate(zip(idx, shapes)):
+        w = run.relative_fluid(j)
+        # Seen along its long axis the box's projection is narrow: zoom the side view more.
+        for r, (view, zoom) in enumerate(((front, 1.3), (side, 1.8))):
+            ax = fig.add_subplot(gs[r, c], projection="3d")
+            draw_shape(ax, run, p, w, norm, W_CMAP, limits, view, shade, zoom)
+            if r == 0:
+                conv = run.converged(j)
+                ax.set_title("t = %g%s" % (run.times[j], "" if conv in (None, True)
+                                           else " (not converged)"), fontsize=10, pad=0)
+    fig.text(0.005, 0.62, "front", rotation=90, fontsize=9, va="center")
+    fig.text(0.005, 0.18, "side", rotation=90, fontsize=9, va="center")
+    cax = fig.add_axes([0.925, 0.18, 0.013, 0.62])
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=W_CMAP)
+    cb = fig.colorbar(sm, cax=cax, extend=extend)
+    cb.set_label("relative fluid content w")
+    fig.suptitle("%s: shapes, %s" % (run.name, vr.tau_text(run)), fontsize=11)
+    out = vr.save(fig, prefix, dpi)
+    plt.close(fig)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("result", help="result file (run or sweep)")
+    ap.add_argument("prefix", help="output prefix: writes PREFIX.png and PREFIX.pdf")
+    ap.add_argument("--case", help="case group of a sweep file, e.g. fork_c")
+    ap.add_argument("--times", type=float, nargs="+",
+                    help="output times to draw (default 5 10 25 50 when stored)")
+    ap.add_argument("--wlim", type=float, nargs=2, metavar=("LO", "HI"),
+                    help="colour range of w (default 0 1)")
+    ap.add_argument("--front", type=float, nargs=2, default=FRONT_VIEW, metavar=("ELEV", "AZIM"),
+                    help="front view angles in degrees (default %g %g)" % FRONT_VIEW)
+    ap.add_argument("--side", type=float, nargs=2, default=SIDE_VIEW, metavar=("ELEV", "AZIM"),
+                    help="side view angles in degrees (default %g %g)" % SIDE_VIEW)
+    ap.add_argument("--no-shade", action="store_true", help="flat colours, no lighting")
+    ap.add_argument("--dpi", type=float, default=120)
+    a = ap.parse_args(argv)
+    try:
+        run = vr.open_run(a.result, a.case)
+        run.warn_if_partial()
+        times = a.times or run.default_times("shape/positions")
+        for p in plot_shapes(run, times, a.prefix, a.dpi, a.wlim, a.front, a.side, not a.no_shade):
+            print(p)
+    except vr.ResultError as e:
+        vr.fail(str(e))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

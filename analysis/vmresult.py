@@ -1,0 +1,313 @@
+"""Reading veinmorph result files (the HDF5 layout of INTERFACE.md, "Result files").
+
+One run sits either at the root of a file (`veinmorph run`) or in a group per case
+(`veinmorph sweep`, e.g. /fork_c).  `Run` gives the mesh, the output times, the per-time
+fields and the regression series of one such run, reading lazily so that a script that
+draws one time of a 100-time run does not load every shape.  The plotting scripts share
+this module and a few helpers (argument conventions, saving PNG+PDF, the canonical frame
+of a shape) so they stay short and agree with each other.
+"""
+import os
+import sys
+import warnings
+
+import numpy as np
+import h5py
+
+
+class ResultError(Exception):
+    """A result file that lacks what a figure needs; the message says what and where."""
+
+
+def _attr(obj, name, default=None):
+    """An attribute as a plain Python value (bytes decoded, 1-element arrays unwrapped)."""
+    if name not in obj.attrs:
+        return default
+    v = obj.attrs[name]
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.ndarray) and v.size == 1:
+        v = v.reshape(()).item()
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, bytes):
+        v = v.decode()
+    return v
+
+
+def is_run_group(g):
+    """True when group g is laid out like a run (it holds /mesh)."""
+    return isinstance(g, h5py.Group) and "mesh" in g and isinstance(g["mesh"], h5py.Group)
+
+
+FAMILY_ORDER = ("uniform", "fork", "leaf", "loop")
+
+
+def family_of(name):
+    """The design family of a case name: 'fork_c' -> 'fork', 'uniform_a' -> 'uniform'."""
+    base = name.strip("/").split("/")[-1]
+    return base.split("_")[0] if "_" in base else base
+
+
+def case_key(name):
+    """Sort key: the paper's family order (uniform, fork, leaf, loop), then the name."""
+    f = family_of(name)
+    return (FAMILY_ORDER.index(f) if f in FAMILY_ORDER else len(FAMILY_ORDER), f, name)
+
+
+def list_cases(f):
+    """Names of the case groups of a sweep file in the paper's order, or [] when the root
+    is a run."""
+    if is_run_group(f):
+        return []
+    return sorted((k for k in f.keys() if is_run_group(f[k])), key=case_key)
+
+
+class Run:
+    """One run of a result file: at the root (group "") or at a case group ("/fork_c").
+
+    Arrays come back as numpy arrays; per-time fields are indexed by output index j
+    (0-based, into `times`).  Missing optional datasets give None from the `has_*`
+    checks' counterparts, and a ResultError (naming the dataset) from the readers."""
+
+    def __init__(self, f, group="", label=None, path=None):
+        self.file = f
+        self.path = path or f.filename
+        group = group.strip("/")
+        self.group = "/" + group if group else ""
+        g = f[group] if group else f
+        if not is_run_group(g):
+            cases = list_cases(f)
+            hint = (" (it is a sweep file: pick a case with --case, one of %s)" % ", ".join(cases)
+                    if cases else "")
+            raise ResultError("%s%s: no /mesh group, not a veinmorph result%s"
+                              % (self.path, self.group or ":/", hint))
+        self.g = g
+        self.name = label or (group.split("/")[-1] if group else
+                              os.path.splitext(os.path.basename(self.path))[0])
+        self.complete = _attr(g, "complete", None)
+        if self.complete is None and group:
+            self.complete = _attr(f, "complete", None)
+        mesh = g["mesh"]
+        self.xy = mesh["xy"][...]
+        self.faces = mesh["faces"][...].astype(np.int64)
+        self.edges = mesh["edges"][...].astype(np.int64)
+        self.boundary = mesh["boundary"][...].astype(bool)
+        self.lattice = mesh["lattice"][...] if "lattice" in mesh else None
+        self.source = int(_attr(mesh, "source", 0))
+        self.n_nodes = self.xy.shape[0]
+        self.interior = ~self.boundary
+        self.times = g["flow/time"][...] if "flow/time" in g else np.zeros(0)
+        self.flow_attrs = dict((k, _attr(g["flow"], k)) for k in g["flow"].attrs) \
+            if "flow" in g else {}
+        self.tau = self.flow_attrs.get("tau")
+
+    # -- what is there ------------------------------------------------------------------
+    def has(self, name):
+        return name in self.g
+
+    @property
+    def n_times(self):
+        return len(self.times)
+
+    def _series(self, name):
+        if name not in self.g:
+            raise ResultError("%s%s: no /%s (was it stored? see [output] store)"
+                              % (self.path, self.group, name))
+        return self.g[name]
+
+    def n_rows(self, name):
+        """Rows written in a per-time dataset (a partial run may hold fewer than times)."""
+        return self._series(name).shape[0] if name in self.g else 0
+
+    # -- per-time fields ----------------------------------------------------------------
+    def relative_fluid(self, j):
+        return self._series("flow/relative_fluid")[j, :]
+
+    def positions(self, j):
+        return self._series("shape/positions")[j, :, :]
+
+    def curvature(self, j):
+        return self._series("shape/gaussian_curvature")[j, :]
+
+    def converged(self, j):
+        if "shape/converged" not in self.g or j >= self.g["shape/converged"].shape[0]:
+            return None
+        return bool(self.g["shape/converged"][j])
+
+    def time_index(self, t, dataset=None):
+        """Index of the output time nearest t; ResultError when t lies outside the run
+        or (with `dataset`) beyond the rows that dataset holds."""
+        if self.n_times == 0:
+            raise ResultError("%s%s: no output times (/flow/time is empty)" % (self.path, self.group))
+        n = self.n_times if dataset is None else min(self.n_times, self.n_rows(dataset))
+        if n == 0:
+            raise ResultError("%s%s: /%s holds no rows" % (self.path, self.group, dataset))
+        ts = self.times[:n]
+        j = int(np.argmin(np.abs(ts - t)))
+        step = np.median(np.diff(ts)) if n > 1 else 1.0
+        if abs(ts[j] - t) > 0.5 * step + 1e-9 * max(1.0, abs(t)):
+            raise ResultError("%s%s: t = %g is outside the stored times %g .. %g%s"
+                              % (self.path, self.group, t, ts[0], ts[-1],
+                                 "" if dataset is None else " of /" + dataset))
+        return j
+
+    def default_times(self, dataset, k=4):
+        """The paper's times 5, 10, 25, 50 when the run holds them, else k spread times."""
+        n = min(self.n_times, self.n_rows(dataset))
+        ts = self.times[:n]
+        if n == 0:
+            raise ResultError("%s%s: /%s holds no rows" % (self.path, self.group, dataset))
+        paper = [t for t in (5, 10, 25, 50) if ts[0] <= t <= ts[-1]]
+        if len(paper) == 4:
+            return paper
+        idx = np.unique(np.linspace(min(1, n - 1), n - 1, k).round().astype(int))
+        return [float(ts[i]) for i in idx]
+
+    # -- regression ---------------------------------------------------------------------
+    def regression(self):
+        """dict time, slope, intercept, r (arrays over the regression window), or None."""
+        if "regression" not in self.g or "regression/time" not in self.g:
+            return None
+        r = self.g["regression"]
+        out = {k: r[k][...] for k in ("time", "slope", "intercept", "r") if k in r}
+        n = min(len(v) for v in out.values())
+        return {k: v[:n] for k, v in out.items()}
+
+    # -- design -------------------------------------------------------------------------
+    def design(self):
+        """dict resistance (E), major (E bool) and the design attributes, or None."""
+        if "design/resistance" not in self.g:
+            return None
+        d = self.g["design"]
+        out = {k: _attr(d, k) for k in d.attrs}
+        out["resistance"] = d["resistance"][...]
+        out["major"] = d["major"][...].astype(bool) if "major" in d else \
+            np.zeros(len(out["resistance"]), bool)
+        return out
+
+    def warn_if_partial(self):
+        if self.complete is not None and int(self.complete) != 1:
+            warnings.warn("%s%s holds a partial run (attribute complete = %s)"
+                          % (self.path, self.group, self.complete))
+
+
+def open_file(path):
+    try:
+        return h5py.File(path, "r")
+    except (OSError, IOError) as e:
+        raise ResultError("%s: cannot open as HDF5: %s" % (path, e))
+
+
+def open_run(path, case=None):
+    """The run at the root of `path`, or the case group `case` of a sweep file."""
+    f = open_file(path)
+    if case:
+        key = case.strip("/")
+        if key not in f:
+            cases = list_cases(f)
+            raise ResultError("%s: no case %r; cases: %s" % (path, case, ", ".join(cases) or "none"))
+        return Run(f, key, path=path)
+    return Run(f, "", path=path)
+
+
+def open_runs(paths, cases=None, family=None):
+    """Runs from several files: each run file gives its root run, each sweep file its case
+    groups (all, or those named in `cases`, or those whose name starts with `family`)."""
+    runs = []
+    for p in paths:
+        f = open_file(p)
+        names = list_cases(f)
+        if not names:
+            r = Run(f, "", path=p)
+            if (not cases or r.name in cases) and (not family or r.name.startswith(family)):
+                runs.append(r)
+            continue
+        for n in names:
+            if cases and n not in cases:
+                continue
+            if family and not n.startswith(family):
+                continue
+            runs.append(Run(f, n, path=p))
+    return runs
+
+
+def read_summary(f):
+    """The /summary table of a sweep file as a dict of columns (compound dataset or group
+    of equal-length datasets), or None."""
+    if "summary" not in f:
+        return None
+    s = f["summary"]
+    if isinstance(s, h5py.Dataset) and s.dtype.names:
+        data = s[...]
+        return {n: np.array([x.decode() if isinstance(x, bytes) else x for x in data[n]])
+                for n in s.dtype.names}
+    if isinstance(s, h5py.Group):
+        return {k: s[k].asstr()[...] if h5py.check_string_dtype(s[k].dtype) else s[k][...]
+                for k in s.keys() if isinstance(s[k], h5py.Dataset)}
+    return None
+
+
+# -- geometry shared by the 3D renderers --------------------------------------------------
+def canonical_frame(pos, xy):
+    """Centre a shape (N x 3) and rotate it onto its principal axes: x = largest variance,
+    z = smallest ("up").  Signs follow the flat sheet (x along the sheet's x, y along its
+    y, z = x cross y) so the same sheet looks the same way up at every time; the frame is
+    right-handed, so faces that are counter-clockwise in the plane keep +z normals when
+    flat."""
+    c = pos - pos.mean(axis=0)
+    cov = c.T @ c / len(c)
+    evals, evecs = np.linalg.eigh(cov)          # ascending
+    e1, e2 = evecs[:, 2], evecs[:, 1]
+    flat = xy - xy.mean(axis=0)
+    if np.dot(c @ e1, flat[:, 0]) < 0:
+        e1 = -e1
+    if np.dot(c @ e2, flat[:, 1]) < 0:
+        e2 = -e2
+    e3 = np.cross(e1, e2)
+    return c @ np.column_stack([e1, e2, e3])
+
+
+def fit_line(w, K):
+    """Least-squares K = slope w + intercept and Pearson r (NaN when either is constant)."""
+    w = np.asarray(w, float)
+    K = np.asarray(K, float)
+    wm, Km = w.mean(), K.mean()
+    sww = np.sum((w - wm) ** 2)
+    sKK = np.sum((K - Km) ** 2)
+    swK = np.sum((w - wm) * (K - Km))
+    slope = swK / sww if sww > 0 else np.nan
+    intercept = Km - slope * wm if sww > 0 else np.nan
+    r = swK / np.sqrt(sww * sKK) if sww > 0 and sKK > 0 else np.nan
+    return slope, intercept, r
+
+
+# -- script conventions -------------------------------------------------------------------
+def use_agg():
+    import matplotlib
+    matplotlib.use("Agg")
+
+
+def save(fig, prefix, dpi=120, formats=("png", "pdf")):
+    """Writes prefix.png and prefix.pdf (creating the folder); returns the paths."""
+    d = os.path.dirname(prefix)
+    if d:
+        os.makedirs(d, exist_ok=True)
+    out = []
+    for ext in formats:
+        p = "%s.%s" % (prefix, ext)
+        fig.savefig(p, dpi=dpi)
+        out.append(p)
+    return out
+
+
+def fail(msg, code=1):
+    """One-line reason on stderr, then exit (scripts only)."""
+    prog = os.path.basename(sys.argv[0])
+    sys.stderr.write("%s: %s\n" % (prog, msg))
+    sys.exit(code)
+
+
+def tau_text(run):
+    t = run.tau
+    return (r"$\tau$ = %.3g" % t) if t is not None and np.isfinite(t) else r"$\tau$ n/a"
