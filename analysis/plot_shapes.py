@@ -63,6 +63,8 @@ def draw_shape(ax, run, pos, w, norm, cmap, limits, view, shade=True, zoom=1.45)
     fc = face_colours(run, w, norm, cmap, tri, shade)
     # Edges in the face colour close the hairline gaps antialiasing leaves between faces.
     pc = Poly3DCollection(tri, facecolors=fc, edgecolors=fc, linewidths=0.3)
+    # Rasterised in vector output: 1792 tiny polygons per panel make huge, slow PDFs.
+    pc.set_rasterized(True)
     ax.add_collection3d(pc)
     ax.set_xlim(*limits[0])
     ax.set_ylim(*limits[1])
