@@ -8,6 +8,7 @@ model_sources = files(
 io_sources = files(
   'io/h5.c',
   'io/field.c',
+  'io/xdmf.c',
 )
 
 pipeline_sources = files(

@@ -2,6 +2,7 @@
 test_programs = {
   'mesh' : 'test_mesh.c',
   'design' : 'test_design.c',
+  'xdmf' : 'test_xdmf.c',
 }
 
 foreach name, src : test_programs
