@@ -20,6 +20,7 @@ pipeline_sources = files(
 cli_sources = files(
   'cli/main.c',
   'cli/cmd_info.c',
+  'cli/cmd_xdmf.c',
 )
 
 libveinmorph = static_library('veinmorph',

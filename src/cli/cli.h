@@ -19,5 +19,6 @@ int vm_cli_usage(const char *cmd, const char *fmt, ...) VM_PRINTF(2, 3);
 
 int vm_cli_info(int argc, char **argv);
 int vm_cli_run(int argc, char **argv);
+int vm_cli_xdmf(int argc, char **argv);
 
 #endif

@@ -18,6 +18,7 @@ static const char main_help[] =
     "commands:\n"
     "  run SCENE.ini [-o OUT.h5] [--set S.K=V ...] [--quiet]   run one scene\n"
     "  info OUT.h5                                            describe a result file\n"
+    "  xdmf OUT.h5 [-o VIEW.xmf] [--case NAME]                index it for ParaView/VisIt\n"
     "  export-spice SCENE.ini -o NET.cir                      the flow network as SPICE\n"
     "  bench flow|shape [options]                             error-versus-time tables\n"
     "\n"
@@ -60,6 +61,7 @@ typedef struct command {
 
 static const command commands[] = {
     {"info", vm_cli_info},
+    {"xdmf", vm_cli_xdmf},
 };
 
 int main(int argc, char **argv)

@@ -1,0 +1,133 @@
+/* veinmorph xdmf: writes the XDMF index of a result file (one .xmf per run or sweep case)
+ * so ParaView or VisIt open the shapes over time with the fluid and curvature fields. */
+#include <hdf5.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli/cli.h"
+#include "io/h5.h"
+#include "veinmorph/xdmf.h"
+
+static const char xdmf_help[] =
+    "usage: veinmorph xdmf OUT.h5 [-o VIEW.xmf] [--case NAME]\n"
+    "\n"
+    "Writes an XDMF 3 file indexing a result: one grid per output time with the shape\n"
+    "(or the flat sheet for a flow-only run), relative_fluid and gaussian_curvature on\n"
+    "the nodes. The .xmf refers to the .h5 by a path relative to itself; keep the pair\n"
+    "together. Open the .xmf in ParaView (Xdmf3 reader) or VisIt.\n"
+    "\n"
+    "  -o VIEW.xmf   output file (default: OUT.xmf beside OUT.h5; for a sweep file,\n"
+    "                OUT_CASE.xmf for each case)\n"
+    "  --case NAME   only this case of a sweep file\n";
+
+/* Collects the names of root groups that hold a run (a mesh group). */
+typedef struct case_list {
+    char names[256][128];
+    int n;
+} case_list;
+
+/* By index rather than H5Literate, whose callback type differs between HDF5 1.10 and 1.12. */
+static void list_cases(hid_t root, case_list *cl)
+{
+    H5G_info_t gi;
+    if (H5Gget_info(root, &gi) < 0)
+        return;
+    for (hsize_t k = 0; k < gi.nlinks && cl->n < 256; k++) {
+        char name[128], probe[160];
+        const ssize_t len = H5Lget_name_by_idx(root, ".", H5_INDEX_NAME, H5_ITER_INC, k, name,
+                                               sizeof name, H5P_DEFAULT);
+        if (len <= 0 || (size_t)len >= sizeof name)
+            continue;
+        snprintf(probe, sizeof probe, "%s/mesh", name);
+        if (H5Lexists(root, probe, H5P_DEFAULT) > 0)
+            snprintf(cl->names[cl->n++], sizeof cl->names[0], "%s", name);
+    }
+}
+
+/* OUT.h5 -> OUT[_case].xmf */
+static void default_name(const char *h5, const char *cs, char *out, size_t size)
+{
+    const size_t n = strlen(h5);
+    const size_t stem = n > 3 && strcmp(h5 + n - 3, ".h5") == 0 ? n - 3 : n;
+    snprintf(out, size, "%.*s%s%s.xmf", (int)stem, h5, cs ? "_" : "", cs ? cs : "");
+}
+
+static int write_one(const char *xmf, const char *h5, const char *group)
+{
+    vm_error err;
+    vm_error_clear(&err);
+    int n = 0;
+    if (vm_xdmf_write_result(xmf, h5, group, &n, &err) != VM_OK)
+        return vm_cli_fail(&err);
+    printf("%s: %d output time%s of %s%s%s\n", xmf, n, n == 1 ? "" : "s", h5,
+           *group ? ":/" : "", group);
+    return VM_EXIT_OK;
+}
+
+int vm_cli_xdmf(int argc, char **argv)
+{
+    const char *h5 = NULL, *out = NULL, *cs = NULL;
+    for (int a = 0; a < argc; a++) {
+        if (strcmp(argv[a], "--help") == 0 || strcmp(argv[a], "-h") == 0) {
+            fputs(xdmf_help, stdout);
+            return VM_EXIT_OK;
+        } else if (strcmp(argv[a], "-o") == 0 && a + 1 < argc) {
+            out = argv[++a];
+        } else if (strcmp(argv[a], "--case") == 0 && a + 1 < argc) {
+            cs = argv[++a];
+        } else if (argv[a][0] == '-') {
+            return vm_cli_usage("xdmf", "unknown option %s (see veinmorph xdmf --help)", argv[a]);
+        } else if (!h5) {
+            h5 = argv[a];
+        } else {
+            return vm_cli_usage("xdmf", "one result file, got %s and %s", h5, argv[a]);
+        }
+    }
+    if (!h5)
+        return vm_cli_usage("xdmf", "name a result file (see veinmorph xdmf --help)");
+    vm_h5_quiet();
+    char path[4096];
+    if (cs) {
+        if (!out)
+            default_name(h5, cs, path, sizeof path);
+        return write_one(out ? out : path, h5, cs);
+    }
+    hid_t f = H5Fopen(h5, H5F_ACC_RDONLY, H5P_DEFAULT);
+    if (f < 0) {
+        vm_error err;
+        vm_error_set(&err, VM_ERR_IO, "%s: cannot open as HDF5", h5);
+        return vm_cli_fail(&err);
+    }
+    const int is_run = H5Lexists(f, "mesh", H5P_DEFAULT) > 0;
+    case_list *cl = calloc(1, sizeof *cl);
+    if (!cl) {
+        H5Fclose(f);
+        vm_error err;
+        vm_error_set(&err, VM_ERR_NOMEM, "out of memory");
+        return vm_cli_fail(&err);
+    }
+    if (!is_run)
+        list_cases(f, cl);
+    H5Fclose(f);
+    int rc = VM_EXIT_OK;
+    if (is_run) {
+        if (!out)
+            default_name(h5, NULL, path, sizeof path);
+        rc = write_one(out ? out : path, h5, "");
+    } else if (cl->n == 0) {
+        vm_error err;
+        vm_error_set(&err, VM_ERR_PARSE, "%s: neither a run nor a sweep (no mesh group)", h5);
+        rc = vm_cli_fail(&err);
+    } else if (out && cl->n > 1) {
+        rc = vm_cli_usage("xdmf", "%s holds %d cases; with -o pick one with --case", h5, cl->n);
+    } else {
+        for (int k = 0; k < cl->n && rc == VM_EXIT_OK; k++) {
+            if (!out)
+                default_name(h5, cl->names[k], path, sizeof path);
+            rc = write_one(out ? out : path, h5, cl->names[k]);
+        }
+    }
+    free(cl);
+    return rc;
+}
