@@ -11,7 +11,7 @@ nodes, so every stored number is consistent with the others, as in a real run.
 
   make_synthetic_result.py OUT.h5                       one run (fork_c) at the root
   make_synthetic_result.py --sweep OUT.h5               a sweep of the paper's 16 cases
-  make_synthetic_result.py --sweep --cases fork_a leaf_b OUT.h5
+  make_synthetic_result.py OUT.h5 --sweep --cases fork_a leaf_b
 """
 import argparse
 import heapq

@@ -42,11 +42,14 @@ def main(argv=None):
     ap.add_argument("--corr-time", type=float, default=25.0, help="time of the correlation "
                     "figures (default 25)")
     ap.add_argument("--dpi", type=float, default=120, help="PNG resolution (default 120)")
+    ap.add_argument("--png-only", action="store_true", help="skip the PDFs (faster)")
     ap.add_argument("--gif", action="store_true", help="also a GIF per case (needs python3-pil)")
     ap.add_argument("--strict", action="store_true",
                     help="count a stored fit that differs from the data's as a failure")
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
+    if a.png_only:
+        vr.FORMATS[:] = ["png"]
     t0 = time.time()
     failures, written = [], []
 

@@ -288,8 +288,13 @@ def use_agg():
     matplotlib.use("Agg")
 
 
-def save(fig, prefix, dpi=120, formats=("png", "pdf")):
+# Formats every figure is written in; plot_all's --png-only narrows it for quick looks.
+FORMATS = ["png", "pdf"]
+
+
+def save(fig, prefix, dpi=120, formats=None):
     """Writes prefix.png and prefix.pdf (creating the folder); returns the paths."""
+    formats = formats or FORMATS
     d = os.path.dirname(prefix)
     if d:
         os.makedirs(d, exist_ok=True)

@@ -14,3 +14,8 @@ foreach name, src : test_programs
   test(name, exe, suite : 'unit', timeout : 300,
     env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
+
+# The figure scripts (analysis/) on synthetic result files; skips itself (exit 77) when
+# /usr/bin/python3 lacks numpy, h5py or matplotlib.
+test('analysis', find_program('test_analysis.sh'), args : [meson.project_source_root()],
+  suite : 'analysis', timeout : 240)
