@@ -17,5 +17,6 @@ endforeach
 
 # The figure scripts (analysis/) on synthetic result files; skips itself (exit 77) when
 # /usr/bin/python3 lacks numpy, h5py or matplotlib.
-test('analysis', find_program('test_analysis.sh'), args : [meson.project_source_root()],
+test('analysis', find_program('test_analysis.sh'),
+  args : [meson.project_source_root(), veinmorph_exe.full_path()], depends : veinmorph_exe,
   suite : 'analysis', timeout : 240)

@@ -4,10 +4,13 @@
 # PNG exists and is not trivial (> 10 kB), that plot_correlation's own fit of the plotted
 # points matches the stored /regression (and that a tampered fit is caught), that --help
 # works, and that a bad case name fails with a message. Skips (exit 77) when
-# /usr/bin/python3 lacks numpy, h5py or matplotlib.
-#   tests/test_analysis.sh [SOURCE_DIR]
+# /usr/bin/python3 lacks numpy, h5py or matplotlib. Given the veinmorph program, also
+# writes the XDMF index of the synthetic files and reads it back independently
+# (analysis/check_xdmf.py) against the HDF5 data.
+#   tests/test_analysis.sh [SOURCE_DIR [VEINMORPH]]
 set -u
 src=${1:-${VM_SOURCE_DIR:-$(cd "$(dirname "$0")/.." && pwd)}}
+veinmorph=${2:-}
 py=/usr/bin/python3
 an="$src/analysis"
 
@@ -120,6 +123,16 @@ n=$(ls "$work/figures"/*.png 2>/dev/null | wc -l)
 want=$((1 + 1 + 3 + 3 * 3))
 [ "$n" -eq "$want" ] && ok || bad "plot_all wrote $n PNGs, expected $want"
 for f in "$work/figures"/*.png; do png "$f"; done
+
+# The XDMF index, read back by an independent reader of the format.
+if [ -n "$veinmorph" ] && [ -x "$veinmorph" ]; then
+    run "$veinmorph" xdmf "$work/run.h5"
+    run "$py" "$an/check_xdmf.py" "$work/run.xmf" "$work/run.h5"
+    run "$veinmorph" xdmf "$work/sweep.h5" --case leaf_b -o "$work/figures/leaf_b.xmf"
+    run "$py" "$an/check_xdmf.py" "$work/figures/leaf_b.xmf" "$work/sweep.h5" --case leaf_b
+    grep -q '>../sweep.h5:/leaf_b/shape/positions<' "$work/figures/leaf_b.xmf" && ok ||
+        bad "leaf_b.xmf does not name ../sweep.h5 relative to itself"
+fi
 
 echo "analysis: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]
