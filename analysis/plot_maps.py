@@ -62,7 +62,8 @@ def plot_maps(run, times, prefix, dpi=120, klim=None, percentile=99.0, panel=2.6
     for r, label in enumerate(("w", "K")):
         axes[r, 0].text(-0.08, 0.5, label, transform=axes[r, 0].transAxes, fontsize=12,
                         ha="right", va="center")
-    cb = fig.colorbar(pw, ax=list(axes[0]), fraction=0.03, pad=0.02)
+    cb = fig.colorbar(pw, ax=list(axes[0]), fraction=0.03, pad=0.02,
+                      extend=vr.w_extend([run.relative_fluid(j) for j in idx]))
     cb.set_label("relative fluid content w", fontsize=9)
     cb = fig.colorbar(pk, ax=list(axes[1]), fraction=0.03, pad=0.02, extend="both" if clipped
                       else "neither")

@@ -78,11 +78,8 @@ def draw_shape(ax, run, pos, w, norm, cmap, limits, view, shade=True, zoom=1.45)
 
 def w_norm(run, idx, wlim):
     if wlim:
-        return mcolors.Normalize(*wlim), "neither"
-    lo = min(float(run.relative_fluid(j).min()) for j in idx)
-    hi = max(float(run.relative_fluid(j).max()) for j in idx)
-    ext = {(False, False): "neither", (True, False): "min", (False, True): "max",
-           (True, True): "both"}[(lo < -1e-9, hi > 1 + 1e-9)]
+        return mcolors.Normalize(*wlim), vr.w_extend([run.relative_fluid(j) for j in idx], *wlim)
+    ext = vr.w_extend([run.relative_fluid(j) for j in idx])
     return mcolors.Normalize(0.0, 1.0), ext
 
 
@@ -95,9 +92,12 @@ def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=S
     n = len(idx)
     aspect = (limits[0][1] - limits[0][0]) / (limits[1][1] - limits[1][0])
     # The side view of a long sheet is low: give its row less height than the front row.
-    fig = plt.figure(figsize=(panel * n + 1.0, panel * 1.55 / max(1.0, aspect / 1.3) + 0.8))
-    gs = fig.add_gridspec(2, n, height_ratios=[1, 0.6], left=0.02, right=0.9, top=0.88,
-                          bottom=0.03, wspace=0.02, hspace=0.0)
+    # Margins in inches, so the colour bar and its label fit whatever the panel count.
+    figw, figh = panel * n + 1.3, panel * 1.55 / max(1.0, aspect / 1.3) + 0.8
+    fig = plt.figure(figsize=(figw, figh))
+    right = 1 - 1.1 / figw
+    gs = fig.add_gridspec(2, n, height_ratios=[1, 0.6], left=0.25 / figw, right=right,
+                          top=1 - 0.65 / figh, bottom=0.03, wspace=0.02, hspace=0.0)
     for c, (j, p) in enumerate(zip(idx, shapes)):
         w = run.relative_fluid(j)
         # Seen along its long axis the box's projection is narrow: zoom the side view more.
@@ -108,9 +108,9 @@ def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=S
                 conv = run.converged(j)
                 ax.set_title("t = %g%s" % (run.times[j], "" if conv in (None, True)
                                            else " (not converged)"), fontsize=10, pad=0)
-    fig.text(0.005, 0.62, "front", rotation=90, fontsize=9, va="center")
-    fig.text(0.005, 0.18, "side", rotation=90, fontsize=9, va="center")
-    cax = fig.add_axes([0.925, 0.18, 0.013, 0.62])
+    fig.text(0.05 / figw, 0.62, "front", rotation=90, fontsize=9, va="center")
+    fig.text(0.05 / figw, 0.18, "side", rotation=90, fontsize=9, va="center")
+    cax = fig.add_axes([right + 0.2 / figw, 0.18, 0.14 / figw, 0.62])
     sm = plt.cm.ScalarMappable(norm=norm, cmap=W_CMAP)
     cb = fig.colorbar(sm, cax=cax, extend=extend)
     cb.set_label("relative fluid content w")

@@ -140,6 +140,8 @@ class Run:
         or (with `dataset`) beyond the rows that dataset holds."""
         if self.n_times == 0:
             raise ResultError("%s%s: no output times (/flow/time is empty)" % (self.path, self.group))
+        if dataset is not None:
+            self._series(dataset)  # names the missing dataset, if it is
         n = self.n_times if dataset is None else min(self.n_times, self.n_rows(dataset))
         if n == 0:
             raise ResultError("%s%s: /%s holds no rows" % (self.path, self.group, dataset))
@@ -154,6 +156,7 @@ class Run:
 
     def default_times(self, dataset, k=4):
         """The paper's times 5, 10, 25, 50 when the run holds them, else k spread times."""
+        self._series(dataset)
         n = min(self.n_times, self.n_rows(dataset))
         ts = self.times[:n]
         if n == 0:
@@ -311,6 +314,15 @@ def fail(msg, code=1):
     prog = os.path.basename(sys.argv[0])
     sys.stderr.write("%s: %s\n" % (prog, msg))
     sys.exit(code)
+
+
+def w_extend(values, lo=0.0, hi=1.0):
+    """Colour-bar 'extend' for w shown on [lo, hi]: arrows where the data leave the range
+    (the source node under initial = zero_pressure holds w far below 0)."""
+    below = any(float(np.min(v)) < lo - 1e-9 for v in values)
+    above = any(float(np.max(v)) > hi + 1e-9 for v in values)
+    return {(False, False): "neither", (True, False): "min", (False, True): "max",
+            (True, True): "both"}[(below, above)]
 
 
 def tau_text(run):
