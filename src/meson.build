@@ -2,7 +2,15 @@
 model_sources = files(
   'model/status.c',
   'model/mesh.c',
+  'model/flow.c',
+  'model/flow_integrators.c',
+  'model/tau_fit.c',
   'model/design.c',
+  'model/energy.c',
+  'model/shape.c',
+  'model/newton.c',
+  'model/lbfgs.c',
+  'model/curvature.c',
 )
 
 io_sources = files(
@@ -20,6 +28,8 @@ pipeline_sources = files(
 cli_sources = files(
   'cli/main.c',
   'cli/cmd_info.c',
+  'cli/cmd_bench_shape.c',
+  'cli/cmd_bench_flow.c',
   'cli/cmd_xdmf.c',
 )
 
@@ -29,3 +39,8 @@ libveinmorph = static_library('veinmorph',
   dependencies : deps,
   gnu_symbol_visibility : 'hidden',
   install : true)
+
+# The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.
+cmd_bench_shape_source = files('cli/cmd_bench_shape.c')
+# The flow benchmark's body, shared by `veinmorph bench flow` and bench/bench_flow.c.
+cmd_bench_flow_source = files('cli/cmd_bench_flow.c')

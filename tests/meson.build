@@ -1,8 +1,12 @@
 # One test program per module; each links the library and may reach internal functions.
 test_programs = {
   'mesh' : 'test_mesh.c',
+  'flow' : 'test_flow.c',
   'design' : 'test_design.c',
   'scene' : 'test_scene.c',
+  'energy' : 'test_energy.c',
+  'shape' : 'test_shape.c',
+  'curvature' : 'test_curvature.c',
   'xdmf' : 'test_xdmf.c',
 }
 

@@ -1,0 +1,13 @@
+# Benchmarks print figures; they never fail on a slow machine. Run: meson test -C build --benchmark
+bench_shape_exe = executable('bench_shape',
+  'bench_shape.c', cmd_bench_shape_source,
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps)
+benchmark('shape', bench_shape_exe, timeout : 1800)
+bench_flow_exe = executable('bench_flow',
+  'bench_flow.c', cmd_bench_flow_source,
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps)
+benchmark('flow', bench_flow_exe, timeout : 1800)
