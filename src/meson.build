@@ -20,6 +20,7 @@ io_sources = files(
   'io/ini_source.c',
   'io/scene.c',
   'io/sweep.c',
+  'io/xdmf.c',
 )
 
 pipeline_sources = files(
@@ -45,6 +46,7 @@ cli_sources = files(
   'cli/cmd_bench_shape.c',
   'cli/cmd_bench_flow.c',
   'cli/cmd_design.c',
+  'cli/cmd_xdmf.c',
 )
 
 libveinmorph = static_library('veinmorph',

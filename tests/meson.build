@@ -11,6 +11,7 @@ test_programs = {
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
   'inverse_forward' : 'test_inverse_forward.c',
+  'xdmf' : 'test_xdmf.c',
 }
 
 foreach name, src : test_programs
@@ -22,3 +23,8 @@ foreach name, src : test_programs
     env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
 
+# The figure scripts (analysis/) on synthetic result files; skips itself (exit 77) when
+# /usr/bin/python3 lacks numpy, h5py or matplotlib.
+test('analysis', find_program('test_analysis.sh'),
+  args : [meson.project_source_root(), veinmorph_exe.full_path()], depends : veinmorph_exe,
+  suite : 'analysis', timeout : 240)
