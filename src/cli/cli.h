@@ -18,6 +18,10 @@ int vm_cli_fail(const vm_error *err);
 int vm_cli_usage(const char *cmd, const char *fmt, ...) VM_PRINTF(2, 3);
 
 int vm_cli_info(int argc, char **argv);
+
+/* Writes OUT.xmf (or OUT_CASE.xmf for a sweep case) beside a result file so ParaView opens
+ * it; a failure is a warning on stderr (the result itself stands). */
+int vm_cli_xdmf_beside(const char *h5, const char *case_name);
 int vm_cli_run(int argc, char **argv);
 int vm_cli_sweep(int argc, char **argv);
 int vm_cli_export_spice(int argc, char **argv);

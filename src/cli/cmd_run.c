@@ -136,8 +136,11 @@ int vm_cli_run(int argc, char **argv)
 
     progress_state ps = {.quiet = quiet, .tty = isatty(STDERR_FILENO)};
     vm_run_hooks hooks = {.progress = print_progress, .user = &ps, .stop = &stop_requested};
-    vm_run_summary sum;
+    vm_run_summary sum = {0};
     const vm_status st = vm_run(scene, out, &hooks, &sum, &err);
+    /* An index for ParaView beside every file that holds output times, partial ones too. */
+    if (sum.n_outputs > 0)
+        vm_cli_xdmf_beside(out, NULL);
     if (st != VM_OK) {
         code = vm_cli_fail(&err);
         if (code == VM_EXIT_USAGE && sum.n_outputs > 0)

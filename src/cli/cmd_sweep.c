@@ -3,6 +3,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "cli/cli.h"
 #include "veinmorph/sweep.h"
@@ -138,11 +139,14 @@ int vm_cli_sweep(int argc, char **argv)
         fprintf(stderr, "sweep %s: %d cases on %d thread%s -> %s\n", path, sw->n_cases, threads,
                 threads > 1 ? "s" : "", out);
     const vm_sweep_hooks hooks = {.case_done = print_case, .user = &quiet, .stop = &stop_requested};
-    if (vm_sweep_run(sw, sets, n_set, out, threads, &hooks, &err) != VM_OK) {
+    const vm_status st = vm_sweep_run(sw, sets, n_set, out, threads, &hooks, &err);
+    if (st == VM_OK || access(out, F_OK) == 0)
+        for (int c = 0; c < sw->n_cases; c++)
+            vm_cli_xdmf_beside(out, sw->cases[c].name);
+    if (st != VM_OK)
         code = vm_cli_fail(&err);
-    } else if (!quiet) {
-        fprintf(stderr, "wrote %s\n", out);
-    }
+    else if (!quiet)
+        fprintf(stderr, "wrote %s and an .xmf per case\n", out);
 done:
     vm_sweep_destroy(sw);
     free(out_default);

@@ -65,6 +65,19 @@ static int write_one(const char *xmf, const char *h5, const char *group)
     return VM_EXIT_OK;
 }
 
+int vm_cli_xdmf_beside(const char *h5, const char *case_name)
+{
+    char xmf[4096];
+    default_name(h5, case_name, xmf, sizeof xmf);
+    vm_error err;
+    vm_error_clear(&err);
+    if (vm_xdmf_write_result(xmf, h5, case_name ? case_name : "", NULL, &err) != VM_OK) {
+        fprintf(stderr, "veinmorph: warning: no XDMF index written: %s\n", err.message);
+        return VM_EXIT_FAILED;
+    }
+    return VM_EXIT_OK;
+}
+
 int vm_cli_xdmf(int argc, char **argv)
 {
     const char *h5 = NULL, *out = NULL, *cs = NULL;
