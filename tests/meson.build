@@ -5,6 +5,7 @@ test_programs = {
   'spice' : 'test_spice.c',
   'design' : 'test_design.c',
   'run' : 'test_run.c',
+  'sweep' : 'test_sweep.c',
   'inverse' : 'test_inverse.c',
   'scene' : 'test_scene.c',
   'energy' : 'test_energy.c',

@@ -1,0 +1,144 @@
+/* Sweeps: one group per case laid out like a run, a /summary row per case, and the same
+ * data whatever the thread count (only wall times may differ). */
+#include <hdf5.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "veinmorph/sweep.h"
+#include "vmtest.h"
+
+static char dir[256];
+
+static const char *path_in(const char *name)
+{
+    static char buf[4][512];
+    static int next;
+    char *p = buf[next++ % 4];
+    snprintf(p, 512, "%s/%s", dir, name);
+    return p;
+}
+
+static void write_text(const char *name, const char *text)
+{
+    FILE *f = fopen(path_in(name), "w");
+    if (f) {
+        fputs(text, f);
+        fclose(f);
+    }
+}
+
+static long read_doubles(hid_t file, const char *name, double **out)
+{
+    *out = NULL;
+    if (H5Lexists(file, name, H5P_DEFAULT) <= 0)
+        return -1;
+    hid_t d = H5Dopen2(file, name, H5P_DEFAULT);
+    hid_t s = H5Dget_space(d);
+    const long n = (long)H5Sget_simple_extent_npoints(s);
+    *out = malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+    H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, *out);
+    H5Sclose(s);
+    H5Dclose(d);
+    return n;
+}
+
+/* The same dataset in two files holds the same bits. */
+static void check_same(hid_t a, hid_t b, const char *name)
+{
+    double *x, *y;
+    const long n = read_doubles(a, name, &x), m = read_doubles(b, name, &y);
+    CHECK(n > 0 && n == m, "%s: %ld vs %ld values", name, n, m);
+    if (n > 0 && n == m) {
+        /* NaN == NaN bitwise too: compare the bytes. */
+        CHECK(memcmp(x, y, sizeof(double) * (size_t)n) == 0, "%s differs between -j 1 and -j 2",
+              name);
+    }
+    free(x);
+    free(y);
+}
+
+int main(void)
+{
+    snprintf(dir, sizeof dir, "/tmp/vm_test_sweep_XXXXXX");
+    if (!mkdtemp(dir))
+        return 1;
+    write_text("base.ini", "[mesh]\nmidline = 9\nhalf_rows = 4\n"
+                           "[design]\nfamily = fork\nrows = 0 4\n"
+                           "[flow]\nt_end = 6\n"
+                           "[analysis]\nregression_t_min = 1\nregression_t_max = 6\n");
+    write_text("sweep.ini", "[sweep]\nbase = base.ini\n[vary]\ndesign.ratio = 10 1000\n"
+                            "mechanics.seed = 1 2\n");
+    vm_sweep *sw = NULL;
+    vm_error err;
+    CHECK(vm_sweep_load(path_in("sweep.ini"), &sw, &err) == VM_OK, "%s", err.message);
+    if (!sw)
+        return vm_test_summary("test_sweep");
+    CHECK(sw->n_cases == 4, "%d cases", sw->n_cases);
+    const char *out1 = path_in("j1.h5"), *out2 = path_in("j2.h5");
+    CHECK(vm_sweep_run(sw, NULL, 0, out1, 1, NULL, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_sweep_run(sw, NULL, 0, out2, 2, NULL, &err) == VM_OK, "%s", err.message);
+
+    hid_t a = H5Fopen(out1, H5F_ACC_RDONLY, H5P_DEFAULT), b = H5Fopen(out2, H5F_ACC_RDONLY, H5P_DEFAULT);
+    CHECK(a >= 0 && b >= 0, "cannot open the results");
+    if (a >= 0 && b >= 0) {
+        const char *fields[] = {"flow/relative_fluid", "flow/pressure",
+                                "shape/positions",     "shape/gaussian_curvature",
+                                "shape/energy",        "regression/slope",
+                                "regression/r"};
+        for (int c = 0; c < sw->n_cases; c++)
+            for (size_t j = 0; j < sizeof fields / sizeof fields[0]; j++) {
+                char name[256];
+                snprintf(name, sizeof name, "/%s/%s", sw->cases[c].name, fields[j]);
+                check_same(a, b, name);
+            }
+        const char *columns[] = {"/summary/tau", "/summary/peak_r", "/summary/max_abs_K",
+                                 "/summary/max_extent", "/summary/converged_fraction"};
+        for (size_t j = 0; j < sizeof columns / sizeof columns[0]; j++)
+            check_same(a, b, columns[j]);
+        /* The summary's peak r is the largest r stored in that case's regression series. */
+        double *peak, *r;
+        char name[256];
+        snprintf(name, sizeof name, "/%s/regression/r", sw->cases[3].name);
+        const long n = read_doubles(a, name, &r);
+        read_doubles(a, "/summary/peak_r", &peak);
+        double best = -2.0;
+        for (long j = 0; j < n; j++)
+            best = fmax(best, r[j]);
+        CHECK(peak && n > 0 && peak[3] == best, "peak r %g, max stored r %g", peak ? peak[3] : 0,
+              best);
+        free(peak);
+        free(r);
+        /* Cases 0 and 2 differ in ratio (the first varied key is the outer loop): their
+         * flows differ, so the table does not repeat one case. */
+        double *tau;
+        read_doubles(a, "/summary/tau", &tau);
+        CHECK(tau && tau[0] != tau[2], "tau of ratio 10 and 1000 equal: %g", tau ? tau[0] : 0);
+        free(tau);
+        long long complete = 0;
+        hid_t at = H5Aopen(a, "complete", H5P_DEFAULT);
+        H5Aread(at, H5T_NATIVE_LLONG, &complete);
+        H5Aclose(at);
+        CHECK(complete == 1, "complete = %lld", complete);
+    }
+    if (a >= 0)
+        H5Fclose(a);
+    if (b >= 0)
+        H5Fclose(b);
+
+    /* A bad scene value in one case fails the sweep before any file exists. */
+    const char *bad[] = {"flow.C=-1"};
+    const char *out3 = path_in("bad.h5");
+    CHECK(vm_sweep_run(sw, bad, 1, out3, 2, NULL, &err) != VM_OK, "negative C accepted");
+    CHECK(strstr(err.message, "C") != NULL, "message: %s", err.message);
+    FILE *probe = fopen(out3, "r");
+    CHECK(probe == NULL, "a refused sweep left %s", out3);
+    if (probe)
+        fclose(probe);
+    vm_sweep_destroy(sw);
+    const int rc = vm_test_summary("test_sweep");
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    if (rc == 0 && system(cmd) != 0)
+        fprintf(stderr, "could not remove %s\n", dir);
+    return rc;
+}
