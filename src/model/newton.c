@@ -214,6 +214,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
     }
     const double E0 = s->e.total;
     double mu = s->mu;
+    int failed = 0; /* a factorisation failed in this step: mu is near -lambda_min */
     for (int attempt = 0; attempt < MAX_FACTOR_TRIES; attempt++) {
         double beta[2] = {mu, 0.0};
         const double t0 = vm_shape_now();
@@ -228,6 +229,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             /* Negative curvature (buckling) or the bare rigid modes: shift further. The
              * first jump goes past a negative diagonal (Nocedal & Wright, Alg. 3.3). */
             s->have_factor = 0;
+            failed = 1;
             mu = mu < MU_FIRST_REL * scale
                      ? fmax(MU_FIRST_REL * scale, -min_diag + MU_FIRST_REL * scale)
                      : MU_FAIL_GROW * mu;
@@ -259,8 +261,13 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             const double pred = -(alpha * gp + 0.5 * alpha * alpha * pHp);
             const double ratio = pred > 0 ? (E0 - et.total) / pred : 0.0;
             s->rep.max_shift = fmax(s->rep.max_shift, mu);
-            if (alpha == alpha0 && ratio > 0.75)
+            /* Shrink only when this shift was not just found by failing: in a region of
+             * negative curvature the smaller shift would fail again, at the cost of a
+             * factorisation. */
+            if (alpha == alpha0 && ratio > 0.75 && !failed)
                 s->mu = fmax(mu / MU_SHRINK, s->mu_floor);
+            else if (alpha == alpha0 && ratio > 0.75)
+                s->mu = mu;
             else if (alpha < 0.25 * alpha0 || ratio < 0.25)
                 s->mu = MU_GROW * mu;
             else
