@@ -81,7 +81,8 @@ vm_status vm_lbfgs_iterate(vm_shape *s, vm_error *err)
     s->rep.nlopt_result = (int)r;
     s->rep.iterations = s->evals;
     if (r == NLOPT_INVALID_ARGS || r == NLOPT_OUT_OF_MEMORY)
-        return vm_error_set(err, r == NLOPT_OUT_OF_MEMORY ? VM_ERR_NOMEM : VM_ERR_SOLVER,
+        /* Invalid arguments would be our bug (the problem is unconstrained). */
+        return vm_error_set(err, r == NLOPT_OUT_OF_MEMORY ? VM_ERR_NOMEM : VM_ERR_INTERNAL,
                             "NLopt L-BFGS failed (result %d: %s)", (int)r,
                             nlopt_get_errmsg(s->opt) ? nlopt_get_errmsg(s->opt) : "no message");
     /* FAILURE, ROUNDOFF_LIMITED, FORCED_STOP and the positive stops all leave a usable point:
