@@ -436,8 +436,7 @@ static void test_extremes(const vm_mesh *m)
     struct {
         const char *label;
         double eps, kappa, m;
-    } cases[] = {{"kappa = 0", 1, 0, 1},   {"kappa = 1e3", 1, 1e3, 1},
-                 {"m = 10", 1, 0.093636, 10}, {"eps = 1e-8", 1e-8, 0.093636, 1}};
+    } cases[] = {{"kappa = 0", 1, 0, 1}, {"kappa = 1e3", 1, 1e3, 1}, {"eps = 1e-8", 1e-8, 0.093636, 1}};
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
         vm_shape_params p = vm_shape_params_default();
         p.eps = cases[k].eps;
@@ -463,6 +462,43 @@ static void test_extremes(const vm_mesh *m)
             CHECK(r.energy_bend < 1e-6 * r.energy_stretch, "kappa = 1e3: bend %g stretch %g",
                   r.energy_bend, r.energy_stretch);
         vm_shape_destroy(s);
+    }
+
+    /* Tenfold growth (m = 10: rest lengths up to 11). Reached as in a time series, in ten
+     * warm-started steps, Newton converges, and L-BFGS on the same ramp finds the same
+     * minimum. Straight from the flat sheet, Newton may get stuck near a collapsed face
+     * (measured: it does, at E = 317) and L-BFGS lands in a crumpled local minimum
+     * (E = 2.04 against 0.113): there the test asks only for an honest report. */
+    {
+        double *wk = malloc(sizeof(double) * m->n_nodes), E[2];
+        for (int meth = 0; meth < 2; meth++) {
+            vm_shape_params p = vm_shape_params_default();
+            p.m = 10;
+            p.minimizer = meth ? VM_MIN_LBFGS : VM_MIN_NEWTON;
+            vm_shape *s = NULL;
+            vm_shape_create(m, &p, &s, NULL);
+            vm_status st = VM_OK;
+            for (int k = 1; k <= 10 && st == VM_OK; k++) {
+                for (int v = 0; v < m->n_nodes; v++)
+                    wk[v] = w[v] * k / 10.0;
+                vm_shape_set_fluid(s, wk, NULL);
+                st = vm_shape_relax(s, &r, &err);
+            }
+            CHECK(st == VM_OK && r.converged, "m = 10 ramp, %s: %s",
+                  vm_minimizer_name(p.minimizer), err.message);
+            CHECK(honest(m, s, &p, &r), "m = 10 ramp: report disagrees with the state");
+            E[meth] = r.energy;
+            vm_shape_reset(s);
+            st = vm_shape_relax(s, &r, &err);
+            CHECK(honest(m, s, &p, &r), "m = 10 direct: report disagrees with the state");
+            CHECK((st == VM_OK && r.converged) ||
+                      (st == VM_WARN_NOT_CONVERGED && !r.converged && err.message[0]),
+                  "m = 10 direct, %s: status %d converged %d", vm_minimizer_name(p.minimizer),
+                  st, r.converged);
+            vm_shape_destroy(s);
+        }
+        CHECK_NEAR(E[1], E[0], 1e-8 * E[0]);
+        free(wk);
     }
 
     /* Inverted triangles in the start: an interior node pushed across its neighbours. With

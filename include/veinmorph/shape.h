@@ -92,8 +92,11 @@ typedef struct vm_shape_params {
     unsigned long long seed; /* seed of the start perturbation */
     double perturbation; /* amplitude of the uniform out-of-plane start perturbation */
     vm_factor_kind factor;   /* CHOLMOD factorisation (default supernodal) */
-    int reuse_factor;    /* Newton: try the last factorisation (even from the previous solve)
-                            before refactoring; 1 by default */
+    int reuse_factor;    /* Newton, before refactoring, use the factorisation already held
+                            (even from the previous solve): 0 never; 1 as a chord step
+                            (kept if it halves |g|); 2 (default) as the preconditioner of
+                            conjugate gradients on the current H + mu I (an inexact Newton
+                            step) */
     int extrapolate;     /* start a solve that follows two converged solves (positions not
                             set in between) from 2 x_k - x_{k-1} when that has the lower
                             energy under the new rest lengths; for equally spaced output
@@ -111,6 +114,7 @@ typedef struct vm_shape_report {
     int converged;          /* 1 only when grad_inf <= gtol */
     int n_factorizations;   /* CHOLMOD numeric factorisations, failed ones included */
     int n_reused;           /* Newton steps taken with an earlier factorisation */
+    int cg_iterations;      /* preconditioned CG iterations in those steps */
     double factor_seconds;  /* wall time inside cholmod_factorize_p */
     double max_shift;       /* largest shift mu of H + mu I used (Newton) */
     int nlopt_result;       /* last NLopt result code (L-BFGS), 0 otherwise */

@@ -40,6 +40,16 @@
 /* A step with an old factorisation is kept only if it cuts |g|_inf at least this much. */
 #define REUSE_CONTRACTION 0.5
 #define MAX_FACTOR_TRIES 60
+/* Largest shift, relative to the larger modulus: beyond it a step is a negligible gradient
+ * step, and the solve is reported as stuck instead. */
+#define MU_MAX_REL 1e12
+/* CG iterations before giving up on the held factor as a preconditioner: past this a
+ * factorisation is cheaper. */
+#define PCG_MAX_ITER 25
+/* PCG steps only while the shift is small, i.e. near a minimum where H is positive
+ * definite: with a large shift (negative curvature, buckling) the stale factor misleads. */
+
+#define PCG_MU_MAX_REL 1e-2
 #define MAX_BACKTRACKS 40
 
 static double modulus_scale(const vm_shape *s) { return fmax(s->p.eps, s->p.kappa); }
@@ -136,10 +146,9 @@ static double solve_step(vm_shape *s, vm_error *err, vm_status *st)
 
 /* Tries x + alpha p, halving alpha up to max_halvings times. On acceptance (Armijo, or no
  * change to rounding with a smaller gradient) leaves the trial in xt/gt and returns 1. */
-static int line_search(vm_shape *s, double gp, int max_halvings, double *alpha_io,
-                       vm_energy_parts *et, double *gt_inf)
+static int line_search(vm_shape *s, const double *p, double gp, int max_halvings,
+                       double *alpha_io, vm_energy_parts *et, double *gt_inf)
 {
-    const double *p = s->X->x;
     const double E0 = s->e.total;
     double alpha = *alpha_io;
     for (int ls = 0; ls <= max_halvings; ls++, alpha *= 0.5) {
@@ -152,7 +161,8 @@ static int line_search(vm_shape *s, double gp, int max_halvings, double *alpha_i
         /* Near the minimum the predicted decrease drops below the rounding of E (a sum of
          * positive terms): then accept a step that leaves E unchanged to rounding and
          * lowers the gradient. */
-        const int level = fabs(et->total - E0) <= 64 * DBL_EPSILON * fabs(E0) && *gt_inf < s->ginf;
+        const int level =
+            fabs(et->total - E0) <= 64 * DBL_EPSILON * fabs(E0) && *gt_inf < 0.5 * s->ginf;
         if (armijo || level) {
             *alpha_io = alpha;
             return 1;
@@ -174,6 +184,103 @@ static void commit(vm_shape *s, const vm_energy_parts *et, double gt_inf)
     s->rep.iterations++;
 }
 
+/* Sets the shift for the next step like a trust-region multiplier, from how well the
+ * unshifted quadratic model predicted the decrease of the accepted step alpha p: shrink
+ * after a full, well-predicted step (unless this shift was just found by a failed
+ * factorisation: in a region of negative curvature a smaller one would fail again, at the
+ * cost of a factorisation), grow after a poor or heavily backtracked one. Needs H at x. */
+static void adapt_shift(vm_shape *s, const double *p, double gp, double alpha, double alpha0,
+                        double mu, double E_new, int failed)
+{
+    vm_hessian_mult(s->H, p, s->hp);
+    double pHp = 0;
+    for (int i = 0; i < s->n; i++)
+        pHp += p[i] * s->hp[i];
+    const double pred = -(alpha * gp + 0.5 * alpha * alpha * pHp);
+    s->rep.max_shift = fmax(s->rep.max_shift, mu);
+    /* Below the rounding of E the ratio is noise: leave mu alone (else rounding alone can
+     * drive mu up without bound). */
+    if (!(fabs(pred) > 64 * DBL_EPSILON * fabs(s->e.total))) {
+        s->mu = mu;
+        return;
+    }
+    const double ratio = (s->e.total - E_new) / pred;
+    if (alpha == alpha0 && ratio > 0.75)
+        s->mu = failed ? mu : fmax(mu / MU_SHRINK, s->mu_floor);
+    else if (alpha < 0.25 * alpha0 || ratio < 0.25)
+        s->mu = fmin(MU_GROW * mu, MU_MAX_REL * modulus_scale(s));
+    else
+        s->mu = mu;
+}
+
+/* z = M^{-1} r with the held factor M = L L'. */
+static vm_status precondition(vm_shape *s, const double *r, double *z, vm_error *err)
+{
+    memcpy(s->B->x, r, sizeof(double) * (size_t)s->n);
+    if (!cholmod_solve2(CHOLMOD_A, s->L, s->B, NULL, &s->X, NULL, &s->Y, &s->Ew, &s->cc) ||
+        s->cc.status < 0)
+        return cholmod_failure(s, "solve", err);
+    memcpy(z, s->X->x, sizeof(double) * (size_t)s->n);
+    return VM_OK;
+}
+
+/* Inexact Newton direction: conjugate gradients on (H + mu I) p = -g, preconditioned by the
+ * factor held from an earlier Hessian, to the forcing tolerance
+ * |r| <= min(0.1, sqrt|g|) |g| (superlinear convergence). Returns 1 with the direction in
+ * s->step, 0 when CG meets negative curvature or needs more than PCG_MAX_ITER iterations
+ * (then the caller factors the current Hessian). */
+static int pcg_direction(vm_shape *s, double mu, int *iters, vm_status *st, vm_error *err)
+{
+    const int n = s->n;
+    double *p = s->step, *r = s->pr, *z = s->pz, *d = s->pd, *q = s->hp;
+    double gg = 0;
+    for (int i = 0; i < n; i++) {
+        p[i] = 0;
+        r[i] = -s->g[i];
+        gg += r[i] * r[i];
+    }
+    const double gnorm = sqrt(gg), tol = fmin(0.1, sqrt(gnorm)) * gnorm;
+    *st = precondition(s, r, z, err);
+    if (*st != VM_OK)
+        return 0;
+    double rz = 0;
+    for (int i = 0; i < n; i++) {
+        d[i] = z[i];
+        rz += r[i] * z[i];
+    }
+    for (int k = 0; k < PCG_MAX_ITER; k++) {
+        vm_hessian_mult(s->H, d, q);
+        double dq = 0;
+        for (int i = 0; i < n; i++) {
+            q[i] += mu * d[i];
+            dq += d[i] * q[i];
+        }
+        if (!(dq > 0))
+            return 0;
+        const double a = rz / dq;
+        double rr = 0;
+        for (int i = 0; i < n; i++) {
+            p[i] += a * d[i];
+            r[i] -= a * q[i];
+            rr += r[i] * r[i];
+        }
+        *iters = k + 1;
+        if (sqrt(rr) <= tol)
+            return 1;
+        *st = precondition(s, r, z, err);
+        if (*st != VM_OK)
+            return 0;
+        double rz1 = 0;
+        for (int i = 0; i < n; i++)
+            rz1 += r[i] * z[i];
+        const double beta = rz1 / rz;
+        rz = rz1;
+        for (int i = 0; i < n; i++)
+            d[i] = z[i] + beta * d[i];
+    }
+    return 0;
+}
+
 vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
 {
     vm_status st;
@@ -182,26 +289,59 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
     double gt_inf;
 
     /* A step with the factorisation we already have (from an earlier iterate or the
-     * previous time's solve): a triangular solve costs far less than a factorisation. Kept
-     * only if it is a full step and cuts the gradient by REUSE_CONTRACTION. */
-    if (s->p.reuse_factor && s->have_factor) {
+     * previous time's solve): a triangular solve costs a few per cent of a factorisation.
+     * Chord (reuse 1): kept only if it is a full step that cuts the gradient by
+     * REUSE_CONTRACTION. PCG (reuse 2): an inexact Newton step on the current Hessian. */
+    int hessian_ready = 0;
+    if (s->p.reuse_factor == 1 && s->have_factor) {
         const double gp = solve_step(s, err, &st);
         if (st != VM_OK)
             return st;
         if (gp < 0) {
             double alpha = fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(s->X->x, n));
-            if (line_search(s, gp, 0, &alpha, &et, &gt_inf) &&
+            if (line_search(s, s->X->x, gp, 0, &alpha, &et, &gt_inf) &&
                 gt_inf <= REUSE_CONTRACTION * s->ginf) {
                 commit(s, &et, gt_inf);
                 s->rep.n_reused++;
                 return VM_OK;
             }
         }
+    } else if (s->p.reuse_factor == 2 && s->have_factor &&
+               s->mu <= PCG_MU_MAX_REL * modulus_scale(s)) {
+        st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
+        if (st != VM_OK)
+            return st;
+        hessian_ready = 1;
+        int iters = 0;
+        const int ok = pcg_direction(s, s->mu, &iters, &st, err);
+        if (st != VM_OK)
+            return st;
+        s->rep.cg_iterations += iters;
+        if (ok) {
+            double gp = 0;
+            for (int i = 0; i < n; i++)
+                gp += s->g[i] * s->step[i];
+            if (gp < 0) {
+                const double alpha0 =
+                    fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(s->step, n));
+                double alpha = alpha0;
+                /* At most one halving: a step that needs more is far from Newton's regime,
+                 * where the stale factor is a poor guide; factor the current H instead. */
+                if (line_search(s, s->step, gp, 1, &alpha, &et, &gt_inf)) {
+                    adapt_shift(s, s->step, gp, alpha, alpha0, s->mu, et.total, 0);
+                    commit(s, &et, gt_inf);
+                    s->rep.n_reused++;
+                    return VM_OK;
+                }
+            }
+        }
     }
 
-    st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
-    if (st != VM_OK)
-        return st;
+    if (!hessian_ready) {
+        st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
+        if (st != VM_OK)
+            return st;
+    }
     cholmod_sparse *A = vm_hessian_matrix(s->H);
     const double scale = modulus_scale(s);
     double min_diag = HUGE_VAL;
@@ -212,10 +352,9 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
         for (int j = 0; j < n; j++)
             min_diag = fmin(min_diag, val[colp[j + 1] - 1]);
     }
-    const double E0 = s->e.total;
     double mu = s->mu;
     int failed = 0; /* a factorisation failed in this step: mu is near -lambda_min */
-    for (int attempt = 0; attempt < MAX_FACTOR_TRIES; attempt++) {
+    for (int attempt = 0; attempt < MAX_FACTOR_TRIES && mu <= MU_MAX_REL * scale; attempt++) {
         double beta[2] = {mu, 0.0};
         const double t0 = vm_shape_now();
         const int ok = cholmod_factorize_p(A, beta, NULL, 0, s->L, &s->cc);
@@ -251,27 +390,8 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
         const double *p = s->X->x;
         const double alpha0 = fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(p, n));
         double alpha = alpha0;
-        if (line_search(s, gp, MAX_BACKTRACKS, &alpha, &et, &gt_inf)) {
-            /* Adapt mu as a trust-region multiplier: compare the decrease with the one the
-             * unshifted quadratic model predicts. */
-            vm_hessian_mult(s->H, p, s->hp);
-            double pHp = 0;
-            for (int i = 0; i < n; i++)
-                pHp += p[i] * s->hp[i];
-            const double pred = -(alpha * gp + 0.5 * alpha * alpha * pHp);
-            const double ratio = pred > 0 ? (E0 - et.total) / pred : 0.0;
-            s->rep.max_shift = fmax(s->rep.max_shift, mu);
-            /* Shrink only when this shift was not just found by failing: in a region of
-             * negative curvature the smaller shift would fail again, at the cost of a
-             * factorisation. */
-            if (alpha == alpha0 && ratio > 0.75 && !failed)
-                s->mu = fmax(mu / MU_SHRINK, s->mu_floor);
-            else if (alpha == alpha0 && ratio > 0.75)
-                s->mu = mu;
-            else if (alpha < 0.25 * alpha0 || ratio < 0.25)
-                s->mu = MU_GROW * mu;
-            else
-                s->mu = mu;
+        if (line_search(s, p, gp, MAX_BACKTRACKS, &alpha, &et, &gt_inf)) {
+            adapt_shift(s, p, gp, alpha, alpha0, mu, et.total, failed);
             commit(s, &et, gt_inf);
             return VM_OK;
         }

@@ -45,7 +45,7 @@ vm_shape_params vm_shape_params_default(void)
     p.seed = 1;
     p.perturbation = 1e-3;
     p.factor = VM_FACTOR_SUPERNODAL;
-    p.reuse_factor = 1;
+    p.reuse_factor = 2;
     p.extrapolate = 1;
     return p;
 }
@@ -127,6 +127,9 @@ void vm_shape_destroy(vm_shape *s)
     free(s->step);
     free(s->xbest);
     free(s->hp);
+    free(s->pr);
+    free(s->pz);
+    free(s->pd);
     free(s->xk);
     free(s->xk1);
     free(s);
@@ -188,10 +191,13 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
     s->step = malloc(sizeof(double) * n);
     s->xbest = malloc(sizeof(double) * n);
     s->hp = malloc(sizeof(double) * n);
+    s->pr = malloc(sizeof(double) * n);
+    s->pz = malloc(sizeof(double) * n);
+    s->pd = malloc(sizeof(double) * n);
     s->xk = malloc(sizeof(double) * n);
     s->xk1 = malloc(sizeof(double) * n);
     s->rest = malloc(sizeof(double) * (size_t)mesh->n_edges);
-    if (!s->x || !s->g || !s->xt || !s->gt || !s->step || !s->xbest || !s->hp || !s->xk || !s->xk1 || !s->rest) {
+    if (!s->x || !s->g || !s->xt || !s->gt || !s->step || !s->xbest || !s->hp || !s->pr || !s->pz || !s->pd || !s->xk || !s->xk1 || !s->rest) {
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory creating the shape workspace");
         goto fail;
     }

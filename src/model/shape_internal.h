@@ -35,7 +35,8 @@ struct vm_shape {
     double mu_first;       /* shift of the first good factorisation of the last solve */
     int first_factor;      /* no factorisation has succeeded yet in this solve */
     int have_factor;       /* L holds a positive definite factorisation (of an older H) */
-    double *hp;            /* H p, for the predicted decrease */
+    double *hp;            /* H p, for the predicted decrease; H d in PCG */
+    double *pr, *pz, *pd;  /* PCG residual, preconditioned residual, search direction */
 
     /* L-BFGS (NLopt) */
     nlopt_opt opt;
