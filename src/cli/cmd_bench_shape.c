@@ -57,7 +57,7 @@ static vm_status bench_fluid(const vm_mesh *m, double t, double *w, vm_error *er
 typedef struct series_stats {
     double seconds;          /* whole series: shapes + curvature + regression */
     double factor_seconds;
-    int factorizations, iterations, reused, not_converged;
+    int factorizations, iterations, reused, cg, not_converged;
     double it_median, it_max, fac_median, fac_max;
     double r_last;
 } series_stats;
@@ -94,6 +94,7 @@ static int run_series(const vm_mesh *m, const vm_shape_params *p, int T, series_
         out->iterations += r.iterations;
         out->factorizations += r.n_factorizations;
         out->reused += r.n_reused;
+        out->cg += r.cg_iterations;
         out->factor_seconds += r.factor_seconds;
         vm_regression reg;
         if (vm_gaussian_curvature(&surf, vm_shape_positions(s), K, NULL, &err) != VM_OK ||
@@ -126,11 +127,12 @@ done:
 static void print_series(const char *label, const series_stats *st, int T)
 {
     printf("  %-26s total %7.3f s  (%.1f ms/time)  factorisations %4d (%.2f ms each, "
-           "%.0f%% of time)  steps %4d (%d reused)  per time: iterations median %.0f max %.0f, "
+           "%.0f%% of time)  steps %4d (%d reused, %d CG its)  per time: iterations median %.0f max %.0f, "
            "factorisations median %.0f max %.0f  unconverged %d\n",
            label, st->seconds, 1e3 * st->seconds / T, st->factorizations,
            st->factorizations ? 1e3 * st->factor_seconds / st->factorizations : 0.0,
-           100.0 * st->factor_seconds / st->seconds, st->iterations, st->reused, st->it_median,
+           100.0 * st->factor_seconds / st->seconds, st->iterations, st->reused, st->cg,
+           st->it_median,
            st->it_max, st->fac_median, st->fac_max, st->not_converged);
     fflush(stdout);
 }
@@ -216,9 +218,10 @@ int vm_cli_bench_shape(int argc, char **argv)
         const char *label;
         vm_factor_kind factor;
         int reuse;
-    } variants[] = {{"newton supernodal reuse", VM_FACTOR_SUPERNODAL, 1},
-                    {"newton supernodal", VM_FACTOR_SUPERNODAL, 0},
-                    {"newton simplicial reuse", VM_FACTOR_SIMPLICIAL, 1}};
+    } variants[] = {{"newton supernodal pcg", VM_FACTOR_SUPERNODAL, 2},
+                    {"newton supernodal chord", VM_FACTOR_SUPERNODAL, 1},
+                    {"newton supernodal refactor", VM_FACTOR_SUPERNODAL, 0},
+                    {"newton simplicial pcg", VM_FACTOR_SIMPLICIAL, 2}};
     for (size_t k = 0; k < sizeof variants / sizeof variants[0]; k++) {
         vm_shape_params p = def;
         p.factor = variants[k].factor;

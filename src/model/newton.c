@@ -12,8 +12,12 @@
  *
  * Factorisations dominate the cost, so before refactoring each step first tries the factor
  * it already holds (from an earlier step, or from the previous solve of a time series): a
- * triangular solve costs a few per cent of a factorisation, and the step is kept only if it
- * cuts the gradient by REUSE_CONTRACTION. The symbolic analysis is done once per workspace. */
+ * triangular solve costs a few per cent of a factorisation. By default (reuse_factor = 2)
+ * the held factor preconditions conjugate gradients on the current H + mu I, an inexact
+ * Newton step, used only while the shift is small (near a minimum) and accepted only if it
+ * needs at most one halving; otherwise the current Hessian is factored. reuse_factor = 1
+ * takes the plain chord step instead, kept if it cuts the gradient by REUSE_CONTRACTION.
+ * The symbolic analysis is done once per workspace. */
 #include "shape_internal.h"
 
 #include <float.h>
