@@ -135,6 +135,25 @@ int main(void)
     if (probe)
         fclose(probe);
     vm_sweep_destroy(sw);
+
+    /* A varied design file is relative to the sweep file, wherever the program runs; the
+     * case is named after its stem. */
+    write_text("d_leaf.ini", "[design]\nfamily = leaf\nspacing = 4\n");
+    write_text("base2.ini", "[mesh]\nmidline = 9\nhalf_rows = 4\n[design]\nfile = d_fork.ini\n");
+    write_text("d_fork.ini", "[design]\nfamily = fork\nrows = 0\n");
+    write_text("sweep_files.ini", "[sweep]\nbase = base2.ini\n[vary]\ndesign.file = d_leaf.ini\n");
+    sw = NULL;
+    CHECK(vm_sweep_load(path_in("sweep_files.ini"), &sw, &err) == VM_OK, "%s", err.message);
+    if (sw) {
+        CHECK(strcmp(sw->cases[0].name, "base2_file=d_leaf") == 0, "case name %s",
+              sw->cases[0].name);
+        vm_scene *sc = NULL;
+        CHECK(vm_sweep_case_load(sw, 0, NULL, 0, &sc, &err) == VM_OK, "%s", err.message);
+        CHECK(sc && sc->design.family == VM_FAMILY_LEAF && sc->design.spacing == 4,
+              "varied design file not read");
+        vm_scene_destroy(sc);
+        vm_sweep_destroy(sw);
+    }
     const int rc = vm_test_summary("test_sweep");
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);

@@ -484,6 +484,12 @@ static vm_status check_value(const key_def *k, const char *s, char *why, size_t 
     return VM_ERR_INTERNAL;
 }
 
+int vm_scene_key_is_path(const char *section, const char *key)
+{
+    const int k = find_key(section, key);
+    return k >= 0 && keys[k].type == T_PATH;
+}
+
 vm_status vm_scene_check_entry(const char *section, const char *key, const char *value,
                                char *why, size_t n)
 {

@@ -12,4 +12,7 @@
 vm_status vm_scene_check_entry(const char *section, const char *key, const char *value,
                                char *why, size_t n);
 
+/* 1 when section.key holds a path (resolved against the file that names it). */
+int vm_scene_key_is_path(const char *section, const char *key);
+
 #endif

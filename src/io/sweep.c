@@ -318,16 +318,43 @@ static vm_status expand(vm_sweep *sw, sweep_reader *r, vm_error *err)
                 size_t len;
                 const char *w = word(vary[v]->value, digit[v], &len);
                 const size_t kl = strlen(vary[v]->key);
+                const char *dot = strchr(vary[v]->key, '.');
+                char section[64];
+                snprintf(section, sizeof section, "%.*s", (int)(dot - vary[v]->key),
+                         vary[v]->key);
+                /* A varied path is relative to the sweep file, like the scenes it names;
+                 * the case name takes only its stem. */
+                char *resolved = NULL, *stem = NULL;
+                if (vm_scene_key_is_path(section, dot + 1)) {
+                    char *text = strndup(w, len);
+                    resolved = text ? vm_ini_resolve_path(file, text) : NULL;
+                    stem = resolved ? stem_of(resolved) : NULL;
+                    free(text);
+                    if (!stem) {
+                        free(resolved);
+                        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+                        break;
+                    }
+                    w = resolved;
+                    len = strlen(resolved);
+                }
                 k->overrides[v] = malloc(kl + len + 2);
                 if (!k->overrides[v]) {
+                    free(resolved);
+                    free(stem);
                     st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
                     break;
                 }
                 k->n_overrides++;
                 snprintf(k->overrides[v], kl + len + 2, "%s=%.*s", vary[v]->key, (int)len, w);
-                const char *dot = strchr(vary[v]->key, '.');
                 char *end = k->name + strlen(k->name);
-                snprintf(end, name_cap - (size_t)(end - k->name), "_%s=%.*s", dot + 1, (int)len, w);
+                if (stem)
+                    snprintf(end, name_cap - (size_t)(end - k->name), "_%s=%s", dot + 1, stem);
+                else
+                    snprintf(end, name_cap - (size_t)(end - k->name), "_%s=%.*s", dot + 1,
+                             (int)len, w);
+                free(resolved);
+                free(stem);
                 for (char *p = end; *p; p++)
                     if (*p == '/')
                         *p = '_';

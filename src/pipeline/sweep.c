@@ -107,10 +107,8 @@ vm_status vm_sweep_run(const vm_sweep *sw, const char *const *overrides, int n_o
     /* Every case's scene first: a typo in the 16th scene should not cost 15 runs. */
     for (int c = 0; c < n; c++) {
         st = vm_sweep_case_load(sw, c, overrides, n_overrides, &scenes[c], err);
-        if (st != VM_OK) {
-            vm_error_prefix(err, "sweep %s, case %s: ", sw->path, sw->cases[c].name);
+        if (st != VM_OK)
             goto done;
-        }
     }
     vm_h5_quiet();
     if ((st = vm_h5_create(out_path, &file, err)) != VM_OK)
