@@ -5,14 +5,15 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* First node index of row k; rows are stored from k = -H upward. */
+/* First node index of row k; rows are stored from k = -H upward. In closed form,
+ * sum over r = -H .. k-1 of (M - |r|), because vm_mesh_node is called for every node while
+ * the mesh is built: a loop over rows here made building O(N H), hours for the largest
+ * mesh vm_mesh_create accepts. */
 static int row_start(const vm_mesh *mesh, int k)
 {
-    const int M = mesh->midline, H = mesh->half_rows;
-    int start = 0;
-    for (int r = -H; r < k; r++)
-        start += M - abs(r);
-    return start;
+    const long M = mesh->midline, H = mesh->half_rows, a = labs((long)k);
+    const long sum_abs = k <= 0 ? (H * (H + 1) - a * (a + 1)) / 2 : H * (H + 1) / 2 + a * (a - 1) / 2;
+    return (int)((k + H) * M - sum_abs);
 }
 
 int vm_mesh_node(const vm_mesh *mesh, int k, int i)
