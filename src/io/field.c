@@ -56,9 +56,18 @@ static vm_status read_csv(const char *file, int n_nodes, double **values, int *n
             char *end;
             errno = 0;
             const double x = strtod(p, &end);
-            if (end == p || (errno == ERANGE && fabs(x) > 1.0)) {
-                st = vm_error_set(err, VM_ERR_PARSE, "%s:%ld: value %d is not a number", file,
-                                  lineno, count + 1);
+            /* A number must end at a separator: "0.5abc" is one bad value, not two. */
+            const char *q = end;
+            int ok = end != p && (*q == ' ' || *q == '\t' || *q == ',' || *q == '\n' ||
+                                  *q == '\r' || *q == '\0');
+            if (!ok)
+                for (q = p; *q && *q != ' ' && *q != '\t' && *q != ',' && *q != '\n' && *q != '\r';)
+                    q++;
+            if (!ok || (errno == ERANGE && fabs(x) > 1.0)) {
+                st = vm_error_set(err, VM_ERR_PARSE, "%s:%ld: value %d '%.*s' is %s (allowed: finite "
+                                  "decimal numbers separated by spaces or commas)",
+                                  file, lineno, count + 1, (int)(q - p > 40 ? 40 : q - p), p,
+                                  ok ? "beyond the range of double" : "not a number");
                 goto done;
             }
             if (count < n_nodes)
@@ -75,7 +84,11 @@ static vm_status read_csv(const char *file, int n_nodes, double **values, int *n
         }
         rows++;
     }
-    if (rows == 0)
+    /* getline also returns -1 on a read error (a folder given as the file, an I/O error):
+     * say so rather than "no values". */
+    if (ferror(f))
+        st = vm_error_set(err, VM_ERR_IO, "%s: cannot read: %s", file, strerror(errno));
+    else if (rows == 0)
         st = vm_error_set(err, VM_ERR_INVALID, "%s: no values (expected %d per line)", file,
                           n_nodes);
 done:
@@ -97,13 +110,27 @@ static vm_status read_h5(const char *file, const char *dataset, int n_nodes, dou
 {
     vm_status st = VM_OK;
     double *v = NULL;
-    hid_t space = H5I_INVALID_HID, dset = H5I_INVALID_HID;
+    hid_t space = H5I_INVALID_HID, dset = H5I_INVALID_HID, type = H5I_INVALID_HID;
+    hsize_t n_read = 0;
+    /* The OS says why a file cannot be opened; HDF5 only that it failed. */
+    FILE *probe = fopen(file, "rb");
+    if (!probe)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot open: %s", file, strerror(errno));
+    fclose(probe);
     hid_t fid = H5Fopen(file, H5F_ACC_RDONLY, H5P_DEFAULT);
     if (fid < 0)
-        return vm_error_set(err, VM_ERR_IO, "%s: not a readable HDF5 file", file);
+        return vm_error_set(err, VM_ERR_IO, "%s: not an HDF5 file, or a corrupt or truncated one",
+                            file);
     if (H5Lexists(fid, dataset, H5P_DEFAULT) <= 0 ||
         (dset = H5Dopen2(fid, dataset, H5P_DEFAULT)) < 0) {
         st = vm_error_set(err, VM_ERR_INVALID, "%s: no dataset %s", file, dataset);
+        goto done;
+    }
+    type = H5Dget_type(dset);
+    const H5T_class_t cls = type >= 0 ? H5Tget_class(type) : H5T_NO_CLASS;
+    if (cls != H5T_FLOAT && cls != H5T_INTEGER) {
+        st = vm_error_set(err, VM_ERR_INVALID, "%s:%s: holds no numbers (allowed: a float or "
+                          "integer dataset)", file, dataset);
         goto done;
     }
     space = H5Dget_space(dset);
@@ -130,8 +157,10 @@ static vm_status read_h5(const char *file, const char *dataset, int n_nodes, dou
         goto done;
     }
     st = check_finite(file, v, (int)rows, n_nodes, err);
-    *n_rows = (int)rows;
+    n_read = rows;
 done:
+    if (type >= 0)
+        H5Tclose(type);
     if (space >= 0)
         H5Sclose(space);
     if (dset >= 0)
@@ -142,6 +171,7 @@ done:
         return st;
     }
     *values = v;
+    *n_rows = (int)n_read;
     return VM_OK;
 }
 
