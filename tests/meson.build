@@ -6,6 +6,7 @@ test_programs = {
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
+  'field' : 'test_field.c',
 }
 
 foreach name, src : test_programs
