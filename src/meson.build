@@ -2,6 +2,9 @@
 model_sources = files(
   'model/status.c',
   'model/mesh.c',
+  'model/flow.c',
+  'model/flow_integrators.c',
+  'model/tau_fit.c',
   'model/design.c',
   'model/energy.c',
   'model/shape.c',
@@ -11,6 +14,7 @@ model_sources = files(
 )
 
 io_sources = files(
+  'io/spice.c',
   'io/h5.c',
   'io/field.c',
   'io/ini_source.c',
@@ -19,12 +23,16 @@ io_sources = files(
 )
 
 pipeline_sources = files(
+  'pipeline/run.c',
 )
 
 cli_sources = files(
   'cli/main.c',
   'cli/cmd_info.c',
+  'cli/cmd_run.c',
+  'cli/cmd_bench.c',
   'cli/cmd_bench_shape.c',
+  'cli/cmd_bench_flow.c',
 )
 
 libveinmorph = static_library('veinmorph',
@@ -36,3 +44,5 @@ libveinmorph = static_library('veinmorph',
 
 # The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.
 cmd_bench_shape_source = files('cli/cmd_bench_shape.c')
+# The flow benchmark's body, shared by `veinmorph bench flow` and bench/bench_flow.c.
+cmd_bench_flow_source = files('cli/cmd_bench_flow.c')

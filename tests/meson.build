@@ -1,7 +1,10 @@
 # One test program per module; each links the library and may reach internal functions.
 test_programs = {
   'mesh' : 'test_mesh.c',
+  'flow' : 'test_flow.c',
+  'spice' : 'test_spice.c',
   'design' : 'test_design.c',
+  'run' : 'test_run.c',
   'scene' : 'test_scene.c',
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',
