@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 /* A sweep cannot run more cases than this: a typo in [vary] should not schedule a year. */
 #define MAX_CASES 100000
@@ -160,7 +161,15 @@ static char *stem_of(const char *path)
 
 static vm_status check_file(const char *sweep_file, const entry *e, const char *path, vm_error *err)
 {
+    /* fopen succeeds on a folder, so ask for a regular file ("scenes = /" was a case named
+     * "" whose scene was the root folder). */
+    struct stat sb;
     FILE *f = fopen(path, "rb");
+    if (f && (fstat(fileno(f), &sb) != 0 || !S_ISREG(sb.st_mode))) {
+        fclose(f);
+        return vm_error_set(err, VM_ERR_IO, "%s:%d: [sweep] %s = %s: %s is not a file", sweep_file,
+                            e->line, e->key, e->value, path);
+    }
     if (f) {
         fclose(f);
         return VM_OK;
