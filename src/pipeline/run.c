@@ -299,6 +299,20 @@ static vm_status open_series(const vm_run_state *s, hid_t loc, run_files *f, vm_
     return VM_OK;
 }
 
+/* NaN or Inf must never reach a result file (it would read as a result): every array is
+ * checked before it is written, and the run stops naming the time, the stage and the node. */
+static vm_status check_finite(const double *x, long n, double t, const char *stage,
+                              const char *what, vm_error *err)
+{
+    for (long i = 0; i < n; i++)
+        if (!isfinite(x[i]))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "t = %g, %s: %s is %g at entry %ld; stopped before writing it "
+                                "(the file keeps the earlier output times, complete = 0)",
+                                t, stage, what, x[i], i);
+    return VM_OK;
+}
+
 /* Appends one value to a series when it is open. */
 static vm_status put(vm_h5_series *s, const void *row, vm_error *err)
 {
@@ -369,6 +383,13 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         } else {
             w = s->field + (size_t)j * (size_t)N;
         }
+        if ((st = check_finite(w, N, t, s->flow ? "flow" : "prescribed field",
+                               "relative fluid", err)) != VM_OK ||
+            (s->flow && ((st = check_finite(vm_flow_pressure(s->flow), N, t, "flow", "pressure",
+                                            err)) != VM_OK ||
+                         (st = check_finite(vm_flow_fluid(s->flow), N, t, "flow", "fluid",
+                                            err)) != VM_OK)))
+            goto done;
         double mw = 0.0;
         for (int v = 0; v < N; v++)
             mw += w[v];
@@ -388,8 +409,10 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         if (s->shape) {
             t0 = now();
             vm_shape_report rep;
-            if ((st = vm_shape_set_fluid(s->shape, w, err)) != VM_OK)
+            if ((st = vm_shape_set_fluid(s->shape, w, err)) != VM_OK) {
+                vm_error_prefix(err, "t = %g, shape: ", t);
                 goto done;
+            }
             vm_error serr;
             vm_error_clear(&serr);
             const vm_status rs = vm_shape_relax(s->shape, &rep, &serr);
@@ -402,6 +425,12 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             prog.shape_done = 1;
             prog.converged = rep.converged;
             prog.iterations = rep.iterations;
+            const double energies[4] = {rep.energy, rep.energy_stretch, rep.energy_bend,
+                                        rep.grad_inf};
+            if ((st = check_finite(vm_shape_positions(s->shape), 3L * N, t, "shape", "a position",
+                                   err)) != VM_OK ||
+                (st = check_finite(energies, 4, t, "shape", "energy or gradient", err)) != VM_OK)
+                goto done;
             const unsigned char conv = (unsigned char)rep.converged;
             const int iters = rep.iterations;
             if ((st = put(&f.positions, vm_shape_positions(s->shape), err)) != VM_OK ||
@@ -426,6 +455,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             if (sc->analysis.curvature) {
                 if ((st = vm_gaussian_curvature(&surf, vm_shape_positions(s->shape), K, NULL,
                                                 err)) != VM_OK ||
+                    (st = check_finite(K, N, t, "curvature", "Gaussian curvature", err)) != VM_OK ||
                     (st = put(&f.curvature, K, err)) != VM_OK)
                     goto done;
                 if (f.r_time.dset >= 0 && in_window(sc, t)) {
@@ -520,6 +550,12 @@ done:
 vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks *hooks,
                  vm_run_summary *summary, vm_error *err)
 {
+    /* The caller may read the summary after any failure (cmd_run does). */
+    if (summary) {
+        memset(summary, 0, sizeof *summary);
+        summary->tau = summary->tau_a = summary->tau_B = summary->tau_residual = NAN;
+        summary->peak_r = summary->peak_r_time = NAN;
+    }
     vm_run_state *s = NULL;
     vm_status st = vm_run_prepare(scene, &s, err);
     if (st != VM_OK)
