@@ -35,6 +35,11 @@ conf.set_quoted('VM_VERSION_STRING', meson.project_version())
 configure_file(output : 'vm_config.h', configuration : conf)
 build_inc = include_directories('.')
 
+# libFuzzer builds (fuzz/run.sh) instrument the library for coverage too.
+if get_option('fuzz')
+  add_project_arguments('-fsanitize=fuzzer-no-link', language : 'c')
+endif
+
 subdir('src')
 
 veinmorph_exe = executable('veinmorph', cli_sources,
@@ -44,4 +49,5 @@ veinmorph_exe = executable('veinmorph', cli_sources,
   install : true)
 
 subdir('tests')
+subdir('fuzz')
 subdir('bench')
