@@ -1,5 +1,6 @@
 /* veinmorph: the command-line face. Dispatches subcommands and turns status codes into
  * one clear line on stderr with a non-zero exit. */
+#include <hdf5.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
@@ -66,6 +67,11 @@ static const command commands[] = {
 
 int main(int argc, char **argv)
 {
+    /* HDF5 1.10.8 segfaults in its exit-time cleanup (H5F__close_cb) when an H5Fclose has
+     * failed, as it does when the disk fills up mid-run: the run had already reported the
+     * error, then the process crashed. Every file is closed explicitly, so the cleanup has
+     * nothing to do; this must precede any other HDF5 call. */
+    H5dont_atexit();
     if (argc < 2) {
         fputs(main_help, stderr);
         return VM_EXIT_USAGE;
