@@ -1,5 +1,6 @@
 /* Prescribed fluid fields from CSV or HDF5 (see field.h). */
 #include "io/field.h"
+#include "io/h5.h"
 
 #include <errno.h>
 #include <hdf5.h>
@@ -112,6 +113,9 @@ static vm_status read_h5(const char *file, const char *dataset, int n_nodes, dou
     double *v = NULL;
     hid_t space = H5I_INVALID_HID, dset = H5I_INVALID_HID, type = H5I_INVALID_HID;
     hsize_t n_read = 0;
+    /* HDF5 prints its error stack by default: a corrupt file gave eleven lines on stderr
+     * before our one. */
+    vm_h5_quiet();
     /* The OS says why a file cannot be opened; HDF5 only that it failed. */
     FILE *probe = fopen(file, "rb");
     if (!probe)

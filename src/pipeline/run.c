@@ -556,11 +556,11 @@ vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks
         summary->tau = summary->tau_a = summary->tau_B = summary->tau_residual = NAN;
         summary->peak_r = summary->peak_r_time = NAN;
     }
+    vm_h5_quiet(); /* before prepare, which may read an HDF5 fluid field */
     vm_run_state *s = NULL;
     vm_status st = vm_run_prepare(scene, &s, err);
     if (st != VM_OK)
         return st;
-    vm_h5_quiet();
     hid_t file;
     st = vm_h5_create(out_path, &file, err);
     if (st == VM_OK) {
