@@ -20,3 +20,7 @@ foreach name, src : test_programs
   test(name, exe, suite : 'unit', timeout : 300,
     env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
+
+# End-to-end error paths and interruption of `veinmorph run` (needs h5dump, from hdf5-tools).
+test('cli_errors', find_program('bash'), args : [files('test_cli_errors.sh'), veinmorph_exe],
+  suite : 'cli', timeout : 600, env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
