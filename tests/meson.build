@@ -24,3 +24,11 @@ endforeach
 # End-to-end error paths and interruption of `veinmorph run` (needs h5dump, from hdf5-tools).
 test('cli_errors', find_program('bash'), args : [files('test_cli_errors.sh'), veinmorph_exe],
   suite : 'cli', timeout : 600, env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
+
+# valgrind memcheck of a small run (not with the sanitizers, which valgrind cannot host).
+valgrind_prog = find_program('valgrind', required : false)
+if valgrind_prog.found() and get_option('b_sanitize') == 'none'
+  test('valgrind', find_program('bash'),
+    args : [files('test_valgrind.sh'), veinmorph_exe, files('valgrind.supp')],
+    suite : 'cli', timeout : 600)
+endif
