@@ -116,6 +116,15 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
             goto fail;
         s->n_outputs = sc->flow.n_outputs;
     }
+    if (sc->mechanics.enabled && sc->analysis.curvature && sc->analysis.regression &&
+        N - s->mesh->n_boundary < 3) {
+        /* Refuse before any file exists: the fit would fail at the first output time. */
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "analysis.regression needs at least 3 interior nodes and a %d x %d mesh "
+                          "has %d; set analysis.regression = false or enlarge the mesh",
+                          sc->mesh.midline, sc->mesh.half_rows, N - s->mesh->n_boundary);
+        goto fail;
+    }
     if (sc->mechanics.enabled) {
         st = shape_params_from_scene(sc, &s->shape_params, err);
         if (st == VM_OK)
