@@ -10,6 +10,7 @@ test_programs = {
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
   'field' : 'test_field.c',
+  'extremes' : 'test_extremes.c',
 }
 
 foreach name, src : test_programs
