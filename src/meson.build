@@ -20,19 +20,33 @@ io_sources = files(
   'io/ini_source.c',
   'io/scene.c',
   'io/sweep.c',
+  'io/xdmf.c',
 )
 
 pipeline_sources = files(
   'pipeline/run.c',
+  'pipeline/sweep.c',
+  'pipeline/inverse_space.c',
+  'pipeline/inverse_target.c',
+  'pipeline/inverse_eval.c',
+  'pipeline/inverse_search.c',
+  'pipeline/inverse_log.c',
+  'pipeline/inverse_config.c',
+  'pipeline/inverse_forward.c',
+  'pipeline/inverse_run.c',
 )
 
 cli_sources = files(
   'cli/main.c',
   'cli/cmd_info.c',
   'cli/cmd_run.c',
+  'cli/cmd_sweep.c',
+  'cli/cmd_export_spice.c',
   'cli/cmd_bench.c',
   'cli/cmd_bench_shape.c',
   'cli/cmd_bench_flow.c',
+  'cli/cmd_design.c',
+  'cli/cmd_xdmf.c',
 )
 
 libveinmorph = static_library('veinmorph',

@@ -5,12 +5,16 @@ test_programs = {
   'spice' : 'test_spice.c',
   'design' : 'test_design.c',
   'run' : 'test_run.c',
+  'sweep' : 'test_sweep.c',
+  'inverse' : 'test_inverse.c',
   'scene' : 'test_scene.c',
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
   'field' : 'test_field.c',
   'extremes' : 'test_extremes.c',
+  'inverse_forward' : 'test_inverse_forward.c',
+  'xdmf' : 'test_xdmf.c',
 }
 
 foreach name, src : test_programs
@@ -33,3 +37,8 @@ if valgrind_prog.found() and get_option('b_sanitize') == 'none'
     args : [files('test_valgrind.sh'), veinmorph_exe, files('valgrind.supp')],
     suite : 'cli', timeout : 600)
 endif
+# The figure scripts (analysis/) on synthetic result files; skips itself (exit 77) when
+# /usr/bin/python3 lacks numpy, h5py or matplotlib.
+test('analysis', find_program('test_analysis.sh'),
+  args : [meson.project_source_root(), veinmorph_exe.full_path()], depends : veinmorph_exe,
+  suite : 'analysis', timeout : 240)

@@ -18,7 +18,10 @@ static const char main_help[] =
     "\n"
     "commands:\n"
     "  run SCENE.ini [-o OUT.h5] [--set S.K=V ...] [--quiet]   run one scene\n"
+    "  sweep SWEEP.ini [-o OUT.h5] [-j N] [--set S.K=V ...]     many scenes in parallel\n"
     "  info OUT.h5                                            describe a result file\n"
+    "  design INVERSE.ini [-o OUT.h5] [-j N] [--resume]       inverse design of the layout\n"
+    "  xdmf OUT.h5 [-o VIEW.xmf] [--case NAME]                index it for ParaView/VisIt\n"
     "  export-spice SCENE.ini -o NET.cir                      the flow network as SPICE\n"
     "  bench flow|shape [options]                             error-versus-time tables\n"
     "\n"
@@ -61,8 +64,12 @@ typedef struct command {
 
 static const command commands[] = {
     {"run", vm_cli_run},
+    {"sweep", vm_cli_sweep},
     {"info", vm_cli_info},
+    {"export-spice", vm_cli_export_spice},
     {"bench", vm_cli_bench},
+    {"design", vm_cli_design},
+    {"xdmf", vm_cli_xdmf},
 };
 
 int main(int argc, char **argv)
