@@ -139,7 +139,8 @@ int vm_cli_run(int argc, char **argv)
     vm_run_summary sum = {0};
     const vm_status st = vm_run(scene, out, &hooks, &sum, &err);
     /* An index for ParaView beside every file that holds output times, partial ones too. */
-    if (sum.n_outputs > 0)
+    if (sum.n_outputs > 0 && st != VM_ERR_IO) /* an I/O failure (disk full) left no file to index,
+                                                  and its warning was a second stderr line */
         vm_cli_xdmf_beside(out, NULL);
     if (st != VM_OK) {
         code = vm_cli_fail(&err);
