@@ -11,6 +11,8 @@ test_programs = {
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
+  'field' : 'test_field.c',
+  'extremes' : 'test_extremes.c',
   'inverse_forward' : 'test_inverse_forward.c',
   'xdmf' : 'test_xdmf.c',
 }
@@ -24,6 +26,17 @@ foreach name, src : test_programs
     env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 endforeach
 
+# End-to-end error paths and interruption of `veinmorph run` (needs h5dump, from hdf5-tools).
+test('cli_errors', find_program('bash'), args : [files('test_cli_errors.sh'), veinmorph_exe],
+  suite : 'cli', timeout : 600, env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
+
+# valgrind memcheck of a small run (not with the sanitizers, which valgrind cannot host).
+valgrind_prog = find_program('valgrind', required : false)
+if valgrind_prog.found() and get_option('b_sanitize') == 'none'
+  test('valgrind', find_program('bash'),
+    args : [files('test_valgrind.sh'), veinmorph_exe, files('valgrind.supp')],
+    suite : 'cli', timeout : 600)
+endif
 # The figure scripts (analysis/) on synthetic result files; skips itself (exit 77) when
 # /usr/bin/python3 lacks numpy, h5py or matplotlib.
 test('analysis', find_program('test_analysis.sh'),

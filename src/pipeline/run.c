@@ -119,6 +119,15 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
             goto fail;
         s->n_outputs = sc->flow.n_outputs;
     }
+    if (sc->mechanics.enabled && sc->analysis.curvature && sc->analysis.regression &&
+        N - s->mesh->n_boundary < 3) {
+        /* Refuse before any file exists: the fit would fail at the first output time. */
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "analysis.regression needs at least 3 interior nodes and a %d x %d mesh "
+                          "has %d; set analysis.regression = false or enlarge the mesh",
+                          sc->mesh.midline, sc->mesh.half_rows, N - s->mesh->n_boundary);
+        goto fail;
+    }
     if (sc->mechanics.enabled) {
         st = shape_params_from_scene(sc, &s->shape_params, err);
         if (st == VM_OK)
@@ -365,6 +374,39 @@ typedef struct time_record {
     vm_regression reg;
 } time_record;
 
+/* NaN or Inf must never reach a result file, where it would read as a result: every array
+ * of an output time is checked before anything of it is written, and the run stops naming
+ * the time, the stage and the entry. */
+static vm_status check_finite(const double *x, long n, double t, const char *stage,
+                              const char *what, vm_error *err)
+{
+    for (long i = 0; x && i < n; i++)
+        if (!isfinite(x[i]))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "t = %g, %s: %s is %g at entry %ld; stopped before writing it "
+                                "(the file keeps the earlier output times, complete = 0)",
+                                t, stage, what, x[i], i);
+    return VM_OK;
+}
+
+static vm_status check_record(const time_record *r, long N, int prescribed, vm_error *err)
+{
+    vm_status st;
+    if ((st = check_finite(r->w, N, r->t, prescribed ? "prescribed field" : "flow",
+                           "relative fluid", err)) != VM_OK ||
+        (st = check_finite(r->pressure, N, r->t, "flow", "pressure", err)) != VM_OK ||
+        (st = check_finite(r->fluid, N, r->t, "flow", "fluid", err)) != VM_OK)
+        return st;
+    if (r->shape_done) {
+        const double e[4] = {r->rep.energy, r->rep.energy_stretch, r->rep.energy_bend,
+                             r->rep.grad_inf};
+        if ((st = check_finite(r->positions, 3 * N, r->t, "shape", "a position", err)) != VM_OK ||
+            (st = check_finite(e, 4, r->t, "shape", "energy or gradient", err)) != VM_OK)
+            return st;
+    }
+    return check_finite(r->K, N, r->t, "curvature", "Gaussian curvature", err);
+}
+
 /* Appends one output time to every open series. Called inside the HDF5 critical section. */
 static vm_status write_time(run_files *f, const time_record *r, vm_error *err)
 {
@@ -503,8 +545,10 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         vm_error_clear(&serr);
         if (s->shape) {
             t0 = now();
-            if ((st = vm_shape_set_fluid(s->shape, rec.w, err)) != VM_OK)
+            if ((st = vm_shape_set_fluid(s->shape, rec.w, err)) != VM_OK) {
+                vm_error_prefix(err, "t = %g, shape: ", rec.t);
                 goto done;
+            }
             const vm_status rs = vm_shape_relax(s->shape, &rec.rep, &serr);
             if (rs < 0) {
                 st = vm_error_set(err, rs, "t = %g: shape solve failed: %s", rec.t, serr.message);
@@ -549,6 +593,8 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             }
             sum.wall_analysis += now() - t0;
         }
+        if ((st = check_record(&rec, N, s->flow == NULL, err)) != VM_OK)
+            goto done;
         const int flush = flush_file >= 0 && now() - last_flush > 1.0;
 #pragma omp critical(vm_hdf5)
         {
@@ -625,11 +671,17 @@ done:
 vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks *hooks,
                  vm_run_summary *summary, vm_error *err)
 {
+    /* The caller may read the summary after any failure (cmd_run does). */
+    if (summary) {
+        memset(summary, 0, sizeof *summary);
+        summary->tau = summary->tau_a = summary->tau_B = summary->tau_residual = NAN;
+        summary->peak_r = summary->peak_r_time = NAN;
+    }
+    vm_h5_quiet(); /* before prepare, which may read an HDF5 fluid field */
     vm_run_state *s = NULL;
     vm_status st = vm_run_prepare(scene, &s, err);
     if (st != VM_OK)
         return st;
-    vm_h5_quiet();
     hid_t file;
     st = vm_h5_create(out_path, &file, err);
     if (st == VM_OK) {
