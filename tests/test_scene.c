@@ -607,6 +607,21 @@ static void test_design_files(void)
 
 /* Every shipped design and experiment loads; the designs say what MODEL.md §3 says and build
  * on the default mesh under the conserved cost. */
+/* 1 when the file's text contains `needle`. */
+static int file_has(const char *path, const char *needle)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return 0;
+    static char text[1 << 16];
+    const size_t n = fread(text, 1, sizeof text - 1, f);
+    fclose(f);
+    text[n] = '\0';
+    return strstr(text, needle) != NULL;
+}
+
+static vm_sweep *sweep_ok(const char *path, int line);
+
 static void test_shipped_files(void)
 {
     const char *src = getenv("VM_SOURCE_DIR");
@@ -681,8 +696,20 @@ static void test_shipped_files(void)
                 continue;
             char path[2048];
             snprintf(path, sizeof path, "%s/%s", dpath, ent->d_name);
-            if (strcmp(ent->d_name, "paper.ini") == 0)
-                continue; /* a sweep file, checked in test_sweep */
+            /* Sweep files (paper.ini, choices.ini) hold a [sweep] section: they must load as
+             * sweeps, and every case they name must load as a scene. */
+            if (file_has(path, "[sweep]")) {
+                vm_sweep *sw = sweep_ok(path, __LINE__);
+                for (int c = 0; sw && c < sw->n_cases; c++) {
+                    vm_scene *cs = NULL;
+                    vm_error err;
+                    CHECK(vm_sweep_case_load(sw, c, NULL, 0, &cs, &err) == VM_OK, "%s case %s: %s",
+                          ent->d_name, sw->cases[c].name, err.message);
+                    vm_scene_destroy(cs);
+                }
+                vm_sweep_destroy(sw);
+                continue;
+            }
             vm_scene *s = load_ok(path, NULL, 0, __LINE__);
             if (s && di == 1) {
                 n_exp++;
