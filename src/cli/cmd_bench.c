@@ -21,9 +21,11 @@ int vm_cli_bench(int argc, char **argv)
         fputs(bench_help, argc < 1 ? stderr : stdout);
         return argc < 1 ? VM_EXIT_USAGE : VM_EXIT_OK;
     }
+    /* The benchmarks parse options from argv[1], as the standalone bench programs' mains
+     * do: the benchmark's name stands in for the program name. */
     if (strcmp(argv[0], "flow") == 0)
-        return vm_cli_bench_flow(argc - 1, argv + 1);
+        return vm_cli_bench_flow(argc, argv);
     if (strcmp(argv[0], "shape") == 0)
-        return vm_cli_bench_shape(argc - 1, argv + 1);
+        return vm_cli_bench_shape(argc, argv);
     return vm_cli_usage("bench", "unknown benchmark '%s' (allowed: flow, shape)", argv[0]);
 }

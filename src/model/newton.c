@@ -22,6 +22,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <omp.h>
 #include <string.h>
 
 /* Armijo sufficient-decrease constant. */
@@ -55,6 +56,23 @@
 
 #define PCG_MU_MAX_REL 1e-2
 #define MAX_BACKTRACKS 40
+
+/* cholmod_factorize_p with CHOLMOD's own OpenMP loops kept serial. SuiteSparse 5's
+ * supernodal factorisation opens `parallel for num_threads(CHOLMOD_OMP_NUM_THREADS = 4)`
+ * regions per supernode (copying and clearing small blocks): on this mesh that is ~300
+ * thread wake-ups per factorisation, which cost more than the work (measured: 42 ms per
+ * factorisation pinned to one core against 8.7 ms serial). The clause overrides
+ * OMP_NUM_THREADS, so the limit used is max-active-levels, an ICV of the calling thread's
+ * data environment (OpenMP 5.0): set to 0 for the call and restored after, it affects no
+ * other thread. The loops only move values, so the factor is the same either way. */
+static int factorize(cholmod_sparse *A, double beta[2], cholmod_factor *L, cholmod_common *cc)
+{
+    const int levels = omp_get_max_active_levels();
+    omp_set_max_active_levels(0);
+    const int ok = cholmod_factorize_p(A, beta, NULL, 0, L, cc);
+    omp_set_max_active_levels(levels);
+    return ok;
+}
 
 static double modulus_scale(const vm_shape *s) { return fmax(s->p.eps, s->p.kappa); }
 
@@ -361,7 +379,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
     for (int attempt = 0; attempt < MAX_FACTOR_TRIES && mu <= MU_MAX_REL * scale; attempt++) {
         double beta[2] = {mu, 0.0};
         const double t0 = vm_shape_now();
-        const int ok = cholmod_factorize_p(A, beta, NULL, 0, s->L, &s->cc);
+        const int ok = factorize(A, beta, s->L, &s->cc);
         s->rep.factor_seconds += vm_shape_now() - t0;
         s->rep.n_factorizations++;
         if (!ok || s->cc.status < 0) {
