@@ -249,5 +249,29 @@ wait $pid
 rc=$?
 if [ "$rc" -eq 130 ] && [ "$(complete_of out.h5)" != 1 ]; then ok; else bad "second SIGINT: exit $rc"; fi
 
+# A sweep stopped by SIGINT: the file stays valid, the root and the stopped case are marked
+# incomplete, and the case keeps the output times it finished.
+printf '[sweep]\nbase = slow.ini\n[vary]\nflow.Rp = 0.001 0.01\n' >sweep.ini
+rm -f sweep.h5 run.err
+"$vm" sweep sweep.ini -o sweep.h5 -j 1 2>run.err &
+pid=$!
+for _ in $(seq 1 600); do [ -e sweep.h5 ] && h5dump -H sweep.h5 >/dev/null 2>&1 && break; sleep 0.1; done
+sleep 1
+kill -s INT $pid
+wait $pid
+rc=$?
+# The case running at the signal is incomplete and keeps its finished times; a case that
+# had finished stays complete with all 401 times.
+cases_ok=1
+stopped_seen=0
+for g in slow_Rp=0.001 slow_Rp=0.01; do
+    n=$(h5dump -H -d "/$g/flow/time" sweep.h5 2>/dev/null | sed -n 's/.*DATASPACE *SIMPLE { ( \([0-9]*\) ).*/\1/p')
+    c=$(h5dump -a "/$g/complete" sweep.h5 2>/dev/null | sed -n 's/^ *(0): *//p')
+    if [ "$c" = 0 ] && [ "${n:-0}" -ge 1 ]; then stopped_seen=1; fi
+    if [ "$c" = 1 ] && [ "${n:-0}" != 401 ]; then cases_ok=0; fi
+done
+if [ "$rc" -ge 1 ] && [ "$rc" -lt 128 ] && [ "$(complete_of sweep.h5)" = 0 ] && [ "$cases_ok" = 1 ] &&
+    [ "$stopped_seen" = 1 ]; then ok; else bad "sweep SIGINT: exit $rc, root $(complete_of sweep.h5), cases ok $cases_ok, stopped case seen $stopped_seen"; fi
+
 echo "test_cli_errors: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]
