@@ -2,7 +2,7 @@
 # A fuzzing session: builds the fuzz targets with clang's libFuzzer, ASan and UBSan in
 # build-fuzz/, then fuzzes each target in turn, starting from its corpus in fuzz/corpus/.
 #   fuzz/run.sh [SECONDS]   total time, shared by the targets (default 60)
-# Environment: VM_FUZZ_TARGETS="scene sweep field" (which ones), VM_FUZZ_KEEP=1 (merge the
+# Environment: VM_FUZZ_TARGETS="scene sweep field inverse" (which ones), VM_FUZZ_KEEP=1 (merge the
 # new inputs that add coverage into fuzz/corpus/, for a developer who wants to commit them).
 # A crash stops the session with a non-zero exit; the input is copied into the corpus as
 # crash-* (commit it: every input that ever crashed stays a regression test) and printed in
@@ -10,7 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 total=${1:-60}
-targets=(${VM_FUZZ_TARGETS:-scene sweep field})
+targets=(${VM_FUZZ_TARGETS:-scene sweep field inverse})
 builddir=${VM_FUZZ_BUILDDIR:-build-fuzz}
 
 cc=${VM_FUZZ_CC:-clang}
@@ -29,7 +29,7 @@ if [ -d "$builddir" ]; then
 else
     CC=$cc meson setup "$builddir" "${opts[@]}" >/dev/null
 fi
-ninja -C "$builddir" fuzz/fuzz_scene fuzz/fuzz_sweep fuzz/fuzz_field >/dev/null
+ninja -C "$builddir" fuzz/fuzz_scene fuzz/fuzz_sweep fuzz/fuzz_field fuzz/fuzz_inverse >/dev/null
 
 per=$(( total / ${#targets[@]} ))
 [ "$per" -ge 1 ] || per=1
@@ -37,6 +37,7 @@ runs_all=0
 secs_all=0
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 export ASAN_OPTIONS=detect_leaks=1
+export LSAN_OPTIONS=suppressions=$PWD/tests/lsan.supp:print_suppressions=0
 for t in "${targets[@]}"; do
     work="$probe/$t"
     mkdir -p "$work/new" "$work/art"

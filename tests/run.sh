@@ -30,6 +30,7 @@ if [ "${VM_TEST_SANITIZE:-1}" != 0 ]; then
     # VM_TEST_LIGHT lets benchmark-like tests take a smaller case under the sanitizers.
     UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
         ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1:detect_stack_use_after_return=1 \
+        LSAN_OPTIONS=suppressions=$PWD/tests/lsan.supp:print_suppressions=0 \
         VM_TEST_LIGHT=1 VM_SANITIZED=1 \
         meson test -C "$asandir" --print-errorlogs --num-processes 2
 fi
