@@ -28,6 +28,8 @@ def read(*p):
 
 def scenes():
     for name in sorted(os.listdir(os.path.join(ROOT, "experiments"))):
+        if not name.endswith(".ini"):
+            continue
         text = read("experiments", name)
         if b"[sweep]" in text:
             continue
@@ -102,6 +104,23 @@ def fields():
             "flow/relative_fluid", data=np.ones((4, 5)), chunks=(1, 5), compression="gzip"))
 
 
+def inverse():
+    small = b"[mesh]\nmidline = 5\nhalf_rows = 2\n"
+    put("inverse", "design_bowl.ini", read("experiments", "inverse", "design_bowl.ini") + SEP + small)
+    put("inverse", "csv.ini",
+        b"[scene]\nfile = scene.ini\n[target]\nsource = csv\nfile = target.csv\ntimes = 5 10\n"
+        b"weights = 1 2\n[search]\nspace = segments\nsegments = 3\n[bounds]\nratio = 10 1000\n"
+        + SEP + small + SEP + b"0 0.1 0.2 0.1 0 0 0.1 0.2 0.1 0 0 0.1 0.2 0.1 0 0 0.1 0.2 0.1\n")
+    put("inverse", "h5.ini",
+        b"[scene]\nfile = scene.ini\n[target]\nsource = file\nfile = target.h5\n"
+        b"dataset = /shape/gaussian_curvature\ntimes = 1\n" + SEP + small + SEP + SEP
+        + b"not an HDF5 file\n")
+    put("inverse", "saddle.ini",
+        b"[target]\nsource = preset\npreset = alternating\namplitude = -0.02\nperiods = 2.5\n"
+        b"times = 0 1e400 nan\n[output]\nforward = maybe\n")
+
+
 scenes()
 sweeps()
 fields()
+inverse()

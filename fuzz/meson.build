@@ -5,6 +5,7 @@ fuzz_targets = {
   'scene' : 'fuzz_scene.c',
   'sweep' : 'fuzz_sweep.c',
   'field' : 'fuzz_field.c',
+  'inverse' : 'fuzz_inverse.c',
 }
 
 foreach name, src : fuzz_targets
