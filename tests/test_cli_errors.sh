@@ -271,7 +271,7 @@ for g in slow_Rp=0.001 slow_Rp=0.01; do
     if [ "$c" = 1 ] && [ "${n:-0}" != 401 ]; then cases_ok=0; fi
 done
 if [ "$rc" -ge 1 ] && [ "$rc" -lt 128 ] && [ "$(complete_of sweep.h5)" = 0 ] && [ "$cases_ok" = 1 ] &&
-    [ "$stopped_seen" = 1 ]; then ok; else bad "sweep SIGINT: exit $rc, root $(complete_of sweep.h5), cases ok $cases_ok, stopped case seen $stopped_seen"; fi
+    [ "$stopped_seen" = 1 ] && ! grep -q warning run.err; then ok; else bad "sweep SIGINT: exit $rc, root $(complete_of sweep.h5), cases ok $cases_ok, stopped case seen $stopped_seen"; fi
 
 echo "test_cli_errors: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

@@ -45,9 +45,17 @@ static void on_signal(int sig)
     stop_requested = 1;
 }
 
+typedef struct sweep_view {
+    int quiet;
+    unsigned char *has_output; /* per case: it wrote output times (so an XDMF index fits) */
+} sweep_view;
+
 static void print_case(void *user, const vm_sweep_progress *p)
 {
-    if (*(const int *)user)
+    sweep_view *v = user;
+    if (v->has_output && p->summary)
+        v->has_output[p->index] = p->summary->n_outputs > 0;
+    if (v->quiet)
         return;
     if (p->status == VM_OK) {
         const vm_run_summary *s = p->summary;
@@ -138,11 +146,16 @@ int vm_cli_sweep(int argc, char **argv)
     if (!quiet)
         fprintf(stderr, "sweep %s: %d cases on %d thread%s -> %s\n", path, sw->n_cases, threads,
                 threads > 1 ? "s" : "", out);
-    const vm_sweep_hooks hooks = {.case_done = print_case, .user = &quiet, .stop = &stop_requested};
+    /* Index only the cases that wrote output times: an interrupted sweep gave one warning
+     * line per case that never started. */
+    sweep_view view = {.quiet = quiet, .has_output = calloc((size_t)sw->n_cases, 1)};
+    const vm_sweep_hooks hooks = {.case_done = print_case, .user = &view, .stop = &stop_requested};
     const vm_status st = vm_sweep_run(sw, sets, n_set, out, threads, &hooks, &err);
     if (st == VM_OK || access(out, F_OK) == 0)
         for (int c = 0; c < sw->n_cases; c++)
-            vm_cli_xdmf_beside(out, sw->cases[c].name);
+            if (!view.has_output || view.has_output[c])
+                vm_cli_xdmf_beside(out, sw->cases[c].name);
+    free(view.has_output);
     if (st != VM_OK)
         code = vm_cli_fail(&err);
     else if (!quiet)
