@@ -15,7 +15,11 @@ builddir=${VM_FUZZ_BUILDDIR:-build-fuzz}
 
 cc=${VM_FUZZ_CC:-clang}
 probe=$(mktemp -d)
-trap 'rm -rf "$probe"' EXIT
+# The targets' scratch folders go under one RAM-backed folder removed at the end (a target
+# that aborts, or libFuzzer's exit at max_total_time, skips the targets' own cleanup).
+scratch=$(mktemp -d -p /dev/shm 2>/dev/null || mktemp -d)
+export TMPDIR=$scratch
+trap 'rm -rf "$probe" "$scratch"' EXIT
 printf 'int LLVMFuzzerTestOneInput(const char *d, unsigned long n) { return (int)(n && d[0]); }\n' \
     > "$probe/p.c"
 if ! "$cc" -fsanitize=fuzzer,address,undefined "$probe/p.c" -o "$probe/p" 2>/dev/null; then
