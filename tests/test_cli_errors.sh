@@ -255,8 +255,15 @@ printf '[sweep]\nbase = slow.ini\n[vary]\nflow.Rp = 0.001 0.01\n' >sweep.ini
 rm -f sweep.h5 run.err
 "$vm" sweep sweep.ini -o sweep.h5 -j 1 2>run.err &
 pid=$!
-for _ in $(seq 1 600); do [ -e sweep.h5 ] && h5dump -H sweep.h5 >/dev/null 2>&1 && break; sleep 0.1; done
-sleep 1
+# Wait for the first case's progress line: the second case is then running. (Polling the
+# file with h5dump does not work: HDF5 locks a file open for writing, so h5dump only
+# succeeded once the sweep had finished, and the signal came too late.)
+for _ in $(seq 1 1200); do
+    grep -q '^\[1/2\]' run.err 2>/dev/null && break
+    kill -0 $pid 2>/dev/null || break
+    sleep 0.05
+done
+sleep 0.5
 kill -s INT $pid
 wait $pid
 rc=$?
