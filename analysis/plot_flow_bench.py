@@ -15,6 +15,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 
 def main():
+    if len(sys.argv) > 1 and sys.argv[1] in ("-h", "--help"):
+        print(__doc__.strip())
+        return
     path = sys.argv[1] if len(sys.argv) > 1 else "flow_bench.csv"
     out = sys.argv[2] if len(sys.argv) > 2 else path.rsplit(".", 1)[0] + ".png"
     rows = list(csv.DictReader(open(path)))
