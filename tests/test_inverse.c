@@ -159,6 +159,10 @@ static void test_family_letters(const vm_mesh *m)
     dp.n_rows = 2; /* fork d: rows 4, 12 */
     dp.rows[0] = 4, dp.rows[1] = 12;
     CHECK(same_mask_as_design(m, fork, (double[]){7.8, 0.5, 0.98}, &dp), "fork d");
+    dp.n_rows = 5; /* fork b: rows 0, 4, 8, 12, 16 (a recovery target of bench_inverse) */
+    for (int r = 0; r < 5; r++)
+        dp.rows[r] = 4 * r;
+    CHECK(same_mask_as_design(m, fork, (double[]){4.1, 0.0, 1.0}, &dp), "fork b");
     dp.n_rows = 9; /* fork a: every 2nd row */
     for (int r = 0; r < 9; r++)
         dp.rows[r] = 2 * r;
