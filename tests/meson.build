@@ -30,6 +30,11 @@ endforeach
 test('cli_errors', find_program('bash'), args : [files('test_cli_errors.sh'), veinmorph_exe],
   suite : 'cli', timeout : 600, env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 
+# `veinmorph design` end to end on an 11 x 4 mesh: best layout reruns to its error, SIGINT
+# and --resume, bad inputs (needs /usr/bin/python3 with h5py).
+test('cli_design', find_program('bash'), args : [files('test_cli_design.sh'), veinmorph_exe],
+  suite : 'cli', timeout : 300)
+
 # valgrind memcheck of a small run (not with the sanitizers, which valgrind cannot host).
 valgrind_prog = find_program('valgrind', required : false)
 if valgrind_prog.found() and get_option('b_sanitize') == 'none'

@@ -1,0 +1,222 @@
+#!/usr/bin/env bash
+# `veinmorph design` end to end on an 11 x 4 mesh (79 nodes), so that the whole script stays
+# well under a minute on 2 cores:
+#   (a) a search writes the best layout as a design file and a scene that `veinmorph run`
+#       accepts, and that run's K reproduces the reported relative error (recomputed here
+#       with h5py from the run's own file, not read from the design output);
+#   (b) SIGINT during a search: exit non-zero (not a signal death), a readable file with
+#       complete = 0, and every finished trial in /trials (the count the run reports);
+#   (c) --resume continues it to a complete file that keeps the interrupted trials as they
+#       were and ends where an uninterrupted search ends;
+#   (d) bad input (unknown algorithm, empty bounds, target with the wrong node count, zero
+#       target): non-zero exit, exactly one line on stderr naming the problem, no output.
+#   tests/test_cli_design.sh path/to/veinmorph
+set -u
+vm=$(readlink -f "$1")
+py=/usr/bin/python3
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+cd "$tmp"
+passed=0
+failed=0
+ok() { passed=$((passed + 1)); }
+bad() { failed=$((failed + 1)); echo "FAIL: $*" >&2; }
+
+complete_of() {
+    $py -c "import h5py,sys; print(int(h5py.File(sys.argv[1],'r').attrs['complete']))" "$1" \
+        2>/dev/null || echo unreadable
+}
+
+# The forward scene: tiny mesh, a fork with rows 0 2 4; the sheet buckles at t = 5.
+cat >tiny.ini <<'EOF'
+[mesh]
+midline = 11
+half_rows = 4
+[flow]
+t_end = 10
+[design]
+family = fork
+spine = true
+rows = 0 2 4
+[output]
+store = relative_fluid gaussian_curvature
+EOF
+if ! "$vm" run tiny.ini -o target.h5 -q 2>run.err; then
+    bad "veinmorph run tiny.ini: $(cat run.err)"
+    echo "cli_design: $passed passed, $failed failed"
+    exit 1
+fi
+
+# ---- (a) search, then run the best layout and recompute its error ----
+# row_spacing >= 3 keeps the target's own layout (spacing 2) out of reach, so the error is
+# neither 0 nor the trivial 1 of an unbuckled sheet.
+cat >fam.ini <<'EOF'
+[scene]
+file = tiny.ini
+[target]
+source = file
+file = target.h5
+times = 6
+[search]
+space = family
+family = fork
+algorithm = GN_CRS2_LM
+starts = 2
+max_evals = 20
+seed = 2
+[bounds]
+row_spacing = 3 5
+[output]
+forward = true
+EOF
+if ! "$vm" design fam.ini -o fam.h5 -j 2 -q 2>design.err; then
+    bad "(a) design exited non-zero: $(cat design.err)"
+elif [ "$(complete_of fam.h5)" != 1 ]; then
+    bad "(a) fam.h5 not complete"
+elif [ ! -f fam_best.ini ] || [ ! -f fam_best_scene.ini ]; then
+    bad "(a) fam_best.ini or fam_best_scene.ini missing"
+elif ! "$vm" run fam_best_scene.ini -o rerun.h5 -q 2>rerun.err; then
+    bad "(a) veinmorph run of the best scene failed: $(cat rerun.err)"
+else
+    # The error of the rerun's K at t = 6 against the stored target, over interior nodes,
+    # must equal the reported best objective and the per-time error, and be the smallest
+    # objective in the trial log.
+    if msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+d = h5py.File('fam.h5', 'r'); r = h5py.File('rerun.h5', 'r')
+interior = d['/mesh/boundary'][:] == 0
+Kt = d['/target/gaussian_curvature'][0]
+row = np.flatnonzero(np.abs(r['/flow/time'][:] - 6.0) < 1e-9)
+assert row.size == 1, 'no t = 6 row in the rerun'
+K = r['/shape/gaussian_curvature'][row[0]]
+e = np.linalg.norm((K - Kt)[interior]) / np.linalg.norm(Kt[interior])
+obj = float(d['/best'].attrs['objective'])
+assert 0.01 < e < 0.999, 'error %g is trivial: the test would not see a wrong layout' % e
+assert abs(e - obj) <= 1e-9 * obj, 'rerun error %.12g, reported %.12g' % (e, obj)
+assert abs(d['/best/error'][0] - obj) <= 1e-12 * obj
+assert abs(d['/best'].attrs['objective'] - d['/trials/objective'][:].min()) == 0
+assert abs(float(d['/forward'].attrs['objective']) - e) <= 1e-9 * e
+print('%.6g' % e)
+EOF
+); then ok; echo "(a) rerun error $msg = reported"; else bad "(a) $msg"; fi
+fi
+
+# ---- (b) SIGINT during a search ----
+# Segments (8 parameters) with a global algorithm: few cache hits, ~120 forward
+# evaluations, several seconds; interrupted after about one.
+cat >seg.ini <<'EOF'
+[scene]
+file = tiny.ini
+[target]
+source = file
+file = target.h5
+times = 6
+[search]
+space = segments
+segments = 2
+algorithm = GN_CRS2_LM
+starts = 2
+max_evals = 60
+seed = 4
+[output]
+forward = true
+EOF
+"$vm" design seg.ini -o full.h5 -j 2 -q 2>full.err || bad "(c) uninterrupted run: $(cat full.err)"
+"$vm" design seg.ini -o seg.h5 -j 2 2>seg.err &
+pid=$!
+for _ in $(seq 1 100); do
+    [ -f seg.h5 ] && break
+    sleep 0.05
+done
+sleep 1
+kill -INT "$pid"
+wait "$pid"
+rc=$?
+if [ "$rc" -eq 0 ] || [ "$rc" -ge 128 ]; then
+    bad "(b) exit status $rc after SIGINT (want 1: stopped, not killed, not success)"
+elif [ "$(complete_of seg.h5)" != 0 ]; then
+    bad "(b) seg.h5: complete = $(complete_of seg.h5), want 0"
+elif ! grep -q '^stopped' seg.err; then
+    bad "(b) no 'stopped' summary on stderr: $(tail -3 seg.err)"
+else
+    if msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+d = h5py.File('seg.h5', 'r'); t = d['/trials']
+n = t['eval'].shape[0]
+assert 0 < n < 120, '%d trials: the interruption came too late or too early' % n
+for c in t: assert t[c].shape[0] >= n, 'column %s shorter than eval' % c
+assert int(d['/best'].attrs['n_evals']) == n, 'log %d rows, run reported %d' % (n, d['/best'].attrs['n_evals'])
+assert int(d['/best'].attrs['stopped']) == 1
+pairs = set(zip(t['start'][:n], t['eval'][:n]))
+assert len(pairs) == n, 'a (start, eval) pair logged twice'
+assert np.all(np.isfinite(t['objective'][:n]))
+print(n)
+EOF
+); then ok; n_int=$msg; echo "(b) $n_int trials kept after SIGINT"; else bad "(b) $msg"; n_int=0; fi
+fi
+
+# ---- (c) --resume to the end ----
+cp seg.h5 interrupted.h5 2>/dev/null
+if ! "$vm" design seg.ini -o seg.h5 -j 2 -q --resume 2>resume.err; then
+    bad "(c) --resume exited non-zero: $(cat resume.err)"
+elif [ "$(complete_of seg.h5)" != 1 ]; then
+    bad "(c) resumed file not complete"
+else
+    if msg=$($py - "$n_int" <<'EOF' 2>&1
+import sys, h5py, numpy as np
+n_int = int(sys.argv[1])
+a = h5py.File('interrupted.h5', 'r')['/trials']; d = h5py.File('seg.h5', 'r')
+f = h5py.File('full.h5', 'r')
+t = d['/trials']; n = t['eval'].shape[0]
+assert n_int > 0 and n > n_int, 'resumed log has %d rows, interrupted %d' % (n, n_int)
+for c in ('start', 'eval', 'params', 'objective'):
+    assert np.array_equal(t[c][:n_int], a[c][:n_int]), 'interrupted rows changed (%s)' % c
+assert int(d['/best'].attrs['n_replayed']) == n_int
+assert n == f['/trials/eval'].shape[0], 'resumed %d trials, uninterrupted %d' % (n, f['/trials/eval'].shape[0])
+bo, fo = float(d['/best'].attrs['objective']), float(f['/best'].attrs['objective'])
+assert bo == fo, 'resumed best %.12g, uninterrupted %.12g' % (bo, fo)
+assert np.array_equal(d['/best/params'][:], f['/best/params'][:])
+EOF
+); then ok; else bad "(c) $msg"; fi
+fi
+
+# ---- (d) bad input ----
+# expect_fail NAME NEEDLE design-args...: non-zero exit below 128, one stderr line holding
+# NEEDLE, and no output file.
+expect_fail() {
+    local name=$1 needle=$2
+    shift 2
+    rm -f bad.h5
+    "$vm" design "$@" -o bad.h5 -q >stdout.txt 2>stderr.txt
+    local rc=$?
+    if [ "$rc" -eq 0 ] || [ "$rc" -ge 128 ]; then
+        bad "(d) $name: exit status $rc"
+    elif [ "$(wc -l <stderr.txt)" -ne 1 ]; then
+        bad "(d) $name: $(wc -l <stderr.txt) lines on stderr: $(cat stderr.txt)"
+    elif ! grep -qF -- "$needle" stderr.txt; then
+        bad "(d) $name: message lacks '$needle': $(cat stderr.txt)"
+    elif [ -e bad.h5 ]; then
+        bad "(d) $name: left bad.h5 behind"
+    else
+        ok
+    fi
+}
+expect_fail "unknown algorithm" "GN_CRS2_LM" fam.ini --set search.algorithm=GN_NOSUCH
+grep -q GN_NOSUCH stderr.txt || bad "(d) unknown algorithm: the name is not in the message"
+printf '[scene]\nfile = tiny.ini\n[target]\nsource = file\nfile = target.h5\ntimes = 6\n[bounds]\nrow_spacing = 5 3\n' >empty.ini
+expect_fail "empty bounds" "empty.ini:8: [bounds] row_spacing" empty.ini
+expect_fail "empty bounds (--set)" "empty range" fam.ini --set "bounds.row_spacing=4 3"
+printf '[scene]\nfile = tiny.ini\n[target]\nsource = file\nfile = target.h5\ntimes = 6\n[bounds]\nrow_spacing =\n' >nobounds.ini
+expect_fail "bounds without numbers" "two numbers" nobounds.ini
+printf '[mesh]\nmidline = 11\nhalf_rows = 3\n[flow]\nt_end = 10\n' >small.ini
+printf '[scene]\nfile = small.ini\n[target]\nsource = file\nfile = target.h5\ntimes = 6\n' >wrongmesh.ini
+expect_fail "target from a result on another mesh" "its mesh has 79 nodes, the scene's 65" wrongmesh.ini
+$py -c "print(','.join(['0.01'] * 10))" >short.csv
+printf '[scene]\nfile = tiny.ini\n[target]\nsource = csv\nfile = short.csv\ntimes = 6\n' >short.ini
+expect_fail "csv target with 10 values" "10 values, but the mesh has 79 nodes" short.ini
+$py -c "print(','.join(['0'] * 79))" >zero.csv
+printf '[scene]\nfile = tiny.ini\n[target]\nsource = csv\nfile = zero.csv\ntimes = 6\n' >zero.ini
+expect_fail "zero target" "zero on every interior node" zero.ini
+
+echo "cli_design: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]
