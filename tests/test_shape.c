@@ -1,7 +1,7 @@
 /* Shape minimisers: known minima (a spring chain, a rhombus of two triangles, uniform
  * growth), Newton from an indefinite buckled start (monotone energy, gtol reached), Newton
  * and L-BFGS agreeing, bit-identical results for one seed (serial and from two OpenMP
- * threads), honest non-convergence, a conformal growth field of constant curvature, and bad
+ * threads), Newton steps free of rigid motion, honest non-convergence, a conformal growth field of constant curvature, and bad
  * or extreme input. */
 #include "veinmorph/analysis.h"
 #include "veinmorph/shape.h"
@@ -186,6 +186,45 @@ static void test_extrapolation(const vm_mesh *m)
     for (int t = 0; t < 4; t++)
         CHECK_NEAR(E[1][t], E[0][t], 1e-10 * E[0][t]);
     free(w0);
+    free(w);
+}
+
+static void centroid(const vm_mesh *m, const double *x, double c[3])
+{
+    c[0] = c[1] = c[2] = 0;
+    for (int v = 0; v < m->n_nodes; v++)
+        for (int a = 0; a < 3; a++)
+            c[a] += x[3 * v + a] / m->n_nodes;
+}
+
+/* Newton's steps are projected off the rigid motions: each step has zero net translation,
+ * so the centroid stays where the start put it through a cold buckling solve (tens of
+ * steps, shifts from 1e-10 to ~1) and a warm one. Without the projection a held factor
+ * turns rounding into rigid jumps of size |g| |dx| / mu, and the centroid wanders. */
+static void test_rigid_projection(const vm_mesh *m)
+{
+    double *w = malloc(sizeof(double) * m->n_nodes);
+    source_field(m, 5.0, w);
+    vm_shape_params p = vm_shape_params_default();
+    vm_shape *s = NULL;
+    vm_error err;
+    CHECK(vm_shape_create(m, &p, &s, &err) == VM_OK, "%s", err.message);
+    double c0[3], c1[3];
+    centroid(m, vm_shape_positions(s), c0);
+    for (int k = 0; k < 2; k++) {
+        for (int v = 0; v < m->n_nodes; v++)
+            w[v] *= 1.0 + 0.05 * k;
+        vm_shape_set_fluid(s, w, NULL);
+        vm_shape_report r;
+        CHECK(vm_shape_relax(s, &r, &err) == VM_OK && r.converged, "solve %d: %s", k,
+              err.message);
+        CHECK(k || r.iterations > 10, "the cold solve took only %d steps", r.iterations);
+        centroid(m, vm_shape_positions(s), c1);
+        for (int a = 0; a < 3; a++)
+            CHECK(fabs(c1[a] - c0[a]) < 1e-12 * m->midline, "solve %d: centroid moved by %g in %d",
+                  k, c1[a] - c0[a], a);
+    }
+    vm_shape_destroy(s);
     free(w);
 }
 
@@ -589,6 +628,7 @@ int main(void)
     test_buckling_newton(m);
     test_newton_vs_lbfgs(m);
     test_extrapolation(m);
+    test_rigid_projection(m);
     test_reproducible(m);
     test_uniform_growth(m);
     test_not_converged(m);

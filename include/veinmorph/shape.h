@@ -98,9 +98,10 @@ typedef struct vm_shape_params {
                             conjugate gradients on the current H + mu I (an inexact Newton
                             step) */
     int extrapolate;     /* start a solve that follows two converged solves (positions not
-                            set in between) from 2 x_k - x_{k-1} when that has the lower
-                            energy under the new rest lengths; for equally spaced output
-                            times. 1 by default */
+                            set in between) from 2 x_k - x_{k-1}, or after three from
+                            3 x_k - 3 x_{k-1} + x_{k-2}, whichever of these and the current
+                            shape has the least energy under the new rest lengths; for
+                            equally spaced output times. 1 by default */
 } vm_shape_params;
 
 /* The paper's values and the defaults above. */
@@ -118,7 +119,8 @@ typedef struct vm_shape_report {
     double factor_seconds;  /* wall time inside cholmod_factorize_p */
     double max_shift;       /* largest shift mu of H + mu I used (Newton) */
     int nlopt_result;       /* last NLopt result code (L-BFGS), 0 otherwise */
-    int extrapolated;       /* 1 when the solve started from the extrapolated shape */
+    int extrapolated;       /* 1 (linear) or 2 (quadratic) when the solve started from an
+                               extrapolated shape, 0 otherwise */
 } vm_shape_report;
 
 typedef struct vm_shape vm_shape;

@@ -17,13 +17,24 @@
  * Newton step, used only while the shift is small (near a minimum) and accepted only if it
  * needs at most one halving; otherwise the current Hessian is factored. reuse_factor = 1
  * takes the plain chord step instead, kept if it cuts the gradient by REUSE_CONTRACTION.
- * The symbolic analysis is done once per workspace. */
+ * The symbolic analysis is done once per workspace.
+ *
+ * Rigid motions. The energy is invariant under the six rigid motions, so every step is
+ * projected onto the complement of the infinitesimal rigid motions at x (an orthonormal
+ * basis of six vectors, recomputed per step). The gradient is orthogonal to them already
+ * (zero net force and torque), so g . p and descent are unchanged. What the projection
+ * removes is rounding amplified by the inverse: H + mu I has eigenvalues ~mu along the
+ * rigid motions of the shape it was factored at, so a held factor used at a moved shape
+ * turns the small component of g along its old rigid motions into a rigid jump of size
+ * |g| |dx| / mu. In PCG the preconditioner is projected the same way (P M^{-1} P), so CG
+ * works on the complement and never sees the rotations' off-equilibrium curvature. */
 #include "shape_internal.h"
 
 #include <float.h>
 #include <math.h>
 #include <omp.h>
 #include <string.h>
+#include <stdlib.h>
 
 /* Armijo sufficient-decrease constant. */
 #define ARMIJO_C1 1e-4
@@ -49,8 +60,10 @@
  * step, and the solve is reported as stuck instead. */
 #define MU_MAX_REL 1e12
 /* CG iterations before giving up on the held factor as a preconditioner: past this a
- * factorisation is cheaper. */
-#define PCG_MAX_ITER 25
+ * factorisation is cheaper. On the paper's mesh one factorisation costs ~16 CG iterations
+ * (7 ms against 0.45 ms with serial OpenBLAS); over the fork_c run t = 0..100, 6 gave the
+ * least time of 4, 6, 10, 15, 25 (4.46 s, against 4.84 s with 10 and 5.5 s with 25). */
+#define PCG_MAX_ITER 6
 /* PCG steps only while the shift is small, i.e. near a minimum where H is positive
  * definite: with a large shift (negative curvature, buckling) the stale factor misleads. */
 
@@ -109,6 +122,10 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err)
     if (!s->L || s->cc.status < 0)
         return cholmod_failure(s, "analyze", err);
     s->have_factor = 0;
+    s->rigid = malloc(sizeof(double) * 6 * (size_t)s->n);
+    if (!s->rigid)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory for the rigid-motion basis");
+    s->rigid_ok = 0;
     s->B = cholmod_allocate_dense((size_t)s->n, 1, (size_t)s->n, CHOLMOD_REAL, &s->cc);
     if (!s->B || s->cc.status < 0)
         return cholmod_failure(s, "allocate_dense", err);
@@ -128,15 +145,84 @@ void vm_newton_free(vm_shape *s)
     }
     vm_hessian_destroy(s->H);
     s->H = NULL;
+    free(s->rigid);
+    s->rigid = NULL;
 }
 
 void vm_newton_begin(vm_shape *s)
 {
+    s->rigid_ok = 0; /* the positions may have been set or extrapolated */
     s->mu_floor = MU_FLOOR_REL * modulus_scale(s);
     /* Successive solves of a time series start alike (new rest lengths, the old shape), so
      * start a little below the shift the last solve's first factorisation needed. */
     s->mu = fmax(s->mu_floor, s->mu_first / MU_GROW);
     s->first_factor = 1;
+}
+
+/* Orthonormal basis of the six infinitesimal rigid motions at s->x (translations, and
+ * rotations about the centroid), by modified Gram-Schmidt; a motion that is dependent on
+ * the others (a straight chain has no rotation about its axis) is dropped. */
+static void rigid_basis(vm_shape *s)
+{
+    const int n = s->n, N = n / 3;
+    double c[3] = {0, 0, 0};
+    for (int v = 0; v < N; v++)
+        for (int a = 0; a < 3; a++)
+            c[a] += s->x[3 * v + a];
+    for (int a = 0; a < 3; a++)
+        c[a] /= N;
+    int m = 0;
+    for (int k = 0; k < 6; k++) {
+        double *q = s->rigid + (size_t)m * n;
+        for (int v = 0; v < N; v++) {
+            const double r[3] = {s->x[3 * v] - c[0], s->x[3 * v + 1] - c[1],
+                                 s->x[3 * v + 2] - c[2]};
+            for (int a = 0; a < 3; a++)
+                q[3 * v + a] = k < 3 ? (double)(a == k)
+                                     /* e_{k-3} x r */
+                                     : (a == (k - 2) % 3   ? -r[(k - 1) % 3]
+                                        : a == (k - 1) % 3 ? r[(k - 2) % 3]
+                                                           : 0.0);
+        }
+        double n0 = 0;
+        for (int i = 0; i < n; i++)
+            n0 += q[i] * q[i];
+        for (int j = 0; j < m; j++) {
+            const double *qj = s->rigid + (size_t)j * n;
+            double d = 0;
+            for (int i = 0; i < n; i++)
+                d += qj[i] * q[i];
+            for (int i = 0; i < n; i++)
+                q[i] -= d * qj[i];
+        }
+        double nq = 0;
+        for (int i = 0; i < n; i++)
+            nq += q[i] * q[i];
+        if (!(nq > 1e-20 * n0))
+            continue;
+        const double inv = 1.0 / sqrt(nq);
+        for (int i = 0; i < n; i++)
+            q[i] *= inv;
+        m++;
+    }
+    s->n_rigid = m;
+    s->rigid_ok = 1;
+}
+
+/* v -= its components along the rigid motions at x. */
+static void project_rigid(vm_shape *s, double *v)
+{
+    if (!s->rigid_ok)
+        rigid_basis(s);
+    const int n = s->n;
+    for (int j = 0; j < s->n_rigid; j++) {
+        const double *q = s->rigid + (size_t)j * n;
+        double d = 0;
+        for (int i = 0; i < n; i++)
+            d += q[i] * v[i];
+        for (int i = 0; i < n; i++)
+            v[i] -= d * q[i];
+    }
 }
 
 /* Energy and gradient at the trial point; 0 when the energy is not defined there (a
@@ -158,6 +244,7 @@ static double solve_step(vm_shape *s, vm_error *err, vm_status *st)
         *st = cholmod_failure(s, "solve", err);
         return NAN;
     }
+    project_rigid(s, s->X->x);
     const double *p = s->X->x;
     double gp = 0;
     for (int i = 0; i < s->n; i++)
@@ -195,6 +282,7 @@ static int line_search(vm_shape *s, const double *p, double gp, int max_halvings
 
 static void commit(vm_shape *s, const vm_energy_parts *et, double gt_inf)
 {
+    s->rigid_ok = 0;
     double *t = s->x;
     s->x = s->xt;
     s->xt = t;
@@ -243,6 +331,7 @@ static vm_status precondition(vm_shape *s, const double *r, double *z, vm_error 
         s->cc.status < 0)
         return cholmod_failure(s, "solve", err);
     memcpy(z, s->X->x, sizeof(double) * (size_t)s->n);
+    project_rigid(s, z);
     return VM_OK;
 }
 
@@ -259,8 +348,10 @@ static int pcg_direction(vm_shape *s, double mu, int *iters, vm_status *st, vm_e
     for (int i = 0; i < n; i++) {
         p[i] = 0;
         r[i] = -s->g[i];
-        gg += r[i] * r[i];
     }
+    project_rigid(s, r);
+    for (int i = 0; i < n; i++)
+        gg += r[i] * r[i];
     const double gnorm = sqrt(gg), tol = fmin(0.1, sqrt(gnorm)) * gnorm;
     *st = precondition(s, r, z, err);
     if (*st != VM_OK)
@@ -272,11 +363,12 @@ static int pcg_direction(vm_shape *s, double mu, int *iters, vm_status *st, vm_e
     }
     for (int k = 0; k < PCG_MAX_ITER; k++) {
         vm_hessian_mult(s->H, d, q);
-        double dq = 0;
-        for (int i = 0; i < n; i++) {
+        for (int i = 0; i < n; i++)
             q[i] += mu * d[i];
+        project_rigid(s, q);
+        double dq = 0;
+        for (int i = 0; i < n; i++)
             dq += d[i] * q[i];
-        }
         if (!(dq > 0))
             return 0;
         const double a = rz / dq;

@@ -132,6 +132,7 @@ void vm_shape_destroy(vm_shape *s)
     free(s->pd);
     free(s->xk);
     free(s->xk1);
+    free(s->xk2);
     free(s);
 }
 
@@ -196,8 +197,9 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
     s->pd = malloc(sizeof(double) * n);
     s->xk = malloc(sizeof(double) * n);
     s->xk1 = malloc(sizeof(double) * n);
+    s->xk2 = malloc(sizeof(double) * n);
     s->rest = malloc(sizeof(double) * (size_t)mesh->n_edges);
-    if (!s->x || !s->g || !s->xt || !s->gt || !s->step || !s->xbest || !s->hp || !s->pr || !s->pz || !s->pd || !s->xk || !s->xk1 || !s->rest) {
+    if (!s->x || !s->g || !s->xt || !s->gt || !s->step || !s->xbest || !s->hp || !s->pr || !s->pz || !s->pd || !s->xk || !s->xk1 || !s->xk2 || !s->rest) {
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory creating the shape workspace");
         goto fail;
     }
@@ -299,10 +301,14 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
     gsl_set_error_handler_off();
     memset(&s->rep, 0, sizeof s->rep);
     vm_status st = vm_shape_eval_current(s, err);
-    if (st == VM_OK && s->p.extrapolate && s->hist >= 2 && s->untouched) {
-        /* Linear predictor along the solution path: cuts Newton steps on smooth series. */
+    /* Predictors along the solution path, linear 2 x_k - x_{k-1} and, with three shapes,
+     * quadratic 3 x_k - 3 x_{k-1} + x_{k-2}: the start is whichever of them and the current
+     * shape has the least energy under the new rest lengths. */
+    for (int q = 1; st == VM_OK && s->p.extrapolate && s->untouched && q < s->hist;
+         q++) {
         for (int i = 0; i < s->n; i++)
-            s->xt[i] = 2.0 * s->xk[i] - s->xk1[i];
+            s->xt[i] = q == 1 ? 2.0 * s->xk[i] - s->xk1[i]
+                              : 3.0 * (s->xk[i] - s->xk1[i]) + s->xk2[i];
         vm_energy_parts et;
         if (vm_energy_eval(s->mesh, s->xt, s->rest, s->p.eps, s->p.kappa, &et, s->gt, NULL) ==
                 VM_OK &&
@@ -315,7 +321,7 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
             s->gt = t;
             s->e = et;
             s->ginf = vm_inf_norm(s->g, s->n);
-            s->rep.extrapolated = 1;
+            s->rep.extrapolated = q;
         }
     }
     s->untouched = 0;
@@ -393,11 +399,12 @@ vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
         s->rep.iterations = s->evals;
     fill_report(s);
     if (st == VM_OK && s->rep.converged) {
-        double *t = s->xk1;
+        double *t = s->xk2;
+        s->xk2 = s->xk1;
         s->xk1 = s->xk;
         s->xk = t;
         memcpy(s->xk, s->x, sizeof(double) * (size_t)s->n);
-        s->hist = s->hist < 2 ? s->hist + 1 : 2;
+        s->hist = s->hist < 3 ? s->hist + 1 : 3;
         s->untouched = 1;
     } else {
         s->hist = 0;

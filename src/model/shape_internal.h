@@ -20,8 +20,8 @@ struct vm_shape {
     double ginf;           /* |g|_inf at x */
     int started;           /* vm_shape_start has run since the positions last changed */
     vm_shape_report rep;   /* figures of the current solve */
-    double *xk, *xk1;      /* the last two converged shapes, for the predictor */
-    int hist;              /* how many of them are valid (0..2) */
+    double *xk, *xk1, *xk2; /* the last three converged shapes, for the predictor */
+    int hist;              /* how many of them are valid (0..3) */
     int untouched;         /* positions unchanged since the last converged solve */
 
     /* Newton */
@@ -37,6 +37,9 @@ struct vm_shape {
     int have_factor;       /* L holds a positive definite factorisation (of an older H) */
     double *hp;            /* H p, for the predicted decrease; H d in PCG */
     double *pr, *pz, *pd;  /* PCG residual, preconditioned residual, search direction */
+    double *rigid;         /* 6 x n: orthonormal basis of the rigid motions at x */
+    int n_rigid;           /* its size (6, fewer for a degenerate mesh) */
+    int rigid_ok;          /* rigid holds the basis at the current x */
 
     /* L-BFGS (NLopt) */
     nlopt_opt opt;
