@@ -193,37 +193,57 @@ static int hinge(const double *p[4], double kappa, double *energy, double g[12],
             }
     }
 
-    memset(H, 0, sizeof(double) * 144);
-    double Ux[2][3][9];
-    for (int F = 0; F < 2; F++)
-        for (int i = 0; i < 3; i++)
-            crossmat(u[F][i], Ux[F][i]);
-    /* Gauss-Newton-like part: J_{F,i}^T HN[F][G] J_{G,j} = -[u_Fi]_x HN [u_Gj]_x. */
+    /* Only the blocks (l, l2) with l <= l2 (local node order) are written, the rest of H is
+     * left as it was: the assembly reads the upper blocks only. Products with a cross-product
+     * matrix are cross products (6 multiplications a row instead of 9):
+     * (M [v]_x) has rows m_r x v, ([u]_x M) has columns u x m_c. */
+    for (int l = 0; l < 4; l++)
+        for (int l2 = l; l2 < 4; l2++)
+            for (int a = 0; a < 3; a++)
+                memset(H + 12 * (3 * l + a) + 3 * l2, 0, sizeof(double) * 3);
+    /* W[F][G][j] = HN[F][G] [u_Gj]_x, row-major. */
+    double W[2][2][3][9];
     for (int F = 0; F < 2; F++)
         for (int G = 0; G < 2; G++)
-            for (int i = 0; i < 3; i++) {
-                double T[9];
-                matmul3(Ux[F][i], HN[F][G], T);
+            for (int j = 0; j < 3; j++)
+                for (int r = 0; r < 3; r++)
+                    cross3(HN[F][G] + 3 * r, u[G][j], W[F][G][j] + 3 * r);
+    /* Gauss-Newton-like part: J_{F,i}^T HN[F][G] J_{G,j} = -[u_Fi]_x W[F][G][j]. */
+    for (int F = 0; F < 2; F++)
+        for (int i = 0; i < 3; i++) {
+            const int l = hinge_tri[F][i];
+            for (int G = 0; G < 2; G++)
                 for (int j = 0; j < 3; j++) {
-                    double B[9];
-                    matmul3(T, Ux[G][j], B);
-                    const int r = 3 * hinge_tri[F][i], c = 3 * hinge_tri[G][j];
-                    for (int a = 0; a < 3; a++)
-                        for (int b = 0; b < 3; b++)
-                            H[12 * (r + a) + c + b] -= B[3 * a + b];
+                    const int l2 = hinge_tri[G][j];
+                    if (l2 < l)
+                        continue; /* the transpose of the pair (G, j), (F, i) */
+                    const double *Wm = W[F][G][j];
+                    double *Hb = H + 12 * 3 * l + 3 * l2;
+                    for (int c = 0; c < 3; c++) {
+                        const double col[3] = {Wm[c], Wm[3 + c], Wm[6 + c]};
+                        double t[3];
+                        cross3(u[F][i], col, t);
+                        Hb[c] -= t[0];
+                        Hb[12 + c] -= t[1];
+                        Hb[24 + c] -= t[2];
+                    }
                 }
-            }
-    /* Curvature of N itself: d2(gN . N) has blocks (i, i+2) = [gN]_x, (i, i+1) = -[gN]_x. */
+        }
+    /* Curvature of N itself: d2(gN . N) has blocks (i, i+2) = [gN]_x, (i, i+1) = -[gN]_x;
+     * each block below the diagonal is the transpose of one above it, so only those above
+     * are added. */
     for (int F = 0; F < 2; F++) {
         double Gx[9];
         crossmat(gN[F], Gx);
         for (int i = 0; i < 3; i++) {
-            const int r = 3 * hinge_tri[F][i];
-            const int c2 = 3 * hinge_tri[F][(i + 2) % 3], c1 = 3 * hinge_tri[F][(i + 1) % 3];
+            const int r = hinge_tri[F][i];
+            const int c2 = hinge_tri[F][(i + 2) % 3], c1 = hinge_tri[F][(i + 1) % 3];
             for (int a = 0; a < 3; a++)
                 for (int b = 0; b < 3; b++) {
-                    H[12 * (r + a) + c2 + b] += Gx[3 * a + b];
-                    H[12 * (r + a) + c1 + b] -= Gx[3 * a + b];
+                    if (r < c2)
+                        H[12 * (3 * r + a) + 3 * c2 + b] += Gx[3 * a + b];
+                    if (r < c1)
+                        H[12 * (3 * r + a) + 3 * c1 + b] -= Gx[3 * a + b];
                 }
         }
     }
@@ -511,12 +531,21 @@ vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, do
                 return vm_error_set(err, VM_ERR_NUMERIC,
                                     "hinge %d (nodes %d, %d, %d, %d) has a face of zero area",
                                     k, q[0], q[1], q[2], q[3]);
+            /* hinge() fills the blocks (l, l2), l <= l2, of local node order; the matrix
+             * stores node pairs p < q, so a pair in the other order goes in transposed. */
             for (int l = 0; l < 4; l++) {
                 add_block(h, q[l], h->diag_off[q[l]], Hl + 12 * 3 * l + 3 * l, 12, 1);
-                for (int l2 = 0; l2 < 4; l2++) {
-                    const int off = h->hinge_off[16 * k + 4 * l + l2];
-                    if (off >= 0)
-                        add_block(h, q[l2], off, Hl + 12 * 3 * l + 3 * l2, 12, 0);
+                for (int l2 = l + 1; l2 < 4; l2++) {
+                    const double *B = Hl + 12 * 3 * l + 3 * l2;
+                    if (q[l] < q[l2]) {
+                        add_block(h, q[l2], h->hinge_off[16 * k + 4 * l + l2], B, 12, 0);
+                    } else {
+                        double Bt[9];
+                        for (int a = 0; a < 3; a++)
+                            for (int b = 0; b < 3; b++)
+                                Bt[3 * b + a] = B[12 * a + b];
+                        add_block(h, q[l], h->hinge_off[16 * k + 4 * l2 + l], Bt, 3, 0);
+                    }
                 }
             }
         }
