@@ -112,9 +112,12 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err)
     s->cc.supernodal = s->p.factor == VM_FACTOR_SIMPLICIAL    ? CHOLMOD_SIMPLICIAL
                        : s->p.factor == VM_FACTOR_SUPERNODAL ? CHOLMOD_SUPERNODAL
                                                               : CHOLMOD_AUTO;
-    /* One ordering (AMD), so the analysis is quick and the same on every run. */
+    /* One ordering, the same on every run. NESDIS (CHOLMOD's nested dissection on METIS
+     * partitions) fills L with 290k entries and 4.1e7 flops on the paper's mesh against
+     * AMD's 315k and 5.1e7: the fork_c run t = 0..100 takes 3.8 s against 4.1 s (METIS
+     * alone 4.0 s); its 7 ms analysis is done once per workspace. */
     s->cc.nmethods = 1;
-    s->cc.method[0].ordering = CHOLMOD_AMD;
+    s->cc.method[0].ordering = CHOLMOD_NESDIS;
     s->cc.postorder = 1;
 
     cholmod_sparse *A = vm_hessian_matrix(s->H);
