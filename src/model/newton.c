@@ -56,6 +56,9 @@
 /* A step with an old factorisation is kept only if it cuts |g|_inf at least this much. */
 #define REUSE_CONTRACTION 0.5
 #define MAX_FACTOR_TRIES 60
+/* Shift above the largest negative curvature along the rotations, by this factor (the
+ * rotations are near, not exactly, eigenvectors). */
+#define ROT_SHIFT_MARGIN 2.0
 /* Largest shift, relative to the larger modulus: beyond it a step is a negligible gradient
  * step, and the solve is reported as stuck instead. */
 #define MU_MAX_REL 1e12
@@ -470,6 +473,23 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             min_diag = fmin(min_diag, val[colp[j + 1] - 1]);
     }
     double mu = s->mu;
+    /* Near a minimum the one reason a small shift fails is the rotations' off-equilibrium
+     * curvature -g . A^2 x (see the header): start above it, as measured along the rotation
+     * basis, instead of paying a failed factorisation (measured: one per output time). */
+    if (mu <= PCG_MU_MAX_REL * scale) {
+        if (!s->rigid_ok)
+            rigid_basis(s);
+        double curv = 0;
+        for (int k = 3; k < s->n_rigid; k++) {
+            const double *q = s->rigid + (size_t)k * n;
+            vm_hessian_mult(s->H, q, s->hp);
+            double qHq = 0;
+            for (int i = 0; i < n; i++)
+                qHq += q[i] * s->hp[i];
+            curv = fmax(curv, -qHq);
+        }
+        mu = fmax(mu, ROT_SHIFT_MARGIN * curv);
+    }
     int failed = 0; /* a factorisation failed in this step: mu is near -lambda_min */
     for (int attempt = 0; attempt < MAX_FACTOR_TRIES && mu <= MU_MAX_REL * scale; attempt++) {
         double beta[2] = {mu, 0.0};
