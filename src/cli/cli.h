@@ -3,6 +3,7 @@
 #ifndef VM_CLI_H
 #define VM_CLI_H
 
+#include <signal.h>
 #include <stdio.h>
 
 #include "veinmorph/status.h"
@@ -16,6 +17,11 @@ int vm_cli_fail(const vm_error *err);
 
 /* Prints "veinmorph CMD: message" for a usage problem and returns VM_EXIT_USAGE. */
 int vm_cli_usage(const char *cmd, const char *fmt, ...) VM_PRINTF(2, 3);
+
+/* Installs the SIGINT/SIGTERM handlers of the long-running commands and returns the flag
+ * they set: the first signal asks for a clean stop (the run keeps what it finished), a
+ * second one ends the process at once with the signal's default action. */
+volatile sig_atomic_t *vm_cli_stop_on_signals(void);
 
 int vm_cli_info(int argc, char **argv);
 

@@ -39,18 +39,6 @@ static const char design_help[] =
     "\n"
     "Exit status: 0 success, 1 failed or stopped, 2 bad usage or input.\n";
 
-static volatile sig_atomic_t stop_requested;
-
-static void on_signal(int sig)
-{
-    if (stop_requested) {
-        signal(sig, SIG_DFL);
-        raise(sig);
-        return;
-    }
-    stop_requested = 1;
-}
-
 typedef struct progress {
     int quiet, tty;
     double last, best;
@@ -146,14 +134,10 @@ int vm_cli_design(int argc, char **argv)
                             path);
         goto done;
     }
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal;
-    sigaction(SIGINT, &sa, NULL);
-    sigaction(SIGTERM, &sa, NULL);
+    volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
     progress pr = {.quiet = quiet, .tty = isatty(STDERR_FILENO), .best = 1e300};
     vm_inverse_hooks hooks = {
-        .trial = on_trial, .stage = on_stage, .user = &pr, .stop = &stop_requested};
+        .trial = on_trial, .stage = on_stage, .user = &pr, .stop = stop_requested};
     vm_inverse_summary sum;
     const vm_status st = vm_inverse_run(cfg, out, threads, resume, &hooks, &sum, &err);
     if (st < 0) {

@@ -32,18 +32,6 @@ static const char run_help[] =
     "\n"
     "Scene keys:\n";
 
-static volatile sig_atomic_t stop_requested;
-
-static void on_signal(int sig)
-{
-    if (stop_requested) {
-        signal(sig, SIG_DFL);
-        raise(sig);
-        return;
-    }
-    stop_requested = 1;
-}
-
 typedef struct progress_state {
     int quiet, tty;
     double last_print;
@@ -128,14 +116,10 @@ int vm_cli_run(int argc, char **argv)
                             scene_path);
         goto done;
     }
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal;
-    sigaction(SIGINT, &sa, NULL);
-    sigaction(SIGTERM, &sa, NULL);
+    volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
 
     progress_state ps = {.quiet = quiet, .tty = isatty(STDERR_FILENO)};
-    vm_run_hooks hooks = {.progress = print_progress, .user = &ps, .stop = &stop_requested};
+    vm_run_hooks hooks = {.progress = print_progress, .user = &ps, .stop = stop_requested};
     vm_run_summary sum = {0};
     const vm_status st = vm_run(scene, out, &hooks, &sum, &err);
     /* An index for ParaView beside every file that holds output times, partial ones too. */

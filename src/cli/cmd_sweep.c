@@ -33,18 +33,6 @@ static const char sweep_help[] =
     "(the file is marked incomplete); a second Ctrl-C ends at once.\n"
     "Exit status: 0 success, 1 a case failed or the sweep was stopped, 2 bad input.\n";
 
-static volatile sig_atomic_t stop_requested;
-
-static void on_signal(int sig)
-{
-    if (stop_requested) {
-        signal(sig, SIG_DFL);
-        raise(sig);
-        return;
-    }
-    stop_requested = 1;
-}
-
 typedef struct sweep_view {
     int quiet;
     unsigned char *has_output; /* per case: it wrote output times (so an XDMF index fits) */
@@ -138,18 +126,14 @@ int vm_cli_sweep(int argc, char **argv)
     }
     if (!out)
         out = out_default = default_output(path);
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal;
-    sigaction(SIGINT, &sa, NULL);
-    sigaction(SIGTERM, &sa, NULL);
+    volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
     if (!quiet)
         fprintf(stderr, "sweep %s: %d cases on %d thread%s -> %s\n", path, sw->n_cases, threads,
                 threads > 1 ? "s" : "", out);
     /* Index only the cases that wrote output times: an interrupted sweep gave one warning
      * line per case that never started. */
     sweep_view view = {.quiet = quiet, .has_output = calloc((size_t)sw->n_cases, 1)};
-    const vm_sweep_hooks hooks = {.case_done = print_case, .user = &view, .stop = &stop_requested};
+    const vm_sweep_hooks hooks = {.case_done = print_case, .user = &view, .stop = stop_requested};
     const vm_status st = vm_sweep_run(sw, sets, n_set, out, threads, &hooks, &err);
     if (st == VM_OK || access(out, F_OK) == 0)
         for (int c = 0; c < sw->n_cases; c++)

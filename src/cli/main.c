@@ -1,6 +1,7 @@
 /* veinmorph: the command-line face. Dispatches subcommands and turns status codes into
  * one clear line on stderr with a non-zero exit. */
 #include <hdf5.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
@@ -55,6 +56,29 @@ int vm_cli_usage(const char *cmd, const char *fmt, ...)
     va_end(ap);
     fputc('\n', stderr);
     return VM_EXIT_USAGE;
+}
+
+/* The process's one stop flag: signal handlers can reach nothing else. */
+static volatile sig_atomic_t stop_requested;
+
+static void on_stop_signal(int sig)
+{
+    if (stop_requested) {
+        signal(sig, SIG_DFL);
+        raise(sig);
+        return;
+    }
+    stop_requested = 1;
+}
+
+volatile sig_atomic_t *vm_cli_stop_on_signals(void)
+{
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_stop_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    return &stop_requested;
 }
 
 typedef struct command {
