@@ -189,18 +189,8 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
         (st = vm_h5_attr_string(file, "kind", "inverse design", err)) != VM_OK ||
         (st = vm_h5_attr_string(file, "inverse_file", c->path, err)) != VM_OK)
         return st;
-    if ((st = vm_h5_group(file, "mesh", &g, err)) != VM_OK)
-        return st;
-    const hsize_t n2[2] = {(hsize_t)mesh->n_nodes, 2}, e2[2] = {(hsize_t)mesh->n_edges, 2},
-                  f3[2] = {(hsize_t)mesh->n_faces, 3}, n1[1] = {(hsize_t)mesh->n_nodes};
-    if ((st = vm_h5_write(g, "xy", H5T_NATIVE_DOUBLE, 2, n2, mesh->xy, err)) == VM_OK &&
-        (st = vm_h5_write(g, "lattice", H5T_NATIVE_INT32, 2, n2, mesh->lattice, err)) == VM_OK &&
-        (st = vm_h5_write(g, "edges", H5T_NATIVE_INT32, 2, e2, mesh->edges, err)) == VM_OK &&
-        (st = vm_h5_write(g, "faces", H5T_NATIVE_INT32, 2, f3, mesh->faces, err)) == VM_OK &&
-        (st = vm_h5_write(g, "boundary", H5T_NATIVE_UINT8, 1, n1, mesh->boundary, err)) == VM_OK)
-        st = vm_h5_attr_int(g, "source", mesh->source, err);
-    H5Gclose(g);
-    if (st != VM_OK || (st = vm_h5_group(file, "target", &g, err)) != VM_OK)
+    if ((st = vm_run_write_mesh(mesh, file, err)) != VM_OK ||
+        (st = vm_h5_group(file, "target", &g, err)) != VM_OK)
         return st;
     if ((st = write_rows(g, "time", t->n_times, 0, t->times, err)) == VM_OK &&
         (st = write_rows(g, "weight", t->n_times, 0, t->weights, err)) == VM_OK &&

@@ -187,7 +187,7 @@ static vm_status write_params(const vm_scene *sc, hid_t loc, vm_error *err)
     return st;
 }
 
-static vm_status write_mesh(const vm_mesh *m, hid_t loc, vm_error *err)
+vm_status vm_run_write_mesh(const vm_mesh *m, hid_t loc, vm_error *err)
 {
     hid_t g;
     vm_status st = vm_h5_group(loc, "mesh", &g, err);
@@ -447,7 +447,7 @@ static vm_status write_head(const vm_run_state *s, hid_t loc, run_files *f, vm_e
     vm_status st;
     if ((st = vm_h5_attr_int(loc, "complete", 0, err)) != VM_OK ||
         (st = vm_h5_attr_string(loc, "version", VM_VERSION_STRING, err)) != VM_OK ||
-        (st = write_params(sc, loc, err)) != VM_OK || (st = write_mesh(s->mesh, loc, err)) != VM_OK)
+        (st = write_params(sc, loc, err)) != VM_OK || (st = vm_run_write_mesh(s->mesh, loc, err)) != VM_OK)
         return st;
     if (s->design && (st = write_design(s->design, loc, err)) != VM_OK)
         return st;

@@ -6,6 +6,7 @@
 #include <hdf5.h>
 
 #include "veinmorph/flow.h"
+#include "veinmorph/mesh.h"
 #include "veinmorph/run.h"
 
 /* Everything that can fail before anything is written: mesh, design, flow or prescribed
@@ -21,6 +22,9 @@ vm_status vm_run_execute(vm_run_state *state, hid_t loc, hid_t flush_file,
                          const vm_run_hooks *hooks, vm_run_summary *summary, vm_error *err);
 
 void vm_run_state_destroy(vm_run_state *state);
+
+/* Writes the /mesh group of INTERFACE.md under loc (the caller holds the HDF5 lock). */
+vm_status vm_run_write_mesh(const vm_mesh *mesh, hid_t loc, vm_error *err);
 
 /* The flow parameters a scene asks for ("auto" resolves to the library default), checked. */
 vm_status vm_run_flow_params(const vm_scene *scene, vm_flow_params *params, vm_error *err);
