@@ -6,6 +6,7 @@ test_programs = {
   'design' : 'test_design.c',
   'run' : 'test_run.c',
   'sweep' : 'test_sweep.c',
+  'threads' : 'test_threads.c',
   'inverse' : 'test_inverse.c',
   'scene' : 'test_scene.c',
   'energy' : 'test_energy.c',

@@ -388,6 +388,10 @@ vm_status vm_flow_create(const vm_mesh *mesh, const double *resistance,
                 }
         }
         cp[n] = z;
+        /* METIS, which CHOLMOD may call for the ordering, keeps its random-number state
+         * in globals: two threads ordering at once would draw from one stream and get
+         * orderings (so rounding) that depend on timing. One analysis at a time. */
+#pragma omp critical(vm_cholmod_analyze)
         f->fsym = cholmod_analyze(f->kmat, &f->cm);
         if (!f->fsym || f->cm.status != CHOLMOD_OK) {
             s = vm_error_set(err, VM_ERR_SOLVER, "flow: CHOLMOD analysis failed (status %d)",

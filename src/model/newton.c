@@ -124,6 +124,11 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err)
     s->cc.postorder = 1;
 
     cholmod_sparse *A = vm_hessian_matrix(s->H);
+    /* METIS keeps its random-number state in globals, so concurrent orderings in two
+     * threads would depend on timing (seen: a -j 2 sweep whose uniform_a differed from
+     * the same scene run alone by 1e-15 at t = 0, 1e-2 by t = 500). One at a time; METIS
+     * reseeds on every call, so each ordering is then the same as in a lone run. */
+#pragma omp critical(vm_cholmod_analyze)
     s->L = cholmod_analyze(A, &s->cc);
     if (!s->L || s->cc.status < 0)
         return cholmod_failure(s, "analyze", err);
