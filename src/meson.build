@@ -1,6 +1,7 @@
 # Library sources by layer (see ARCHITECTURE in the README): model, io, pipeline.
 model_sources = files(
   'model/status.c',
+  'model/clock.c',
   'model/mesh.c',
   'model/flow.c',
   'model/flow_integrators.c',

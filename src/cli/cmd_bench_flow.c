@@ -17,16 +17,9 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
-#include <time.h>
+#include "model/clock.h"
 
 int vm_cli_bench_flow(int argc, char **argv);
-
-static double now(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 static int cmp_double(const void *a, const void *b)
 {
@@ -56,7 +49,7 @@ static run_result run_once(const vm_mesh *m, const double *r, const vm_flow_para
     vm_flow *f = NULL;
     vm_error err;
     const int n = m->n_nodes;
-    const double t0 = now();
+    const double t0 = vm_clock_seconds();
     if (vm_flow_create(m, r, p, &f, &err) != VM_OK) {
         fprintf(stderr, "bench flow: %s\n", err.message);
         return out;
@@ -75,7 +68,7 @@ static run_result run_once(const vm_mesh *m, const double *r, const vm_flow_para
         if (keep)
             memcpy(keep + (size_t)j * n, w, sizeof(double) * (size_t)n);
     }
-    out.seconds = now() - t0;
+    out.seconds = vm_clock_seconds() - t0;
     vm_flow_work(f, &out.solves, &out.matvecs);
     vm_flow_destroy(f);
     out.max_err = worst;

@@ -25,16 +25,9 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
-#include <time.h>
+#include "model/clock.h"
 
 int vm_cli_bench_shape(int argc, char **argv);
-
-static double now(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 static int cmp_double(const void *a, const void *b)
 {
@@ -115,14 +108,14 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
     memset(out, 0, sizeof *out);
     const vm_surface surf = vm_surface_from_mesh(m);
     int rc = 0;
-    const double t_start = now();
+    const double t_start = vm_clock_seconds();
     if (fork_c_flow(m, &flow, &err) != VM_OK || vm_shape_create(m, p, &s, &err) != VM_OK) {
         fprintf(stderr, "bench shape: %s\n", err.message);
         rc = 1;
         goto done;
     }
     for (int t = 0; t <= T; t++) {
-        double t0 = now();
+        double t0 = vm_clock_seconds();
         const double t_time = t0;
         if (vm_flow_advance(flow, t, &err) != VM_OK) {
             fprintf(stderr, "bench shape: flow: %s\n", err.message);
@@ -135,8 +128,8 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
             mw += w[v];
         meanw[t] = mw / N;
         times[t] = t;
-        out->flow_seconds += now() - t0;
-        t0 = now();
+        out->flow_seconds += vm_clock_seconds() - t0;
+        t0 = vm_clock_seconds();
         vm_shape_report r;
         vm_shape_set_fluid(s, w, NULL);
         const vm_status st = vm_shape_relax(s, &r, &err);
@@ -145,7 +138,7 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
             rc = 1;
             goto done;
         }
-        out->shape_seconds += now() - t0;
+        out->shape_seconds += vm_clock_seconds() - t0;
         out->not_converged += !r.converged;
         its[t] = r.iterations;
         out->iterations += r.iterations;
@@ -155,7 +148,7 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         out->factor_seconds += r.factor_seconds;
         if (E_all)
             E_all[t] = r.energy;
-        t0 = now();
+        t0 = vm_clock_seconds();
         vm_regression reg;
         if (vm_gaussian_curvature(&surf, vm_shape_positions(s), K, NULL, &err) != VM_OK ||
             (t >= 1 && vm_regression_fit(w, K, m->boundary, N, work, &reg, &err) < 0)) {
@@ -165,12 +158,12 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         }
         if (K_all)
             memcpy(K_all + (size_t)t * N, K, sizeof(double) * N);
-        out->analysis_seconds += now() - t0;
-        secs[t] = now() - t_time;
+        out->analysis_seconds += vm_clock_seconds() - t0;
+        secs[t] = vm_clock_seconds() - t_time;
     }
     vm_tau_fit fit;
     out->tau = T >= 4 && vm_fit_tau(times + 1, meanw + 1, T, &fit, NULL) == VM_OK ? fit.tau : NAN;
-    out->seconds = now() - t_start;
+    out->seconds = vm_clock_seconds() - t_start;
     /* Iterations per time point over t = 1..T (t = 0 is the flat sheet). */
     out->it_max = 0;
     for (int t = 1; t <= T; t++)
@@ -213,13 +206,13 @@ static int cold_solve(const vm_mesh *m, const vm_shape_params *p, double t, doub
     double *w = malloc(sizeof(double) * m->n_nodes);
     int rc = 0;
     bench_fluid(m, t, w, NULL);
-    const double t0 = now();
+    const double t0 = vm_clock_seconds();
     if (vm_shape_create(m, p, &s, &err) != VM_OK || vm_shape_set_fluid(s, w, &err) != VM_OK ||
         vm_shape_relax(s, rep, &err) < 0) {
         fprintf(stderr, "bench shape: %s\n", err.message);
         rc = 1;
     }
-    *seconds = now() - t0;
+    *seconds = vm_clock_seconds() - t0;
     if (!rc && K) {
         const vm_surface surf = vm_surface_from_mesh(m);
         vm_gaussian_curvature(&surf, vm_shape_positions(s), K, NULL, NULL);

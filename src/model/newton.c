@@ -28,6 +28,7 @@
  * turns the small component of g along its old rigid motions into a rigid jump of size
  * |g| |dx| / mu. In PCG the preconditioner is projected the same way (P M^{-1} P), so CG
  * works on the complement and never sees the rotations' off-equilibrium curvature. */
+#include "clock.h"
 #include "shape_internal.h"
 
 #include <float.h>
@@ -498,9 +499,9 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
     int failed = 0; /* a factorisation failed in this step: mu is near -lambda_min */
     for (int attempt = 0; attempt < MAX_FACTOR_TRIES && mu <= MU_MAX_REL * scale; attempt++) {
         double beta[2] = {mu, 0.0};
-        const double t0 = vm_shape_now();
+        const double t0 = vm_clock_seconds();
         const int ok = factorize(A, beta, s->L, &s->cc);
-        s->rep.factor_seconds += vm_shape_now() - t0;
+        s->rep.factor_seconds += vm_clock_seconds() - t0;
         s->rep.n_factorizations++;
         if (!ok || s->cc.status < 0) {
             s->have_factor = 0;

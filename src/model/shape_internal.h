@@ -51,7 +51,6 @@ struct vm_shape {
     int stalls;            /* consecutive NLopt runs that did not lower the energy */
 };
 
-double vm_shape_now(void);
 double vm_inf_norm(const double *a, int n);
 
 /* Evaluates energy and gradient at s->x into s->e, s->g, s->ginf. */

@@ -11,9 +11,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "veinmorph/inverse.h"
+#include "model/clock.h"
 
 /* What NLopt sees for a failed forward solve: finite, so that every algorithm copes, and far
  * above any relative error a real layout reaches. */
@@ -25,13 +25,6 @@ static const char *const allowed_algorithms[] = {
     "LN_NEWUOA_BOUND",
 };
 #define N_ALLOWED (int)(sizeof allowed_algorithms / sizeof allowed_algorithms[0])
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 void vm_search_params_default(vm_search_params *p)
 {
@@ -305,7 +298,7 @@ static void evaluate(thread_state *ts, vm_eval_result *res)
         ts->n_hits++;
         return;
     }
-    const double t0 = now();
+    const double t0 = vm_clock_seconds();
     memset(res, 0, sizeof *res);
     vm_design *d = NULL;
     vm_error e;
@@ -331,7 +324,7 @@ static void evaluate(thread_state *ts, vm_eval_result *res)
         res->converged = 0;
         ts->n_failed++;
     }
-    res->wall = now() - t0;
+    res->wall = vm_clock_seconds() - t0;
     ts->forward_wall += res->wall;
     cache_put(&ts->cache, h, ratio, ts->packed, res);
 }
@@ -343,7 +336,7 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
     search_shared *sh = ts->sh;
     for (unsigned j = 0; j < n; j++)
         ts->x_full[sh->free_index[j]] = xf[j];
-    if (sh->abort_all || now() > sh->deadline ||
+    if (sh->abort_all || vm_clock_seconds() > sh->deadline ||
         (sh->hooks && sh->hooks->stop && *sh->hooks->stop)) {
         ts->stopped = 1;
         nlopt_force_stop(ts->opt);
@@ -388,7 +381,7 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
                        .mask = ts->mask,
                        .n_edges = mesh->n_edges,
                        .res = &res,
-                       .elapsed = now() - sh->t_start};
+                       .elapsed = vm_clock_seconds() - sh->t_start};
 #pragma omp critical(vm_hdf5)
         {
             if (!sh->abort_all) {
@@ -506,7 +499,7 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
             if (rp->start[r] >= 0 && rp->start[r] < S && rp->eval[r] >= 0)
                 sh.replay_index[(size_t)rp->start[r] * width + rp->eval[r]] = r;
     }
-    sh.t_start = now();
+    sh.t_start = vm_clock_seconds();
     sh.deadline = params->max_time > 0 ? sh.t_start + params->max_time : INFINITY;
 
     int *codes = malloc(sizeof(int) * (size_t)S);
@@ -546,7 +539,7 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
         if (thread_status == VM_OK) {
 #pragma omp for schedule(dynamic, 1)
             for (int s = 0; s < S; s++) {
-                if (sh.abort_all || now() > sh.deadline ||
+                if (sh.abort_all || vm_clock_seconds() > sh.deadline ||
                     (hooks && hooks->stop && *hooks->stop)) {
                     any_stopped = 1;
                     continue;
@@ -574,7 +567,7 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
             *err = thread_err;
         goto done;
     }
-    summary->wall = now() - sh.t_start;
+    summary->wall = vm_clock_seconds() - sh.t_start;
     summary->n_evals = n_evals;
     summary->n_forward = n_forward;
     summary->n_cache_hits = n_hits;

@@ -8,7 +8,6 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "io/field.h"
 #include "io/h5.h"
@@ -18,6 +17,7 @@
 #include "veinmorph/mesh.h"
 #include "veinmorph/shape.h"
 #include "vm_config.h"
+#include "model/clock.h"
 
 struct vm_run_state {
     const vm_scene *scene;
@@ -33,13 +33,6 @@ struct vm_run_state {
     double dt_out;
     int stop_on_failure;
 };
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 void vm_run_state_destroy(vm_run_state *s)
 {
@@ -494,7 +487,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
     memset(&sum, 0, sizeof sum);
     sum.tau = sum.tau_a = sum.tau_B = sum.tau_residual = NAN;
     sum.peak_r = sum.peak_r_time = sum.peak_slope = sum.peak_intercept = NAN;
-    const double t_start = now();
+    const double t_start = vm_clock_seconds();
 
     run_files f;
     run_files_init(&f);
@@ -515,13 +508,13 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
     if (st != VM_OK)
         goto done;
 
-    double last_flush = now();
+    double last_flush = vm_clock_seconds();
     int stopped = 0;
     for (int j = 0; j < T; j++) {
         time_record rec;
         memset(&rec, 0, sizeof rec);
         rec.t = j * s->dt_out;
-        double t0 = now();
+        double t0 = vm_clock_seconds();
         if (s->flow) {
             if ((st = vm_flow_advance(s->flow, rec.t, err)) != VM_OK)
                 goto done;
@@ -537,14 +530,14 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         mw /= N;
         times[j] = rec.t;
         mean_w[j] = mw;
-        sum.wall_flow += now() - t0;
+        sum.wall_flow += vm_clock_seconds() - t0;
 
         vm_run_progress prog = {.index = j, .n_outputs = T, .t = rec.t, .mean_w = mw};
         int give_up = 0;
         vm_error serr;
         vm_error_clear(&serr);
         if (s->shape) {
-            t0 = now();
+            t0 = vm_clock_seconds();
             if ((st = vm_shape_set_fluid(s->shape, rec.w, err)) != VM_OK) {
                 vm_error_prefix(err, "t = %g, shape: ", rec.t);
                 goto done;
@@ -562,9 +555,9 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             prog.converged = rec.rep.converged;
             prog.iterations = rec.rep.iterations;
             sum.max_extent = fmax(sum.max_extent, out_of_plane_extent(rec.positions, N));
-            sum.wall_shape += now() - t0;
+            sum.wall_shape += vm_clock_seconds() - t0;
             give_up = !rec.rep.converged && s->stop_on_failure;
-            t0 = now();
+            t0 = vm_clock_seconds();
             if (sc->analysis.curvature && !give_up) {
                 if ((st = vm_gaussian_curvature(&surf, rec.positions, K, NULL, err)) != VM_OK)
                     goto done;
@@ -591,11 +584,11 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
                     }
                 }
             }
-            sum.wall_analysis += now() - t0;
+            sum.wall_analysis += vm_clock_seconds() - t0;
         }
         if ((st = check_record(&rec, N, s->flow == NULL, err)) != VM_OK)
             goto done;
-        const int flush = flush_file >= 0 && now() - last_flush > 1.0;
+        const int flush = flush_file >= 0 && vm_clock_seconds() - last_flush > 1.0;
 #pragma omp critical(vm_hdf5)
         {
             st = write_time(&f, &rec, err);
@@ -605,7 +598,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         if (st != VM_OK)
             goto done;
         if (flush)
-            last_flush = now();
+            last_flush = vm_clock_seconds();
         sum.n_outputs = j + 1;
         if (give_up) {
             st = vm_error_set(err, VM_WARN_NOT_CONVERGED,
@@ -615,7 +608,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
                               serr.message);
             goto done;
         }
-        prog.elapsed = now() - t_start;
+        prog.elapsed = vm_clock_seconds() - t_start;
         if (hooks && hooks->progress)
             hooks->progress(hooks->user, &prog);
         if (hooks && hooks->stop && *hooks->stop) {
@@ -642,7 +635,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             sum.tau_residual = fit.residual;
         }
     }
-    sum.wall_total = now() - t_start;
+    sum.wall_total = vm_clock_seconds() - t_start;
 #pragma omp critical(vm_hdf5)
     st = write_tail(s, loc, &f, &sum, fitted, err);
     if (st != VM_OK)

@@ -6,24 +6,17 @@
 #include <omp.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "io/h5.h"
 #include "pipeline/run_internal.h"
 #include "vm_config.h"
+#include "model/clock.h"
 
 typedef struct case_result {
     vm_status status;
     vm_error err;
     vm_run_summary sum;
 } case_result;
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 /* Writes the /summary table: one column dataset per figure, one row per case. */
 static vm_status write_summary(hid_t file, const vm_sweep *sw, const case_result *res,
@@ -123,7 +116,7 @@ vm_status vm_sweep_run(const vm_sweep *sw, const char *const *overrides, int n_o
         if ((st = vm_h5_group(file, sw->cases[c].name, &groups[c], err)) != VM_OK)
             goto done;
 
-    const double t0 = now();
+    const double t0 = vm_clock_seconds();
     int done_count = 0;
     const vm_run_hooks run_hooks = {.stop = hooks ? hooks->stop : NULL};
     /* Dynamic scheduling: cases differ a lot in cost (uniform runs to t = 500). */
@@ -151,7 +144,7 @@ vm_status vm_sweep_run(const vm_sweep *sw, const char *const *overrides, int n_o
                                              .status = r->status,
                                              .message = r->err.message,
                                              .summary = &r->sum,
-                                             .elapsed = now() - t0};
+                                             .elapsed = vm_clock_seconds() - t0};
                 hooks->case_done(hooks->user, &p);
             }
         }
@@ -161,7 +154,7 @@ vm_status vm_sweep_run(const vm_sweep *sw, const char *const *overrides, int n_o
         groups[c] = H5I_INVALID_HID;
     }
     if ((st = write_summary(file, sw, res, err)) != VM_OK ||
-        (st = vm_h5_attr_double(file, "wall_total", now() - t0, err)) != VM_OK)
+        (st = vm_h5_attr_double(file, "wall_total", vm_clock_seconds() - t0, err)) != VM_OK)
         goto done;
     int failed = 0, first_failed = -1;
     for (int c = 0; c < n; c++)

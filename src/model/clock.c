@@ -1,0 +1,11 @@
+/* The monotonic clock behind every wall time the library and its benchmarks report. */
+#include "model/clock.h"
+
+#include <time.h>
+
+double vm_clock_seconds(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}

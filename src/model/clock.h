@@ -1,0 +1,8 @@
+/* Wall-clock seconds for the timings every stage reports (internal). */
+#ifndef VM_MODEL_CLOCK_H
+#define VM_MODEL_CLOCK_H
+
+/* Seconds on the monotonic clock since an arbitrary origin: for differences only. */
+double vm_clock_seconds(void);
+
+#endif
