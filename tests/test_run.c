@@ -13,26 +13,6 @@
 #include "veinmorph/scene.h"
 #include "vmtest.h"
 
-static char dir[256];
-
-static const char *path_in(const char *name)
-{
-    static char buf[4][512];
-    static int next;
-    char *p = buf[next++ % 4];
-    snprintf(p, 512, "%s/%s", dir, name);
-    return p;
-}
-
-static void write_text(const char *name, const char *text)
-{
-    FILE *f = fopen(path_in(name), "w");
-    if (f) {
-        fputs(text, f);
-        fclose(f);
-    }
-}
-
 static const char small_scene[] = "[mesh]\nmidline = 9\nhalf_rows = 4\n"
                                   "[design]\nfamily = fork\nrows = 0 4\n"
                                   "[flow]\nt_end = 10\n"
@@ -42,7 +22,7 @@ static vm_scene *load(const char *name, const char *const *sets, int n_sets)
 {
     vm_scene *sc = NULL;
     vm_error err;
-    if (vm_scene_load(path_in(name), sets, n_sets, &sc, &err) != VM_OK)
+    if (vm_scene_load(vm_test_path(name), sets, n_sets, &sc, &err) != VM_OK)
         fprintf(stderr, "load %s: %s\n", name, err.message);
     return sc;
 }
@@ -78,13 +58,13 @@ static long long root_int(hid_t file, const char *name)
 
 static void test_layout_and_flow_agreement(void)
 {
-    write_text("small.ini", small_scene);
+    vm_test_write("small.ini", small_scene);
     vm_scene *sc = load("small.ini", NULL, 0);
     if (!sc)
         return;
     vm_error err;
     vm_run_summary sum;
-    const char *out = path_in("small.h5");
+    const char *out = vm_test_path("small.h5");
     CHECK(vm_run(sc, out, NULL, &sum, &err) == VM_OK, "%s", err.message);
     CHECK(sum.n_outputs == 11 && sum.n_shapes == 11 && sum.n_converged == 11,
           "outputs %d shapes %d converged %d", sum.n_outputs, sum.n_shapes, sum.n_converged);
@@ -140,7 +120,7 @@ static void test_layout_and_flow_agreement(void)
     H5Fclose(f);
 
     /* Same scene, same seed: the same positions, bit for bit. */
-    const char *out2 = path_in("small2.h5");
+    const char *out2 = vm_test_path("small2.h5");
     CHECK(vm_run(sc, out2, NULL, NULL, &err) == VM_OK, "%s", err.message);
     hid_t f1 = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
     hid_t f2 = H5Fopen(out2, H5F_ACC_RDONLY, H5P_DEFAULT);
@@ -171,7 +151,7 @@ static void test_stop_midway(void)
     vm_run_hooks hooks = {.progress = stop_at_three, .user = (void *)&stop, .stop = &stop};
     vm_error err;
     vm_run_summary sum;
-    const char *out = path_in("stopped.h5");
+    const char *out = vm_test_path("stopped.h5");
     CHECK(vm_run(sc, out, &hooks, &sum, &err) == VM_ERR_INTERRUPTED, "status: %s", err.message);
     CHECK(sum.n_outputs == 4, "kept %d output times", sum.n_outputs);
     hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
@@ -198,7 +178,7 @@ static void test_refusals_leave_no_file(void)
     CHECK(sc != NULL, "scene with euler did not load");
     if (sc) {
         vm_error err;
-        const char *out = path_in("unstable.h5");
+        const char *out = vm_test_path("unstable.h5");
         const vm_status st = vm_run(sc, out, NULL, NULL, &err);
         CHECK(st == VM_ERR_UNSTABLE && strstr(err.message, "bdf2"), "euler: %d %s", st,
               err.message);
@@ -221,7 +201,7 @@ static void test_flow_only_and_prescribed(void)
     vm_scene *sc = load("small.ini", sets, 2);
     if (sc) {
         vm_error err;
-        const char *out = path_in("flowonly.h5");
+        const char *out = vm_test_path("flowonly.h5");
         CHECK(vm_run(sc, out, NULL, NULL, &err) == VM_OK, "%s", err.message);
         hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
         CHECK(H5Lexists(f, "/shape", H5P_DEFAULT) == 0, "flow-only scene wrote /shape");
@@ -235,7 +215,7 @@ static void test_flow_only_and_prescribed(void)
      * flat, so K is zero to rounding everywhere. */
     vm_mesh *mesh = NULL;
     vm_mesh_create(9, 4, &mesh, NULL);
-    FILE *csv = fopen(path_in("field.csv"), "w");
+    FILE *csv = fopen(vm_test_path("field.csv"), "w");
     for (int v = 0; csv && v < mesh->n_nodes; v++)
         fprintf(csv, "%s0.5", v ? "," : "");
     if (csv) {
@@ -245,11 +225,11 @@ static void test_flow_only_and_prescribed(void)
     char scene[512];
     snprintf(scene, sizeof scene,
              "[mesh]\nmidline = 9\nhalf_rows = 4\n[mechanics]\nfluid_field = field.csv\n");
-    write_text("prescribed.ini", scene);
+    vm_test_write("prescribed.ini", scene);
     sc = load("prescribed.ini", NULL, 0);
     if (sc) {
         vm_error err;
-        const char *out = path_in("prescribed.h5");
+        const char *out = vm_test_path("prescribed.h5");
         CHECK(vm_run(sc, out, NULL, NULL, &err) == VM_OK, "%s", err.message);
         hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
         double *K;
@@ -271,8 +251,8 @@ static void test_flow_only_and_prescribed(void)
 
 int main(void)
 {
-    snprintf(dir, sizeof dir, "/tmp/vm_test_run_XXXXXX");
-    if (!mkdtemp(dir)) {
+    snprintf(vm_test_dir, sizeof vm_test_dir, "/tmp/vm_test_run_XXXXXX");
+    if (!mkdtemp(vm_test_dir)) {
         perror("mkdtemp");
         return 1;
     }
@@ -282,8 +262,8 @@ int main(void)
     test_flow_only_and_prescribed();
     const int rc = vm_test_summary("test_run");
     char cmd[300];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", vm_test_dir);
     if (rc == 0 && system(cmd) != 0)
-        fprintf(stderr, "could not remove %s\n", dir);
+        fprintf(stderr, "could not remove %s\n", vm_test_dir);
     return rc;
 }

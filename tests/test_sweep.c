@@ -7,26 +7,6 @@
 #include "veinmorph/sweep.h"
 #include "vmtest.h"
 
-static char dir[256];
-
-static const char *path_in(const char *name)
-{
-    static char buf[4][512];
-    static int next;
-    char *p = buf[next++ % 4];
-    snprintf(p, 512, "%s/%s", dir, name);
-    return p;
-}
-
-static void write_text(const char *name, const char *text)
-{
-    FILE *f = fopen(path_in(name), "w");
-    if (f) {
-        fputs(text, f);
-        fclose(f);
-    }
-}
-
 static long read_doubles(hid_t file, const char *name, double **out)
 {
     *out = NULL;
@@ -59,22 +39,22 @@ static void check_same(hid_t a, hid_t b, const char *name)
 
 int main(void)
 {
-    snprintf(dir, sizeof dir, "/tmp/vm_test_sweep_XXXXXX");
-    if (!mkdtemp(dir))
+    snprintf(vm_test_dir, sizeof vm_test_dir, "/tmp/vm_test_sweep_XXXXXX");
+    if (!mkdtemp(vm_test_dir))
         return 1;
-    write_text("base.ini", "[mesh]\nmidline = 9\nhalf_rows = 4\n"
+    vm_test_write("base.ini", "[mesh]\nmidline = 9\nhalf_rows = 4\n"
                            "[design]\nfamily = fork\nrows = 0 4\n"
                            "[flow]\nt_end = 6\n"
                            "[analysis]\nregression_t_min = 1\nregression_t_max = 6\n");
-    write_text("sweep.ini", "[sweep]\nbase = base.ini\n[vary]\ndesign.ratio = 10 1000\n"
+    vm_test_write("sweep.ini", "[sweep]\nbase = base.ini\n[vary]\ndesign.ratio = 10 1000\n"
                             "mechanics.seed = 1 2\n");
     vm_sweep *sw = NULL;
     vm_error err;
-    CHECK(vm_sweep_load(path_in("sweep.ini"), &sw, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_sweep_load(vm_test_path("sweep.ini"), &sw, &err) == VM_OK, "%s", err.message);
     if (!sw)
         return vm_test_summary("test_sweep");
     CHECK(sw->n_cases == 4, "%d cases", sw->n_cases);
-    const char *out1 = path_in("j1.h5"), *out2 = path_in("j2.h5");
+    const char *out1 = vm_test_path("j1.h5"), *out2 = vm_test_path("j2.h5");
     CHECK(vm_sweep_run(sw, NULL, 0, out1, 1, NULL, &err) == VM_OK, "%s", err.message);
     CHECK(vm_sweep_run(sw, NULL, 0, out2, 2, NULL, &err) == VM_OK, "%s", err.message);
 
@@ -127,7 +107,7 @@ int main(void)
 
     /* A bad scene value in one case fails the sweep before any file exists. */
     const char *bad[] = {"flow.C=-1"};
-    const char *out3 = path_in("bad.h5");
+    const char *out3 = vm_test_path("bad.h5");
     CHECK(vm_sweep_run(sw, bad, 1, out3, 2, NULL, &err) != VM_OK, "negative C accepted");
     CHECK(strstr(err.message, "C") != NULL, "message: %s", err.message);
     FILE *probe = fopen(out3, "r");
@@ -138,12 +118,12 @@ int main(void)
 
     /* A varied design file is relative to the sweep file, wherever the program runs; the
      * case is named after its stem. */
-    write_text("d_leaf.ini", "[design]\nfamily = leaf\nspacing = 4\n");
-    write_text("base2.ini", "[mesh]\nmidline = 9\nhalf_rows = 4\n[design]\nfile = d_fork.ini\n");
-    write_text("d_fork.ini", "[design]\nfamily = fork\nrows = 0\n");
-    write_text("sweep_files.ini", "[sweep]\nbase = base2.ini\n[vary]\ndesign.file = d_leaf.ini\n");
+    vm_test_write("d_leaf.ini", "[design]\nfamily = leaf\nspacing = 4\n");
+    vm_test_write("base2.ini", "[mesh]\nmidline = 9\nhalf_rows = 4\n[design]\nfile = d_fork.ini\n");
+    vm_test_write("d_fork.ini", "[design]\nfamily = fork\nrows = 0\n");
+    vm_test_write("sweep_files.ini", "[sweep]\nbase = base2.ini\n[vary]\ndesign.file = d_leaf.ini\n");
     sw = NULL;
-    CHECK(vm_sweep_load(path_in("sweep_files.ini"), &sw, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_sweep_load(vm_test_path("sweep_files.ini"), &sw, &err) == VM_OK, "%s", err.message);
     if (sw) {
         CHECK(strcmp(sw->cases[0].name, "base2_file=d_leaf") == 0, "case name %s",
               sw->cases[0].name);
@@ -156,8 +136,8 @@ int main(void)
     }
     const int rc = vm_test_summary("test_sweep");
     char cmd[300];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", vm_test_dir);
     if (rc == 0 && system(cmd) != 0)
-        fprintf(stderr, "could not remove %s\n", dir);
+        fprintf(stderr, "could not remove %s\n", vm_test_dir);
     return rc;
 }

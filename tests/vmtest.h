@@ -28,6 +28,28 @@ static int vm_test_passed, vm_test_failed;
               #a, vm_a_, #b, vm_b_, fabs(vm_a_ - vm_b_), vm_t_);                       \
     } while (0)
 
+/* A scratch folder for files a test writes (the test fills it, e.g. with mkdtemp), a path
+ * inside it (rotating buffers: up to 4 live at once), and a text file written there. */
+static char vm_test_dir[256];
+
+static inline const char *vm_test_path(const char *name)
+{
+    static char buf[4][512];
+    static int next;
+    char *p = buf[next++ % 4];
+    snprintf(p, 512, "%s/%s", vm_test_dir, name);
+    return p;
+}
+
+static inline void vm_test_write(const char *name, const char *text)
+{
+    FILE *f = fopen(vm_test_path(name), "w");
+    if (f) {
+        fputs(text, f);
+        fclose(f);
+    }
+}
+
 static int vm_test_summary(const char *name)
 {
     printf("%s: %d passed, %d failed\n", name, vm_test_passed, vm_test_failed);
