@@ -39,6 +39,7 @@ pipeline_sources = files(
 
 cli_sources = files(
   'cli/main.c',
+  'cli/options.c',
   'cli/cmd_info.c',
   'cli/cmd_run.c',
   'cli/cmd_sweep.c',

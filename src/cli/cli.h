@@ -23,6 +23,28 @@ int vm_cli_usage(const char *cmd, const char *fmt, ...) VM_PRINTF(2, 3);
  * second one ends the process at once with the signal's default action. */
 volatile sig_atomic_t *vm_cli_stop_on_signals(void);
 
+/* The options shared by run, sweep and design: one input file, -o/--output FILE,
+ * --set SECTION.KEY=VALUE (repeatable, also --set=...), -q/--quiet, -h/--help, and where
+ * `allow` says so -j/--threads N (1 .. 1024) and --resume. */
+typedef struct vm_cli_options {
+    const char *input;   /* the one positional argument */
+    const char *output;  /* NULL when not given */
+    const char **sets;   /* n_sets override strings (pointers into argv) */
+    int n_sets;
+    int threads;         /* 1 unless given */
+    int quiet, resume, help;
+} vm_cli_options;
+enum { VM_CLI_THREADS = 1u, VM_CLI_RESUME = 2u };
+/* Returned by vm_cli_parse when the arguments are good (or --help was asked for). */
+enum { VM_CLI_PARSED = -1 };
+
+/* Parses argv into o. Returns VM_CLI_PARSED, or an exit code after printing one usage line
+ * ("veinmorph CMD: ..."; `what` names the input, e.g. "scene file"). Always release o with
+ * vm_cli_options_free. */
+int vm_cli_parse(const char *cmd, const char *what, unsigned allow, int argc, char **argv,
+                 vm_cli_options *o);
+void vm_cli_options_free(vm_cli_options *o);
+
 int vm_cli_info(int argc, char **argv);
 
 /* Writes OUT.xmf (or OUT_CASE.xmf for a sweep case) beside a result file so ParaView opens

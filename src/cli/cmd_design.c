@@ -66,63 +66,22 @@ static void on_stage(void *user, const char *msg)
 
 int vm_cli_design(int argc, char **argv)
 {
-    const char *path = NULL, *out = NULL;
-    int quiet = 0, resume = 0, n_set = 0, threads = 1;
-    const char **sets = calloc((size_t)argc + 1, sizeof *sets);
-    if (!sets)
-        return VM_EXIT_FAILED;
-    int code = VM_EXIT_OK;
-    for (int a = 0; a < argc; a++) {
-        const char *arg = argv[a];
-        if (!strcmp(arg, "-h") || !strcmp(arg, "--help")) {
-            fputs(design_help, stdout);
-            free(sets);
-            return VM_EXIT_OK;
-        } else if (!strcmp(arg, "-q") || !strcmp(arg, "--quiet")) {
-            quiet = 1;
-        } else if (!strcmp(arg, "--resume")) {
-            resume = 1;
-        } else if (!strcmp(arg, "-o") || !strcmp(arg, "--output")) {
-            if (++a == argc) {
-                code = vm_cli_usage("design", "%s needs a file name", arg);
-                goto done;
-            }
-            out = argv[a];
-        } else if (!strcmp(arg, "-j") || !strcmp(arg, "--threads")) {
-            char *end;
-            const long n = ++a < argc ? strtol(argv[a], &end, 10) : 0;
-            if (a == argc || *end || n < 1 || n > 1024) {
-                code = vm_cli_usage("design", "%s needs a thread count 1 .. 1024", arg);
-                goto done;
-            }
-            threads = (int)n;
-        } else if (!strcmp(arg, "--set")) {
-            if (++a == argc) {
-                code = vm_cli_usage("design", "--set needs SECTION.KEY=VALUE");
-                goto done;
-            }
-            sets[n_set++] = argv[a];
-        } else if (!strncmp(arg, "--set=", 6)) {
-            sets[n_set++] = arg + 6;
-        } else if (arg[0] == '-' && arg[1] != '\0') {
-            code = vm_cli_usage("design", "unknown option %s (see --help)", arg);
-            goto done;
-        } else if (!path) {
-            path = arg;
-        } else {
-            code = vm_cli_usage("design", "one inverse-design file at a time (got %s and %s)",
-                                path, arg);
-            goto done;
-        }
-    }
-    if (!path) {
-        code = vm_cli_usage("design", "no inverse-design file given (see --help)");
+    vm_cli_options o;
+    int code = vm_cli_parse("design", "inverse-design file", VM_CLI_THREADS | VM_CLI_RESUME,
+                            argc, argv, &o);
+    if (code != VM_CLI_PARSED)
+        goto done;
+    code = VM_EXIT_OK;
+    if (o.help) {
+        fputs(design_help, stdout);
         goto done;
     }
+    const char *path = o.input, *out = o.output;
+    const int quiet = o.quiet, threads = o.threads, resume = o.resume;
     vm_error err;
     vm_error_clear(&err);
     vm_inverse_config *cfg = NULL;
-    if (vm_inverse_config_load(path, sets, n_set, &cfg, &err) != VM_OK) {
+    if (vm_inverse_config_load(path, o.sets, o.n_sets, &cfg, &err) != VM_OK) {
         code = vm_cli_fail(&err);
         goto done;
     }
@@ -164,6 +123,6 @@ int vm_cli_design(int argc, char **argv)
     }
     vm_inverse_config_destroy(cfg);
 done:
-    free(sets);
+    vm_cli_options_free(&o);
     return code;
 }

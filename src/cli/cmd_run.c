@@ -57,54 +57,23 @@ static void print_progress(void *user, const vm_run_progress *p)
 
 int vm_cli_run(int argc, char **argv)
 {
-    const char *scene_path = NULL, *out = NULL;
-    int quiet = 0, n_set = 0;
-    const char **sets = calloc((size_t)argc + 1, sizeof *sets);
-    if (!sets)
-        return VM_EXIT_FAILED;
-    int code = VM_EXIT_OK;
-    for (int a = 0; a < argc; a++) {
-        const char *arg = argv[a];
-        if (strcmp(arg, "-h") == 0 || strcmp(arg, "--help") == 0) {
-            fputs(run_help, stdout);
-            vm_scene_print_keys(stdout);
-            free(sets);
-            return VM_EXIT_OK;
-        } else if (strcmp(arg, "-q") == 0 || strcmp(arg, "--quiet") == 0) {
-            quiet = 1;
-        } else if (strcmp(arg, "-o") == 0 || strcmp(arg, "--output") == 0) {
-            if (++a == argc) {
-                code = vm_cli_usage("run", "%s needs a file name", arg);
-                goto done;
-            }
-            out = argv[a];
-        } else if (strcmp(arg, "--set") == 0) {
-            if (++a == argc) {
-                code = vm_cli_usage("run", "--set needs SECTION.KEY=VALUE");
-                goto done;
-            }
-            sets[n_set++] = argv[a];
-        } else if (strncmp(arg, "--set=", 6) == 0) {
-            sets[n_set++] = arg + 6;
-        } else if (arg[0] == '-' && arg[1] != '\0') {
-            code = vm_cli_usage("run", "unknown option %s (see --help)", arg);
-            goto done;
-        } else if (!scene_path) {
-            scene_path = arg;
-        } else {
-            code = vm_cli_usage("run", "one scene file at a time (got %s and %s)", scene_path, arg);
-            goto done;
-        }
-    }
-    if (!scene_path) {
-        code = vm_cli_usage("run", "no scene file given (see --help)");
+    vm_cli_options o;
+    int code = vm_cli_parse("run", "scene file", 0, argc, argv, &o);
+    if (code != VM_CLI_PARSED)
+        goto done;
+    code = VM_EXIT_OK;
+    if (o.help) {
+        fputs(run_help, stdout);
+        vm_scene_print_keys(stdout);
         goto done;
     }
+    const char *scene_path = o.input, *out = o.output;
+    const int quiet = o.quiet;
 
     vm_error err;
     vm_error_clear(&err);
     vm_scene *scene = NULL;
-    if (vm_scene_load(scene_path, sets, n_set, &scene, &err) != VM_OK) {
+    if (vm_scene_load(scene_path, o.sets, o.n_sets, &scene, &err) != VM_OK) {
         code = vm_cli_fail(&err);
         goto done;
     }
@@ -140,6 +109,6 @@ int vm_cli_run(int argc, char **argv)
     }
     vm_scene_destroy(scene);
 done:
-    free(sets);
+    vm_cli_options_free(&o);
     return code;
 }

@@ -69,55 +69,19 @@ static char *default_output(const char *path)
 
 int vm_cli_sweep(int argc, char **argv)
 {
-    const char *path = NULL, *out = NULL;
-    int quiet = 0, n_set = 0, threads = 1;
-    const char **sets = calloc((size_t)argc + 1, sizeof *sets);
     char *out_default = NULL;
     vm_sweep *sw = NULL;
-    int code = VM_EXIT_OK;
-    if (!sets)
-        return VM_EXIT_FAILED;
-    for (int a = 0; a < argc; a++) {
-        const char *arg = argv[a];
-        if (strcmp(arg, "-h") == 0 || strcmp(arg, "--help") == 0) {
-            fputs(sweep_help, stdout);
-            goto done;
-        } else if (strcmp(arg, "-q") == 0 || strcmp(arg, "--quiet") == 0) {
-            quiet = 1;
-        } else if (strcmp(arg, "-o") == 0 || strcmp(arg, "--output") == 0 ||
-                   strcmp(arg, "-j") == 0 || strcmp(arg, "--threads") == 0 ||
-                   strcmp(arg, "--set") == 0) {
-            if (a + 1 == argc) {
-                code = vm_cli_usage("sweep", "%s needs a value", arg);
-                goto done;
-            }
-            const char *val = argv[++a];
-            if (arg[1] == 'o' || arg[2] == 'o')
-                out = val;
-            else if (arg[1] == 'j' || arg[2] == 't') {
-                char *end;
-                const long j = strtol(val, &end, 10);
-                if (*end != '\0' || j < 1 || j > 1024) {
-                    code = vm_cli_usage("sweep", "-j %s: a whole number of threads, 1 .. 1024", val);
-                    goto done;
-                }
-                threads = (int)j;
-            } else
-                sets[n_set++] = val;
-        } else if (arg[0] == '-' && arg[1] != '\0') {
-            code = vm_cli_usage("sweep", "unknown option %s (see --help)", arg);
-            goto done;
-        } else if (!path) {
-            path = arg;
-        } else {
-            code = vm_cli_usage("sweep", "one sweep file at a time (got %s and %s)", path, arg);
-            goto done;
-        }
-    }
-    if (!path) {
-        code = vm_cli_usage("sweep", "no sweep file given (see --help)");
+    vm_cli_options o;
+    int code = vm_cli_parse("sweep", "sweep file", VM_CLI_THREADS, argc, argv, &o);
+    if (code != VM_CLI_PARSED)
+        goto done;
+    code = VM_EXIT_OK;
+    if (o.help) {
+        fputs(sweep_help, stdout);
         goto done;
     }
+    const char *path = o.input, *out = o.output;
+    const int quiet = o.quiet, threads = o.threads;
     vm_error err;
     vm_error_clear(&err);
     if (vm_sweep_load(path, &sw, &err) != VM_OK) {
@@ -134,7 +98,7 @@ int vm_cli_sweep(int argc, char **argv)
      * line per case that never started. */
     sweep_view view = {.quiet = quiet, .has_output = calloc((size_t)sw->n_cases, 1)};
     const vm_sweep_hooks hooks = {.case_done = print_case, .user = &view, .stop = stop_requested};
-    const vm_status st = vm_sweep_run(sw, sets, n_set, out, threads, &hooks, &err);
+    const vm_status st = vm_sweep_run(sw, o.sets, o.n_sets, out, threads, &hooks, &err);
     if (st == VM_OK || access(out, F_OK) == 0)
         for (int c = 0; c < sw->n_cases; c++)
             if (!view.has_output || view.has_output[c])
@@ -147,6 +111,6 @@ int vm_cli_sweep(int argc, char **argv)
 done:
     vm_sweep_destroy(sw);
     free(out_default);
-    free(sets);
+    vm_cli_options_free(&o);
     return code;
 }
