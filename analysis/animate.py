@@ -7,7 +7,6 @@ matplotlib's PillowWriter; without it the script says so and exits with status 2
   animate.py RESULT.h5 OUT_PREFIX [--case fork_c] [--every 2] [--fps 8] [--view ELEV AZIM]
 writes OUT_PREFIX.gif.
 """
-import argparse
 import os
 import sys
 
@@ -64,17 +63,14 @@ def animate(run, prefix, every=1, fps=8, view=ps.FRONT_VIEW, t_min=None, t_max=N
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("result", help="result file (run or sweep)")
-    ap.add_argument("prefix", help="output prefix: writes PREFIX.gif")
-    ap.add_argument("--case", help="case group of a sweep file")
+    ap = vr.figure_parser(__doc__, "case group of a sweep file",
+                          prefix_help="output prefix: writes PREFIX.gif", dpi=80)
     ap.add_argument("--every", type=int, default=1, help="use every n-th output time (default 1)")
     ap.add_argument("--fps", type=float, default=8, help="frames per second (default 8)")
     ap.add_argument("--t-min", type=float, help="first time to show")
     ap.add_argument("--t-max", type=float, help="last time to show")
     ap.add_argument("--view", type=float, nargs=2, default=ps.FRONT_VIEW, metavar=("ELEV", "AZIM"),
                     help="view angles in degrees (default %g %g)" % ps.FRONT_VIEW)
-    ap.add_argument("--dpi", type=float, default=80)
     a = ap.parse_args(argv)
     if not have_pillow():
         sys.stderr.write("animate.py: Pillow is not installed (Debian: apt-get install "

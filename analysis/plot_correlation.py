@@ -12,7 +12,6 @@ A line 'fit t=... stored ... computed ... match' goes to stdout.
   plot_correlation.py RESULT.h5 OUT_PREFIX [--case loop_c] [--time 25] [--strict]
 writes OUT_PREFIX.png and OUT_PREFIX.pdf.
 """
-import argparse
 import os
 import sys
 
@@ -97,14 +96,10 @@ def plot_correlation(run, t, prefix, dpi=120, ax=None):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("result", help="result file (run or sweep)")
-    ap.add_argument("prefix", help="output prefix: writes PREFIX.png and PREFIX.pdf")
-    ap.add_argument("--case", help="case group of a sweep file, e.g. loop_c")
+    ap = vr.figure_parser(__doc__, "case group of a sweep file, e.g. loop_c")
     ap.add_argument("--time", type=float, default=25.0, help="output time (default 25)")
     ap.add_argument("--strict", action="store_true",
                     help="exit with status 3 when the stored fit differs from the data's")
-    ap.add_argument("--dpi", type=float, default=120)
     a = ap.parse_args(argv)
     try:
         run = vr.open_run(a.result, a.case)

@@ -8,7 +8,6 @@ marker.  For a run file one panel; for a sweep file a grid of small panels, one 
   plot_design.py RESULT.h5 OUT_PREFIX [--family leaf] [--cases fork_a fork_c]
 writes OUT_PREFIX.png and OUT_PREFIX.pdf.
 """
-import argparse
 import math
 import os
 import sys
@@ -87,14 +86,10 @@ def plot_design(runs, prefix, dpi=120, ncols=None):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("result", help="result file (run or sweep)")
-    ap.add_argument("prefix", help="output prefix: writes PREFIX.png and PREFIX.pdf")
-    ap.add_argument("--case", help="only this case of a sweep file")
+    ap = vr.figure_parser(__doc__, "only this case of a sweep file")
     ap.add_argument("--cases", nargs="+", help="only these cases of a sweep file")
     ap.add_argument("--family", help="only cases whose name starts with this")
     ap.add_argument("--ncols", type=int, help="panels per row of the grid (default up to 5)")
-    ap.add_argument("--dpi", type=float, default=120)
     a = ap.parse_args(argv)
     try:
         cases = [a.case] if a.case else a.cases

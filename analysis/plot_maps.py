@@ -9,7 +9,6 @@ one colour bar per row, shared by its panels.  The source node is marked.
   plot_maps.py RESULT.h5 OUT_PREFIX [--case loop_c] [--times 5 10 25 50]
 writes OUT_PREFIX.png and OUT_PREFIX.pdf.
 """
-import argparse
 import os
 import sys
 
@@ -78,17 +77,11 @@ def plot_maps(run, times, prefix, dpi=120, klim=None, percentile=99.0, panel=2.6
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("result", help="result file (run or sweep)")
-    ap.add_argument("prefix", help="output prefix: writes PREFIX.png and PREFIX.pdf")
-    ap.add_argument("--case", help="case group of a sweep file, e.g. loop_c")
-    ap.add_argument("--times", type=float, nargs="+",
-                    help="output times to draw (default 5 10 25 50 when stored)")
+    ap = vr.figure_parser(__doc__, "case group of a sweep file, e.g. loop_c", times=True)
     ap.add_argument("--klim", type=float, help="K colour range is -KLIM .. KLIM "
                     "(default: a percentile of |K| over interior nodes at the drawn times)")
     ap.add_argument("--kpercentile", type=float, default=99.0,
                     help="percentile of |K| for the default K range (default 99; 100 = max)")
-    ap.add_argument("--dpi", type=float, default=120)
     a = ap.parse_args(argv)
     try:
         run = vr.open_run(a.result, a.case)

@@ -10,7 +10,6 @@ All panels share one box (the largest extent over the chosen times), so sizes co
   plot_shapes.py RESULT.h5 OUT_PREFIX [--case fork_c] [--times 5 10 25 50]
 writes OUT_PREFIX.png and OUT_PREFIX.pdf.
 """
-import argparse
 import sys
 import os
 
@@ -121,12 +120,7 @@ def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=S
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("result", help="result file (run or sweep)")
-    ap.add_argument("prefix", help="output prefix: writes PREFIX.png and PREFIX.pdf")
-    ap.add_argument("--case", help="case group of a sweep file, e.g. fork_c")
-    ap.add_argument("--times", type=float, nargs="+",
-                    help="output times to draw (default 5 10 25 50 when stored)")
+    ap = vr.figure_parser(__doc__, "case group of a sweep file, e.g. fork_c", times=True)
     ap.add_argument("--wlim", type=float, nargs=2, metavar=("LO", "HI"),
                     help="colour range of w (default 0 1)")
     ap.add_argument("--front", type=float, nargs=2, default=FRONT_VIEW, metavar=("ELEV", "AZIM"),
@@ -134,7 +128,6 @@ def main(argv=None):
     ap.add_argument("--side", type=float, nargs=2, default=SIDE_VIEW, metavar=("ELEV", "AZIM"),
                     help="side view angles in degrees (default %g %g)" % SIDE_VIEW)
     ap.add_argument("--no-shade", action="store_true", help="flat colours, no lighting")
-    ap.add_argument("--dpi", type=float, default=120)
     a = ap.parse_args(argv)
     try:
         run = vr.open_run(a.result, a.case)

@@ -291,6 +291,24 @@ def use_agg():
     matplotlib.use("Agg")
 
 
+def figure_parser(doc, case_help, prefix_help="output prefix: writes PREFIX.png and PREFIX.pdf",
+                  times=False, dpi=120):
+    """The command line every one-figure script shares: RESULT PREFIX [--case C] [--dpi D],
+    and with times=True also --times T ...; the caller adds its own options."""
+    import argparse
+    ap = argparse.ArgumentParser(description=doc,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("result", help="result file (run or sweep)")
+    ap.add_argument("prefix", help=prefix_help)
+    ap.add_argument("--case", help=case_help)
+    if times:
+        ap.add_argument("--times", type=float, nargs="+",
+                        help="output times to draw (default 5 10 25 50 when stored)")
+    ap.add_argument("--dpi", type=float, default=dpi,
+                    help="resolution in dots per inch (default %g)" % dpi)
+    return ap
+
+
 # Formats every figure is written in; plot_all's --png-only narrows it for quick looks.
 FORMATS = ["png", "pdf"]
 
