@@ -1,13 +1,15 @@
 /* Benchmark of the inverse design (prints figures; never fails on timing):
  *   1. one candidate evaluation for a target at t = 25 on the default mesh (median of
  *      repeats, one core);
- *   2. evaluations per second of the multistart on 1 and 2 threads (cache off, same work);
+ *   2. evaluations per second of the multistart on 1 and 2 threads (cache off, same work),
+ *      on the 15x6 mesh and on the default mesh;
  *   3. recovery: a fork design's K at one time as the target, searched from starts that do
  *      not contain it, in the family and the segments spaces; and the presets (mesh 15x6);
  *   4. with --recovery-default-mesh, instead of 1-3: the same on the default mesh (37 x 16),
- *      letters fork_b and fork_d at t = 10, each row under its own time limit (~17 min in
- *      all at most on 2 threads).
- * usage: bench_inverse [--quick] [--recovery-default-mesh]
+ *      letters fork_b and fork_d at t = 10 with the issue's budget (600 s on 2 threads per
+ *      row), the presets 300 s per row: 64 minutes in all when measured (docs/inverse.md).
+ * usage: bench_inverse [--quick] [--recovery-default-mesh [--letter-seconds S]
+ *                      [--preset-seconds S]]
  *   (--quick: small mesh for part 1, small budgets) */
 #include <math.h>
 #include <stdio.h>
@@ -146,17 +148,19 @@ static void search_row(const char *label, const vm_mesh *m, const vm_target *t,
     vm_search_summary s;
     first_hit fh = {0, 0, 0};
     const vm_search_hooks hooks = {.trial = on_trial, .user = &fh};
-    const int bad_start = start_is_target(space, &p, target_mask);
+    /* A recovery must not begin at the answer: take the first seed from 5 on whose start
+     * points all miss the target's mask (every row names its seed). */
+    while (start_is_target(space, &p, target_mask))
+        p.seed++;
     const vm_status st = vm_search(space, t, model, &p, &hooks, &s, &err);
     char first[48] = "never";
     if (fh.n_at)
         snprintf(first, sizeof first, "%ld evals, %.1f s", fh.n_at, fh.t_at);
-    printf("| %-18s | %-8s | %-10s | %8.4f | %5ld (%4ld fwd, %4ld hits) | %7.1f s | %-17s |%s%s"
-           "\n",
-           label, kind == VM_SPACE_FAMILY ? vm_family_name(fam) : "segments", alg,
+    printf("| %-18s | %-8s | %-10s | %4lu | %8.4f | %5ld (%4ld fwd, %4ld hits) | %7.1f s | %-17s "
+           "|%s\n",
+           label, kind == VM_SPACE_FAMILY ? vm_family_name(fam) : "segments", alg, p.seed,
            s.best_objective, s.n_evals, s.n_forward, s.n_cache_hits, s.wall, first,
-           st == VM_WARN_STOPPED ? " time limit" : "",
-           bad_start ? " (a start point IS the target's mask)" : "");
+           st == VM_WARN_STOPPED ? " time limit" : "");
     fflush(stdout);
     vm_space_destroy(space);
 }
@@ -169,8 +173,8 @@ static void recovery_small(const vm_forward_model *model, int quick)
     const int E = quick ? 20 : 60;
     const double TL = quick ? 60 : 300;
     printf("\nrecovery on mesh 15x6, target t = 10, 2 threads, 2 starts, %d evaluations each\n", E);
-    printf("| target             | space    | algorithm  | error    | evaluations                 "
-           "| wall      | first <= 5%%       |\n");
+    printf("| target             | space    | algorithm  | seed | error    | evaluations           "
+           "      | wall      | first <= 5%%       |\n");
     vm_design *d = fork_design(m, 2, (int[]){0, 4});
     vm_target *t = target_of(m, model, d, 10, NULL);
     search_row("fork rows 0,+-4", m, t, model, VM_SPACE_FAMILY, VM_FAMILY_FORK, "GN_CRS2_LM", 2,
@@ -204,17 +208,23 @@ static void recovery_small(const vm_forward_model *model, int quick)
 
 /* Part 4: the default mesh. The lettered designs fork_b (rows 0 4 8 12 16) and fork_d (rows
  * 4 12) at t = 10, which the fork space reproduces exactly (test_inverse checks it), and the
- * presets. Every row has its own time limit so the whole part stays within ~17 minutes:
- * family rows on letters 240 s (the goal is <= 5 % within 600 s), the rest 60-90 s. */
-static void recovery_default(const vm_forward_model *model)
+ * presets. The letters get the issue's full budget, 600 s on 2 threads, in the fork space and
+ * in the segments space; the presets get `preset_seconds` each. 8 starts of at most 1000
+ * evaluations: the fork space holds only ~150 distinct masks on this mesh, so most
+ * evaluations are cache hits, and a start whose population has collapsed ends at its budget
+ * and hands the thread to the next start. */
+static void recovery_default(const vm_forward_model *model, double letter_seconds,
+                             double preset_seconds)
 {
     vm_mesh *m = NULL;
     vm_mesh_create(37, 16, &m, NULL);
-    const int E = 60;
-    printf("\nrecovery on the default mesh 37x16 (%d nodes), target t = 10, 2 threads, 2 starts, "
-           "at most %d evaluations each, warm_every 1\n", m->n_nodes, E);
-    printf("| target             | space    | algorithm  | error    | evaluations                 "
-           "| wall      | first <= 5%%       |\n");
+    const int S = 8, E = 1000;
+    printf("\nrecovery on the default mesh 37x16 (%d nodes), target t = 10, 2 threads, %d starts, "
+           "at most %d evaluations each, warm_every 1; letters %.0f s, presets %.0f s\n",
+           m->n_nodes, S, E, letter_seconds, preset_seconds);
+    printf("| target             | space    | algorithm  | seed | error    | evaluations           "
+           "      | wall      | first <= 5%%       |\n");
+    fflush(stdout);
     struct {
         const char *label;
         int n_rows, rows[5];
@@ -223,9 +233,9 @@ static void recovery_default(const vm_forward_model *model)
         vm_design *d = fork_design(m, letters[l].n_rows, letters[l].rows);
         vm_target *t = target_of(m, model, d, 10, NULL);
         search_row(letters[l].label, m, t, model, VM_SPACE_FAMILY, VM_FAMILY_FORK, "GN_CRS2_LM",
-                   2, E, 240, 2, d->major);
+                   S, E, letter_seconds, 2, d->major);
         search_row(letters[l].label, m, t, model, VM_SPACE_SEGMENTS, VM_FAMILY_FORK, "GN_CRS2_LM",
-                   2, E, 90, 2, NULL);
+                   S, E, letter_seconds, 2, NULL);
         vm_target_destroy(t);
         vm_design_destroy(d);
     }
@@ -234,10 +244,10 @@ static void recovery_default(const vm_forward_model *model)
     for (int pr = 0; pr < 3; pr++) {
         vm_target *t = NULL;
         vm_target_from_preset(m, (vm_target_preset)pr, 0.01, 1.5, 1, &t10, NULL, &t, NULL);
-        search_row(names[pr], m, t, model, VM_SPACE_FAMILY, VM_FAMILY_FORK, "GN_CRS2_LM", 2, E,
-                   60, 2, NULL);
-        search_row(names[pr], m, t, model, VM_SPACE_SEGMENTS, VM_FAMILY_FORK, "GN_CRS2_LM", 2, E,
-                   60, 2, NULL);
+        search_row(names[pr], m, t, model, VM_SPACE_FAMILY, VM_FAMILY_FORK, "GN_CRS2_LM", S, E,
+                   preset_seconds, 2, NULL);
+        search_row(names[pr], m, t, model, VM_SPACE_SEGMENTS, VM_FAMILY_FORK, "GN_CRS2_LM", S, E,
+                   preset_seconds, 2, NULL);
         vm_target_destroy(t);
     }
     vm_mesh_destroy(m);
@@ -246,13 +256,19 @@ static void recovery_default(const vm_forward_model *model)
 int main(int argc, char **argv)
 {
     int quick = 0, default_mesh = 0;
+    double letter_seconds = 600, preset_seconds = 300;
     for (int a = 1; a < argc; a++) {
         if (!strcmp(argv[a], "--quick"))
             quick = 1;
         else if (!strcmp(argv[a], "--recovery-default-mesh"))
             default_mesh = 1;
+        else if (!strcmp(argv[a], "--letter-seconds") && a + 1 < argc)
+            letter_seconds = atof(argv[++a]);
+        else if (!strcmp(argv[a], "--preset-seconds") && a + 1 < argc)
+            preset_seconds = atof(argv[++a]);
         else {
-            fprintf(stderr, "usage: bench_inverse [--quick] [--recovery-default-mesh]\n");
+            fprintf(stderr, "usage: bench_inverse [--quick] [--recovery-default-mesh "
+                            "[--letter-seconds S] [--preset-seconds S]]\n");
             return 2;
         }
     }
@@ -262,7 +278,7 @@ int main(int argc, char **argv)
                             .warm_every = 1};
     const vm_forward_model model = vm_forward_real(&fc);
     if (default_mesh) {
-        recovery_default(&model);
+        recovery_default(&model, letter_seconds, preset_seconds);
         return 0;
     }
 
@@ -284,10 +300,11 @@ int main(int argc, char **argv)
         vm_mesh_destroy(m);
     }
 
-    /* 2. Scaling of the multistart: the same starts and budgets, cache off. */
-    {
+    /* 2. Scaling of the multistart: the same starts and budgets, cache off, on the small
+     * mesh (many short evaluations) and on the default mesh (few long ones). */
+    for (int big = 0; big <= (quick ? 0 : 1); big++) {
         vm_mesh *m = NULL;
-        vm_mesh_create(15, 6, &m, NULL);
+        vm_mesh_create(big ? 37 : 15, big ? 16 : 6, &m, NULL);
         vm_design *d = fork_design(m, 2, (int[]){0, 4});
         vm_target *t = target_of(m, &model, d, 10, NULL);
         vm_space_params sp;
@@ -298,7 +315,7 @@ int main(int argc, char **argv)
         vm_search_params p;
         vm_search_params_default(&p);
         p.n_starts = 4;
-        p.max_evals = quick ? 4 : 10;
+        p.max_evals = quick ? 4 : big ? 3 : 10;
         p.cache_size = 0;
         p.xtol_rel = 0;
         double eps[2];
@@ -307,12 +324,14 @@ int main(int argc, char **argv)
             vm_search_summary s;
             vm_search(space, t, &model, &p, NULL, &s, NULL);
             eps[j - 1] = s.evals_per_second;
-            printf("multistart on %d thread%s (mesh 15x6, t = 10): %ld evaluations in %.2f s, "
-                   "%.2f evaluations/s\n",
-                   j, j > 1 ? "s" : "", s.n_forward, s.wall, s.evals_per_second);
+            printf("multistart on %d thread%s (mesh %dx%d, t = 10, 4 starts): %ld evaluations "
+                   "in %.2f s, %.3f evaluations/s\n",
+                   j, j > 1 ? "s" : "", m->midline, m->half_rows, s.n_forward, s.wall,
+                   s.evals_per_second);
         }
-        printf("speed-up 2 threads / 1 thread: %.2fx (goal >= 1.8x; the machine is shared)\n",
-               eps[1] / eps[0]);
+        printf("speed-up 2 threads / 1 thread on %dx%d: %.2fx (goal >= 1.8x; the machine is "
+               "shared)\n",
+               m->midline, m->half_rows, eps[1] / eps[0]);
         fflush(stdout);
         vm_space_destroy(space);
         vm_target_destroy(t);
