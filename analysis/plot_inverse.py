@@ -60,7 +60,8 @@ def main():
                 fig.colorbar(m, ax=ax[j, c], shrink=0.8)
             err = np.where(interior, Ka[j] - Kt[j], 0.0)
             rel = np.linalg.norm(err[interior]) / np.linalg.norm(Kt[j][interior])
-            lim = np.max(np.abs(err)) or 1.0
+            # A perfect match keeps the colour scale of the target, so it reads as zero.
+            lim = np.max(np.abs(err)) or np.max(np.abs(Kt[j][interior])) or 1.0
             m = ax[j, 2].tripcolor(xy[:, 0], xy[:, 1], faces, err, shading="gouraud",
                                    cmap="PuOr_r", vmin=-lim, vmax=lim)
             ax[j, 2].set_title(f"K - K*, relative L2 error {rel:.3g}")
