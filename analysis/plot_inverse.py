@@ -7,6 +7,7 @@ usage: /usr/bin/python3 analysis/plot_inverse.py OUT.h5 [-o PREFIX]
 Writes PREFIX_maps.png, PREFIX_objective.png and PREFIX_layout.png (PREFIX defaults to OUT)."""
 import argparse
 import os
+import sys
 
 import h5py
 import matplotlib
@@ -26,13 +27,30 @@ def achieved_curvature(f, times):
     return K[rows]
 
 
-def main():
+def fail(msg):
+    sys.stderr.write("plot_inverse.py: %s\n" % msg)
+    sys.exit(1)
+
+
+# What an inverse-design file must hold for these figures.
+NEEDED = ["mesh/xy", "mesh/edges", "mesh/faces", "mesh/boundary", "target/time",
+          "target/gaussian_curvature", "trials/eval", "trials/start", "trials/objective"]
+
+
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("file")
-    ap.add_argument("-o", "--prefix")
-    a = ap.parse_args()
+    ap.add_argument("file", help="output of veinmorph design")
+    ap.add_argument("-o", "--prefix", help="output prefix (default: the file without .h5)")
+    a = ap.parse_args(argv)
     prefix = a.prefix or os.path.splitext(a.file)[0]
-    with h5py.File(a.file, "r") as f:
+    try:
+        f = h5py.File(a.file, "r")
+    except OSError as e:
+        fail("cannot open %s: %s" % (a.file, e))
+    with f:
+        missing = [d for d in NEEDED if d not in f]
+        if missing:
+            fail("%s is not a veinmorph design output (no /%s)" % (a.file, missing[0]))
         xy = f["mesh/xy"][:]
         edges = f["mesh/edges"][:]
         faces = f["mesh/faces"][:]

@@ -9,10 +9,13 @@
 #   (c) --resume continues it to a complete file that keeps the interrupted trials as they
 #       were and ends where an uninterrupted search ends;
 #   (d) bad input (unknown algorithm, empty bounds, target with the wrong node count, zero
-#       target): non-zero exit, exactly one line on stderr naming the problem, no output.
+#       target): non-zero exit, exactly one line on stderr naming the problem, no output;
+#   (e) analysis/plot_inverse.py draws the three figures of (a)'s output (PNG, > 10 kB each)
+#       and refuses a run's result file, which is not a design output, in one line.
 #   tests/test_cli_design.sh path/to/veinmorph
 set -u
 vm=$(readlink -f "$1")
+src_dir=$(cd "$(dirname "$0")/.." && pwd)
 py=/usr/bin/python3
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
@@ -99,6 +102,30 @@ assert abs(float(d['/forward'].attrs['objective']) - e) <= 1e-9 * e
 print('%.6g' % e)
 EOF
 ); then ok; echo "(a) rerun error $msg = reported"; else bad "(a) $msg"; fi
+fi
+
+# ---- (e) the figures of a design output ----
+if [ -f fam.h5 ] && [ -f rerun.h5 ]; then
+    if ! $py "$src_dir/analysis/plot_inverse.py" fam.h5 -o figs >plot.out 2>plot.err; then
+        bad "(e) plot_inverse.py failed: $(cat plot.err)"
+    else
+        for fig in figs_maps.png figs_objective.png figs_layout.png; do
+            if [ "$(head -c 4 "$fig" 2>/dev/null | od -An -c | tr -d ' ')" != "211PNG" ]; then
+                bad "(e) $fig is missing or not a PNG"
+            elif [ "$(stat -c %s "$fig")" -le 10240 ]; then
+                bad "(e) $fig is only $(stat -c %s "$fig") bytes"
+            else
+                ok
+            fi
+        done
+    fi
+    if $py "$src_dir/analysis/plot_inverse.py" rerun.h5 -o notdesign >plot.out 2>plot.err; then
+        bad "(e) plot_inverse.py accepted a run's result file"
+    elif [ "$(wc -l <plot.err)" -ne 1 ] || ! grep -q "not a veinmorph design output" plot.err; then
+        bad "(e) plot_inverse.py on a run's file: want one line, got: $(cat plot.err)"
+    else
+        ok
+    fi
 fi
 
 # ---- (b) SIGINT during a search ----
