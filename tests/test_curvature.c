@@ -1,7 +1,9 @@
 /* Curvature and regression: a triangulated sphere (K = 1/a^2, Gauss-Bonnet to rounding),
  * the lattice wrapped on a sphere cap and on a cylinder (K = 1/a^2 and 0), the flat sheet,
- * and the regression on synthetic data with a known line and a known r. */
+ * the regression on synthetic data with a known line and a known r, and the invariance of K
+ * (and so of the inverse design's objective) under rigid motions and mirror images. */
 #include "veinmorph/analysis.h"
+#include "veinmorph/inverse.h"
 #include "vmtest.h"
 
 #include <stdlib.h>
@@ -305,10 +307,86 @@ static void test_regression(void)
     CHECK(r.slope == 0 && isnan(r.r), "flat: slope %g r %g", r.slope, r.r);
 }
 
+/* K of a curved sheet is unchanged by a rotation plus translation and by mirror images
+ * (z -> -z, the up-down flip of a buckled sheet; x -> -x): so is the inverse design's
+ * relative error against a target made from the original. A real change of shape is seen. */
+static void test_rigid_and_mirror(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(21, 8, &m, NULL);
+    const int N = m->n_nodes;
+    vm_surface surf = vm_surface_from_mesh(m);
+    double *x0 = malloc(sizeof(double) * 3 * (size_t)N), *x = malloc(sizeof(double) * 3 * (size_t)N);
+    double *K0 = malloc(sizeof(double) * (size_t)N), *K = malloc(sizeof(double) * (size_t)N);
+    for (int v = 0; v < N; v++) {
+        const double px = m->xy[2 * v], py = m->xy[2 * v + 1];
+        x0[3 * v] = px;
+        x0[3 * v + 1] = py;
+        x0[3 * v + 2] = 3 * sin(0.3 * px) * cos(0.25 * py) + 0.02 * px * py;
+    }
+    vm_error err;
+    CHECK(vm_gaussian_curvature(&surf, x0, K0, NULL, &err) == VM_OK, "%s", err.message);
+    double kmax = 0;
+    int pos = 0, neg = 0;
+    for (int v = 0; v < N; v++)
+        if (!m->boundary[v]) {
+            kmax = fmax(kmax, fabs(K0[v]));
+            pos += K0[v] > 1e-4;
+            neg += K0[v] < -1e-4;
+        }
+    CHECK(pos > 0 && neg > 0, "the test surface has K of both signs (%d > 0, %d < 0)", pos, neg);
+    const double t_one = 1;
+    vm_target *target = NULL;
+    CHECK(vm_target_create(m, 1, &t_one, NULL, K0, &target, &err) == VM_OK, "%s", err.message);
+
+    /* Rotation about the unit axis (2, -1, 3)/sqrt(14) by 1.1 rad (Rodrigues), then a shift. */
+    const double n[3] = {2 / sqrt(14.0), -1 / sqrt(14.0), 3 / sqrt(14.0)}, th = 1.1;
+    const double c = cos(th), sn = sin(th), C = 1 - c;
+    const double R[3][3] = {
+        {c + n[0] * n[0] * C, n[0] * n[1] * C - n[2] * sn, n[0] * n[2] * C + n[1] * sn},
+        {n[1] * n[0] * C + n[2] * sn, c + n[1] * n[1] * C, n[1] * n[2] * C - n[0] * sn},
+        {n[2] * n[0] * C - n[1] * sn, n[2] * n[1] * C + n[0] * sn, c + n[2] * n[2] * C}};
+    const double shift[3] = {5.0, -7.5, 2.25};
+    const char *names[4] = {"rotation + translation", "mirror z -> -z", "mirror x -> -x",
+                            "z scaled by 1.1"};
+    for (int k = 0; k < 4; k++) {
+        for (int v = 0; v < N; v++) {
+            const double *p = x0 + 3 * v;
+            double *q = x + 3 * v;
+            if (k == 0)
+                for (int i = 0; i < 3; i++)
+                    q[i] = R[i][0] * p[0] + R[i][1] * p[1] + R[i][2] * p[2] + shift[i];
+            else {
+                q[0] = k == 2 ? -p[0] : p[0];
+                q[1] = p[1];
+                q[2] = k == 1 ? -p[2] : k == 3 ? 1.1 * p[2] : p[2];
+            }
+        }
+        CHECK(vm_gaussian_curvature(&surf, x, K, NULL, &err) == VM_OK, "%s", err.message);
+        double dk = 0;
+        for (int v = 0; v < N; v++)
+            dk = fmax(dk, fabs(K[v] - K0[v]));
+        const double e = vm_target_relative_error(target, 0, K);
+        if (k < 3) {
+            CHECK(dk <= 1e-12 * kmax, "%s: max |dK| = %g against max |K| = %g", names[k], dk, kmax);
+            CHECK(e <= 1e-12, "%s: relative error %g against the original", names[k], e);
+        } else {
+            CHECK(e > 1e-2, "%s: relative error %g, a real change of shape unseen", names[k], e);
+        }
+    }
+    vm_target_destroy(target);
+    free(x0);
+    free(x);
+    free(K0);
+    free(K);
+    vm_mesh_destroy(m);
+}
+
 int main(void)
 {
     test_icosphere();
     test_lattice_surfaces();
     test_regression();
+    test_rigid_and_mirror();
     return vm_test_summary("curvature");
 }
