@@ -17,6 +17,7 @@
 #include "veinmorph/design.h"
 #include "veinmorph/inverse.h"
 #include "veinmorph/mesh.h"
+#include "veinmorph/scene.h"
 #include "vmtest.h"
 
 static double urand(unsigned long long *s)
@@ -838,6 +839,72 @@ static void test_config(void)
     unlink(path);
 }
 
+/* The shipped inverse-design files load, and recover_fork_b.ini keeps the promise in its
+ * header: none of its start points maps onto fork_b's own mask. */
+static void test_shipped_files(const vm_mesh *m)
+{
+    const char *src = getenv("VM_SOURCE_DIR");
+    CHECK(src != NULL, "VM_SOURCE_DIR is not set (run through meson test)");
+    if (!src)
+        return;
+    char path[1024];
+    vm_error err;
+    vm_inverse_config *c = NULL;
+    snprintf(path, sizeof path, "%s/experiments/inverse/design_bowl.ini", src);
+    CHECK(vm_inverse_config_load(path, NULL, 0, &c, &err) == VM_OK, "%s", err.message);
+    if (c)
+        CHECK(c->source == VM_TARGET_PRESET && c->preset == VM_PRESET_BOWL &&
+                  c->space.kind == VM_SPACE_FAMILY && c->space.family == VM_FAMILY_FORK,
+              "design_bowl.ini: bowl target, fork space");
+    vm_inverse_config_destroy(c);
+    c = NULL;
+    snprintf(path, sizeof path, "%s/experiments/inverse/recover_fork_b.ini", src);
+    CHECK(vm_inverse_config_load(path, NULL, 0, &c, &err) == VM_OK, "%s", err.message);
+    if (!c)
+        return;
+    CHECK(c->source == VM_TARGET_FILE && c->n_times == 1 && c->times[0] == 10 &&
+              c->space.kind == VM_SPACE_FAMILY && c->space.family == VM_FAMILY_FORK &&
+              !strcmp(c->search.algorithm, "GN_CRS2_LM") && c->search.n_starts == 8,
+          "recover_fork_b.ini: file target at t = 10, fork space, CRS2, 8 starts");
+    CHECK(c->scene_file && strstr(c->scene_file, "experiments/inverse/../fork_b.ini"),
+          "recover_fork_b.ini: scene %s", c->scene_file ? c->scene_file : "(none)");
+    vm_scene *sc = NULL;
+    CHECK(c->scene_file && vm_scene_load(c->scene_file, NULL, 0, &sc, &err) == VM_OK, "%s",
+          err.message);
+    vm_design *target = NULL;
+    if (sc) {
+        CHECK(sc->mesh.midline == m->midline && sc->mesh.half_rows == m->half_rows &&
+                  sc->flow.t_end >= 10,
+              "fork_b scene: default mesh, t_end %g reaches t = 10", sc->flow.t_end);
+        CHECK(vm_design_build(m, &sc->design, &target, &err) == VM_OK, "%s", err.message);
+    }
+    vm_space *space = NULL;
+    vm_space_work *w = NULL;
+    if (target && vm_space_create(m, &c->space, &space, &err) == VM_OK &&
+        vm_space_work_create(space, &w, &err) == VM_OK) {
+        unsigned char *mask = malloc((size_t)m->n_edges);
+        double x[VM_SPACE_MAX_DIM], ratio;
+        int hits = 0;
+        for (int st = 0; st < c->search.n_starts; st++) {
+            vm_search_start_point(space, c->search.seed, st, x);
+            vm_space_mask(space, w, x, mask, &ratio);
+            int same = 1;
+            for (int e = 0; e < m->n_edges && same; e++)
+                same = (mask[e] != 0) == (target->major[e] != 0);
+            hits += same;
+        }
+        CHECK(hits == 0, "recover_fork_b.ini: %d of its start points are fork_b itself", hits);
+        free(mask);
+    } else {
+        CHECK(0, "recover_fork_b.ini: no space (%s)", err.message);
+    }
+    vm_space_work_destroy(w);
+    vm_space_destroy(space);
+    vm_design_destroy(target);
+    vm_scene_destroy(sc);
+    vm_inverse_config_destroy(c);
+}
+
 int main(void)
 {
     vm_mesh *m = NULL;
@@ -853,6 +920,7 @@ int main(void)
     test_targets(m);
     test_search_params();
     test_config();
+    test_shipped_files(m);
     test_driver(m);
     vm_mesh_destroy(m);
     return vm_test_summary("inverse");
