@@ -39,37 +39,12 @@ static vm_status forward_config_from_scene(const vm_scene *sc, int warm_every,
                                            vm_forward_config *fc, vm_error *err)
 {
     memset(fc, 0, sizeof *fc);
-    fc->flow = vm_flow_params_default();
-    fc->flow.C = sc->flow.C;
-    fc->flow.Rc = sc->flow.Rc;
-    fc->flow.Rp = sc->flow.Rp;
-    fc->flow.Pp = sc->flow.Pp;
-    fc->flow.dt = sc->flow.dt;
-    fc->flow.output_every = sc->flow.output_every;
-    if (strcmp(sc->flow.integrator, "auto") != 0 &&
-        vm_integrator_from_name(sc->flow.integrator, &fc->flow.integrator) != VM_OK)
-        return vm_error_set(err, VM_ERR_INVALID, "flow.integrator = %s is not known (allowed: %s)",
-                            sc->flow.integrator, VM_INTEGRATOR_NAMES);
-    if (vm_initial_from_name(sc->flow.initial, &fc->flow.initial) != VM_OK)
-        return vm_error_set(err, VM_ERR_INVALID, "flow.initial = %s is not known",
-                            sc->flow.initial);
-    vm_status st = vm_flow_params_check(&fc->flow, err);
-    if (st != VM_OK)
-        return st;
-    fc->shape = vm_shape_params_default();
-    fc->shape.eps = sc->mechanics.eps;
-    fc->shape.kappa = sc->mechanics.kappa;
-    fc->shape.rho0 = sc->mechanics.rho0;
-    fc->shape.m = sc->mechanics.m;
-    fc->shape.gtol = sc->mechanics.gtol;
-    fc->shape.max_iter = sc->mechanics.max_iter;
-    fc->shape.seed = (unsigned long long)sc->mechanics.seed;
-    fc->shape.perturbation = sc->mechanics.perturbation;
-    if ((st = vm_minimizer_from_name(sc->mechanics.minimizer, &fc->shape.minimizer, err)) != VM_OK)
-        return st;
+    vm_status st = vm_run_flow_params(sc, &fc->flow, err);
+    if (st == VM_OK)
+        st = vm_run_shape_params(sc, &fc->shape, err);
     fc->output_every = sc->flow.output_every;
     fc->warm_every = warm_every;
-    return VM_OK;
+    return st;
 }
 
 static vm_status build_target(const vm_inverse_config *c, const vm_mesh *mesh, vm_target **t,

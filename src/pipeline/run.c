@@ -65,7 +65,7 @@ vm_status vm_run_flow_params(const vm_scene *sc, vm_flow_params *fp, vm_error *e
     return vm_flow_params_check(fp, err);
 }
 
-static vm_status shape_params_from_scene(const vm_scene *sc, vm_shape_params *sp, vm_error *err)
+vm_status vm_run_shape_params(const vm_scene *sc, vm_shape_params *sp, vm_error *err)
 {
     *sp = vm_shape_params_default();
     sp->eps = sc->mechanics.eps;
@@ -122,7 +122,7 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
         goto fail;
     }
     if (sc->mechanics.enabled) {
-        st = shape_params_from_scene(sc, &s->shape_params, err);
+        st = vm_run_shape_params(sc, &s->shape_params, err);
         if (st == VM_OK)
             st = vm_shape_create(s->mesh, &s->shape_params, &s->shape, err);
         if (st != VM_OK)

@@ -8,6 +8,7 @@
 #include "veinmorph/flow.h"
 #include "veinmorph/mesh.h"
 #include "veinmorph/run.h"
+#include "veinmorph/shape.h"
 
 /* Everything that can fail before anything is written: mesh, design, flow or prescribed
  * field, shape workspace. Opaque; built by vm_run_prepare, consumed by vm_run_execute. */
@@ -28,5 +29,8 @@ vm_status vm_run_write_mesh(const vm_mesh *mesh, hid_t loc, vm_error *err);
 
 /* The flow parameters a scene asks for ("auto" resolves to the library default), checked. */
 vm_status vm_run_flow_params(const vm_scene *scene, vm_flow_params *params, vm_error *err);
+
+/* The shape-solver parameters a scene asks for ([mechanics]), the minimiser name checked. */
+vm_status vm_run_shape_params(const vm_scene *scene, vm_shape_params *params, vm_error *err);
 
 #endif
