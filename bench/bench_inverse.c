@@ -15,17 +15,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "veinmorph/design.h"
 #include "veinmorph/inverse_forward.h"
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
+#include "model/clock.h"
 
 static int cmp_d(const void *a, const void *b)
 {
@@ -50,13 +43,13 @@ static vm_target *target_of(const vm_mesh *m, const vm_forward_model *model, con
         exit(1);
     }
     vm_forward_out fo = {.K = K, .w = w};
-    const double t0 = now();
+    const double t0 = vm_clock_seconds();
     if (model->eval(work, d, &fo, &err) != VM_OK) {
         fprintf(stderr, "bench: %s\n", err.message);
         exit(1);
     }
     if (seconds)
-        *seconds = now() - t0;
+        *seconds = vm_clock_seconds() - t0;
     vm_target_create(m, 1, &t, NULL, K, &out, NULL);
     model->destroy(work);
     vm_target_destroy(probe);

@@ -3,6 +3,7 @@
  * against the modal (exact) solution or against the solver's own gradient tolerance, or is
  * refused with a reason. Prints one line per row with the measured figures; the doc's table
  * quotes them. VM_TEST_LIGHT=1 (the sanitizer build) shrinks the 301-midline case. */
+#include "model/clock.h"
 #include "veinmorph/run.h"
 #include "veinmorph/scene.h"
 #include "vmtest.h"
@@ -10,17 +11,9 @@
 #include <hdf5.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 #include <unistd.h>
 
 static char tmpdir[256];
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 /* Runs the scene of `sets` (--set strings) into tmpdir/name.h5. */
 static vm_status run(const char *name, const char *const *sets, int n, vm_error *err, char *path,
@@ -32,9 +25,9 @@ static vm_status run(const char *name, const char *const *sets, int n, vm_error 
     vm_status st = vm_scene_load(NULL, sets, n, &sc, err);
     if (st != VM_OK)
         return st;
-    const double t0 = now();
+    const double t0 = vm_clock_seconds();
     st = vm_run(sc, path, NULL, NULL, err);
-    *seconds = now() - t0;
+    *seconds = vm_clock_seconds() - t0;
     vm_scene_destroy(sc);
     return st;
 }
