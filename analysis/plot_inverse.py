@@ -16,6 +16,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import vmresult as vr  # noqa: E402
+
 
 def achieved_curvature(f, times):
     """K of the forward run of the best layout at the target times, or None."""
@@ -25,11 +28,6 @@ def achieved_curvature(f, times):
     K = f["forward/shape/gaussian_curvature"][:]
     rows = [int(np.argmin(np.abs(t - x))) for x in times]
     return K[rows]
-
-
-def fail(msg):
-    sys.stderr.write("plot_inverse.py: %s\n" % msg)
-    sys.exit(1)
 
 
 # What an inverse-design file must hold for these figures.
@@ -46,11 +44,11 @@ def main(argv=None):
     try:
         f = h5py.File(a.file, "r")
     except OSError as e:
-        fail("cannot open %s: %s" % (a.file, e))
+        vr.fail("cannot open %s: %s" % (a.file, e))
     with f:
         missing = [d for d in NEEDED if d not in f]
         if missing:
-            fail("%s is not a veinmorph design output (no /%s)" % (a.file, missing[0]))
+            vr.fail("%s is not a veinmorph design output (no /%s)" % (a.file, missing[0]))
         xy = f["mesh/xy"][:]
         edges = f["mesh/edges"][:]
         faces = f["mesh/faces"][:]

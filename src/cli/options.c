@@ -1,5 +1,6 @@
 /* The options that `run`, `sweep` and `design` share, parsed in one place so that the three
  * commands spell and check them the same way. */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -16,8 +17,10 @@ int vm_cli_parse(const char *cmd, const char *what, unsigned allow, int argc, ch
     memset(o, 0, sizeof *o);
     o->threads = 1;
     o->sets = calloc((size_t)argc + 1, sizeof *o->sets);
-    if (!o->sets)
-        return vm_cli_usage(cmd, "out of memory for the arguments");
+    if (!o->sets) {
+        fprintf(stderr, "veinmorph %s: out of memory for the arguments\n", cmd);
+        return VM_EXIT_FAILED;
+    }
     for (int a = 0; a < argc; a++) {
         const char *arg = argv[a];
         if (is(arg, "-h", "--help")) {
