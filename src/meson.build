@@ -5,6 +5,7 @@ model_sources = files(
   'model/mesh.c',
   'model/flow.c',
   'model/flow_integrators.c',
+  'model/flow_adjoint.c',
   'model/tau_fit.c',
   'model/design.c',
   'model/energy.c',

@@ -2,6 +2,7 @@
 test_programs = {
   'mesh' : 'test_mesh.c',
   'flow' : 'test_flow.c',
+  'flow_adjoint' : 'test_flow_adjoint.c',
   'spice' : 'test_spice.c',
   'design' : 'test_design.c',
   'run' : 'test_run.c',

@@ -114,6 +114,37 @@ VM_API vm_status vm_flow_stability_bound_of(const vm_mesh *mesh, const double *r
 /* Work counters since creation: linear solves and sparse matrix-vector products. */
 VM_API void vm_flow_work(const vm_flow *flow, long *n_solves, long *n_matvecs);
 
+/* Sensitivity of J = sum_j lambda_j . w(t_j) to every edge conductance g_e = 1 / R_e of the
+ * network the flow was built with: grad[e] = dJ/dg_e (n_edges entries, mesh edge order,
+ * caller's array), in units of J times resistance. w is the relative fluid, lambda holds
+ * n_times rows of n_nodes (row-major), times[0] < ... < times[n_times - 1], each > 0.
+ * `mesh` is the mesh the flow was built on.
+ *
+ * Computed by the adjoint of the linear network, not by differencing:
+ * dJ/dg_e = -(1/C) int_0^{t_K} (b_e . A^{-1} mu(s)) (b_e . A^{-1} v(s)) ds, the time integral
+ * of the edge's pressure drop in the forward flow times that in the adjoint flow
+ * (docs/flow-integrators.md). It is the sensitivity of the exact flow whatever integrator
+ * the flow was built with (both propagations use the Chebyshev series of exp(-t M), the
+ * integral composite Gauss-Legendre with an a-priori error bound of 1e-14 per mode pair):
+ * with a fixed-step integrator it is not the derivative of that integrator's discrete map.
+ * Both initial conditions are handled (for either, v(0) does not depend on g).
+ *
+ * Reads the flow's factor and network only: its time and state are not touched (the work
+ * counters of vm_flow_work do count the sensitivity's solves). Costs about one Chebyshev
+ * propagation over [0, t_K] forward, one backward, a few solves per target time, and stores
+ * the forward state at every quadrature node (about rho t_K + 5 n_times vectors of n_nodes,
+ * rho < 1/(C Rc)). VM_ERR_INVALID for bad input (NULL, times not increasing or not positive,
+ * non-finite lambda, a mesh that is not the flow's). */
+VM_API vm_status vm_flow_sensitivity(vm_flow *flow, const vm_mesh *mesh, int n_times,
+                                     const double *times, const double *lambda, double *grad,
+                                     vm_error *err);
+
+/* The same with respect to the resistances: grad[e] = dJ/dR_e = -g_e^2 dJ/dg_e. */
+VM_API vm_status vm_flow_sensitivity_resistance(vm_flow *flow, const vm_mesh *mesh,
+                                                int n_times, const double *times,
+                                                const double *lambda, double *grad,
+                                                vm_error *err);
+
 /* Fit of y(t) = a - B exp(-t / tau) by nonlinear least squares (GSL multifit_nlinear,
  * trust region). `residual` is the root-mean-square misfit; n the number of points. */
 typedef struct vm_tau_fit {

@@ -114,16 +114,17 @@ static void advance_exact(vm_flow *f, double t)
 
 /* ---- chebyshev ------------------------------------------------------------------ */
 
-/* Fills f->bessel[0..m_cap+GUARD] with e^{-z} I_k(z) and returns the number of terms m
- * (degree) needed for a tail 2 sum_{k>m} below tail_tol, or -1 when m_cap is too few. */
-static int cheb_terms(vm_flow *f, double z, vm_error *err, vm_status *s)
+/* Fills c[0..kmax] with e^{-z} I_k(z) and returns the number of terms m (degree) needed
+ * for a tail 2 sum_{k>m} c_k below tail_tol, or -1 when that needs more than
+ * kmax - VM_CHEB_GUARD terms. Shared with the sensitivity (flow_adjoint.c). */
+int vm_flow_cheb_coefficients(double z, int kmax, double tail_tol, double *c, vm_error *err,
+                              vm_status *s)
 {
-    const int kmax = f->m_cap + VM_CHEB_GUARD;
     *s = VM_OK;
     if (z == 0) {
-        f->bessel[0] = 1;
+        c[0] = 1;
         for (int k = 1; k <= kmax; k++)
-            f->bessel[k] = 0;
+            c[k] = 0;
         return 0;
     }
     /* GSL recurs downward from kmax: a start value that underflows zeroes the whole array,
@@ -134,8 +135,8 @@ static int cheb_terms(vm_flow *f, double z, vm_error *err, vm_status *s)
                               log(1e-40))
         keff++;
     for (int k = keff + 1; k <= kmax; k++)
-        f->bessel[k] = 0;
-    int gs = gsl_sf_bessel_In_scaled_array(0, keff, z, f->bessel);
+        c[k] = 0;
+    int gs = gsl_sf_bessel_In_scaled_array(0, keff, z, c);
     if (gs && gs != GSL_EUNDRFLW) {
         *s = vm_error_set(err, VM_ERR_NUMERIC, "flow: Bessel coefficients failed at z = %g: %s",
                           z, gsl_strerror(gs));
@@ -143,11 +144,19 @@ static int cheb_terms(vm_flow *f, double z, vm_error *err, vm_status *s)
     }
     double tail = 0;
     for (int k = kmax; k > 0; k--) {
-        tail += 2 * f->bessel[k];
-        if (tail > f->tail_tol)
-            return k <= f->m_cap ? k : -1;
+        tail += 2 * c[k];
+        if (tail > tail_tol)
+            return k <= kmax - VM_CHEB_GUARD ? k : -1;
     }
     return 0;
+}
+
+/* Fills f->bessel[0..m_cap+GUARD] with e^{-z} I_k(z) and returns the number of terms m
+ * (degree) needed for a tail 2 sum_{k>m} below tail_tol, or -1 when m_cap is too few. */
+static int cheb_terms(vm_flow *f, double z, vm_error *err, vm_status *s)
+{
+    return vm_flow_cheb_coefficients(z, f->m_cap + VM_CHEB_GUARD, f->tail_tol, f->bessel, err,
+                                     s);
 }
 
 /* Appends basis vectors up to T_m(Y) v_start. */

@@ -56,6 +56,11 @@ vm_status vm_flow_solve(vm_flow *f, cholmod_factor *factor, const double *x, dou
 vm_status vm_flow_setup_integrator(vm_flow *f, vm_error *err);
 vm_status vm_flow_advance_state(vm_flow *f, double t, vm_error *err);
 
+/* Chebyshev coefficients e^{-z} I_k(z), k = 0..kmax, into c; returns the degree m whose
+ * series tail 2 sum_{k>m} c_k is below tail_tol, or -1 when m > kmax - VM_CHEB_GUARD. */
+int vm_flow_cheb_coefficients(double z, int kmax, double tail_tol, double *c, vm_error *err,
+                              vm_status *s);
+
 /* Numeric factor of I + alpha L (analysis reused). */
 vm_status vm_flow_factor(vm_flow *f, double alpha, cholmod_factor **out, vm_error *err);
 
