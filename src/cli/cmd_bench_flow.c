@@ -6,7 +6,11 @@
  *   the median wall time (create + factorisations + all outputs) over repeats;
  * - scaling: meshes up to midline 201, half_rows 87 (27,519 nodes), t = 0..T with bdf2
  *   and the default chebyshev: wall time, solves, peak RSS, and bdf2's error against
- *   chebyshev.
+ *   chebyshev;
+ * - sensitivity: the adjoint gradient vm_flow_sensitivity on fork_c against one forward run to
+ *   the same time (create + every integer output), for one target time, ten, and every output
+ *   time: median wall times, their ratio, the solves of each, and a central-difference check
+ *   of the gradient along one random direction.
  * Quote the ratios: the machine is shared, absolute times move with its load. */
 #include "veinmorph/design.h"
 #include "veinmorph/flow.h"
@@ -117,18 +121,134 @@ static vm_design *make_design(const vm_mesh *m, int fork)
     return d;
 }
 
+/* J = sum_j lambda_j . w(t_j) along one run (create + outputs at 1..T, targets every
+ * `every`); optionally times the run and leaves the flow in *keep (else destroys it). */
+static int objective_run(const vm_mesh *m, const double *r, int T, int every,
+                         const double *lambda, double *J, double *seconds, vm_flow **keep)
+{
+    vm_flow_params p = vm_flow_params_default();
+    vm_flow *f = NULL;
+    vm_error err;
+    const int n = m->n_nodes;
+    const double t0 = vm_clock_seconds();
+    if (vm_flow_create(m, r, &p, &f, &err) != VM_OK) {
+        fprintf(stderr, "bench flow: %s\n", err.message);
+        return 0;
+    }
+    double sum = 0;
+    for (int t = 1, j = 0; t <= T; t++) {
+        if (vm_flow_advance(f, t, &err) != VM_OK) {
+            fprintf(stderr, "bench flow: %s\n", err.message);
+            vm_flow_destroy(f);
+            return 0;
+        }
+        if (t % every == 0) {
+            const double *w = vm_flow_relative_fluid(f);
+            for (int i = 0; i < n; i++)
+                sum += lambda[(size_t)j * n + i] * w[i];
+            j++;
+        }
+    }
+    if (seconds)
+        *seconds = vm_clock_seconds() - t0;
+    *J = sum;
+    if (keep)
+        *keep = f;
+    else
+        vm_flow_destroy(f);
+    return 1;
+}
+
+static double median_of(double *x, int n)
+{
+    qsort(x, (size_t)n, sizeof *x, cmp_double);
+    return n % 2 ? x[n / 2] : 0.5 * (x[n / 2 - 1] + x[n / 2]);
+}
+
+/* One line of the sensitivity section: targets every `every` up to T. */
+static int bench_sensitivity(const vm_mesh *m, const vm_design *d, int T, int every,
+                             int repeats, FILE *csv)
+{
+    const int n = m->n_nodes, ne = m->n_edges, nt = T / every;
+    double *lambda = malloc(sizeof(double) * (size_t)nt * (size_t)n);
+    double *times = malloc(sizeof(double) * (size_t)nt);
+    double *grad = malloc(sizeof(double) * (size_t)ne);
+    double *dir = malloc(sizeof(double) * (size_t)ne);
+    double *rp = malloc(sizeof(double) * (size_t)ne), *rm = malloc(sizeof(double) * (size_t)ne);
+    double tf[64], ts[64];
+    int ok = lambda && times && grad && dir && rp && rm;
+    unsigned long long x = 12345;
+    for (int k = 0; ok && k < nt * n; k++) {
+        x = x * 6364136223846793005ULL + 1442695040888963407ULL;
+        lambda[k] = (double)(x >> 11) / 9007199254740992.0 - 0.5;
+    }
+    for (int j = 0; ok && j < nt; j++)
+        times[j] = (j + 1) * every;
+    if (repeats > 64)
+        repeats = 64;
+    long fwd_solves = 0, sens_solves = 0;
+    for (int k = 0; ok && k < repeats; k++) {
+        vm_flow *f = NULL;
+        double J;
+        ok = objective_run(m, d->resistance, T, every, lambda, &J, &tf[k], &f);
+        if (!ok)
+            break;
+        long s0, s1;
+        vm_flow_work(f, &s0, NULL);
+        vm_error err;
+        const double t0 = vm_clock_seconds();
+        if (vm_flow_sensitivity(f, m, nt, times, lambda, grad, &err) != VM_OK) {
+            fprintf(stderr, "bench flow: %s\n", err.message);
+            ok = 0;
+        }
+        ts[k] = vm_clock_seconds() - t0;
+        vm_flow_work(f, &s1, NULL);
+        fwd_solves = s0;
+        sens_solves = s1 - s0;
+        vm_flow_destroy(f);
+    }
+    /* Central difference along a random relative direction (step 1e-4). */
+    double an = 0, Jp = 0, Jm = 0;
+    for (int e = 0; ok && e < ne; e++) {
+        x = x * 6364136223846793005ULL + 1442695040888963407ULL;
+        dir[e] = (double)(x >> 11) / 9007199254740992.0 - 0.5;
+        rp[e] = d->resistance[e] / (1 + 1e-4 * dir[e]);
+        rm[e] = d->resistance[e] / (1 - 1e-4 * dir[e]);
+        an += dir[e] * grad[e] / d->resistance[e];
+    }
+    if (ok)
+        ok = objective_run(m, rp, T, every, lambda, &Jp, NULL, NULL) &&
+             objective_run(m, rm, T, every, lambda, &Jm, NULL, NULL);
+    if (ok) {
+        const double fd = (Jp - Jm) / 2e-4, rel = fabs(fd - an) / fabs(an);
+        const double mf = median_of(tf, repeats), ms = median_of(ts, repeats);
+        printf("%8d %8d %12.3f %12.3f %8.2f %10ld %10ld %10.1e\n", n, nt, 1e3 * mf, 1e3 * ms,
+               ms / mf, fwd_solves, sens_solves, rel);
+        fprintf(csv, "sensitivity,fork_c,%d,chebyshev,%d,%.6e,%.6e,%ld,%ld,%.1f\n", n, nt, rel,
+                ms, sens_solves, fwd_solves, peak_rss_mb());
+    }
+    free(lambda);
+    free(times);
+    free(grad);
+    free(dir);
+    free(rp);
+    free(rm);
+    return ok;
+}
+
 static const char usage[] =
     "usage: veinmorph bench flow [--csv PATH] [--repeats N] [--t-end T] [--no-scaling]\n"
-    "                            [--scaling-only]\n"
+    "                            [--scaling-only] [--sensitivity-only]\n"
     "Every flow integrator over a range of dt on uniform (R = 0.2) and fork_c: max |w - w_exact|\n"
-    "over t = 0..T and median wall time; then mesh scaling up to 27,519 nodes.\n"
+    "over t = 0..T and median wall time; then mesh scaling up to 27,519 nodes; then the cost of\n"
+    "the adjoint gradient vm_flow_sensitivity against one forward run.\n"
     "Defaults: --csv flow_bench.csv --repeats 5 --t-end 100. Run on one core:\n"
     "OMP_NUM_THREADS=1.\n";
 
 int vm_cli_bench_flow(int argc, char **argv)
 {
     const char *csv_path = "flow_bench.csv";
-    int repeats = 5, T = 100, scaling = 1, accuracy = 1;
+    int repeats = 5, T = 100, scaling = 1, accuracy = 1, sensitivity = 1;
     for (int a = 1; a < argc; a++) {
         if (!strcmp(argv[a], "--csv") && a + 1 < argc)
             csv_path = argv[++a];
@@ -139,7 +259,9 @@ int vm_cli_bench_flow(int argc, char **argv)
         else if (!strcmp(argv[a], "--no-scaling"))
             scaling = 0;
         else if (!strcmp(argv[a], "--scaling-only"))
-            accuracy = 0;
+            accuracy = sensitivity = 0;
+        else if (!strcmp(argv[a], "--sensitivity-only"))
+            accuracy = scaling = 0;
         else if (!strcmp(argv[a], "--help") || !strcmp(argv[a], "-h")) {
             fputs(usage, stdout);
             return 0;
@@ -259,6 +381,29 @@ int vm_cli_bench_flow(int argc, char **argv)
                     b.seconds, b.solves, b.matvecs, rss);
             free(r);
             free(ref);
+            vm_mesh_destroy(m);
+            m = NULL;
+        }
+    }
+    if (sensitivity && !rc) {
+        printf("\nsensitivity: fork_c, t = 1..%d, J = sum of lambda_j . w over the targets; "
+               "forward = create + every integer output; median of %d; fd_rel = central "
+               "difference (step 1e-4) along one random direction\n",
+               T, repeats);
+        printf("%8s %8s %12s %12s %8s %10s %10s %10s\n", "n_nodes", "targets", "forward_ms",
+               "sens_ms", "ratio", "fwd_solves", "sens_solv", "fd_rel");
+        const int sizes[][2] = {{37, 16}, {101, 43}};
+        for (int sz = 0; sz < 2 && !rc; sz++) {
+            vm_mesh_create(sizes[sz][0], sizes[sz][1], &m, NULL);
+            vm_design *d = make_design(m, 1);
+            const int every[] = {T, T >= 10 ? T / 10 : 1, 1};
+            for (int k = 0; k < 3 && d && !rc; k++)
+                if (!bench_sensitivity(m, d, T, every[k], sz ? (repeats < 3 ? repeats : 3)
+                                                             : repeats, csv))
+                    rc = 1;
+            if (!d)
+                rc = 1;
+            vm_design_destroy(d);
             vm_mesh_destroy(m);
             m = NULL;
         }

@@ -33,6 +33,9 @@
 #define VM_ADJ_QUAD_TOL 1e-14
 /* Chebyshev degree of one window of the streamed series. */
 #define VM_ADJ_CHEB_CAP 1024
+/* Coefficients one window may hold (all its points' series), in doubles (16 MB): a longer
+ * run restarts the series at the window's last point. */
+#define VM_ADJ_TAB_BUDGET 2000000
 /* Quadrature nodes times nodes of the mesh (the stored forward states), at most. */
 #define VM_ADJ_MAX_STORE 1.0e8
 
@@ -122,11 +125,15 @@ static void work_free(adj_work *w)
 }
 
 /* Appends the coefficients of one point at offset tau from the window start; returns its
- * degree, or -1 when the window cannot reach it. */
-static int window_add(adj_work *w, int slot, double tau, vm_error *err, vm_status *s)
+ * degree, or -1 when the window cannot reach it (or, with `budget`, when the window's table
+ * is full and already has a point). */
+static int window_add(adj_work *w, int slot, double tau, int budget, vm_error *err,
+                      vm_status *s)
 {
     const int m = vm_flow_cheb_coefficients(tau * w->z_rate, w->kmax, w->tail_tol, w->coef, err, s);
     if (*s || m < 0)
+        return -1;
+    if (budget && slot > 0 && w->tab_len + (size_t)m + 1 > VM_ADJ_TAB_BUDGET)
         return -1;
     if (slot >= w->pts_cap) {
         const int cap = w->pts_cap ? 2 * w->pts_cap : 64;
@@ -165,7 +172,8 @@ static int window_add(adj_work *w, int slot, double tau, vm_error *err, vm_statu
 /* x(tau) = exp(-tau M) x0 at the offsets tau[0] <= ... <= tau[nq-1] (>= 0): writes
  * A^{-1} x(tau_q) to out + q n, and, when x_end is not NULL, x(tau_end) to x_end
  * (tau_end >= tau[nq-1]). x0 may alias x_end. Windows restart as the chebyshev
- * integrator's do, at the latest point reached. */
+ * integrator's do, at the latest point reached: when the series would need more than
+ * VM_ADJ_CHEB_CAP terms, or the window's coefficients more than VM_ADJ_TAB_BUDGET. */
 static vm_status propagate(adj_work *w, const double *x0, int nq, const double *tau,
                            double *out, double tau_end, double *x_end, vm_error *err)
 {
@@ -182,7 +190,7 @@ static vm_status propagate(adj_work *w, const double *x0, int nq, const double *
         w->tab_len = 0;
         int j = q;
         for (; j < nq; j++) {
-            const int m = window_add(w, j - q, tau[j] - t0, err, &s);
+            const int m = window_add(w, j - q, tau[j] - t0, 1, err, &s);
             if (s)
                 return s;
             if (m < 0)
@@ -192,7 +200,7 @@ static vm_status propagate(adj_work *w, const double *x0, int nq, const double *
         int x_row = -1, is_end = 0;
         double t_next = t0;
         if (j == nq && need_end) {
-            const int m = window_add(w, nw, tau_end - t0, err, &s);
+            const int m = window_add(w, nw, tau_end - t0, 0, err, &s);
             if (s)
                 return s;
             if (m >= 0) {
@@ -203,7 +211,7 @@ static vm_status propagate(adj_work *w, const double *x0, int nq, const double *
         if (!is_end && (j < nq || need_end)) {
             /* Restart at the last node reached, or as far as a window goes. */
             t_next = nw > 0 ? tau[j - 1] : t0 + w->tau_max;
-            const int m = window_add(w, nw, t_next - t0, err, &s);
+            const int m = window_add(w, nw, t_next - t0, 0, err, &s);
             if (s)
                 return s;
             if (m < 0)
