@@ -2,14 +2,17 @@
  * reference (dense eigendecomposition, exact time integrals), against central finite
  * differences of the real forward flow (chebyshev and exact) on single edges and random
  * directions, on a small mesh and on the paper's mesh with fork_c; invariants (mirror
- * symmetry, superposition over target times, independence of the forward integrator, the
- * flow's state untouched); and refused input. */
+ * symmetry, superposition over target times, the scaling identity of L, independence of the
+ * forward integrator, the flow's state untouched); and refused input. */
 #include "veinmorph/design.h"
 #include "veinmorph/flow.h"
 #include "veinmorph/mesh.h"
+#include "model/flow_internal.h"
 #include "vmtest.h"
 
 #include <gsl/gsl_eigen.h>
+#include <gsl/gsl_blas.h>
+#include <gsl/gsl_linalg.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -537,6 +540,94 @@ static void test_invariants(void)
     vm_mesh_destroy(m);
 }
 
+/* Scaling identity. Scaling every conductance of L (edges and 1/Rp) by c, with Rc fixed,
+ * gives dM/dc = M A^{-1}; as A^{-1} commutes with M, the adjoint integrand of that direction,
+ * mu(s) . M A^{-1} v(s) = lambda/Pp . e^{-t M} M A^{-1} v(0), does not depend on s, so
+ *   sum_e g_e dJ/dg_e + (1/Rp) dJ/d(1/Rp) = sum_j t_j lambda_j . A^{-1} v'(t_j) / Pp
+ * exactly (empty start), with A^{-1} v' = -(1/C) A^{-1} L (P - Pp) from the forward flow.
+ * Also dJ/d(1/Rp) against central differences in Rp, for both starts. */
+static void test_scaling_identity(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(6, 3, &m, NULL);
+    const int n = m->n_nodes, ne = m->n_edges;
+    double *r = lognormal_r(m, 0.2, 1.0);
+    const double times[] = {2.0, 7.5, 30.0};
+    const int nt = 3;
+    double *lambda = random_lambda(nt, n);
+    vm_error err;
+    for (int init = 0; init < 2; init++) {
+        vm_flow_params p = params(VM_INTEGRATOR_CHEBYSHEV,
+                                  init ? VM_INITIAL_ZERO_PRESSURE : VM_INITIAL_EMPTY);
+        vm_flow *f = NULL;
+        CHECK(vm_flow_create(m, r, &p, &f, &err) == VM_OK, "%s", err.message);
+        if (!f)
+            continue;
+        double *grad = malloc(sizeof(double) * (size_t)ne), gsrc = NAN;
+        CHECK(vm_flow_sensitivity_full(f, m, nt, times, lambda, grad, &gsrc, &err) == VM_OK,
+              "%s", err.message);
+        if (!init) {
+            /* Dense L and A = I + Rc L. */
+            gsl_matrix *L = gsl_matrix_calloc((size_t)n, (size_t)n);
+            gsl_matrix *A = gsl_matrix_alloc((size_t)n, (size_t)n);
+            for (int e = 0; e < ne; e++) {
+                const size_t a = (size_t)m->edges[2 * e], b = (size_t)m->edges[2 * e + 1];
+                const double g = 1 / r[e];
+                *gsl_matrix_ptr(L, a, a) += g;
+                *gsl_matrix_ptr(L, b, b) += g;
+                *gsl_matrix_ptr(L, a, b) -= g;
+                *gsl_matrix_ptr(L, b, a) -= g;
+            }
+            *gsl_matrix_ptr(L, (size_t)m->source, (size_t)m->source) += 1 / p.Rp;
+            for (int i = 0; i < n; i++)
+                for (int k = 0; k < n; k++)
+                    gsl_matrix_set(A, (size_t)i, (size_t)k,
+                                   (i == k) + p.Rc * gsl_matrix_get(L, (size_t)i, (size_t)k));
+            CHECK(gsl_linalg_cholesky_decomp1(A) == 0, "Cholesky of A");
+            gsl_vector *u = gsl_vector_alloc((size_t)n), *y = gsl_vector_alloc((size_t)n);
+            double rhs = 0, lhs = (1 / p.Rp) * gsrc, mag = fabs(lhs);
+            for (int e = 0; e < ne; e++) {
+                lhs += grad[e] / r[e];
+                mag += fabs(grad[e] / r[e]);
+            }
+            for (int j = 0; j < nt; j++) {
+                CHECK(vm_flow_advance(f, times[j], &err) == VM_OK, "%s", err.message);
+                const double *P = vm_flow_pressure(f);
+                for (int i = 0; i < n; i++)
+                    gsl_vector_set(u, (size_t)i, P[i] - p.Pp);
+                gsl_blas_dgemv(CblasNoTrans, 1.0, L, u, 0.0, y);
+                gsl_linalg_cholesky_svx(A, y);
+                for (int i = 0; i < n; i++)
+                    rhs += times[j] * lambda[(size_t)j * n + i] * (-gsl_vector_get(y, (size_t)i) / p.C) / p.Pp;
+            }
+            printf("scaling identity: sum g dJ/dg + (1/Rp) dJ/d(1/Rp) = %.15e, t lambda . dP/dt "
+                   "/ Pp = %.15e (sum of |terms| %.3e)\n", lhs, rhs, mag);
+            CHECK(fabs(lhs - rhs) <= 1e-11 * mag, "scaling identity: %.15e vs %.15e", lhs, rhs);
+            gsl_matrix_free(L);
+            gsl_matrix_free(A);
+            gsl_vector_free(u);
+            gsl_vector_free(y);
+        }
+        /* dJ/d(1/Rp) by central differences: 1/Rp -> (1 +- h)/Rp. */
+        const double h = 1e-4;
+        vm_flow_params pp = p, pm = p;
+        pp.Rp = p.Rp / (1 + h);
+        pm.Rp = p.Rp / (1 - h);
+        const double fd = (objective(m, r, &pp, nt, times, lambda) -
+                           objective(m, r, &pm, nt, times, lambda)) / (2 * h);
+        const double an = gsrc / p.Rp;
+        CHECK(fabs(fd - an) <= 1e-6 * fabs(an), "%s: (1/Rp) dJ/d(1/Rp) %.12e vs FD %.12e",
+              vm_initial_name(p.initial), an, fd);
+        printf("%s: (1/Rp) dJ/d(1/Rp) = %.10e, FD relative disagreement %.2e\n",
+               vm_initial_name(p.initial), an, fabs(fd - an) / fabs(an));
+        free(grad);
+        vm_flow_destroy(f);
+    }
+    free(r);
+    free(lambda);
+    vm_mesh_destroy(m);
+}
+
 static void test_bad_input(void)
 {
     vm_mesh *m = NULL, *other = NULL;
@@ -586,6 +677,7 @@ int main(void)
 {
     test_bad_input();
     test_invariants();
+    test_scaling_identity();
     test_small();
     test_modal_layouts();
     test_default_mesh();

@@ -131,10 +131,11 @@ VM_API void vm_flow_work(const vm_flow *flow, long *n_solves, long *n_matvecs);
  *
  * Reads the flow's factor and network only: its time and state are not touched (the work
  * counters of vm_flow_work do count the sensitivity's solves). Costs about one Chebyshev
- * propagation over [0, t_K] forward, one backward, a few solves per target time, and stores
- * the forward state at every quadrature node (about rho t_K + 5 n_times vectors of n_nodes,
- * rho < 1/(C Rc)). VM_ERR_INVALID for bad input (NULL, times not increasing or not positive,
- * non-finite lambda, a mesh that is not the flow's). */
+ * propagation over [0, t_K] forward, one backward, ~10 solves per target time, and stores
+ * the forward state at every quadrature node (at most about rho t_K + 16 n_times vectors of
+ * n_nodes, rho < 1/(C Rc)). VM_ERR_INVALID for bad input (NULL, times not increasing or not
+ * positive, non-finite lambda, a mesh that is not the flow's, a run so long against C Rc
+ * that the stored states would exceed 1e8 values). */
 VM_API vm_status vm_flow_sensitivity(vm_flow *flow, const vm_mesh *mesh, int n_times,
                                      const double *times, const double *lambda, double *grad,
                                      vm_error *err);

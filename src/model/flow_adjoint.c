@@ -10,7 +10,7 @@
  *
  * the product of the edge's pressure drop in the forward flow (A^{-1} v = P - Pp) and in the
  * adjoint one. v(0) does not depend on g for either initial condition (L 1 = e_s / Rp), so
- * there is no start term. The adjoint is swept backwards once, from t_K to 0, jumping by
+ * there is no start term (there is one for 1/Rp with the zero-pressure start). The adjoint is swept backwards once, from t_K to 0, jumping by
  * lambda_j / Pp at each t_j; the forward states at the quadrature nodes are stored.
  *
  * Both propagations are Chebyshev series of exp(-tau M) in Y = I - (2/rho) M, as the
@@ -22,6 +22,7 @@
  * the number of points follow from an a-priori bound (gl_log_bound). */
 #include "flow_internal.h"
 
+#include <gsl/gsl_errno.h>
 #include <gsl/gsl_integration.h>
 #include <math.h>
 #include <stdlib.h>
@@ -338,8 +339,9 @@ static long quad_layout(double rho, int n_times, const double *times, int *n_pan
     return total;
 }
 
-vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, const double *times,
-                              const double *lambda, double *grad, vm_error *err)
+vm_status vm_flow_sensitivity_full(vm_flow *f, const vm_mesh *mesh, int n_times,
+                                   const double *times, const double *lambda, double *grad,
+                                   double *grad_source, vm_error *err)
 {
     vm_status s = check_input(f, mesh, n_times, times, lambda, grad, err);
     if (s)
@@ -400,7 +402,12 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
             const long q0 = q;
             for (int i = 0; i < p; i++, q++) {
                 double xi, wi;
-                gsl_integration_glfixed_point(pa, pb, (size_t)i, &xi, &wi, gl[p]);
+                const int gs = gsl_integration_glfixed_point(pa, pb, (size_t)i, &xi, &wi, gl[p]);
+                if (gs) {
+                    s = vm_error_set(err, VM_ERR_INTERNAL, "flow sensitivity: Gauss-Legendre "
+                                     "point %d of %d failed: %s", i, p, gsl_strerror(gs));
+                    goto done;
+                }
                 long r = q;
                 while (r > q0 && s_node[r - 1] > xi) {
                     s_node[r] = s_node[r - 1];
@@ -436,6 +443,7 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
     }
     for (int e = 0; e < ne; e++)
         grad[e] = 0;
+    double src = 0;
     for (int i = 0; i < n; i++)
         state[i] = 0;
     for (int j = n_times - 1; j >= 0; j--) {
@@ -447,7 +455,9 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
         for (int r = 0; r < m; r++)
             tau[r] = times[j] - s_node[q1 - 1 - r];
         const double len = times[j] - (j ? times[j - 1] : 0.0);
-        if ((s = propagate(&w, state, m, tau, adj, len, j ? state : NULL, err)))
+        /* mu(0) is needed only for the zero-pressure start's dependence on Rp. */
+        const int want_start = grad_source && f->p.initial == VM_INITIAL_ZERO_PRESSURE;
+        if ((s = propagate(&w, state, m, tau, adj, len, j || want_start ? state : NULL, err)))
             goto done;
         for (int r = 0; r < m; r++) {
             const long qq = q1 - 1 - r;
@@ -457,10 +467,19 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
                 const int ea = mesh->edges[2 * e], eb = mesh->edges[2 * e + 1];
                 grad[e] += wq * (a[ea] - a[eb]) * (b[ea] - b[eb]);
             }
+            /* The source resistor: b = e_s in the same formula, g = 1/Rp. */
+            src += wq * a[f->source] * b[f->source];
         }
     }
     for (int e = 0; e < ne; e++)
         grad[e] *= -1.0 / C;
+    if (grad_source) {
+        *grad_source = -src / C;
+        /* zero_pressure: v(0) = -Pp (1 + (Rc/Rp) e_s) moves with 1/Rp by -Pp Rc e_s, which
+         * changes J by mu(0) . dv(0) (state now holds mu(0)). */
+        if (f->p.initial == VM_INITIAL_ZERO_PRESSURE)
+            *grad_source -= Pp * f->p.Rc * state[f->source];
+    }
 done:
     for (int p = 0; p <= VM_ADJ_MAX_POINTS; p++)
         if (gl[p])
@@ -476,6 +495,12 @@ done:
     free(adj);
     free(state);
     return s;
+}
+
+vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, const double *times,
+                              const double *lambda, double *grad, vm_error *err)
+{
+    return vm_flow_sensitivity_full(f, mesh, n_times, times, lambda, grad, NULL, err);
 }
 
 vm_status vm_flow_sensitivity_resistance(vm_flow *f, const vm_mesh *mesh, int n_times,

@@ -61,6 +61,12 @@ vm_status vm_flow_advance_state(vm_flow *f, double t, vm_error *err);
 int vm_flow_cheb_coefficients(double z, int kmax, double tail_tol, double *c, vm_error *err,
                               vm_status *s);
 
+/* vm_flow_sensitivity, and when grad_source is not NULL also dJ/d(1/Rp) there (the source
+ * resistor as one more edge, from the source node to the fixed pressure Pp). */
+vm_status vm_flow_sensitivity_full(vm_flow *f, const vm_mesh *mesh, int n_times,
+                                   const double *times, const double *lambda, double *grad,
+                                   double *grad_source, vm_error *err);
+
 /* Numeric factor of I + alpha L (analysis reused). */
 vm_status vm_flow_factor(vm_flow *f, double alpha, cholmod_factor **out, vm_error *err);
 
