@@ -205,7 +205,8 @@ static double *modal_reference(const vm_mesh *m, const double *r, const vm_flow_
                                int n_times, const double *times, const double *lambda)
 {
     const int n = m->n_nodes, ne = m->n_edges;
-    gsl_matrix *L = gsl_matrix_calloc((size_t)n, (size_t)n), *Q = gsl_matrix_alloc((size_t)n, (size_t)n);
+    gsl_matrix *L = gsl_matrix_calloc((size_t)n, (size_t)n);
+    gsl_matrix *Q = gsl_matrix_alloc((size_t)n, (size_t)n);
     gsl_vector *lam = gsl_vector_alloc((size_t)n);
     gsl_eigen_symmv_workspace *ws = gsl_eigen_symmv_alloc((size_t)n);
     for (int e = 0; e < ne; e++) {
@@ -254,7 +255,8 @@ static double *modal_reference(const vm_mesh *m, const double *r, const vm_flow_
         for (int e = 0; e < ne; e++) {
             const int a = m->edges[2 * e], b = m->edges[2 * e + 1];
             for (int i = 0; i < n; i++)
-                beta[i] = gsl_matrix_get(Q, (size_t)a, (size_t)i) - gsl_matrix_get(Q, (size_t)b, (size_t)i);
+                beta[i] = gsl_matrix_get(Q, (size_t)a, (size_t)i) -
+                          gsl_matrix_get(Q, (size_t)b, (size_t)i);
             double sum = 0;
             for (int i = 0; i < n; i++) {
                 double row = 0;
@@ -455,11 +457,13 @@ static void test_invariants(void)
     const int n = m->n_nodes, ne = m->n_edges;
     vm_error err;
     /* Mirror k -> -k: symmetric resistances (by the mirror edge) and lambda. */
-    int *mirror_node = malloc(sizeof(int) * (size_t)n), *mirror_edge = malloc(sizeof(int) * (size_t)ne);
+    int *mirror_node = malloc(sizeof(int) * (size_t)n);
+    int *mirror_edge = malloc(sizeof(int) * (size_t)ne);
     for (int v = 0; v < n; v++)
         mirror_node[v] = vm_mesh_node(m, -m->lattice[2 * v], m->lattice[2 * v + 1]);
     for (int e = 0; e < ne; e++)
-        mirror_edge[e] = vm_mesh_edge(m, mirror_node[m->edges[2 * e]], mirror_node[m->edges[2 * e + 1]]);
+        mirror_edge[e] =
+            vm_mesh_edge(m, mirror_node[m->edges[2 * e]], mirror_node[m->edges[2 * e + 1]]);
     double *r = lognormal_r(m, 0.2, 0.8);
     for (int e = 0; e < ne; e++)
         if (mirror_edge[e] > e)
@@ -598,7 +602,8 @@ static void test_scaling_identity(void)
                 gsl_blas_dgemv(CblasNoTrans, 1.0, L, u, 0.0, y);
                 gsl_linalg_cholesky_svx(A, y);
                 for (int i = 0; i < n; i++)
-                    rhs += times[j] * lambda[(size_t)j * n + i] * (-gsl_vector_get(y, (size_t)i) / p.C) / p.Pp;
+                    rhs += times[j] * lambda[(size_t)j * n + i] *
+                           (-gsl_vector_get(y, (size_t)i) / p.C) / p.Pp;
             }
             printf("scaling identity: sum g dJ/dg + (1/Rp) dJ/d(1/Rp) = %.15e, t lambda . dP/dt "
                    "/ Pp = %.15e (sum of |terms| %.3e)\n", lhs, rhs, mag);

@@ -10,8 +10,9 @@
  *
  * the product of the edge's pressure drop in the forward flow (A^{-1} v = P - Pp) and in the
  * adjoint one. v(0) does not depend on g for either initial condition (L 1 = e_s / Rp), so
- * there is no start term (there is one for 1/Rp with the zero-pressure start). The adjoint is swept backwards once, from t_K to 0, jumping by
- * lambda_j / Pp at each t_j; the forward states at the quadrature nodes are stored.
+ * there is no start term (there is one for 1/Rp with the zero-pressure start). The adjoint
+ * is swept backwards once, from t_K to 0, jumping by lambda_j / Pp at each t_j; the forward
+ * states at the quadrature nodes are stored.
  *
  * Both propagations are Chebyshev series of exp(-tau M) in Y = I - (2/rho) M, as the
  * chebyshev integrator (same coefficients, same tail bound), streamed: the basis vectors
@@ -367,11 +368,11 @@ vm_status vm_flow_sensitivity_full(vm_flow *f, const vm_mesh *mesh, int n_times,
     const long nq = quad_layout(rho, n_times, times, n_pan, n_pt);
     if (nq < 0 || (double)nq * n > VM_ADJ_MAX_STORE) {
         s = vm_error_set(err, VM_ERR_INVALID,
-                            "flow sensitivity: t = %g is %.3g times the fastest decay time of "
-                            "this network (C Rc = %g): the quadrature would store more than "
-                            "%.0e values",
-                            times[n_times - 1], rho * times[n_times - 1], C * f->p.Rc,
-                            VM_ADJ_MAX_STORE);
+                         "flow sensitivity: t = %g is %.3g times the fastest decay time of "
+                         "this network (C Rc = %g): the quadrature would store more than "
+                         "%.0e values",
+                         times[n_times - 1], rho * times[n_times - 1], C * f->p.Rc,
+                         VM_ADJ_MAX_STORE);
         goto done;
     }
 
