@@ -105,11 +105,14 @@ static double *adjoint(const vm_mesh *m, const double *r, const vm_flow_params *
     return g;
 }
 
-/* Central difference of J along the relative conductance direction dir (g_e -> g_e (1 +
- * h dir_e)): estimates sum_e g_e dir_e dJ/dg_e. */
-static double fd_direction(const vm_mesh *m, const double *r, const vm_flow_params *p,
-                           int n_times, const double *times, const double *lambda,
-                           const double *dir, double h)
+/* Derivative of J along the relative conductance direction dir (g_e -> g_e (1 + eps dir_e)
+ * at eps = 0), i.e. sum_e g_e dir_e dJ/dg_e, by central differences D(h) extrapolated once
+ * (Richardson): (4 D(h/2) - D(h)) / 3 has truncation error O(h^4) (~1e-12 at h = 2e-3)
+ * and noise ~1.5 delta / h, delta the forward error in J. A plain central difference at
+ * h = 1e-4 has ~1e-8 truncation but noise 5 delta / h, which the zero-pressure start (its
+ * source spike Rc/Rp = 1000 multiplies the forward's error) makes ~1e-6 of small terms. */
+static double central(const vm_mesh *m, const double *r, const vm_flow_params *p, int n_times,
+                      const double *times, const double *lambda, const double *dir, double h)
 {
     const int ne = m->n_edges;
     double *rp = malloc(sizeof(double) * (size_t)ne), *rm = malloc(sizeof(double) * (size_t)ne);
@@ -122,6 +125,14 @@ static double fd_direction(const vm_mesh *m, const double *r, const vm_flow_para
     free(rp);
     free(rm);
     return (Jp - Jm) / (2 * h);
+}
+
+static double fd_direction(const vm_mesh *m, const double *r, const vm_flow_params *p,
+                           int n_times, const double *times, const double *lambda,
+                           const double *dir, double h)
+{
+    return (4 * central(m, r, p, n_times, times, lambda, dir, h / 2) -
+            central(m, r, p, n_times, times, lambda, dir, h)) / 3;
 }
 
 /* max(w, x) that keeps a NAN (fmax would drop it, and a NAN must fail a check). */
@@ -161,11 +172,7 @@ static double fd_check(const vm_mesh *m, const double *r, const vm_flow_params *
                        int n_dir, const char *label)
 {
     const int ne = m->n_edges;
-    /* Relative step on the conductance: the central difference's truncation error is
-     * ~h^2 (J'''/J') ~ 1e-8, its noise ~ (forward error ~1e-12) / h ~ 1e-8 (the
-     * zero-pressure start's source spike Rc/Rp = 1000 makes the forward error and the noise
-     * larger). */
-    const double h = 1e-4;
+    const double h = 2e-3; /* relative step on the conductance, see fd_direction */
     double worst = 0;
     double *dir = calloc((size_t)ne, sizeof(double));
     int edges[16];
@@ -481,6 +488,7 @@ static void test_invariants(void)
         double worst = 0;
         for (int e = 0; e < ne; e++)
             worst = worse(worst, fabs(grad[e] - grad[mirror_edge[e]]));
+        printf("mirror symmetry: max |grad - mirrored| / max |grad| = %.2e\n", worst / scale);
         CHECK(worst <= 1e-12 * scale, "mirror symmetry: %.3e (scale %.3e)", worst, scale);
 
         /* Superposition: one sweep over three times = three single-time adjoints. */
@@ -495,6 +503,8 @@ static void test_invariants(void)
         worst = 0;
         for (int e = 0; e < ne; e++)
             worst = worse(worst, fabs(grad[e] - sum[e]));
+        printf("superposition: max |sweep - sum of single-time| / max |grad| = %.2e\n",
+               worst / scale);
         CHECK(worst <= 1e-11 * scale, "superposition over times: %.3e (scale %.3e)", worst,
               scale);
         free(sum);
@@ -514,6 +524,7 @@ static void test_invariants(void)
             worst = 0;
             for (int e = 0; e < ne; e++)
                 worst = worse(worst, fabs(grad[e] - gb[e]));
+            printf("bdf2 flow at t = 3 vs fresh chebyshev flow: %.2e\n", worst / scale);
             CHECK(worst <= 1e-13 * scale, "bdf2 flow vs chebyshev flow: %.3e (scale %.3e)",
                   worst, scale);
             CHECK(vm_flow_time(f) == 3.0, "time moved to %g", vm_flow_time(f));
