@@ -12,6 +12,8 @@ model_sources = files(
   'model/newton.c',
   'model/lbfgs.c',
   'model/curvature.c',
+  'model/curvature_vjp.c',
+  'model/shape_adjoint.c',
 )
 
 io_sources = files(

@@ -12,6 +12,7 @@ test_programs = {
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
+  'adjoint' : 'test_adjoint.c',
   'field' : 'test_field.c',
   'extremes' : 'test_extremes.c',
   'inverse_forward' : 'test_inverse_forward.c',

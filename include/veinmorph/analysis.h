@@ -29,6 +29,16 @@ VM_API vm_surface vm_surface_from_mesh(const vm_mesh *mesh);
 VM_API vm_status vm_gaussian_curvature(const vm_surface *surf, const double *x, double *K,
                                        double *area, vm_error *err);
 
+/* The vector-Jacobian product of vm_gaussian_curvature: for an objective J(K) with dJ_dK
+ * (n_nodes) given, writes dJ_dx[3 v + c] = sum_i dJ_dK[i] dK_i / dx_{v,c} (3 n_nodes), from the
+ * analytic derivatives of the angles and areas (O(faces), nothing allocated). Boundary nodes
+ * (K = 0 whatever x is) contribute nothing, nor do nodes with dJ_dK = 0. Because K does not
+ * change under rigid motions, dJ_dx is orthogonal to them up to rounding. VM_ERR_NUMERIC when
+ * a contributing node has zero area or a face of zero area (no derivative) or dJ_dK is not
+ * finite. */
+VM_API vm_status vm_gaussian_curvature_vjp(const vm_surface *surf, const double *x,
+                                           const double *dJ_dK, double *dJ_dx, vm_error *err);
+
 /* Least-squares line K = slope * w + intercept and Pearson r over n points. */
 typedef struct vm_regression {
     double slope, intercept, r;

@@ -165,6 +165,59 @@ VM_API vm_status vm_shape_iterate(vm_shape *s, vm_error *err);
 VM_API vm_status vm_shape_test(const vm_shape *s);
 VM_API void vm_shape_get_report(const vm_shape *s, vm_shape_report *rep);
 
+/* ---------- derivatives of the equilibrium ---------- */
+
+/* What the last vm_shape_adjoint did. */
+typedef struct vm_shape_adjoint_report {
+    double residual;      /* |P (b - H a)|_2 / |P b|_2 at the returned adjoint a (recomputed,
+                             not CG's running value); P the projection off the rigid motions */
+    double rigid_removed; /* |b - P b|_2 / |b|_2: the part of dJ/dx along the rigid motions,
+                             which the projection removed (rounding for a rigid-invariant J) */
+    double grad_inf;      /* |grad E|_inf at the positions (<= gtol, else the call fails) */
+    double shift;         /* mu of the factored H + mu I that preconditions CG */
+    int n_factorizations; /* in this call: 0 when the factor held from the last call was for
+                             the same positions and rest lengths, failed tries included */
+    int cg_iterations;    /* preconditioned CG iterations, over all refinement passes */
+    int refinements;      /* CG passes on the recomputed residual (1 when the first sufficed) */
+    double factor_seconds, seconds; /* wall time in the factorisation, and in the call */
+} vm_shape_adjoint_report;
+
+/* The gradient of J(x*(rho)) with respect to the rest lengths rho, where x* is the shape's
+ * current positions, taken to be an equilibrium for its current rest lengths (gradient test
+ * |grad E|_inf <= gtol), and dJ_dx (3 n_nodes) is dJ/dx at x*. By the implicit function
+ * theorem on grad_x E(x*(rho), rho) = 0:
+ *   H a = P dJ_dx on the complement of the rigid motions (a orthogonal to them),
+ *   dJ_drest[e] = -a . d(grad E)/d rho_e = eps u_e . (a_j - a_k),
+ * with H the exact Hessian at x*, P the orthogonal projection off the six infinitesimal
+ * rigid motions at x* (J must be invariant under them, as a curvature objective is; dJ_dx is
+ * projected whatever it is, see rep.rigid_removed), and u_e = (x_j - x_k) / |x_j - x_k| for
+ * edge e = (j, k). Derivatives along the path through x* (the branch the solver followed),
+ * with the rigid placement of x* held fixed.
+ *
+ * The solve: one CHOLMOD factorisation of H + mu I (a shift mu ~ 1e-10 of the modulus, raised
+ * past the rotations' curvature; the workspace's own factor on a copy of the symbolic
+ * analysis, so the minimisers' factor and their next solve are untouched), then conjugate
+ * gradients on the projected system preconditioned by it, refined on the recomputed residual
+ * to |P (b - H a)| <= 1e-12 |P b| or until it stops falling. A second call at the same
+ * positions and rest lengths reuses the factor. dJ_drest (n_edges) is the caller's.
+ *
+ * Returns VM_OK; VM_ERR_INVALID when the positions are not an equilibrium (|grad E|_inf >
+ * gtol: relax first) or an argument is NULL; VM_ERR_NUMERIC when dJ_dx is not finite or the
+ * equilibrium is not stable: H + mu I is not positive definite for mu up to 1e-6 of the
+ * modulus, or CG meets non-positive curvature on the complement (a saddle, whose derivative
+ * the sheet would never follow); VM_WARN_NOT_CONVERGED, with dJ_drest written, when the
+ * residual stayed above 1e-8; VM_ERR_SOLVER / VM_ERR_NOMEM on a CHOLMOD failure. */
+VM_API vm_status vm_shape_adjoint(vm_shape *s, const double *dJ_dx, double *dJ_drest,
+                                  vm_error *err);
+/* The figures of the last vm_shape_adjoint call on s (zeros before the first). */
+VM_API void vm_shape_adjoint_get_report(const vm_shape *s, vm_shape_adjoint_report *rep);
+
+/* The chain through vm_rest_lengths: with rho_e = rho0 + (m/2)(w_j + w_k),
+ * dJ_dw[n] = (m/2) sum of dJ_drest[e] over the edges e at node n (n_nodes values, written;
+ * dJ_drest has n_edges). Does nothing when an argument is NULL. */
+VM_API void vm_rest_lengths_vjp(const vm_mesh *mesh, double m, const double *dJ_drest,
+                                double *dJ_dw);
+
 /* Effective thickness h = 2 sqrt(2 kappa / eps) (MODEL.md §4). */
 VM_API double vm_shape_thickness(double eps, double kappa);
 

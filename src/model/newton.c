@@ -548,3 +548,9 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
                         "degenerate",
                         mu, MAX_FACTOR_TRIES);
 }
+
+int vm_newton_factorize(cholmod_sparse *A, double beta[2], cholmod_factor *L,
+                        cholmod_common *cc)
+{
+    return factorize(A, beta, L, cc);
+}

@@ -111,6 +111,7 @@ void vm_shape_destroy(vm_shape *s)
         return;
     vm_newton_free(s);
     vm_lbfgs_free(s);
+    vm_adjoint_free(s);
     free(s->x);
     free(s->g);
     free(s->rest);

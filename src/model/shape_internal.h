@@ -49,6 +49,10 @@ struct vm_shape {
     vm_status eval_status; /* first failure inside the NLopt objective */
     vm_error eval_err;
     int stalls;            /* consecutive NLopt runs that did not lower the energy */
+
+    /* vm_shape_adjoint's workspace (shape_adjoint.c), made on its first call; it shares
+     * nothing with the minimisers' state, so an adjoint leaves their next solve unchanged. */
+    struct vm_adjoint_ws *adj;
 };
 
 double vm_inf_norm(const double *a, int n);
@@ -60,6 +64,13 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err);
 void vm_newton_free(vm_shape *s);
 void vm_newton_begin(vm_shape *s);
 vm_status vm_newton_iterate(vm_shape *s, vm_error *err);
+
+/* cholmod_factorize_p of A + beta[0] I into L, with CHOLMOD's OpenMP loops kept serial (the
+ * Newton solver's own factorisation call); returns cholmod_factorize_p's result. */
+int vm_newton_factorize(cholmod_sparse *A, double beta[2], cholmod_factor *L,
+                        cholmod_common *cc);
+
+void vm_adjoint_free(vm_shape *s);
 
 vm_status vm_lbfgs_init(vm_shape *s, vm_error *err);
 void vm_lbfgs_free(vm_shape *s);
