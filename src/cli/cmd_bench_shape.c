@@ -11,7 +11,12 @@
  *   each minimiser and a range of gtol: error of the curvature field, energy error,
  *   iterations, median time;
  * - a larger mesh (midline 101, half_rows 43) with the same design: time per time point of
- *   a warm series and peak RSS.
+ *   a warm series and peak RSS;
+ * - the exact gradient's cost along the same path (--only adjoint): at each output time
+ *   t = 1..T, the Newton solve from the previous time's shape against vm_shape_adjoint at
+ *   the converged shape for J = c . K (c random on the interior) and the curvature's
+ *   vector-Jacobian product; median times, their ratio, and the noise-free counts
+ *   (factorisations, CG iterations) with the adjoint's residual.
  *
  * The fluid is the fork_c flow solution from the flow module (design by vm_design_build
  * with designs/fork_c.ini's parameters, flow defaults as in experiments/default.ini). */
@@ -19,6 +24,8 @@
 #include "veinmorph/design.h"
 #include "veinmorph/flow.h"
 #include "veinmorph/shape.h"
+
+#include <stdint.h>
 
 #include <math.h>
 #include <stdio.h>
@@ -222,10 +229,121 @@ static int cold_solve(const vm_mesh *m, const vm_shape_params *p, double t, doub
     return rc;
 }
 
+/* The adjoint's cost beside the solve it differentiates, along the default run's path. */
+static int adjoint_bench(const vm_mesh *m, const vm_shape_params *p, int T)
+{
+    const int N = m->n_nodes, n = 3 * N;
+    vm_flow *flow = NULL;
+    vm_shape *s = NULL;
+    vm_error err;
+    const vm_surface surf = vm_surface_from_mesh(m);
+    double *c = malloc(sizeof(double) * N), *gx = malloc(sizeof(double) * n);
+    double *gr = malloc(sizeof(double) * m->n_edges);
+    double *ts = malloc(sizeof(double) * (T + 1)), *ta = malloc(sizeof(double) * (T + 1));
+    double *tv = malloc(sizeof(double) * (T + 1)), *ratio = malloc(sizeof(double) * (T + 1));
+    double *tf = malloc(sizeof(double) * (T + 1)), *tsf = malloc(sizeof(double) * (T + 1));
+    double *nfs = malloc(sizeof(double) * (T + 1));
+    int rc = 0, nf_solve = 0, nf_adj = 0, cg = 0, n_adj = 0;
+    double res_max = 0, first_call = 0;
+    uint64_t state = 12345;
+    for (int v = 0; v < N; v++) {
+        uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+        c[v] = m->boundary[v] ? 0.0 : (double)((z ^ (z >> 31)) >> 11) * 0x1.0p-53 - 0.5;
+    }
+    if (!c || !gx || !gr || !ts || !ta || !tv || !ratio || !tf || !tsf || !nfs || fork_c_flow(m, &flow, &err) != VM_OK ||
+        vm_shape_create(m, p, &s, &err) != VM_OK) {
+        fprintf(stderr, "bench shape: %s\n", c && gx && gr ? err.message : "out of memory");
+        rc = 1;
+        goto done;
+    }
+    for (int t = 0; t <= T; t++) {
+        vm_shape_report r;
+        if (vm_flow_advance(flow, t, &err) != VM_OK ||
+            vm_shape_set_fluid(s, vm_flow_relative_fluid(flow), &err) != VM_OK) {
+            fprintf(stderr, "bench shape: t = %d: %s\n", t, err.message);
+            rc = 1;
+            goto done;
+        }
+        double t0 = vm_clock_seconds();
+        const vm_status st = vm_shape_relax(s, &r, &err);
+        const double solve = vm_clock_seconds() - t0;
+        if (st < 0) {
+            fprintf(stderr, "bench shape: t = %d: %s\n", t, err.message);
+            rc = 1;
+            goto done;
+        }
+        if (t == 0)
+            continue; /* the flat sheet */
+        t0 = vm_clock_seconds();
+        if (vm_gaussian_curvature_vjp(&surf, vm_shape_positions(s), c, gx, &err) != VM_OK) {
+            fprintf(stderr, "bench shape: t = %d: %s\n", t, err.message);
+            rc = 1;
+            goto done;
+        }
+        const double vjp = vm_clock_seconds() - t0;
+        t0 = vm_clock_seconds();
+        const vm_status sa = vm_shape_adjoint(s, gx, gr, &err);
+        const double adj = vm_clock_seconds() - t0;
+        if (sa != VM_OK) {
+            printf("  t = %3d: adjoint refused (%s)\n", t, err.message);
+            continue;
+        }
+        vm_shape_adjoint_report ar;
+        vm_shape_adjoint_get_report(s, &ar);
+        if (n_adj == 0)
+            first_call = adj;
+        ts[n_adj] = solve;
+        ta[n_adj] = adj;
+        tv[n_adj] = vjp;
+        ratio[n_adj] = adj / solve;
+        tf[n_adj] = ar.factor_seconds;
+        nfs[n_adj] = r.n_factorizations;
+        tsf[n_adj] = r.n_factorizations ? r.factor_seconds / r.n_factorizations : 0.0;
+        n_adj++;
+        nf_solve += r.n_factorizations;
+        nf_adj += ar.n_factorizations;
+        cg += ar.cg_iterations;
+        res_max = fmax(res_max, ar.residual);
+    }
+    if (n_adj > 0) {
+        printf("adjoint along the path t = 1..%d (%d shapes; J = c . K, c random; gtol %g):\n"
+               "  newton solve from the previous shape: median %.2f ms; factorisations per "
+               "solve: mean %.2f, median %.0f\n"
+               "  vm_shape_adjoint: median %.2f ms (first call, with the workspace set-up, %.2f "
+               "ms); %.2f factorisations and %.2f CG iterations per call; largest relative "
+               "residual %.2e\n"
+               "  factorisation: median %.2f ms in the adjoint, %.2f ms in the solves\n"
+               "  curvature vjp: median %.3f ms\n"
+               "  ratio adjoint / solve: median %.2f (of the medians %.2f)\n",
+               T, n_adj, p->gtol, 1e3 * median(ts, n_adj), (double)nf_solve / n_adj,
+               median(nfs, n_adj), 1e3 * median(ta, n_adj), 1e3 * first_call, (double)nf_adj / n_adj,
+               (double)cg / n_adj, res_max, 1e3 * median(tf, n_adj), 1e3 * median(tsf, n_adj),
+               1e3 * median(tv, n_adj), median(ratio, n_adj),
+               median(ta, n_adj) / median(ts, n_adj));
+    }
+done:
+    vm_shape_destroy(s);
+    vm_flow_destroy(flow);
+    free(c);
+    free(gx);
+    free(gr);
+    free(ts);
+    free(ta);
+    free(tv);
+    free(ratio);
+    free(tf);
+    free(tsf);
+    free(nfs);
+    return rc;
+}
+
 static void usage(void)
 {
     printf("usage: veinmorph bench shape [--midline M] [--half-rows H] [--times T] "
-           "[--repeats R] [--big-times TB] [--only whole|variants|accuracy|big] [--no-lbfgs] "
+           "[--repeats R] [--big-times TB] [--only whole|variants|accuracy|big|adjoint] "
+           "[--no-lbfgs] "
            "[--factor supernodal|simplicial|auto] [--reuse 0|1|2] [--extrapolate 0|1] "
            "[--quick]\n"
            "  Prints solver figures for the sheet's shape on the fork_c flow (see the source "
@@ -315,8 +433,10 @@ int vm_cli_bench_shape(int argc, char **argv)
         return 2;
     }
     if (only && strcmp(only, "whole") != 0 && strcmp(only, "variants") != 0 &&
-        strcmp(only, "accuracy") != 0 && strcmp(only, "big") != 0) {
-        fprintf(stderr, "bench shape: --only %s is unknown (whole, variants, accuracy, big)\n",
+        strcmp(only, "accuracy") != 0 && strcmp(only, "big") != 0 &&
+        strcmp(only, "adjoint") != 0) {
+        fprintf(stderr,
+                "bench shape: --only %s is unknown (whole, variants, accuracy, big, adjoint)\n",
                 only);
         return 2;
     }
@@ -426,9 +546,13 @@ int vm_cli_bench_shape(int argc, char **argv)
         free(Kref);
         free(K);
     }
+
+    /* 4. The exact gradient's cost beside the solves, along the same path. */
+    if (!rc && PART("adjoint"))
+        rc = adjoint_bench(m, &def, T);
     vm_mesh_destroy(m);
 
-    /* 4. A larger mesh, same design and flow: time per output time of a warm series, and
+    /* 5. A larger mesh, same design and flow: time per output time of a warm series, and
      * peak memory. */
     if (!rc && PART("big") && !quick) {
         vm_mesh *big = NULL;
