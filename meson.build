@@ -2,7 +2,8 @@ project('veinmorph', 'c',
   version : '0.1.0',
   license : 'MIT',
   meson_version : '>= 0.63',
-  default_options : ['c_std=c11', 'warning_level=3', 'buildtype=release', 'b_ndebug=if-release'])
+  default_options : ['c_std=c11', 'warning_level=3', 'buildtype=release', 'b_ndebug=if-release',
+                     'pkgconfig.relocatable=true'])
 
 cc = meson.get_compiler('c')
 
@@ -35,6 +36,15 @@ conf.set_quoted('VM_VERSION_STRING', meson.project_version())
 configure_file(output : 'vm_config.h', configuration : conf)
 build_inc = include_directories('.')
 
+# The commit the program was built from, when the source is a git checkout (the CLI's
+# --version prints it; 'unknown' for a tarball). Refreshed at every build.
+git_h = vcs_tag(input : 'src/cli/vm_git.h.in', output : 'vm_git.h',
+  command : ['git', '-C', meson.project_source_root(), 'describe', '--always', '--dirty',
+             '--abbrev=12'],
+  fallback : 'unknown')
+
+subdir('include/veinmorph')
+
 # libFuzzer builds (fuzz/run.sh) instrument the library for coverage too.
 if get_option('fuzz')
   add_project_arguments('-fsanitize=fuzzer-no-link', language : 'c')
@@ -42,7 +52,25 @@ endif
 
 subdir('src')
 
-veinmorph_exe = executable('veinmorph', cli_sources,
+# For another meson project that takes veinmorph as a subproject:
+#   dependency('veinmorph') (with the wrap's [provide]) or subproject('veinmorph')
+#   .get_variable('veinmorph_dep'). Links the shared library, public headers only.
+veinmorph_dep = declare_dependency(link_with : libveinmorph_shared,
+  include_directories : include_directories('include'),
+  sources : version_h,
+  version : meson.project_version())
+meson.override_dependency('veinmorph', veinmorph_dep)
+
+# veinmorph.pc for programs built outside meson: cc $(pkg-config --cflags --libs veinmorph).
+# The dependencies are private (Requires.private / Libs.private): the public headers
+# include none of theirs, and only a static link needs them.
+pkg = import('pkgconfig')
+pkg.generate(libveinmorph_shared,
+  name : 'veinmorph',
+  description : 'Thin sheet fed by a vein network: flow, least-energy shape, curvature',
+  libraries_private : deps)
+
+veinmorph_exe = executable('veinmorph', cli_sources, git_h,
   include_directories : [inc, build_inc],
   link_with : libveinmorph,
   dependencies : deps,

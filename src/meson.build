@@ -1,6 +1,7 @@
 # Library sources by layer (see ARCHITECTURE in the README): model, io, pipeline.
 model_sources = files(
   'model/status.c',
+  'model/version.c',
   'model/clock.c',
   'model/mesh.c',
   'model/flow.c',
@@ -51,11 +52,30 @@ cli_sources = files(
   'cli/cmd_xdmf.c',
 )
 
-libveinmorph = static_library('veinmorph',
+# Built once, as position-independent objects (b_staticpic) with hidden visibility: the
+# CLI, the tests, the fuzz targets and the benchmarks link this archive (they reach internal
+# functions too); the installed libraries are made from the same objects.
+libveinmorph = static_library('veinmorph_internal',
   model_sources + io_sources + pipeline_sources,
   include_directories : [inc, build_inc],
   dependencies : deps,
   gnu_symbol_visibility : 'hidden',
+  pic : true,
+  install : false)
+
+# What another program links: a shared library that exports only the VM_API functions
+# (every other symbol stays hidden), and a static archive for static links.
+libveinmorph_shared = shared_library('veinmorph',
+  link_whole : libveinmorph,
+  dependencies : deps,
+  version : meson.project_version(),
+  soversion : meson.project_version().split('.')[0],
+  link_args : ['-Wl,--version-script=' + meson.current_source_dir() / 'veinmorph.map'],
+  link_depends : files('veinmorph.map'),
+  install : true)
+libveinmorph_static = static_library('veinmorph',
+  objects : libveinmorph.extract_all_objects(recursive : true),
+  dependencies : deps,
   install : true)
 
 # The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.

@@ -48,3 +48,13 @@ endif
 test('analysis', find_program('test_analysis.sh'),
   args : [meson.project_source_root(), veinmorph_exe.full_path()], depends : veinmorph_exe,
   suite : 'analysis', timeout : 240)
+
+# The installed library seen from outside: headers compile alone, libveinmorph.so exports
+# exactly the VM_API functions, and a program built with pkg-config alone (tests/consumer)
+# agrees with `veinmorph run` (needs pkg-config, nm, objdump and h5dump).
+test('install', find_program('bash'),
+  args : [files('test_install.sh'), meson.project_build_root(), meson.project_source_root(),
+          veinmorph_exe, get_option('pkgconfig.relocatable') ? 'true' : 'false',
+          get_option('b_sanitize')],
+  depends : [libveinmorph_shared, libveinmorph_static, veinmorph_exe],
+  suite : 'cli', timeout : 300)
