@@ -1,12 +1,12 @@
 # Benchmarks print figures; they never fail on a slow machine. Run: meson test -C build --benchmark
 bench_shape_exe = executable('bench_shape',
-  'bench_shape.c', cmd_bench_shape_source,
+  'bench_shape.c', cmd_bench_shape_source, cli_options_source, git_h,
   include_directories : [inc, build_inc],
   link_with : libveinmorph,
   dependencies : deps)
 benchmark('shape', bench_shape_exe, timeout : 1800)
 bench_flow_exe = executable('bench_flow',
-  'bench_flow.c', cmd_bench_flow_source,
+  'bench_flow.c', cmd_bench_flow_source, cli_options_source, git_h,
   include_directories : [inc, build_inc],
   link_with : libveinmorph,
   dependencies : deps)

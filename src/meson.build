@@ -78,6 +78,8 @@ libveinmorph_static = static_library('veinmorph',
   dependencies : deps,
   install : true)
 
+# The shared option conventions (getopt_long, --version), linked by the bench programs too.
+cli_options_source = files('cli/options.c')
 # The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.
 cmd_bench_shape_source = files('cli/cmd_bench_shape.c')
 # The flow benchmark's body, shared by `veinmorph bench flow` and bench/bench_flow.c.

@@ -159,8 +159,8 @@ sleep 1
 kill -INT "$pid"
 wait "$pid"
 rc=$?
-if [ "$rc" -eq 0 ] || [ "$rc" -ge 128 ]; then
-    bad "(b) exit status $rc after SIGINT (want 1: stopped, not killed, not success)"
+if [ "$rc" -ne 130 ]; then
+    bad "(b) exit status $rc after SIGINT (want 130: stopped on SIGINT, trials kept)"
 elif [ "$(complete_of seg.h5)" != 0 ]; then
     bad "(b) seg.h5: complete = $(complete_of seg.h5), want 0"
 elif ! grep -q '^stopped' seg.err; then

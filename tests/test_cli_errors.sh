@@ -29,7 +29,8 @@ complete_of() {
 }
 
 # expect_fail NAME "NEEDLE1|NEEDLE2..." veinmorph-args...: non-zero exit, one stderr line
-# holding every needle, and out.h5 absent or incomplete.
+# holding every needle, and out.h5 absent or incomplete. With want_rc=N set (as in
+# `want_rc=2 expect_fail ...`) the exit status must be N.
 expect_fail() {
     local name=$1 needles=$2
     shift 2
@@ -44,6 +45,10 @@ expect_fail() {
     fi
     if [ "$rc" -ge 128 ]; then
         bad "$name: killed by signal $((rc - 128)) (a crash, not an error exit)"
+        return
+    fi
+    if [ -n "${want_rc:-}" ] && [ "$rc" -ne "$want_rc" ]; then
+        bad "$name: exit $rc, want $want_rc: $(cat stderr.txt)"
         return
     fi
     if [ "$lines" -ne 1 ]; then
@@ -80,18 +85,19 @@ printf '%s\n' "$small" >small.ini
 if "$vm" run small.ini -o good.h5 --quiet 2>stderr.txt && [ "$(complete_of good.h5)" = 1 ] &&
     [ ! -s stderr.txt ]; then ok; else bad "small scene: did not run cleanly: $(cat stderr.txt)"; fi
 
-# ---- files
-expect_fail "missing scene" "missing.ini|cannot open|No such file" run missing.ini -o out.h5
+# ---- files: a missing or unreadable input is bad input (exit 2); an output that cannot be
+# written is a failed run (exit 1)
+want_rc=2 expect_fail "missing scene" "missing.ini|cannot open|No such file" run missing.ini -o out.h5
 mkdir folder.ini
-expect_fail "scene is a folder" "folder.ini|cannot read" run folder.ini -o out.h5
+want_rc=2 expect_fail "scene is a folder" "folder.ini|cannot read" run folder.ini -o out.h5
 printf '[design]\nfile = nowhere.ini\n' >nodesign.ini
-expect_fail "missing design file" "nodesign.ini:2|[design] file|nowhere.ini" run nodesign.ini -o out.h5
+want_rc=2 expect_fail "missing design file" "nodesign.ini:2|[design] file|nowhere.ini" run nodesign.ini -o out.h5
 printf '[mesh]\nmidline = 5\nhalf_rows = 2\n[design]\nfamily = explicit\nresistance_file = r.csv\n' >nores.ini
-expect_fail "missing resistance file" "nores.ini:6|resistance_file|r.csv" run nores.ini -o out.h5
+want_rc=2 expect_fail "missing resistance file" "nores.ini:6|resistance_file|r.csv" run nores.ini -o out.h5
 printf '[mechanics]\nfluid_field = w.csv\n' >nofield.ini
-expect_fail "missing field file" "nofield.ini:2|fluid_field|w.csv" run nofield.ini -o out.h5
-expect_fail "no output file" "no output file" run small.ini
-expect_fail "output in a missing folder" "no/such/folder/out.h5|No such file" run small.ini -o no/such/folder/out.h5
+want_rc=2 expect_fail "missing field file" "nofield.ini:2|fluid_field|w.csv" run nofield.ini -o out.h5
+want_rc=2 expect_fail "no output file" "no output file" run small.ini
+want_rc=1 expect_fail "output in a missing folder" "no/such/folder/out.h5|No such file" run small.ini -o no/such/folder/out.h5
 if [ -e no ]; then bad "missing folder: something was created"; else ok; fi
 expect_fail "output is a folder" "folder.ini" run small.ini -o folder.ini
 expect_fail "output on a full disk" "/dev/full" run small.ini -o /dev/full --quiet
@@ -147,6 +153,61 @@ expect_fail "--set not a number" "--set flow.dt=abc|not a number" run small.ini 
 expect_fail "--set unknown key" "--set flow.dtt=1|unknown key" run small.ini -o out.h5 --set flow.dtt=1
 expect_fail "--set malformed" "--set flowdt|SECTION.KEY=VALUE" run small.ini -o out.h5 --set flowdt
 expect_fail "unknown option" "unknown option --frobnicate" run small.ini --frobnicate
+
+# ---- command-line conventions (getopt_long in every command)
+# The spellings of an option's value all work and mean the same; "--" ends the options.
+rm -f o1.h5 o2.h5 o3.h5 -- -x.ini
+"$vm" run -q -oo1.h5 small.ini 2>conv.err && "$vm" run --output=o2.h5 --set=flow.t_end=2 -q \
+    small.ini 2>>conv.err && cp small.ini ./-x.ini && "$vm" run -q -o o3.h5 -- -x.ini 2>>conv.err
+if [ "$(complete_of o1.h5)" = 1 ] && [ "$(complete_of o2.h5)" = 1 ] && [ "$(complete_of o3.h5)" = 1 ] &&
+    [ ! -s conv.err ]; then ok; else bad "-oFILE / --output=FILE / --: $(cat conv.err)"; fi
+want_rc=2 expect_fail "-o - refused" "-o -|standard output" run small.ini -o -
+if [ -e ./- ]; then bad "-o -: a file named - was written"; else ok; fi
+want_rc=2 expect_fail "--output=- refused" "standard output" run small.ini --output=-
+want_rc=2 expect_fail "xdmf -o - refused" "standard output" xdmf good.h5 -o -
+want_rc=2 expect_fail "export-spice -o - refused" "standard output" export-spice small.ini -o -
+want_rc=2 expect_fail "option without its value" "-o needs a value" run small.ini -o
+want_rc=2 expect_fail "flag given a value" "--quiet takes no value" run small.ini -o out.h5 --quiet=1
+want_rc=2 expect_fail "two scenes" "one scene file at a time" run small.ini small.ini -o out.h5
+want_rc=2 expect_fail "-j not a number" "-j abc|not an integer|1 .. 1024" sweep x.ini -j abc
+want_rc=2 expect_fail "-j 0" "-j 0|out of range" sweep x.ini -j0
+want_rc=2 expect_fail "bench --midline abc" "--midline abc|not an integer" bench shape --midline abc
+want_rc=2 expect_fail "bench --midline 1" "--midline 1|out of range|2 .." bench shape --midline=1
+want_rc=2 expect_fail "bench --half-rows not below --midline" "--half-rows 9|--midline 9" bench shape \
+    --midline 9 --half-rows 9
+want_rc=2 expect_fail "bench --repeats 2x" "--repeats 2x|not an integer" bench flow --repeats 2x
+want_rc=2 expect_fail "bench --factor unknown" "--factor lu|allowed" bench shape --factor lu
+# Missing input files of the other commands: exit 2 as well.
+want_rc=2 expect_fail "sweep: missing sweep file" "nothere.ini" sweep nothere.ini -o out.h5
+want_rc=2 expect_fail "design: missing inverse file" "nothere.ini" design nothere.ini -o out.h5
+want_rc=2 expect_fail "info: missing result file" "nothere.h5" info nothere.h5
+want_rc=2 expect_fail "xdmf: missing result file" "nothere.h5" xdmf nothere.h5
+want_rc=2 expect_fail "export-spice: missing scene" "nothere.ini" export-spice nothere.ini -o n.cir
+# -V and --version, alone and after every command: one line naming the version.
+want=$("$vm" --version)
+for cmd in "" run sweep design info xdmf export-spice bench "bench flow" "bench shape"; do
+    for flag in -V --version; do
+        # shellcheck disable=SC2086
+        got=$("$vm" $cmd $flag 2>&1)
+        if [ "$?" -eq 0 ] && [ "$got" = "$want" ] && echo "$got" | grep -qE '^veinmorph [0-9]+\.[0-9]+\.[0-9]+'; then
+            ok
+        else
+            bad "veinmorph $cmd $flag: '$got' (want '$want')"
+        fi
+    done
+done
+# info --json: valid JSON that says what the text says.
+if "$vm" info --json good.h5 >info.json 2>info.err &&
+    /usr/bin/python3 -c '
+import json, sys
+d = json.load(open("info.json"))
+assert d["file"] == "good.h5" and d["complete"] is True, d["complete"]
+assert d["attributes"]["mesh.midline"] == 5 and d["attributes"]["flow.t_end"] == 2
+paths = {o["path"]: o for o in d["objects"]}
+assert paths["/flow/relative_fluid"]["type"] == "dataset"
+assert paths["/flow/relative_fluid"]["shape"] == [3, 19], paths["/flow/relative_fluid"]
+assert paths["/mesh"]["type"] == "group" and paths["/mesh"]["attributes"]["source"] >= 0
+' 2>json.err; then ok; else bad "info --json: $(cat info.err json.err)"; fi
 
 # ---- designs
 printf '%s\n[design]\nfamily = explicit\nmajor = 0,0-0,1 2,0-2,1 9,9-9,10\n' "$small" >offmesh.ini
@@ -228,13 +289,22 @@ for sig in INT TERM; do
     last=$(tail -n 1 run.err)
     c=$(complete_of out.h5)
     n=$(h5dump -H -d /flow/time out.h5 2>/dev/null | sed -n 's/.*DATASPACE *SIMPLE { ( \([0-9]*\) ).*/\1/p')
-    if [ "$rc" -ne 0 ] && [ "$rc" -lt 128 ] && [ "$c" = 0 ] && [ "${n:-0}" -ge 1 ] &&
+    # A clean stop on request exits 128 + the signal (130 SIGINT, 143 SIGTERM), as a shell
+    # reports a process the signal ended; the file is valid and marked incomplete.
+    want=$((128 + $(kill -l $sig)))
+    if [ "$rc" -eq "$want" ] && [ "$c" = 0 ] && [ "${n:-0}" -ge 1 ] &&
         echo "$last" | grep -q "interrupted after t = .* output times kept"; then
         ok
     else
-        bad "SIG$sig: exit $rc, complete '$c', $n times, last line '$last'"
+        bad "SIG$sig: exit $rc (want $want), complete '$c', $n times, last line '$last'"
     fi
 done
+# info --json of the stopped run: valid JSON saying it is incomplete.
+if "$vm" info --json out.h5 | /usr/bin/python3 -c '
+import json, sys
+d = json.load(sys.stdin)
+assert d["complete"] is False and d["attributes"]["complete"] == 0
+'; then ok; else bad "info --json of an interrupted run"; fi
 # A second signal ends the process at once (killed by the signal, not a clean exit).
 # An output time that takes seconds (a 2791-node sheet), so the second signal comes while
 # the run is still finishing the time it was in.
@@ -247,7 +317,13 @@ sleep 0.3 # two signals pending at once would merge into one
 kill -s INT $pid
 wait $pid
 rc=$?
-if [ "$rc" -eq 130 ] && [ "$(complete_of out.h5)" != 1 ]; then ok; else bad "second SIGINT: exit $rc"; fi
+# Exit 130 either way; what tells the two apart is the clean stop's last line, which a
+# process ended by the second signal never prints.
+if [ "$rc" -eq 130 ] && [ "$(complete_of out.h5)" != 1 ] && ! grep -q "interrupted after" run.err; then
+    ok
+else
+    bad "second SIGINT: exit $rc, last line '$(tail -n 1 run.err)'"
+fi
 
 # A sweep stopped by SIGINT: the file stays valid, the root and the stopped case are marked
 # incomplete, and the case keeps the output times it finished.
@@ -277,7 +353,7 @@ for g in slow_Rp=0.001 slow_Rp=0.01; do
     if [ "$c" = 0 ] && [ "${n:-0}" -ge 1 ]; then stopped_seen=1; fi
     if [ "$c" = 1 ] && [ "${n:-0}" != 401 ]; then cases_ok=0; fi
 done
-if [ "$rc" -ge 1 ] && [ "$rc" -lt 128 ] && [ "$(complete_of sweep.h5)" = 0 ] && [ "$cases_ok" = 1 ] &&
+if [ "$rc" -eq 130 ] && [ "$(complete_of sweep.h5)" = 0 ] && [ "$cases_ok" = 1 ] &&
     [ "$stopped_seen" = 1 ] && ! grep -q warning run.err; then ok; else bad "sweep SIGINT: exit $rc, root $(complete_of sweep.h5), cases ok $cases_ok, stopped case seen $stopped_seen"; fi
 
 echo "test_cli_errors: $passed passed, $failed failed"

@@ -8,12 +8,20 @@
 
 #include "veinmorph/status.h"
 
-/* Exit codes: 0 success, 1 the run failed, 2 bad usage or input. */
+/* Exit codes: 0 success, 1 the run failed, 2 bad usage or input (a missing or unreadable
+ * input file too), 128 + N stopped by signal N (130 SIGINT, 143 SIGTERM; the file is valid
+ * and marked incomplete). */
 enum { VM_EXIT_OK = 0, VM_EXIT_FAILED = 1, VM_EXIT_USAGE = 2 };
 
 /* Prints "veinmorph: MESSAGE" (one line) to stderr and returns the exit code that fits
- * the status: VM_EXIT_USAGE for bad input, VM_EXIT_FAILED otherwise. */
+ * the status: VM_EXIT_USAGE for bad input, 128 + the signal for a run stopped by
+ * vm_cli_stop_on_signals' handler (VM_ERR_INTERRUPTED), VM_EXIT_FAILED otherwise. */
 int vm_cli_fail(const vm_error *err);
+
+/* As vm_cli_fail for the error of loading an input file (scene, sweep, inverse-design,
+ * result file): every failure but running out of memory is bad input, VM_EXIT_USAGE, a
+ * missing or unreadable file included. */
+int vm_cli_fail_input(const vm_error *err);
 
 /* Prints "veinmorph CMD: message" for a usage problem and returns VM_EXIT_USAGE. */
 int vm_cli_usage(const char *cmd, const char *fmt, ...) VM_PRINTF(2, 3);
@@ -23,22 +31,51 @@ int vm_cli_usage(const char *cmd, const char *fmt, ...) VM_PRINTF(2, 3);
  * second one ends the process at once with the signal's default action. */
 volatile sig_atomic_t *vm_cli_stop_on_signals(void);
 
-/* The options shared by run, sweep and design: one input file, -o/--output FILE,
- * --set SECTION.KEY=VALUE (repeatable, also --set=...), -q/--quiet, -h/--help, and where
- * `allow` says so -j/--threads N (1 .. 1024) and --resume. */
+/* The exit code of a run stopped on request: 128 + the signal that asked (130 for SIGINT,
+ * 143 for SIGTERM), VM_EXIT_FAILED when no signal came. */
+int vm_cli_stopped_exit(void);
+
+/* Prints "veinmorph VERSION (git COMMIT)" (the commit when the build knew it) to stdout;
+ * returns VM_EXIT_OK. For -V/--version of every command. */
+int vm_cli_version(void);
+
+/* getopt_long with the house's messages. Call vm_cli_getopt_begin before the first
+ * vm_cli_next_option of a command; argv[0] is the command's name, options and operands
+ * may mix, "--" ends the options. Returns getopt_long's value, -1 at the end (operands
+ * from optind), or VM_CLI_BAD_OPTION after printing one usage line for an unknown option,
+ * a missing value or a value given to a flag. shortopts must start with ':'. */
+struct option;
+void vm_cli_getopt_begin(void);
+int vm_cli_next_option(const char *cmd, int argc, char **argv, const char *shortopts,
+                       const struct option *longopts);
+enum { VM_CLI_BAD_OPTION = -2 };
+
+/* Checks that `text`, the value of option `opt`, is a whole number in [lo, hi] and stores
+ * it; returns VM_CLI_PARSED or, after one usage line, VM_EXIT_USAGE. */
+int vm_cli_int(const char *cmd, const char *opt, const char *text, long lo, long hi, int *out);
+
+/* Refuses "-" (standard output: the commands write HDF5 or other files by name) and the
+ * empty name as the value of output option `opt`; VM_CLI_PARSED or VM_EXIT_USAGE. */
+int vm_cli_output_name(const char *cmd, const char *opt, const char *name);
+
+/* The options shared by run, sweep and design: one input file, -o/--output FILE
+ * (-oFILE, --output=FILE), --set SECTION.KEY=VALUE (repeatable, also --set=...),
+ * -q/--quiet, -h/--help, -V/--version, and where `allow` says so -j/--threads N
+ * (1 .. 1024) and --resume. */
 typedef struct vm_cli_options {
     const char *input;   /* the one positional argument */
     const char *output;  /* NULL when not given */
     const char **sets;   /* n_sets override strings (pointers into argv) */
     int n_sets;
     int threads;         /* 1 unless given */
-    int quiet, resume, help;
+    int quiet, resume, help, version;
 } vm_cli_options;
 enum { VM_CLI_THREADS = 1u, VM_CLI_RESUME = 2u };
-/* Returned by vm_cli_parse when the arguments are good (or --help was asked for). */
+/* Returned by vm_cli_parse when the arguments are good (or --help or --version was asked
+ * for: o->help, o->version). */
 enum { VM_CLI_PARSED = -1 };
 
-/* Parses argv into o. Returns VM_CLI_PARSED, or an exit code after printing one usage line
+/* Parses argv (argv[0] the command's name) into o. Returns VM_CLI_PARSED, or an exit code after printing one usage line
  * ("veinmorph CMD: ..."; `what` names the input, e.g. "scene file"). Always release o with
  * vm_cli_options_free. */
 int vm_cli_parse(const char *cmd, const char *what, unsigned allow, int argc, char **argv,

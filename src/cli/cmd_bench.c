@@ -17,15 +17,17 @@ static const char bench_help[] =
 
 int vm_cli_bench(int argc, char **argv)
 {
-    if (argc < 1 || strcmp(argv[0], "--help") == 0 || strcmp(argv[0], "-h") == 0) {
-        fputs(bench_help, argc < 1 ? stderr : stdout);
-        return argc < 1 ? VM_EXIT_USAGE : VM_EXIT_OK;
+    if (argc < 2 || strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0) {
+        fputs(bench_help, argc < 2 ? stderr : stdout);
+        return argc < 2 ? VM_EXIT_USAGE : VM_EXIT_OK;
     }
+    if (strcmp(argv[1], "--version") == 0 || strcmp(argv[1], "-V") == 0)
+        return vm_cli_version();
     /* The benchmarks parse options from argv[1], as the standalone bench programs' mains
      * do: the benchmark's name stands in for the program name. */
-    if (strcmp(argv[0], "flow") == 0)
-        return vm_cli_bench_flow(argc, argv);
-    if (strcmp(argv[0], "shape") == 0)
-        return vm_cli_bench_shape(argc, argv);
-    return vm_cli_usage("bench", "unknown benchmark '%s' (allowed: flow, shape)", argv[0]);
+    if (strcmp(argv[1], "flow") == 0)
+        return vm_cli_bench_flow(argc - 1, argv + 1);
+    if (strcmp(argv[1], "shape") == 0)
+        return vm_cli_bench_shape(argc - 1, argv + 1);
+    return vm_cli_usage("bench", "unknown benchmark '%s' (allowed: flow, shape)", argv[1]);
 }

@@ -12,11 +12,13 @@
 #include "veinmorph/flow.h"
 #include "veinmorph/mesh.h"
 
+#include <getopt.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
+#include "cli/cli.h"
 #include "model/clock.h"
 
 int vm_cli_bench_flow(int argc, char **argv);
@@ -129,29 +131,42 @@ int vm_cli_bench_flow(int argc, char **argv)
 {
     const char *csv_path = "flow_bench.csv";
     int repeats = 5, T = 100, scaling = 1, accuracy = 1;
-    for (int a = 1; a < argc; a++) {
-        if (!strcmp(argv[a], "--csv") && a + 1 < argc)
-            csv_path = argv[++a];
-        else if (!strcmp(argv[a], "--repeats") && a + 1 < argc)
-            repeats = atoi(argv[++a]);
-        else if (!strcmp(argv[a], "--t-end") && a + 1 < argc)
-            T = atoi(argv[++a]);
-        else if (!strcmp(argv[a], "--no-scaling"))
-            scaling = 0;
-        else if (!strcmp(argv[a], "--scaling-only"))
-            accuracy = 0;
-        else if (!strcmp(argv[a], "--help") || !strcmp(argv[a], "-h")) {
+    enum { O_CSV = 256, O_REPEATS, O_T_END, O_NO_SCALING, O_SCALING_ONLY };
+    static const struct option longopts[] = {
+        {"help", no_argument, NULL, 'h'},
+        {"version", no_argument, NULL, 'V'},
+        {"csv", required_argument, NULL, O_CSV},
+        {"repeats", required_argument, NULL, O_REPEATS},
+        {"t-end", required_argument, NULL, O_T_END},
+        {"no-scaling", no_argument, NULL, O_NO_SCALING},
+        {"scaling-only", no_argument, NULL, O_SCALING_ONLY},
+        {NULL, 0, NULL, 0},
+    };
+    const char *cmd = "bench flow";
+    int c, code = VM_CLI_PARSED;
+    vm_cli_getopt_begin();
+    while (code == VM_CLI_PARSED && (c = vm_cli_next_option(cmd, argc, argv, ":hV", longopts)) != -1) {
+        switch (c) {
+        case 'h':
             fputs(usage, stdout);
-            return 0;
-        } else {
-            fprintf(stderr, "bench flow: unknown option '%s'\n%s", argv[a], usage);
-            return 2;
+            return VM_EXIT_OK;
+        case 'V':
+            return vm_cli_version();
+        case O_CSV:
+            code = vm_cli_output_name(cmd, "--csv", optarg);
+            csv_path = optarg;
+            break;
+        case O_REPEATS: code = vm_cli_int(cmd, "--repeats", optarg, 1, 1000, &repeats); break;
+        case O_T_END: code = vm_cli_int(cmd, "--t-end", optarg, 1, 1000000, &T); break;
+        case O_NO_SCALING: scaling = 0; break;
+        case O_SCALING_ONLY: accuracy = 0; break;
+        default: return VM_EXIT_USAGE;
         }
     }
-    if (repeats < 1 || T < 1) {
-        fprintf(stderr, "bench flow: --repeats and --t-end must be >= 1\n");
-        return 2;
-    }
+    if (code != VM_CLI_PARSED)
+        return code;
+    if (optind < argc)
+        return vm_cli_usage(cmd, "takes no operand (got %s; see --help)", argv[optind]);
     FILE *csv = fopen(csv_path, "w");
     if (!csv) {
         fprintf(stderr, "bench flow: cannot write '%s'\n", csv_path);

@@ -20,11 +20,13 @@
 #include "veinmorph/flow.h"
 #include "veinmorph/shape.h"
 
+#include <getopt.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
+#include "cli/cli.h"
 #include "model/clock.h"
 
 int vm_cli_bench_shape(int argc, char **argv);
@@ -271,40 +273,72 @@ int vm_cli_bench_shape(int argc, char **argv)
     int M = 37, H = 16, T = 100, R = 3, TB = 10, quick = 0, lbfgs = 1;
     const char *only = NULL;
     vm_shape_params def = vm_shape_params_default();
-    for (int a = 1; a < argc; a++) {
-        if (strcmp(argv[a], "--midline") == 0 && a + 1 < argc)
-            M = atoi(argv[++a]);
-        else if (strcmp(argv[a], "--half-rows") == 0 && a + 1 < argc)
-            H = atoi(argv[++a]);
-        else if (strcmp(argv[a], "--times") == 0 && a + 1 < argc)
-            T = atoi(argv[++a]);
-        else if (strcmp(argv[a], "--repeats") == 0 && a + 1 < argc)
-            R = atoi(argv[++a]);
-        else if (strcmp(argv[a], "--big-times") == 0 && a + 1 < argc)
-            TB = atoi(argv[++a]);
-        else if (strcmp(argv[a], "--only") == 0 && a + 1 < argc)
-            only = argv[++a];
-        else if (strcmp(argv[a], "--factor") == 0 && a + 1 < argc) {
-            const char *f = argv[++a];
-            def.factor = strcmp(f, "simplicial") == 0   ? VM_FACTOR_SIMPLICIAL
-                         : strcmp(f, "supernodal") == 0 ? VM_FACTOR_SUPERNODAL
-                                                        : VM_FACTOR_AUTO;
-        } else if (strcmp(argv[a], "--reuse") == 0 && a + 1 < argc)
-            def.reuse_factor = atoi(argv[++a]);
-        else if (strcmp(argv[a], "--extrapolate") == 0 && a + 1 < argc)
-            def.extrapolate = atoi(argv[++a]);
-        else if (strcmp(argv[a], "--no-lbfgs") == 0)
-            lbfgs = 0;
-        else if (strcmp(argv[a], "--quick") == 0)
-            quick = 1;
-        else if (strcmp(argv[a], "--help") == 0) {
+    enum { O_MIDLINE = 256, O_HALF, O_TIMES, O_REPEATS, O_BIG, O_ONLY, O_FACTOR, O_REUSE,
+           O_EXTRA, O_NO_LBFGS, O_QUICK };
+    static const struct option longopts[] = {
+        {"help", no_argument, NULL, 'h'},
+        {"version", no_argument, NULL, 'V'},
+        {"midline", required_argument, NULL, O_MIDLINE},
+        {"half-rows", required_argument, NULL, O_HALF},
+        {"times", required_argument, NULL, O_TIMES},
+        {"repeats", required_argument, NULL, O_REPEATS},
+        {"big-times", required_argument, NULL, O_BIG},
+        {"only", required_argument, NULL, O_ONLY},
+        {"factor", required_argument, NULL, O_FACTOR},
+        {"reuse", required_argument, NULL, O_REUSE},
+        {"extrapolate", required_argument, NULL, O_EXTRA},
+        {"no-lbfgs", no_argument, NULL, O_NO_LBFGS},
+        {"quick", no_argument, NULL, O_QUICK},
+        {NULL, 0, NULL, 0},
+    };
+    const char *cmd = "bench shape";
+    int c, code = VM_CLI_PARSED;
+    vm_cli_getopt_begin();
+    while (code == VM_CLI_PARSED && (c = vm_cli_next_option(cmd, argc, argv, ":hV", longopts)) != -1) {
+        switch (c) {
+        case 'h':
             usage();
-            return 0;
-        } else {
-            fprintf(stderr, "bench shape: unknown argument '%s' (try --help)\n", argv[a]);
-            return 2;
+            return VM_EXIT_OK;
+        case 'V':
+            return vm_cli_version();
+        case O_MIDLINE: code = vm_cli_int(cmd, "--midline", optarg, 2, 100000, &M); break;
+        case O_HALF: code = vm_cli_int(cmd, "--half-rows", optarg, 0, 100000, &H); break;
+        case O_TIMES: code = vm_cli_int(cmd, "--times", optarg, 1, 1000000, &T); break;
+        case O_REPEATS: code = vm_cli_int(cmd, "--repeats", optarg, 1, 1000, &R); break;
+        case O_BIG: code = vm_cli_int(cmd, "--big-times", optarg, 1, 1000000, &TB); break;
+        case O_ONLY:
+            only = optarg;
+            if (strcmp(only, "whole") != 0 && strcmp(only, "variants") != 0 &&
+                strcmp(only, "accuracy") != 0 && strcmp(only, "big") != 0)
+                code = vm_cli_usage(cmd, "--only %s: unknown part (allowed: whole, variants, "
+                                    "accuracy, big)", only);
+            break;
+        case O_FACTOR:
+            if (strcmp(optarg, "simplicial") == 0)
+                def.factor = VM_FACTOR_SIMPLICIAL;
+            else if (strcmp(optarg, "supernodal") == 0)
+                def.factor = VM_FACTOR_SUPERNODAL;
+            else if (strcmp(optarg, "auto") == 0)
+                def.factor = VM_FACTOR_AUTO;
+            else
+                code = vm_cli_usage(cmd, "--factor %s: unknown (allowed: supernodal, "
+                                    "simplicial, auto)", optarg);
+            break;
+        case O_REUSE: code = vm_cli_int(cmd, "--reuse", optarg, 0, 2, &def.reuse_factor); break;
+        case O_EXTRA:
+            code = vm_cli_int(cmd, "--extrapolate", optarg, 0, 1, &def.extrapolate);
+            break;
+        case O_NO_LBFGS: lbfgs = 0; break;
+        case O_QUICK: quick = 1; break;
+        default: return VM_EXIT_USAGE;
         }
     }
+    if (code != VM_CLI_PARSED)
+        return code;
+    if (optind < argc)
+        return vm_cli_usage(cmd, "takes no operand (got %s; see --help)", argv[optind]);
+    if (H >= M)
+        return vm_cli_usage(cmd, "--half-rows %d: must be below --midline %d", H, M);
     if (quick) {
         T = T < 20 ? T : 20;
         R = 1;
@@ -312,12 +346,6 @@ int vm_cli_bench_shape(int argc, char **argv)
     }
     if (T < 1 || R < 1 || TB < 1) {
         fprintf(stderr, "bench shape: --times, --repeats and --big-times must be >= 1\n");
-        return 2;
-    }
-    if (only && strcmp(only, "whole") != 0 && strcmp(only, "variants") != 0 &&
-        strcmp(only, "accuracy") != 0 && strcmp(only, "big") != 0) {
-        fprintf(stderr, "bench shape: --only %s is unknown (whole, variants, accuracy, big)\n",
-                only);
         return 2;
     }
 #define PART(name) (!only || strcmp(only, name) == 0)

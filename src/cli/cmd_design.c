@@ -37,7 +37,8 @@ static const char design_help[] =
     "LN_COBYLA, ...), max_evals (per start), max_time (s), starts, seed, cache,\n"
     "xtol_rel, initial_step, warm_every; [bounds] PARAM = LO HI; [output] file, forward.\n"
     "\n"
-    "Exit status: 0 success, 1 failed or stopped, 2 bad usage or input.\n";
+    "Exit status: 0 success, 1 failed, 2 bad usage or input (a missing file too), 130\n"
+    "(SIGINT) or 143 (SIGTERM) stopped: the trials and the best layout so far are kept.\n";
 
 typedef struct progress {
     int quiet, tty;
@@ -76,13 +77,17 @@ int vm_cli_design(int argc, char **argv)
         fputs(design_help, stdout);
         goto done;
     }
+    if (o.version) {
+        code = vm_cli_version();
+        goto done;
+    }
     const char *path = o.input, *out = o.output;
     const int quiet = o.quiet, threads = o.threads, resume = o.resume;
     vm_error err;
     vm_error_clear(&err);
     vm_inverse_config *cfg = NULL;
     if (vm_inverse_config_load(path, o.sets, o.n_sets, &cfg, &err) != VM_OK) {
-        code = vm_cli_fail(&err);
+        code = vm_cli_fail_input(&err);
         goto done;
     }
     if (!out)
@@ -119,7 +124,7 @@ int vm_cli_design(int argc, char **argv)
             fprintf(stderr, "wrote %s, %s, %s\n", out, sum.design_file, sum.scene_file);
         }
         if (st == VM_WARN_STOPPED)
-            code = VM_EXIT_FAILED;
+            code = vm_cli_stopped_exit();
     }
     vm_inverse_config_destroy(cfg);
 done:

@@ -1,6 +1,8 @@
 /* veinmorph export-spice: the scene's flow network as a SPICE netlist, so an independent
  * circuit simulator (ngspice) can check the flow. */
+#include <getopt.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "cli/cli.h"
@@ -18,34 +20,59 @@ static const char spice_help[] =
     "through Rp into the source node, initial conditions from flow.initial, and a\n"
     ".tran card to flow.t_end printing every flow.output_every. Run it with\n"
     "  ngspice -b NET.cir\n"
-    "and compare v(c<i>) / Pp with /flow/relative_fluid of a 'veinmorph run'.\n";
+    "and compare v(c<i>) / Pp with /flow/relative_fluid of a 'veinmorph run'.\n"
+    "\n"
+    "  -o, --output NET.cir  the netlist (required)\n"
+    "  --set S.K=VALUE       override a scene key (repeatable)\n"
+    "  -V, --version         the program version\n";
 
 int vm_cli_export_spice(int argc, char **argv)
 {
     const char *scene_path = NULL, *out = NULL;
-    const char *sets[64];
-    int n_set = 0;
-    for (int a = 0; a < argc; a++) {
-        if (strcmp(argv[a], "-h") == 0 || strcmp(argv[a], "--help") == 0) {
+    enum { OPT_SET = 256 };
+    static const struct option longopts[] = {
+        {"help", no_argument, NULL, 'h'},
+        {"version", no_argument, NULL, 'V'},
+        {"output", required_argument, NULL, 'o'},
+        {"set", required_argument, NULL, OPT_SET},
+        {NULL, 0, NULL, 0},
+    };
+    const char **sets = calloc((size_t)argc + 1, sizeof *sets);
+    if (!sets) {
+        fprintf(stderr, "veinmorph export-spice: out of memory for the arguments\n");
+        return VM_EXIT_FAILED;
+    }
+    int n_set = 0, c, code = VM_CLI_PARSED;
+    vm_cli_getopt_begin();
+    while (code == VM_CLI_PARSED &&
+           (c = vm_cli_next_option("export-spice", argc, argv, ":hVo:", longopts)) != -1) {
+        if (c == 'h') {
             fputs(spice_help, stdout);
-            return VM_EXIT_OK;
-        } else if ((strcmp(argv[a], "-o") == 0 || strcmp(argv[a], "--set") == 0) && a + 1 < argc) {
-            if (argv[a][1] == 'o')
-                out = argv[++a];
-            else if (n_set < 64)
-                sets[n_set++] = argv[++a];
-            else
-                return vm_cli_usage("export-spice", "at most 64 --set options");
-        } else if (argv[a][0] == '-') {
-            return vm_cli_usage("export-spice", "unknown option or missing value: %s", argv[a]);
-        } else if (!scene_path) {
-            scene_path = argv[a];
+            code = VM_EXIT_OK;
+        } else if (c == 'V') {
+            code = vm_cli_version();
+        } else if (c == 'o') {
+            code = vm_cli_output_name("export-spice", "-o", optarg);
+            out = optarg;
+        } else if (c == OPT_SET) {
+            sets[n_set++] = optarg;
         } else {
-            return vm_cli_usage("export-spice", "one scene file at a time");
+            code = VM_EXIT_USAGE;
         }
     }
-    if (!scene_path || !out)
-        return vm_cli_usage("export-spice", "needs SCENE.ini and -o NET.cir (see --help)");
+    for (int a = optind; code == VM_CLI_PARSED && a < argc; a++) {
+        if (!scene_path)
+            scene_path = argv[a];
+        else
+            code = vm_cli_usage("export-spice", "one scene file at a time (got %s and %s)",
+                                scene_path, argv[a]);
+    }
+    if (code == VM_CLI_PARSED && (!scene_path || !out))
+        code = vm_cli_usage("export-spice", "needs SCENE.ini and -o NET.cir (see --help)");
+    if (code != VM_CLI_PARSED) {
+        free(sets);
+        return code;
+    }
     vm_error err;
     vm_error_clear(&err);
     vm_scene *sc = NULL;
@@ -53,6 +80,7 @@ int vm_cli_export_spice(int argc, char **argv)
     vm_design *design = NULL;
     vm_flow_params fp;
     vm_status st = vm_scene_load(scene_path, sets, n_set, &sc, &err);
+    const int load_failed = st != VM_OK;
     if (st == VM_OK && sc->mechanics.fluid_field_file)
         st = vm_error_set(&err, VM_ERR_INVALID,
                           "%s: the scene prescribes its fluid field: it has no flow network",
@@ -69,5 +97,6 @@ int vm_cli_export_spice(int argc, char **argv)
     vm_design_destroy(design);
     vm_mesh_destroy(mesh);
     vm_scene_destroy(sc);
-    return st == VM_OK ? VM_EXIT_OK : vm_cli_fail(&err);
+    free(sets);
+    return st == VM_OK ? VM_EXIT_OK : load_failed ? vm_cli_fail_input(&err) : vm_cli_fail(&err);
 }

@@ -22,13 +22,15 @@ static const char run_help[] =
     "                        e.g. --set flow.t_end=50 --set design.ratio=100\n"
     "  -q, --quiet           no progress lines\n"
     "  -h, --help            this text and every scene key\n"
+    "  -V, --version         the program version\n"
     "\n"
     "The result file holds /mesh, /design, /flow, /shape and /regression (see the\n"
     "README); its root attribute 'complete' is 1 only when the run finished. Ctrl-C\n"
     "stops after the current output time and keeps what was computed (complete = 0);\n"
     "a second Ctrl-C ends at once.\n"
     "\n"
-    "Exit status: 0 success, 1 the run failed or was stopped, 2 bad usage or input.\n"
+    "Exit status: 0 success, 1 the run failed, 2 bad usage or input (a missing or\n"
+    "unreadable scene, design or field file too), 130 stopped by SIGINT, 143 by SIGTERM.\n"
     "\n"
     "Scene keys:\n";
 
@@ -67,6 +69,10 @@ int vm_cli_run(int argc, char **argv)
         vm_scene_print_keys(stdout);
         goto done;
     }
+    if (o.version) {
+        code = vm_cli_version();
+        goto done;
+    }
     const char *scene_path = o.input, *out = o.output;
     const int quiet = o.quiet;
 
@@ -74,7 +80,7 @@ int vm_cli_run(int argc, char **argv)
     vm_error_clear(&err);
     vm_scene *scene = NULL;
     if (vm_scene_load(scene_path, o.sets, o.n_sets, &scene, &err) != VM_OK) {
-        code = vm_cli_fail(&err);
+        code = vm_cli_fail_input(&err);
         goto done;
     }
     if (!out)

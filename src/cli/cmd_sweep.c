@@ -80,12 +80,16 @@ int vm_cli_sweep(int argc, char **argv)
         fputs(sweep_help, stdout);
         goto done;
     }
+    if (o.version) {
+        code = vm_cli_version();
+        goto done;
+    }
     const char *path = o.input, *out = o.output;
     const int quiet = o.quiet, threads = o.threads;
     vm_error err;
     vm_error_clear(&err);
     if (vm_sweep_load(path, &sw, &err) != VM_OK) {
-        code = vm_cli_fail(&err);
+        code = vm_cli_fail_input(&err);
         goto done;
     }
     if (!out)
@@ -104,9 +108,11 @@ int vm_cli_sweep(int argc, char **argv)
             if (!view.has_output || view.has_output[c])
                 vm_cli_xdmf_beside(out, sw->cases[c].name);
     free(view.has_output);
-    if (st != VM_OK)
+    if (st != VM_OK) {
         code = vm_cli_fail(&err);
-    else if (!quiet)
+        if (*stop_requested) /* stopped on request, whichever case reported first */
+            code = vm_cli_stopped_exit();
+    } else if (!quiet)
         fprintf(stderr, "wrote %s and an .xmf per case\n", out);
 done:
     vm_sweep_destroy(sw);

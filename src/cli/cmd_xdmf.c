@@ -1,5 +1,6 @@
 /* veinmorph xdmf: writes the XDMF index of a result file (one .xmf per run or sweep case)
  * so ParaView or VisIt open the shapes over time with the fluid and curvature fields. */
+#include <getopt.h>
 #include <hdf5.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -19,7 +20,8 @@ static const char xdmf_help[] =
     "\n"
     "  -o VIEW.xmf   output file (default: OUT.xmf beside OUT.h5; for a sweep file,\n"
     "                OUT_CASE.xmf for each case)\n"
-    "  --case NAME   only this case of a sweep file\n";
+    "  --case NAME   only this case of a sweep file\n"
+    "  -V, --version the program version\n";
 
 /* Collects the names of root groups that hold a run (a mesh group). */
 typedef struct case_list {
@@ -81,21 +83,37 @@ int vm_cli_xdmf_beside(const char *h5, const char *case_name)
 int vm_cli_xdmf(int argc, char **argv)
 {
     const char *h5 = NULL, *out = NULL, *cs = NULL;
-    for (int a = 0; a < argc; a++) {
-        if (strcmp(argv[a], "--help") == 0 || strcmp(argv[a], "-h") == 0) {
+    enum { OPT_CASE = 256 };
+    static const struct option longopts[] = {
+        {"help", no_argument, NULL, 'h'},
+        {"version", no_argument, NULL, 'V'},
+        {"output", required_argument, NULL, 'o'},
+        {"case", required_argument, NULL, OPT_CASE},
+        {NULL, 0, NULL, 0},
+    };
+    int c;
+    vm_cli_getopt_begin();
+    while ((c = vm_cli_next_option("xdmf", argc, argv, ":hVo:", longopts)) != -1) {
+        if (c == 'h') {
             fputs(xdmf_help, stdout);
             return VM_EXIT_OK;
-        } else if (strcmp(argv[a], "-o") == 0 && a + 1 < argc) {
-            out = argv[++a];
-        } else if (strcmp(argv[a], "--case") == 0 && a + 1 < argc) {
-            cs = argv[++a];
-        } else if (argv[a][0] == '-') {
-            return vm_cli_usage("xdmf", "unknown option %s (see veinmorph xdmf --help)", argv[a]);
-        } else if (!h5) {
-            h5 = argv[a];
+        } else if (c == 'V') {
+            return vm_cli_version();
+        } else if (c == 'o') {
+            if (vm_cli_output_name("xdmf", "-o", optarg) != VM_CLI_PARSED)
+                return VM_EXIT_USAGE;
+            out = optarg;
+        } else if (c == OPT_CASE) {
+            cs = optarg;
         } else {
-            return vm_cli_usage("xdmf", "one result file, got %s and %s", h5, argv[a]);
+            return VM_EXIT_USAGE;
         }
+    }
+    for (int a = optind; a < argc; a++) {
+        if (!h5)
+            h5 = argv[a];
+        else
+            return vm_cli_usage("xdmf", "one result file, got %s and %s", h5, argv[a]);
     }
     if (!h5)
         return vm_cli_usage("xdmf", "name a result file (see veinmorph xdmf --help)");
@@ -110,7 +128,7 @@ int vm_cli_xdmf(int argc, char **argv)
     if (f < 0) {
         vm_error err;
         vm_error_set(&err, VM_ERR_IO, "%s: cannot open as HDF5", h5);
-        return vm_cli_fail(&err);
+        return vm_cli_fail_input(&err);
     }
     const int is_run = H5Lexists(f, "mesh", H5P_DEFAULT) > 0;
     case_list *cl = calloc(1, sizeof *cl);

@@ -2,12 +2,10 @@
  * one clear line on stderr with a non-zero exit. */
 #include <hdf5.h>
 #include <signal.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "cli/cli.h"
-#include "vm_config.h"
 
 static const char main_help[] =
     "usage: veinmorph COMMAND [ARGS...]\n"
@@ -20,21 +18,30 @@ static const char main_help[] =
     "commands:\n"
     "  run SCENE.ini [-o OUT.h5] [--set S.K=V ...] [--quiet]   run one scene\n"
     "  sweep SWEEP.ini [-o OUT.h5] [-j N] [--set S.K=V ...]     many scenes in parallel\n"
-    "  info OUT.h5                                            describe a result file\n"
+    "  info OUT.h5 [--json]                                   describe a result file\n"
     "  design INVERSE.ini [-o OUT.h5] [-j N] [--resume]       inverse design of the layout\n"
     "  xdmf OUT.h5 [-o VIEW.xmf] [--case NAME]                index it for ParaView/VisIt\n"
     "  export-spice SCENE.ini -o NET.cir                      the flow network as SPICE\n"
     "  bench flow|shape [options]                             error-versus-time tables\n"
     "\n"
     "  veinmorph COMMAND --help   options of one command\n"
-    "  veinmorph --version        the program version\n"
+    "  veinmorph -V, --version    the program version (also after any command)\n"
     "\n"
-    "Exit status: 0 success, 1 the run failed, 2 bad usage or input.\n";
+    "Options take the usual forms: -o OUT.h5, -oOUT.h5, --output OUT.h5, --output=OUT.h5;\n"
+    "-- ends the options.\n"
+    "\n"
+    "Exit status: 0 success, 1 the run failed, 2 bad usage or input (a missing input\n"
+    "file too), 130 or 143 stopped by SIGINT or SIGTERM (the file is kept, incomplete).\n";
 
-int vm_cli_fail(const vm_error *err)
+static void print_error(const vm_error *err)
 {
     fprintf(stderr, "veinmorph: %s\n",
             err && err->message[0] ? err->message : vm_strerror(err ? err->status : VM_ERR_INTERNAL));
+}
+
+int vm_cli_fail(const vm_error *err)
+{
+    print_error(err);
     if (!err)
         return VM_EXIT_FAILED;
     switch (err->status) {
@@ -42,23 +49,23 @@ int vm_cli_fail(const vm_error *err)
     case VM_ERR_PARSE:
     case VM_ERR_UNSTABLE:
         return VM_EXIT_USAGE;
+    case VM_ERR_INTERRUPTED:
+        return vm_cli_stopped_exit();
     default:
         return VM_EXIT_FAILED;
     }
 }
 
-int vm_cli_usage(const char *cmd, const char *fmt, ...)
+int vm_cli_fail_input(const vm_error *err)
 {
-    fprintf(stderr, "veinmorph %s: ", cmd);
-    va_list ap;
-    va_start(ap, fmt);
-    vfprintf(stderr, fmt, ap);
-    va_end(ap);
-    fputc('\n', stderr);
-    return VM_EXIT_USAGE;
+    print_error(err);
+    return err && (err->status == VM_ERR_NOMEM || err->status == VM_ERR_INTERNAL)
+               ? VM_EXIT_FAILED
+               : VM_EXIT_USAGE;
 }
 
-/* The process's one stop flag: signal handlers can reach nothing else. */
+/* The process's one stop flag, holding the signal that set it: signal handlers can reach
+ * nothing else. */
 static volatile sig_atomic_t stop_requested;
 
 static void on_stop_signal(int sig)
@@ -68,7 +75,12 @@ static void on_stop_signal(int sig)
         raise(sig);
         return;
     }
-    stop_requested = 1;
+    stop_requested = sig;
+}
+
+int vm_cli_stopped_exit(void)
+{
+    return stop_requested ? 128 + (int)stop_requested : VM_EXIT_FAILED;
 }
 
 volatile sig_atomic_t *vm_cli_stop_on_signals(void)
@@ -112,13 +124,12 @@ int main(int argc, char **argv)
         fputs(main_help, stdout);
         return VM_EXIT_OK;
     }
-    if (strcmp(argv[1], "--version") == 0) {
-        printf("veinmorph %s\n", VM_VERSION_STRING);
-        return VM_EXIT_OK;
-    }
+    if (strcmp(argv[1], "--version") == 0 || strcmp(argv[1], "-V") == 0)
+        return vm_cli_version();
+    /* Each command parses its argv as a program would, argv[0] being its name. */
     for (size_t c = 0; c < sizeof commands / sizeof commands[0]; c++)
         if (strcmp(argv[1], commands[c].name) == 0)
-            return commands[c].run(argc - 2, argv + 2);
+            return commands[c].run(argc - 1, argv + 1);
     fprintf(stderr, "veinmorph: unknown command '%s' (try 'veinmorph --help')\n", argv[1]);
     return VM_EXIT_USAGE;
 }
