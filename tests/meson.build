@@ -58,3 +58,8 @@ test('install', find_program('bash'),
           get_option('b_sanitize')],
   depends : [libveinmorph_shared, libveinmorph_static, veinmorph_exe],
   suite : 'cli', timeout : 300)
+
+# `veinmorph sweep --resume` after SIGINT and SIGKILL against an uninterrupted sweep, bit for
+# bit; refusals; progress lines (needs /usr/bin/python3 with h5py).
+test('cli_sweep', find_program('bash'), args : [files('test_cli_sweep.sh'), veinmorph_exe],
+  suite : 'cli', timeout : 300)

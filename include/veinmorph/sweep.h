@@ -21,6 +21,7 @@ typedef struct vm_sweep_progress {
     const char *message;           /* the failure's message ("" on success) */
     const vm_run_summary *summary;
     double elapsed;                /* wall seconds since the sweep started */
+    int resumed;                   /* 1: finished by an earlier run, kept (vm_sweep_resume) */
 } vm_sweep_progress;
 
 typedef struct vm_sweep_hooks {
@@ -39,5 +40,16 @@ typedef struct vm_sweep_hooks {
 VM_API vm_status vm_sweep_run(const vm_sweep *sweep, const char *const *overrides,
                               int n_overrides, const char *out_path, int threads,
                               const vm_sweep_hooks *hooks, vm_error *err);
+
+/* As vm_sweep_run, continuing the sweep that an earlier vm_sweep_run or vm_sweep_resume
+ * left in `out_path` (stopped, killed, or with failed cases): a case whose group says
+ * complete = 1 and holds its `sweep_summary` attribute (written, and flushed to disk, when
+ * the case finished) is kept as it is; every other case is run again from its start in a
+ * fresh group, so its data are those of an uninterrupted sweep. Refuses (VM_ERR_INVALID) a
+ * file that is not a sweep, has another number of cases, a case this sweep does not make,
+ * or other `overrides` (the root attribute `overrides`). A missing file starts the sweep. */
+VM_API vm_status vm_sweep_resume(const vm_sweep *sweep, const char *const *overrides,
+                                 int n_overrides, const char *out_path, int threads,
+                                 const vm_sweep_hooks *hooks, vm_error *err);
 
 #endif

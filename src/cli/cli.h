@@ -54,6 +54,12 @@ enum { VM_CLI_BAD_OPTION = -2 };
  * it; returns VM_CLI_PARSED or, after one usage line, VM_EXIT_USAGE. */
 int vm_cli_int(const char *cmd, const char *opt, const char *text, long lo, long hi, int *out);
 
+/* The progress lines' clock: "ELAPSED, ~LEFT left" where LEFT extrapolates the rate so far
+ * (elapsed / done, in any unit of work) to `total`; just "ELAPSED" before the first unit
+ * or after the last. With limit > 0 (a time budget in seconds) LEFT is at most what the
+ * budget leaves ("at most ... left"). */
+void vm_cli_eta(char *buf, size_t size, double elapsed, double done, double total, double limit);
+
 /* Refuses "-" (standard output: the commands write HDF5 or other files by name) and the
  * empty name as the value of output option `opt`; VM_CLI_PARSED or VM_EXIT_USAGE. */
 int vm_cli_output_name(const char *cmd, const char *opt, const char *name);

@@ -29,6 +29,7 @@ static const char design_help[] =
     "  --resume              continue the search logged in OUT.h5 (same file and keys)\n"
     "  -q, --quiet           no progress lines\n"
     "  -h, --help            this text\n"
+    "  -V, --version         the program version\n"
     "\n"
     "Inverse-design file sections: [scene] file; [target] source = preset|file|csv,\n"
     "preset = bowl|saddle|alternating, amplitude, periods, file, dataset, times, weights;\n"
@@ -43,6 +44,7 @@ static const char design_help[] =
 typedef struct progress {
     int quiet, tty;
     double last, best;
+    double total, max_time; /* evaluations at most (starts x max_evals), time budget (0: none) */
 } progress;
 
 static void on_trial(void *user, const vm_trial *t, long n_done)
@@ -53,9 +55,13 @@ static void on_trial(void *user, const vm_trial *t, long n_done)
     if (p->quiet || (!p->tty && t->elapsed - p->last < 5.0))
         return;
     p->last = t->elapsed;
-    fprintf(stderr, "%strial %ld (start %d, eval %d): objective %.4g, best %.4g  %.1f s%s",
-            p->tty ? "\r" : "", n_done, t->start, t->eval, t->res->objective, p->best,
-            t->elapsed, p->tty ? "   " : "\n");
+    /* The time left assumes every start uses all its evaluations: an upper estimate, as a
+     * start may converge sooner. */
+    char clock[96];
+    vm_cli_eta(clock, sizeof clock, t->elapsed, (double)n_done, p->total, p->max_time);
+    fprintf(stderr, "%strial %ld/%.0f (start %d, eval %d): objective %.4g, best %.4g  %s%s",
+            p->tty ? "\r" : "", n_done, p->total, t->start, t->eval, t->res->objective, p->best,
+            clock, p->tty ? "   " : "\n");
 }
 
 static void on_stage(void *user, const char *msg)
@@ -99,7 +105,11 @@ int vm_cli_design(int argc, char **argv)
         goto done;
     }
     volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
-    progress pr = {.quiet = quiet, .tty = isatty(STDERR_FILENO), .best = 1e300};
+    progress pr = {.quiet = quiet,
+                   .tty = isatty(STDERR_FILENO),
+                   .best = 1e300,
+                   .total = (double)cfg->search.n_starts * cfg->search.max_evals,
+                   .max_time = cfg->search.max_time};
     vm_inverse_hooks hooks = {
         .trial = on_trial, .stage = on_stage, .user = &pr, .stop = stop_requested};
     vm_inverse_summary sum;

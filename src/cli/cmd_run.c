@@ -54,7 +54,9 @@ static void print_progress(void *user, const vm_run_progress *p)
     if (p->shape_done)
         fprintf(stderr, "  shape: %d it%s", p->iterations,
                 p->converged ? "" : " NOT CONVERGED");
-    fprintf(stderr, "  %.1f s%s", p->elapsed, ps->tty && !last ? "   " : "\n");
+    char clock[96];
+    vm_cli_eta(clock, sizeof clock, p->elapsed, p->index + 1, p->n_outputs, 0);
+    fprintf(stderr, "  %s%s", clock, ps->tty && !last ? "   " : "\n");
 }
 
 int vm_cli_run(int argc, char **argv)

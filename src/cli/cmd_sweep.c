@@ -10,6 +10,7 @@
 
 static const char sweep_help[] =
     "usage: veinmorph sweep SWEEP.ini [-o OUT.h5] [-j THREADS] [--set S.K=V ...] [--quiet]\n"
+    "                       [--resume]\n"
     "\n"
     "Runs every case of a sweep file in parallel and writes one HDF5 file: a group per\n"
     "case, laid out like a 'veinmorph run' result, and /summary with one row per case\n"
@@ -27,15 +28,23 @@ static const char sweep_help[] =
     "  -o, --output OUT.h5   result file (default: SWEEP.h5 beside the working directory)\n"
     "  -j, --threads N       cases run at once (default 1)\n"
     "  --set S.K=VALUE       override a scene key in every case (repeatable)\n"
+    "  --resume              continue the sweep in OUT.h5 (same sweep file and --set):\n"
+    "                        finished cases are kept, the others run again from their\n"
+    "                        start; a missing OUT.h5 starts the sweep\n"
     "  -q, --quiet           no progress lines\n"
+    "  -h, --help            this text\n"
+    "  -V, --version         the program version\n"
     "\n"
     "Ctrl-C lets running cases stop after their current output time and keeps them\n"
-    "(the file is marked incomplete); a second Ctrl-C ends at once.\n"
-    "Exit status: 0 success, 1 a case failed or the sweep was stopped, 2 bad input.\n";
+    "(the file is marked incomplete); a second Ctrl-C ends at once. Every finished case\n"
+    "is on disk as it finishes, so --resume loses none of them, even after kill -9.\n"
+    "Exit status: 0 success, 1 a case failed, 2 bad usage or input (a missing file too),\n"
+    "130 (SIGINT) or 143 (SIGTERM) stopped.\n";
 
 typedef struct sweep_view {
     int quiet;
     unsigned char *has_output; /* per case: it wrote output times (so an XDMF index fits) */
+    int n_kept;                /* cases kept from an earlier run (--resume) */
 } sweep_view;
 
 static void print_case(void *user, const vm_sweep_progress *p)
@@ -43,16 +52,28 @@ static void print_case(void *user, const vm_sweep_progress *p)
     sweep_view *v = user;
     if (v->has_output && p->summary)
         v->has_output[p->index] = p->summary->n_outputs > 0;
+    if (p->resumed)
+        v->n_kept++;
     if (v->quiet)
         return;
-    if (p->status == VM_OK) {
-        const vm_run_summary *s = p->summary;
-        fprintf(stderr, "[%d/%d] %-14s tau %-8.4g peak r %-7.3f at t = %-5g %d/%d converged  %.1f s\n",
-                p->done, p->n_cases, p->name, s->tau, s->peak_r, s->peak_r_time, s->n_converged,
-                s->n_shapes, s->wall_total);
-    } else {
-        fprintf(stderr, "[%d/%d] %-14s FAILED: %s\n", p->done, p->n_cases, p->name, p->message);
+    const vm_run_summary *s = p->summary;
+    if (p->resumed) {
+        fprintf(stderr, "[%d/%d] %-14s kept: finished before (tau %.4g, %.1f s then)\n", p->done,
+                p->n_cases, p->name, s->tau, s->wall_total);
+        return;
     }
+    /* The time left extrapolates the cases run so far in this invocation. */
+    char clock[96];
+    vm_cli_eta(clock, sizeof clock, p->elapsed, p->done - v->n_kept, p->n_cases - v->n_kept, 0);
+    if (p->status == VM_OK)
+        fprintf(stderr,
+                "[%d/%d] %-14s tau %-8.4g peak r %-7.3f at t = %-5g %d/%d converged  %.1f s  "
+                "(sweep %s)\n",
+                p->done, p->n_cases, p->name, s->tau, s->peak_r, s->peak_r_time, s->n_converged,
+                s->n_shapes, s->wall_total, clock);
+    else
+        fprintf(stderr, "[%d/%d] %-14s FAILED: %s  (sweep %s)\n", p->done, p->n_cases, p->name,
+                p->message, clock);
 }
 
 /* SWEEP.ini -> SWEEP.h5 in the working directory. */
@@ -72,7 +93,7 @@ int vm_cli_sweep(int argc, char **argv)
     char *out_default = NULL;
     vm_sweep *sw = NULL;
     vm_cli_options o;
-    int code = vm_cli_parse("sweep", "sweep file", VM_CLI_THREADS, argc, argv, &o);
+    int code = vm_cli_parse("sweep", "sweep file", VM_CLI_THREADS | VM_CLI_RESUME, argc, argv, &o);
     if (code != VM_CLI_PARSED)
         goto done;
     code = VM_EXIT_OK;
@@ -102,7 +123,8 @@ int vm_cli_sweep(int argc, char **argv)
      * line per case that never started. */
     sweep_view view = {.quiet = quiet, .has_output = calloc((size_t)sw->n_cases, 1)};
     const vm_sweep_hooks hooks = {.case_done = print_case, .user = &view, .stop = stop_requested};
-    const vm_status st = vm_sweep_run(sw, o.sets, o.n_sets, out, threads, &hooks, &err);
+    const vm_status st = (o.resume ? vm_sweep_resume : vm_sweep_run)(sw, o.sets, o.n_sets, out,
+                                                                     threads, &hooks, &err);
     if (st == VM_OK || access(out, F_OK) == 0)
         for (int c = 0; c < sw->n_cases; c++)
             if (!view.has_output || view.has_output[c])

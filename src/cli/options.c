@@ -34,6 +34,36 @@ int vm_cli_version(void)
     return VM_EXIT_OK;
 }
 
+/* 42.0 s, 3 min 05 s, 2 h 07 min */
+static void format_duration(char *buf, size_t size, double s)
+{
+    if (!(s >= 0))
+        s = 0;
+    if (s < 100)
+        snprintf(buf, size, "%.1f s", s);
+    else if (s < 3600)
+        snprintf(buf, size, "%d min %02d s", (int)(s / 60), (int)fmod(s, 60));
+    else
+        snprintf(buf, size, "%d h %02d min", (int)(s / 3600), (int)fmod(s / 60, 60));
+}
+
+void vm_cli_eta(char *buf, size_t size, double elapsed, double done, double total,
+                double limit)
+{
+    char e[32], l[32];
+    format_duration(e, sizeof e, elapsed);
+    if (!(done > 0) || done >= total) {
+        snprintf(buf, size, "%s", e);
+        return;
+    }
+    double left = elapsed / done * (total - done);
+    const int capped = limit > 0 && left > limit - elapsed;
+    if (capped)
+        left = limit - elapsed;
+    format_duration(l, sizeof l, left);
+    snprintf(buf, size, "%s, %s%s left", e, capped ? "at most " : "~", l);
+}
+
 void vm_cli_getopt_begin(void)
 {
     optind = 0; /* glibc: 0 restarts the scan from argv[1] with fresh internal state */
