@@ -165,6 +165,8 @@ elif [ "$(complete_of seg.h5)" != 0 ]; then
     bad "(b) seg.h5: complete = $(complete_of seg.h5), want 0"
 elif ! grep -q '^stopped' seg.err; then
     bad "(b) no 'stopped' summary on stderr: $(tail -3 seg.err)"
+elif ! grep -qE '^trial [0-9]+/120 .* [0-9.]+ s, ~[0-9.]+ (s|min [0-9]+ s|h [0-9]+ min) left$' seg.err; then
+    bad "(b) no progress line with the time left (trial N/120 ... left): $(head -3 seg.err)"
 else
     if msg=$($py - <<'EOF' 2>&1
 import h5py, numpy as np

@@ -292,11 +292,14 @@ for sig in INT TERM; do
     # A clean stop on request exits 128 + the signal (130 SIGINT, 143 SIGTERM), as a shell
     # reports a process the signal ended; the file is valid and marked incomplete.
     want=$((128 + $(kill -l $sig)))
+    # The progress lines before it give the elapsed time and an estimate of the time left.
+    first=$(grep -m 1 '^t = ' run.err)
     if [ "$rc" -eq "$want" ] && [ "$c" = 0 ] && [ "${n:-0}" -ge 1 ] &&
+        echo "$first" | grep -qE '\[1/401\] .* [0-9.]+ s, ~[0-9.]+ (s|min [0-9]+ s|h [0-9]+ min) left$' &&
         echo "$last" | grep -q "interrupted after t = .* output times kept"; then
         ok
     else
-        bad "SIG$sig: exit $rc (want $want), complete '$c', $n times, last line '$last'"
+        bad "SIG$sig: exit $rc (want $want), complete '$c', $n times, first line '$first', last line '$last'"
     fi
 done
 # info --json of the stopped run: valid JSON saying it is incomplete.

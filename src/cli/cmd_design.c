@@ -107,6 +107,7 @@ int vm_cli_design(int argc, char **argv)
     volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
     progress pr = {.quiet = quiet,
                    .tty = isatty(STDERR_FILENO),
+                   .last = -1e300, /* a log gets the first trial's line at once */
                    .best = 1e300,
                    .total = (double)cfg->search.n_starts * cfg->search.max_evals,
                    .max_time = cfg->search.max_time};
