@@ -39,6 +39,8 @@ static void format_duration(char *buf, size_t size, double s)
 {
     if (!(s >= 0))
         s = 0;
+    if (s > 3.6e8) /* 100,000 h: an estimate that long says only "very long" */
+        s = 3.6e8;
     if (s < 100)
         snprintf(buf, size, "%.1f s", s);
     else if (s < 3600)
