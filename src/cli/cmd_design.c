@@ -29,6 +29,7 @@ static const char design_help[] =
     "  --resume              continue the search logged in OUT.h5 (same file and keys)\n"
     "  -q, --quiet           no progress lines\n"
     "  -h, --help            this text\n"
+    "  -V, --version         the program version\n"
     "\n"
     "Inverse-design file sections: [scene] file; [target] source = preset|file|csv,\n"
     "preset = bowl|saddle|alternating, amplitude, periods, file, dataset, times, weights;\n"
@@ -37,11 +38,13 @@ static const char design_help[] =
     "LN_COBYLA, ...), max_evals (per start), max_time (s), starts, seed, cache,\n"
     "xtol_rel, initial_step, warm_every; [bounds] PARAM = LO HI; [output] file, forward.\n"
     "\n"
-    "Exit status: 0 success, 1 failed or stopped, 2 bad usage or input.\n";
+    "Exit status: 0 success, 1 failed, 2 bad usage or input (a missing file too), 130\n"
+    "(SIGINT) or 143 (SIGTERM) stopped: the trials and the best layout so far are kept.\n";
 
 typedef struct progress {
     int quiet, tty;
     double last, best;
+    double total, max_time; /* evaluations at most (starts x max_evals), time budget (0: none) */
 } progress;
 
 static void on_trial(void *user, const vm_trial *t, long n_done)
@@ -52,9 +55,13 @@ static void on_trial(void *user, const vm_trial *t, long n_done)
     if (p->quiet || (!p->tty && t->elapsed - p->last < 5.0))
         return;
     p->last = t->elapsed;
-    fprintf(stderr, "%strial %ld (start %d, eval %d): objective %.4g, best %.4g  %.1f s%s",
-            p->tty ? "\r" : "", n_done, t->start, t->eval, t->res->objective, p->best,
-            t->elapsed, p->tty ? "   " : "\n");
+    /* The time left assumes every start uses all its evaluations: an upper estimate, as a
+     * start may converge sooner. */
+    char clock[96];
+    vm_cli_eta(clock, sizeof clock, t->elapsed, (double)n_done, p->total, p->max_time);
+    fprintf(stderr, "%strial %ld/%.0f (start %d, eval %d): objective %.4g, best %.4g  %s%s",
+            p->tty ? "\r" : "", n_done, p->total, t->start, t->eval, t->res->objective, p->best,
+            clock, p->tty ? "   " : "\n");
 }
 
 static void on_stage(void *user, const char *msg)
@@ -76,13 +83,17 @@ int vm_cli_design(int argc, char **argv)
         fputs(design_help, stdout);
         goto done;
     }
+    if (o.version) {
+        code = vm_cli_version();
+        goto done;
+    }
     const char *path = o.input, *out = o.output;
     const int quiet = o.quiet, threads = o.threads, resume = o.resume;
     vm_error err;
     vm_error_clear(&err);
     vm_inverse_config *cfg = NULL;
     if (vm_inverse_config_load(path, o.sets, o.n_sets, &cfg, &err) != VM_OK) {
-        code = vm_cli_fail(&err);
+        code = vm_cli_fail_input(&err);
         goto done;
     }
     if (!out)
@@ -94,7 +105,12 @@ int vm_cli_design(int argc, char **argv)
         goto done;
     }
     volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
-    progress pr = {.quiet = quiet, .tty = isatty(STDERR_FILENO), .best = 1e300};
+    progress pr = {.quiet = quiet,
+                   .tty = isatty(STDERR_FILENO),
+                   .last = -1e300, /* a log gets the first trial's line at once */
+                   .best = 1e300,
+                   .total = (double)cfg->search.n_starts * cfg->search.max_evals,
+                   .max_time = cfg->search.max_time};
     vm_inverse_hooks hooks = {
         .trial = on_trial, .stage = on_stage, .user = &pr, .stop = stop_requested};
     vm_inverse_summary sum;
@@ -119,7 +135,7 @@ int vm_cli_design(int argc, char **argv)
             fprintf(stderr, "wrote %s, %s, %s\n", out, sum.design_file, sum.scene_file);
         }
         if (st == VM_WARN_STOPPED)
-            code = VM_EXIT_FAILED;
+            code = vm_cli_stopped_exit();
     }
     vm_inverse_config_destroy(cfg);
 done:
