@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Reads an .xmf written by `veinmorph xdmf` the way an XDMF reader would (each HDF
-reference resolved from the .xmf's folder, each hyperslab's start/stride/count block
-applied) and checks every grid against the result file: Time equals /flow/time[j], the
+reference resolved from the .xmf's folder, each row selection applied: the XDMF 3 form
+"file:path|start:stride:count:dims" and the XDMF 2 HyperSlab item) and checks every grid against the result file: Time equals /flow/time[j], the
 geometry equals /shape/positions[j] (or /mesh/xy), the attributes equal row j of their
 datasets, the topology equals /mesh/faces.  An independent reading of the format, to
 catch a writer and a test that agree with each other but not with XDMF.
@@ -18,7 +18,7 @@ import xml.etree.ElementTree as ET
 
 
 def read_item(item, base, cache):
-    """The array a DataItem stands for (HDF, XML or HyperSlab items)."""
+    """The array a DataItem stands for (HDF with or without a selection, XML or HyperSlab)."""
     dims = [int(x) for x in item.get("Dimensions").split()]
     if item.get("ItemType") == "HyperSlab":
         block, source = list(item)
@@ -31,13 +31,22 @@ def read_item(item, base, cache):
     if item.get("Format") == "XML":
         return np.array(item.text.split(), float).reshape(dims)
     ref = item.text.strip()
+    ref, _, selection = ref.partition("|")
     fname, path = ref.split(":", 1)
     full = os.path.join(base, fname)
     if full not in cache:
         cache[full] = h5py.File(full, "r")
     d = cache[full][path]
-    assert list(d.shape) == dims, "%s is %s, declared %s" % (ref, d.shape, dims)
-    return d[...]
+    if not selection:
+        assert list(d.shape) == dims, "%s is %s, declared %s" % (ref, d.shape, dims)
+        return d[...]
+    start, stride, count, whole = [[int(x) for x in f.split()] for f in selection.split(":")]
+    assert list(d.shape) == whole, "%s is %s, the selection says %s" % (ref, d.shape, whole)
+    assert count == dims, "%s: selection counts %s, declared %s" % (ref, count, dims)
+    sl = tuple(slice(s, s + st * (c - 1) + 1, st) for s, st, c in zip(start, stride, count))
+    out = d[sl]
+    assert list(out.shape) == dims, "selection gives %s, declared %s" % (out.shape, dims)
+    return out
 
 
 def main(argv=None):

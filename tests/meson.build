@@ -48,3 +48,10 @@ endif
 test('analysis', find_program('test_analysis.sh'),
   args : [meson.project_source_root(), veinmorph_exe.full_path()], depends : veinmorph_exe,
   suite : 'analysis', timeout : 240)
+
+# The XDMF index opened by ParaView's own readers (pvpython, headless): time steps, points,
+# triangles, arrays and values against the HDF5 file, for a run, a flow-only run and a sweep.
+# Skips (exit 77) only when pvpython is missing; CI installs paraview (.ci/packages).
+test('paraview', find_program('bash'),
+  args : [files('test_paraview.sh'), veinmorph_exe, meson.project_source_root()],
+  suite : 'cli', timeout : 300)

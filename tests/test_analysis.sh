@@ -128,9 +128,11 @@ for f in "$work/figures"/*.png; do png "$f"; done
 if [ -n "$veinmorph" ] && [ -x "$veinmorph" ]; then
     run "$veinmorph" xdmf "$work/run.h5"
     run "$py" "$an/check_xdmf.py" "$work/run.xmf" "$work/run.h5"
+    run "$veinmorph" xdmf "$work/run.h5" --form xdmf2 -o "$work/run2.xmf"
+    run "$py" "$an/check_xdmf.py" "$work/run2.xmf" "$work/run.h5"
     run "$veinmorph" xdmf "$work/sweep.h5" --case leaf_b -o "$work/figures/leaf_b.xmf"
     run "$py" "$an/check_xdmf.py" "$work/figures/leaf_b.xmf" "$work/sweep.h5" --case leaf_b
-    grep -q '>../sweep.h5:/leaf_b/shape/positions<' "$work/figures/leaf_b.xmf" && ok ||
+    grep -q '>../sweep.h5:/leaf_b/shape/positions|' "$work/figures/leaf_b.xmf" && ok ||
         bad "leaf_b.xmf does not name ../sweep.h5 relative to itself"
 fi
 

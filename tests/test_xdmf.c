@@ -2,8 +2,9 @@
  * the root, a sweep case in a group, a flow-only run), the .xmf must hold one Grid per
  * output time with the right Time values, every HDF reference must name a dataset that
  * exists in the file it points to (resolved from the .xmf's folder) with the declared
- * dimensions and number type, and every hyperslab must select row j of its dataset for
- * the j-th time, inside the dataset. xmllint, when installed, checks well-formedness.
+ * dimensions and number type, and every row selection (XDMF 3: in the HDF reference;
+ * XDMF 2: a HyperSlab item) must select row j of its dataset for the j-th time, inside the
+ * dataset. Both forms are checked. xmllint, when installed, checks well-formedness.
  * Also the relative-path rule and each error path. */
 #include "veinmorph/xdmf.h"
 
@@ -214,7 +215,47 @@ typedef struct expect {
     int has_positions, has_curvature, has_fluid;
     const char *group; /* as it must appear in the references: "" or "/name" */
     const char *file;  /* the reference's file part */
+    vm_xdmf_form form;
 } expect;
+
+/* One selected row of dataset `path` (rank, dims): v holds start, stride and count (rank
+ * entries each), outer the selection's declared dimensions. It must be one whole row j,
+ * the j-th of its dataset in the file's order; counts it in slab_rows. */
+static void check_row(const char *path, int rank, const hsize_t *dims, const long *v, int nv,
+                      const long *outer, int no, const expect *ex, int slab_rows[3])
+{
+    static const char *const slab_names[3] = {"shape/positions", "flow/relative_fluid",
+                                              "shape/gaussian_curvature"};
+    CHECK(nv == 3 * rank, "selection of %s holds %d numbers, expected %d", path, nv, 3 * rank);
+    CHECK(no == rank, "selection of %s declares %d dims, dataset rank %d", path, no, rank);
+    if (nv != 3 * rank || no != rank)
+        return;
+    for (int a = 0; a < rank; a++) {
+        const long start = v[a], stride = v[rank + a], count = v[2 * rank + a];
+        CHECK(count == outer[a], "%s axis %d: count %ld, selection declares %ld", path, a,
+              count, outer[a]);
+        CHECK(start >= 0 && stride >= 1 && start + stride * (count - 1) < (long)dims[a],
+              "%s axis %d: start %ld stride %ld count %ld beyond %llu", path, a, start, stride,
+              count, (unsigned long long)dims[a]);
+        if (a > 0)
+            CHECK(start == 0 && count == (long)dims[a], "%s axis %d: not the whole axis", path,
+                  a);
+    }
+    CHECK(v[2 * rank] == 1, "%s: selection of %ld rows, expected one time", path, v[2 * rank]);
+    int which = -1;
+    for (int q = 0; q < 3; q++) {
+        char want[128];
+        snprintf(want, sizeof want, "%s/%s", ex->group, slab_names[q]);
+        if (strcmp(path, want) == 0)
+            which = q;
+    }
+    CHECK(which >= 0, "selection of unexpected dataset %s", path);
+    if (which >= 0) {
+        CHECK(v[0] == slab_rows[which], "%s: the %d-th selection starts at row %ld", path,
+              slab_rows[which], v[0]);
+        slab_rows[which]++;
+    }
+}
 
 static void check_xmf(const char *xmf, const char *xmf_dir, const expect *ex)
 {
@@ -238,9 +279,7 @@ static void check_xmf(const char *xmf, const char *xmf_dir, const expect *ex)
 
     item *items = malloc(sizeof(item) * 4096);
     const int n = scan_items(s, items, 4096);
-    int n_faces_ref = 0, n_xy = 0, slab_rows[3] = {0, 0, 0};
-    const char *slab_names[3] = {"shape/positions", "flow/relative_fluid",
-                                 "shape/gaussian_curvature"};
+    int n_faces_ref = 0, n_xy = 0, slab_rows[3] = {0, 0, 0}, n_slab_items = 0, n_row_refs = 0;
     for (int k = 0; k < n; k++) {
         char itype[32], fmt[16];
         attr(items[k].tag, "ItemType", itype, sizeof itype);
@@ -249,6 +288,8 @@ static void check_xmf(const char *xmf, const char *xmf_dir, const expect *ex)
         int rank = 0;
         char path[256];
         if (strcmp(itype, "HyperSlab") == 0) {
+            /* XDMF 2: <HyperSlab> <start/stride/count block> <whole dataset> */
+            n_slab_items++;
             CHECK(k + 2 < n, "hyperslab %d lacks its two children", k);
             if (k + 2 >= n)
                 break;
@@ -264,39 +305,52 @@ static void check_xmf(const char *xmf, const char *xmf_dir, const expect *ex)
             CHECK(parse_ints(bd, bdim, 2) == 2 && bdim[0] == 3 && bdim[1] == rank,
                   "slab block of %s is %s, expected 3 %d", path, bd, rank);
             const int nv = parse_ints(blk->text, v, 12), no = parse_ints(od, outer, 4);
-            CHECK(nv == 3 * rank, "slab block of %s holds %d numbers, expected %d", path, nv,
-                  3 * rank);
-            CHECK(no == rank, "hyperslab of %s declares %d dims, dataset rank %d", path, no, rank);
-            if (nv != 3 * rank || no != rank) {
-                k += 2;
-                continue;
-            }
-            for (int a = 0; a < rank; a++) {
-                const long start = v[a], stride = v[rank + a], count = v[2 * rank + a];
-                CHECK(count == outer[a], "%s axis %d: count %ld, hyperslab declares %ld", path,
-                      a, count, outer[a]);
-                CHECK(start >= 0 && stride >= 1 && start + stride * (count - 1) < (long)dims[a],
-                      "%s axis %d: start %ld stride %ld count %ld beyond %llu", path, a, start,
-                      stride, count, (unsigned long long)dims[a]);
-                if (a > 0)
-                    CHECK(start == 0 && count == (long)dims[a], "%s axis %d: not the whole axis",
-                          path, a);
-            }
-            CHECK(v[2 * rank] == 1, "%s: slab of %ld rows, expected one time", path, v[2 * rank]);
-            int which = -1;
-            for (int q = 0; q < 3; q++) {
-                char want[128];
-                snprintf(want, sizeof want, "%s/%s", ex->group, slab_names[q]);
-                if (strcmp(path, want) == 0)
-                    which = q;
-            }
-            CHECK(which >= 0, "hyperslab of unexpected dataset %s", path);
-            if (which >= 0) {
-                CHECK(v[0] == slab_rows[which], "%s: the %d-th slab starts at row %ld", path,
-                      slab_rows[which], v[0]);
-                slab_rows[which]++;
-            }
+            check_row(path, rank, dims, v, nv, outer, no, ex, slab_rows);
             k += 2;
+        } else if (strcmp(fmt, "HDF") == 0 && strchr(items[k].text, '|')) {
+            /* XDMF 3: file:path|start:stride:count:dims, the item's Dimensions the count. */
+            n_row_refs++;
+            item whole;
+            const char *bar = strchr(items[k].text, '|');
+            snprintf(whole.text, sizeof whole.text, "%.*s", (int)(bar - items[k].text),
+                     items[k].text);
+            char sel[4][128] = {{0}}, nt[32], prec[8], od[64];
+            int nsel = 0;
+            for (const char *q = bar + 1; nsel < 4; nsel++) {
+                const char *c = strchr(q, ':');
+                const size_t len = c ? (size_t)(c - q) : strlen(q);
+                snprintf(sel[nsel], sizeof sel[nsel], "%.*s", (int)len, q);
+                if (!c) {
+                    nsel++;
+                    break;
+                }
+                q = c + 1;
+            }
+            CHECK(nsel == 4, "%s: selection has %d fields, expected start:stride:count:dims",
+                  items[k].text, nsel);
+            if (nsel != 4)
+                continue;
+            attr(items[k].tag, "NumberType", nt, sizeof nt);
+            attr(items[k].tag, "Precision", prec, sizeof prec);
+            attr(items[k].tag, "Dimensions", od, sizeof od);
+            /* The dataset must have the dims the selection declares, with this number type. */
+            snprintf(whole.tag, sizeof whole.tag,
+                     "<DataItem Dimensions=\"%s\" NumberType=\"%s\" Precision=\"%s\"", sel[3], nt,
+                     prec);
+            if (check_reference(&whole, xmf_dir, ex->file, dims, &rank, path, sizeof path) != 0)
+                continue;
+            long v[12], outer[4], cnt[4];
+            int nv = 0;
+            for (int f = 0; f < 3; f++) {
+                const int got = parse_ints(sel[f], v + nv, 4);
+                CHECK(got == rank, "%s: field %d has %d entries, dataset rank %d", path, f, got,
+                      rank);
+                nv += got;
+            }
+            const int no = parse_ints(od, outer, 4);
+            CHECK(parse_ints(sel[2], cnt, 4) == no, "%s: count %s, item Dimensions %s", path,
+                  sel[2], od);
+            check_row(path, rank, dims, v, nv, outer, no, ex, slab_rows);
         } else if (strcmp(fmt, "HDF") == 0) {
             if (check_reference(&items[k], xmf_dir, ex->file, dims, &rank, path, sizeof path) !=
                 0)
@@ -310,6 +364,11 @@ static void check_xmf(const char *xmf, const char *xmf_dir, const expect *ex)
                 n_xy++;
         }
     }
+    const int n_sel = slab_rows[0] + slab_rows[1] + slab_rows[2];
+    CHECK(ex->form == VM_XDMF_FORM_XDMF3 ? n_slab_items == 0 && n_row_refs == n_sel
+                                         : n_row_refs == 0 && n_slab_items == n_sel,
+          "form %d: %d HyperSlab items and %d row references for %d selections", (int)ex->form,
+          n_slab_items, n_row_refs, n_sel);
     CHECK(n_faces_ref == T, "%d topology references, expected %d", n_faces_ref, T);
     CHECK(n_xy == (ex->has_positions ? 0 : T), "%d flat-geometry references", n_xy);
     CHECK(slab_rows[0] == (ex->has_positions ? T : 0), "%d position slabs", slab_rows[0]);
@@ -364,7 +423,7 @@ static void test_relative_path(void)
           "a too-small buffer is reported: %s", err.message);
 }
 
-static void test_files(const vm_mesh *m)
+static void test_files(const vm_mesh *m, vm_xdmf_form form)
 {
     char path[512], xmf[512], dir[200];
     const double *times = test_times;
@@ -375,9 +434,10 @@ static void test_files(const vm_mesh *m)
     snprintf(xmf, sizeof xmf, "%s/run.xmf", tmpdir);
     CHECK(write_result(path, "", m, T, T) == 0, "writing %s", path);
     vm_error err;
-    vm_status st = vm_xdmf_write(xmf, path, "", m->n_nodes, m->n_faces, T, times, 1, 1, 1, &err);
+    vm_status st =
+        vm_xdmf_write(xmf, path, "", form, m->n_nodes, m->n_faces, T, times, 1, 1, 1, &err);
     CHECK(st == VM_OK, "root run: %s", err.message);
-    expect e1 = {T, times, 1, 1, 1, "", "run.h5"};
+    expect e1 = {T, times, 1, 1, 1, "", "run.h5", form};
     check_xmf(xmf, tmpdir, &e1);
     check_well_formed(xmf);
 
@@ -387,9 +447,9 @@ static void test_files(const vm_mesh *m)
     mkdir(dir, 0700);
     snprintf(xmf, sizeof xmf, "%s/fork_c.xmf", dir);
     CHECK(write_result(path, "fork_c", m, T, T) == 0, "writing %s", path);
-    st = vm_xdmf_write(xmf, path, "fork_c", m->n_nodes, m->n_faces, T, times, 1, 1, 0, &err);
+    st = vm_xdmf_write(xmf, path, "fork_c", form, m->n_nodes, m->n_faces, T, times, 1, 1, 0, &err);
     CHECK(st == VM_OK, "sweep case: %s", err.message);
-    expect e2 = {T, times, 1, 1, 0, "/fork_c", "../sweep.h5"};
+    expect e2 = {T, times, 1, 1, 0, "/fork_c", "../sweep.h5", form};
     check_xmf(xmf, dir, &e2);
     check_well_formed(xmf);
 
@@ -399,20 +459,20 @@ static void test_files(const vm_mesh *m)
     snprintf(xmf, sizeof xmf, "%s/partial.xmf", tmpdir);
     CHECK(write_result(path, "leaf_b", m, T, 3) == 0, "writing %s", path);
     int n_indexed = -1;
-    st = vm_xdmf_write_result(xmf, path, "/leaf_b", &n_indexed, &err);
+    st = vm_xdmf_write_result(xmf, path, "/leaf_b", form, &n_indexed, &err);
     CHECK(st == VM_OK && n_indexed == 3, "partial case: %d times indexed: %s", n_indexed,
           err.message);
-    expect e4 = {3, times, 1, 1, 1, "/leaf_b", "partial.h5"};
+    expect e4 = {3, times, 1, 1, 1, "/leaf_b", "partial.h5", form};
     check_xmf(xmf, tmpdir, &e4);
     check_well_formed(xmf);
-    CHECK(vm_xdmf_write_result(xmf, path, "", NULL, &err) == VM_ERR_PARSE &&
+    CHECK(vm_xdmf_write_result(xmf, path, "", form, NULL, &err) == VM_ERR_PARSE &&
               strstr(err.message, "case group"),
           "a sweep file's root is not a run: %s", err.message);
-    CHECK(vm_xdmf_write_result(xmf, path, "nope", NULL, &err) == VM_ERR_INVALID &&
+    CHECK(vm_xdmf_write_result(xmf, path, "nope", form, NULL, &err) == VM_ERR_INVALID &&
               strstr(err.message, "/nope"),
           "missing group named: %s", err.message);
     snprintf(dir, sizeof dir, "%s/views", tmpdir);
-    CHECK(vm_xdmf_write_result(xmf, "/nonexistent-dir-vm/r.h5", "", NULL, &err) == VM_ERR_IO,
+    CHECK(vm_xdmf_write_result(xmf, "/nonexistent-dir-vm/r.h5", "", form, NULL, &err) == VM_ERR_IO,
           "missing result file: %s", err.message);
 
     /* A flow-only run: flat XY geometry, fluid only. A relative .h5 path from the working
@@ -421,24 +481,24 @@ static void test_files(const vm_mesh *m)
     CHECK(write_result(path, "", m, T, 0) == 0, "writing %s", path);
     /* The same from the file: no shape group, so flat geometry and fluid only. */
     snprintf(xmf, sizeof xmf, "%s/flow2.xmf", tmpdir);
-    st = vm_xdmf_write_result(xmf, path, "", &n_indexed, &err);
+    st = vm_xdmf_write_result(xmf, path, "", form, &n_indexed, &err);
     CHECK(st == VM_OK && n_indexed == T, "flow-only from the file: %s", err.message);
-    expect e5 = {T, times, 0, 0, 1, "", "flow.h5"};
+    expect e5 = {T, times, 0, 0, 1, "", "flow.h5", form};
     check_xmf(xmf, tmpdir, &e5);
     char cwd[512];
     CHECK(getcwd(cwd, sizeof cwd) != NULL && chdir(tmpdir) == 0, "chdir to %s", tmpdir);
-    st = vm_xdmf_write("views/flow.xmf", "flow.h5", "/", m->n_nodes, m->n_faces, T, times, 0, 0,
-                       1, &err);
+    st = vm_xdmf_write("views/flow.xmf", "flow.h5", "/", form, m->n_nodes, m->n_faces, T, times, 0,
+                       0, 1, &err);
     CHECK(chdir(cwd) == 0, "chdir back");
     CHECK(st == VM_OK, "flow-only run: %s", err.message);
     snprintf(xmf, sizeof xmf, "%s/flow.xmf", dir);
-    expect e3 = {T, times, 0, 0, 1, "", "../flow.h5"};
+    expect e3 = {T, times, 0, 0, 1, "", "../flow.h5", form};
     check_xmf(xmf, dir, &e3);
     check_well_formed(xmf);
 
     /* Special characters in a group name are escaped, so the file stays well-formed. */
     snprintf(xmf, sizeof xmf, "%s/odd.xmf", tmpdir);
-    st = vm_xdmf_write(xmf, path, "/a&b<c>", m->n_nodes, m->n_faces, 1, times, 1, 1, 1, &err);
+    st = vm_xdmf_write(xmf, path, "/a&b<c>", form, m->n_nodes, m->n_faces, 1, times, 1, 1, 1, &err);
     CHECK(st == VM_OK, "odd group: %s", err.message);
     char *s = slurp(xmf);
     CHECK(s && strstr(s, "/a&amp;b&lt;c&gt;/mesh/faces") && !strstr(s, "a&b"),
@@ -448,25 +508,33 @@ static void test_files(const vm_mesh *m)
 
     /* Errors. */
     snprintf(xmf, sizeof xmf, "%s/bad.xmf", tmpdir);
-    CHECK(vm_xdmf_write(xmf, path, "", m->n_nodes, m->n_faces, 0, times, 1, 1, 1, &err) ==
+    CHECK(vm_xdmf_write(xmf, path, "", form, m->n_nodes, m->n_faces, 0, times, 1, 1, 1, &err) ==
                   VM_ERR_INVALID &&
               strstr(err.message, "0 output times"),
           "no times: %s", err.message);
     const double bad_times[2] = {0.0, NAN};
-    CHECK(vm_xdmf_write(xmf, path, "", m->n_nodes, m->n_faces, 2, bad_times, 1, 1, 1, &err) ==
+    CHECK(vm_xdmf_write(xmf, path, "", form, m->n_nodes, m->n_faces, 2, bad_times, 1, 1, 1, &err) ==
                   VM_ERR_INVALID &&
               strstr(err.message, "not finite"),
           "NaN time: %s", err.message);
-    CHECK(vm_xdmf_write(xmf, path, "", 0, m->n_faces, 1, times, 1, 1, 1, &err) == VM_ERR_INVALID,
+    CHECK(vm_xdmf_write(xmf, path, "", form, 0, m->n_faces, 1, times, 1, 1, 1, &err) ==
+              VM_ERR_INVALID,
           "no nodes");
-    CHECK(vm_xdmf_write(NULL, path, "", m->n_nodes, m->n_faces, 1, times, 1, 1, 1, &err) ==
+    CHECK(vm_xdmf_write(NULL, path, "", form, m->n_nodes, m->n_faces, 1, times, 1, 1, 1, &err) ==
               VM_ERR_INVALID,
           "NULL path");
-    CHECK(vm_xdmf_write(xmf, path, "/x:y", m->n_nodes, m->n_faces, 1, times, 1, 1, 1, &err) ==
+    CHECK(vm_xdmf_write(xmf, path, "/x:y", form, m->n_nodes, m->n_faces, 1, times, 1, 1, 1, &err) ==
               VM_ERR_INVALID,
           "':' in the group");
-    CHECK(vm_xdmf_write("/nonexistent-dir-vm/x.xmf", path, "", m->n_nodes, m->n_faces, 1, times,
-                        1, 1, 1, &err) == VM_ERR_IO &&
+    CHECK(vm_xdmf_write(xmf, path, "/x|y", form, m->n_nodes, m->n_faces, 1, times, 1, 1, 1, &err) ==
+              VM_ERR_INVALID,
+          "'|' in the group");
+    CHECK(vm_xdmf_write(xmf, path, "", (vm_xdmf_form)7, m->n_nodes, m->n_faces, 1, times, 1, 1, 1,
+                        &err) == VM_ERR_INVALID &&
+              strstr(err.message, "form"),
+          "unknown form: %s", err.message);
+    CHECK(vm_xdmf_write("/nonexistent-dir-vm/x.xmf", path, "", form, m->n_nodes, m->n_faces, 1,
+                        times, 1, 1, 1, &err) == VM_ERR_IO &&
               strstr(err.message, "/nonexistent-dir-vm/x.xmf"),
           "unwritable path named: %s", err.message);
     CHECK(access(xmf, F_OK) != 0, "no file left by refused calls");
@@ -492,8 +560,10 @@ int main(void)
     vm_mesh *m = NULL;
     CHECK(vm_mesh_create(5, 2, &m, NULL) == VM_OK, "small mesh");
     test_relative_path();
-    if (m)
-        test_files(m);
+    if (m) {
+        test_files(m, VM_XDMF_FORM_XDMF3);
+        test_files(m, VM_XDMF_FORM_XDMF2);
+    }
     vm_mesh_destroy(m);
     rmdir(tmpdir);
     return vm_test_summary("xdmf");

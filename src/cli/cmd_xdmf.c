@@ -10,16 +10,23 @@
 #include "veinmorph/xdmf.h"
 
 static const char xdmf_help[] =
-    "usage: veinmorph xdmf OUT.h5 [-o VIEW.xmf] [--case NAME]\n"
+    "usage: veinmorph xdmf OUT.h5 [-o VIEW.xmf] [--case NAME] [--form xdmf3|xdmf2]\n"
     "\n"
-    "Writes an XDMF 3 file indexing a result: one grid per output time with the shape\n"
+    "Writes an XDMF file indexing a result: one grid per output time with the shape\n"
     "(or the flat sheet for a flow-only run), relative_fluid and gaussian_curvature on\n"
     "the nodes. The .xmf refers to the .h5 by a path relative to itself; keep the pair\n"
-    "together. Open the .xmf in ParaView (Xdmf3 reader) or VisIt.\n"
+    "together.\n"
+    "\n"
+    "Open the default (xdmf3) file in ParaView with the reader it offers for .xmf, the\n"
+    "Xdmf3 reader (in pvpython: OpenDataFile('./VIEW.xmf'); that reader fails on a bare\n"
+    "file name without a folder). ParaView's legacy \"XDMF Reader\" and other XDMF 2\n"
+    "readers (VisIt) need --form xdmf2, which the Xdmf3 reader in turn cannot read.\n"
     "\n"
     "  -o VIEW.xmf   output file (default: OUT.xmf beside OUT.h5; for a sweep file,\n"
     "                OUT_CASE.xmf for each case)\n"
-    "  --case NAME   only this case of a sweep file\n";
+    "  --case NAME   only this case of a sweep file\n"
+    "  --form F      xdmf3 (default): rows selected in the HDF reference, for ParaView's\n"
+    "                Xdmf3 readers; xdmf2: HyperSlab items, for XDMF 2 readers\n";
 
 /* Collects the names of root groups that hold a run (a mesh group). */
 typedef struct case_list {
@@ -53,12 +60,12 @@ static void default_name(const char *h5, const char *cs, char *out, size_t size)
     snprintf(out, size, "%.*s%s%s.xmf", (int)stem, h5, cs ? "_" : "", cs ? cs : "");
 }
 
-static int write_one(const char *xmf, const char *h5, const char *group)
+static int write_one(const char *xmf, const char *h5, const char *group, vm_xdmf_form form)
 {
     vm_error err;
     vm_error_clear(&err);
     int n = 0;
-    if (vm_xdmf_write_result(xmf, h5, group, &n, &err) != VM_OK)
+    if (vm_xdmf_write_result(xmf, h5, group, form, &n, &err) != VM_OK)
         return vm_cli_fail(&err);
     printf("%s: %d output time%s of %s%s%s\n", xmf, n, n == 1 ? "" : "s", h5,
            *group ? ":/" : "", group);
@@ -71,7 +78,8 @@ int vm_cli_xdmf_beside(const char *h5, const char *case_name)
     default_name(h5, case_name, xmf, sizeof xmf);
     vm_error err;
     vm_error_clear(&err);
-    if (vm_xdmf_write_result(xmf, h5, case_name ? case_name : "", NULL, &err) != VM_OK) {
+    if (vm_xdmf_write_result(xmf, h5, case_name ? case_name : "", VM_XDMF_FORM_XDMF3, NULL,
+                             &err) != VM_OK) {
         fprintf(stderr, "veinmorph: warning: no XDMF index written: %s\n", err.message);
         return VM_EXIT_FAILED;
     }
@@ -81,6 +89,7 @@ int vm_cli_xdmf_beside(const char *h5, const char *case_name)
 int vm_cli_xdmf(int argc, char **argv)
 {
     const char *h5 = NULL, *out = NULL, *cs = NULL;
+    vm_xdmf_form form = VM_XDMF_FORM_XDMF3;
     for (int a = 0; a < argc; a++) {
         if (strcmp(argv[a], "--help") == 0 || strcmp(argv[a], "-h") == 0) {
             fputs(xdmf_help, stdout);
@@ -89,6 +98,14 @@ int vm_cli_xdmf(int argc, char **argv)
             out = argv[++a];
         } else if (strcmp(argv[a], "--case") == 0 && a + 1 < argc) {
             cs = argv[++a];
+        } else if (strcmp(argv[a], "--form") == 0 && a + 1 < argc) {
+            const char *f = argv[++a];
+            if (strcmp(f, "xdmf3") == 0)
+                form = VM_XDMF_FORM_XDMF3;
+            else if (strcmp(f, "xdmf2") == 0)
+                form = VM_XDMF_FORM_XDMF2;
+            else
+                return vm_cli_usage("xdmf", "--form %s: expected xdmf3 or xdmf2", f);
         } else if (argv[a][0] == '-') {
             return vm_cli_usage("xdmf", "unknown option %s (see veinmorph xdmf --help)", argv[a]);
         } else if (!h5) {
@@ -104,7 +121,7 @@ int vm_cli_xdmf(int argc, char **argv)
     if (cs) {
         if (!out)
             default_name(h5, cs, path, sizeof path);
-        return write_one(out ? out : path, h5, cs);
+        return write_one(out ? out : path, h5, cs, form);
     }
     hid_t f = H5Fopen(h5, H5F_ACC_RDONLY, H5P_DEFAULT);
     if (f < 0) {
@@ -127,7 +144,7 @@ int vm_cli_xdmf(int argc, char **argv)
     if (is_run) {
         if (!out)
             default_name(h5, NULL, path, sizeof path);
-        rc = write_one(out ? out : path, h5, "");
+        rc = write_one(out ? out : path, h5, "", form);
     } else if (cl->n == 0) {
         vm_error err;
         vm_error_set(&err, VM_ERR_PARSE, "%s: neither a run nor a sweep (no mesh group)", h5);
@@ -138,7 +155,7 @@ int vm_cli_xdmf(int argc, char **argv)
         for (int k = 0; k < cl->n && rc == VM_EXIT_OK; k++) {
             if (!out)
                 default_name(h5, cl->names[k], path, sizeof path);
-            rc = write_one(out ? out : path, h5, cl->names[k]);
+            rc = write_one(out ? out : path, h5, cl->names[k], form);
         }
     }
     free(cl);

@@ -1,5 +1,6 @@
-/* XDMF 3 writer (see xdmf.h): a temporal collection whose Grids point into a result file
- * through hyperslabs, plus the relative-path logic that keeps the .xmf/.h5 pair movable. */
+/* XDMF writer (see xdmf.h): a temporal collection whose Grids point into a result file
+ * through row selections (XDMF 3) or hyperslabs (XDMF 2), plus the relative-path logic that
+ * keeps the .xmf/.h5 pair movable. */
 /* realpath is X/Open, not plain POSIX 2008 (the build defines _POSIX_C_SOURCE). */
 #define _XOPEN_SOURCE 700
 
@@ -168,12 +169,42 @@ static void put_dataset(FILE *fp, const char *indent, const char *dims, const ch
     fprintf(fp, "/%s</DataItem>\n", name);
 }
 
-/* Row j of a T x N (rank 2) or T x N x 3 (rank 3) float64 dataset, as an XDMF hyperslab:
- * the slab block holds start, stride and count, one row each, one column per axis. */
-static void put_row_slab(FILE *fp, const char *indent, int rank, int j, int n_rows, int n_nodes,
-                         const char *file, const char *group, const char *name)
+/* Row j of a T x N (rank 2) or T x N x 3 (rank 3) float64 dataset.
+ *
+ * XDMF 3 form: one HDF DataItem whose content carries the selection after the path,
+ * "file:path|start:stride:count:dims" (each a space-separated list, one entry per axis).
+ * This is the XDMF 3 library's own syntax for part of a dataset, and the one ParaView's
+ * Xdmf3 readers understand: they cannot read a HyperSlab item, whose number type they ask
+ * for before it is read ("Skipping unrecognized array type [None]", no points).
+ *
+ * XDMF 2 form: a HyperSlab item with two children, the slab block (start, stride and count,
+ * one row each, one column per axis) and the whole dataset. ParaView's legacy XDMF reader
+ * and other XDMF 2 readers need this form and cannot read the first. */
+static void put_row_slab(FILE *fp, vm_xdmf_form form, const char *indent, int rank, int j,
+                         int n_rows, int n_nodes, const char *file, const char *group,
+                         const char *name)
 {
     char inner[64], dims[64];
+    if (form == VM_XDMF_FORM_XDMF3) {
+        if (rank == 2)
+            fprintf(fp, "%s<DataItem Dimensions=\"1 %d\" NumberType=\"Float\" Precision=\"8\" "
+                        "Format=\"HDF\">",
+                    indent, n_nodes);
+        else
+            fprintf(fp, "%s<DataItem Dimensions=\"1 %d 3\" NumberType=\"Float\" "
+                        "Precision=\"8\" Format=\"HDF\">",
+                    indent, n_nodes);
+        put_escaped(fp, file);
+        fputc(':', fp);
+        put_escaped(fp, group);
+        if (rank == 2)
+            fprintf(fp, "/%s|%d 0:1 1:1 %d:%d %d</DataItem>\n", name, j, n_nodes, n_rows,
+                    n_nodes);
+        else
+            fprintf(fp, "/%s|%d 0 0:1 1 1:1 %d 3:%d %d 3</DataItem>\n", name, j, n_nodes,
+                    n_rows, n_nodes);
+        return;
+    }
     snprintf(inner, sizeof inner, "%s  ", indent);
     if (rank == 2) {
         fprintf(fp, "%s<DataItem ItemType=\"HyperSlab\" Type=\"HyperSlab\" Dimensions=\"1 %d\">\n",
@@ -198,12 +229,14 @@ static void put_row_slab(FILE *fp, const char *indent, int rank, int j, int n_ro
 /* The writer behind both entry points. rows[] are the stored rows of positions, relative
  * fluid and curvature (each >= n_times), declared as the datasets' true first dimension. */
 static vm_status write_xmf(const char *xmf_path, const char *h5_path, const char *group,
-                           int n_nodes, int n_faces, int n_times, const double *times,
-                           int has_positions, int has_curvature, int has_fluid,
+                           vm_xdmf_form form, int n_nodes, int n_faces, int n_times,
+                           const double *times, int has_positions, int has_curvature, int has_fluid,
                            const int rows[3], vm_error *err)
 {
     if (!xmf_path || !h5_path || !*xmf_path || !*h5_path)
         return vm_error_set(err, VM_ERR_INVALID, "xdmf: the .xmf and .h5 paths must be given");
+    if (form != VM_XDMF_FORM_XDMF3 && form != VM_XDMF_FORM_XDMF2)
+        return vm_error_set(err, VM_ERR_INVALID, "xdmf: unknown form %d", (int)form);
     if (n_nodes < 3 || n_faces < 1)
         return vm_error_set(err, VM_ERR_INVALID,
                             "xdmf: %d nodes and %d faces: need at least 3 nodes and 1 face",
@@ -236,10 +269,10 @@ static vm_status write_xmf(const char *xmf_path, const char *h5_path, const char
         grp[0] = '\0';
     else
         snprintf(grp, sizeof grp, "/%.*s", (int)lg, g);
-    if (strchr(grp, ':'))
+    if (strchr(grp, ':') || strchr(grp, '|'))
         return vm_error_set(err, VM_ERR_INVALID,
-                            "xdmf: group %s holds ':', which XDMF's file:path reference cannot "
-                            "carry",
+                            "xdmf: group %s holds ':' or '|', which XDMF's file:path reference "
+                            "cannot carry",
                             grp);
 
     /* The .h5 reference, relative to the .xmf file's folder. */
@@ -259,10 +292,10 @@ static vm_status write_xmf(const char *xmf_path, const char *h5_path, const char
         return vm_error_set(err, VM_ERR_INVALID, "xdmf: path %s/%s is too long", habs, base);
     if ((st = vm_xdmf_relative_path(htarget, xabs, rel, sizeof rel, err)) != VM_OK)
         return st;
-    if (strchr(rel, ':'))
+    if (strchr(rel, ':') || strchr(rel, '|'))
         return vm_error_set(err, VM_ERR_INVALID,
-                            "xdmf: the result file's path %s holds ':', which XDMF's file:path "
-                            "reference cannot carry; rename or move the file",
+                            "xdmf: the result file's path %s holds ':' or '|', which XDMF's "
+                            "file:path reference cannot carry; rename or move the file",
                             rel);
 
     FILE *fp = fopen(xmf_path, "w");
@@ -272,12 +305,13 @@ static vm_status write_xmf(const char *xmf_path, const char *h5_path, const char
     char fdims[64], xydims[64];
     snprintf(fdims, sizeof fdims, "%d 3", n_faces);
     snprintf(xydims, sizeof xydims, "%d 2", n_nodes);
-    fputs("<?xml version=\"1.0\" encoding=\"utf-8\"?>\n"
-          "<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n"
-          "<Xdmf Version=\"3.0\" xmlns:xi=\"http://www.w3.org/2001/XInclude\">\n"
-          "  <Domain>\n"
-          "    <Grid Name=\"",
-          fp);
+    fprintf(fp,
+            "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n"
+            "<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n"
+            "<Xdmf Version=\"%s\" xmlns:xi=\"http://www.w3.org/2001/XInclude\">\n"
+            "  <Domain>\n"
+            "    <Grid Name=\"",
+            form == VM_XDMF_FORM_XDMF3 ? "3.0" : "2.0");
     put_escaped(fp, lg ? grp + 1 : "veinmorph");
     fputs("\" GridType=\"Collection\" CollectionType=\"Temporal\">\n", fp);
     for (int j = 0; j < n_times; j++) {
@@ -289,7 +323,8 @@ static vm_status write_xmf(const char *xmf_path, const char *h5_path, const char
         fputs("        </Topology>\n", fp);
         if (has_positions) {
             fputs("        <Geometry GeometryType=\"XYZ\">\n", fp);
-            put_row_slab(fp, "          ", 3, j, rows[0], n_nodes, rel, grp, "shape/positions");
+            put_row_slab(fp, form, "          ", 3, j, rows[0], n_nodes, rel, grp,
+                         "shape/positions");
         } else {
             fputs("        <Geometry GeometryType=\"XY\">\n", fp);
             put_dataset(fp, "          ", xydims, "Float", 8, rel, grp, "mesh/xy");
@@ -299,14 +334,15 @@ static vm_status write_xmf(const char *xmf_path, const char *h5_path, const char
             fputs("        <Attribute Name=\"relative_fluid\" AttributeType=\"Scalar\" "
                   "Center=\"Node\">\n",
                   fp);
-            put_row_slab(fp, "          ", 2, j, rows[1], n_nodes, rel, grp, "flow/relative_fluid");
+            put_row_slab(fp, form, "          ", 2, j, rows[1], n_nodes, rel, grp,
+                         "flow/relative_fluid");
             fputs("        </Attribute>\n", fp);
         }
         if (has_curvature) {
             fputs("        <Attribute Name=\"gaussian_curvature\" AttributeType=\"Scalar\" "
                   "Center=\"Node\">\n",
                   fp);
-            put_row_slab(fp, "          ", 2, j, rows[2], n_nodes, rel, grp,
+            put_row_slab(fp, form, "          ", 2, j, rows[2], n_nodes, rel, grp,
                          "shape/gaussian_curvature");
             fputs("        </Attribute>\n", fp);
         }
@@ -321,12 +357,13 @@ static vm_status write_xmf(const char *xmf_path, const char *h5_path, const char
 }
 
 vm_status vm_xdmf_write(const char *xmf_path, const char *h5_path, const char *group,
-                        int n_nodes, int n_faces, int n_times, const double *times,
-                        int has_positions, int has_curvature, int has_fluid, vm_error *err)
+                        vm_xdmf_form form, int n_nodes, int n_faces, int n_times,
+                        const double *times, int has_positions, int has_curvature, int has_fluid,
+                        vm_error *err)
 {
     const int rows[3] = {n_times, n_times, n_times};
-    return write_xmf(xmf_path, h5_path, group, n_nodes, n_faces, n_times, times, has_positions,
-                     has_curvature, has_fluid, rows, err);
+    return write_xmf(xmf_path, h5_path, group, form, n_nodes, n_faces, n_times, times,
+                     has_positions, has_curvature, has_fluid, rows, err);
 }
 
 /* ---- from a result file ---------------------------------------------------------------- */
@@ -361,7 +398,7 @@ static vm_status dataset_rows(hid_t loc, const char *name, int want_rank, hsize_
 }
 
 vm_status vm_xdmf_write_result(const char *xmf_path, const char *h5_path, const char *group,
-                               int *n_times_out, vm_error *err)
+                               vm_xdmf_form form, int *n_times_out, vm_error *err)
 {
     if (n_times_out)
         *n_times_out = 0;
@@ -432,7 +469,7 @@ vm_status vm_xdmf_write_result(const char *xmf_path, const char *h5_path, const 
     }
     const int rows[3] = {pos[0] ? (int)pos[0] : (int)T, fl[0] ? (int)fl[0] : (int)T,
                          cu[0] ? (int)cu[0] : (int)T};
-    st = write_xmf(xmf_path, h5_path, g, (int)xy[0], (int)faces[0], (int)T, times, pos[0] > 0,
+    st = write_xmf(xmf_path, h5_path, g, form, (int)xy[0], (int)faces[0], (int)T, times, pos[0] > 0,
                    cu[0] > 0, fl[0] > 0, rows, err);
     if (st == VM_OK && n_times_out)
         *n_times_out = (int)T;
