@@ -35,6 +35,13 @@ conf.set_quoted('VM_VERSION_STRING', meson.project_version())
 configure_file(output : 'vm_config.h', configuration : conf)
 build_inc = include_directories('.')
 
+# The git commit of the source tree, refreshed at every build (vm_git.h, VM_GIT_COMMIT):
+# the result files' provenance. "unknown" when git or the .git folder is missing.
+vm_git_h = vcs_tag(
+  command : ['git', '-C', meson.project_source_root(), 'describe', '--always', '--dirty',
+             '--abbrev=40', '--match=no-tag-matches-this'],
+  input : 'src/vm_git.h.in', output : 'vm_git.h', fallback : 'unknown')
+
 # libFuzzer builds (fuzz/run.sh) instrument the library for coverage too.
 if get_option('fuzz')
   add_project_arguments('-fsanitize=fuzzer-no-link', language : 'c')

@@ -27,6 +27,7 @@ io_sources = files(
 pipeline_sources = files(
   'pipeline/run.c',
   'pipeline/sweep.c',
+  'pipeline/describe.c',
   'pipeline/inverse_space.c',
   'pipeline/inverse_target.c',
   'pipeline/inverse_eval.c',
@@ -49,10 +50,11 @@ cli_sources = files(
   'cli/cmd_bench_flow.c',
   'cli/cmd_design.c',
   'cli/cmd_xdmf.c',
+  'cli/command_line.c',
 )
 
 libveinmorph = static_library('veinmorph',
-  model_sources + io_sources + pipeline_sources,
+  model_sources + io_sources + pipeline_sources + [vm_git_h],
   include_directories : [inc, build_inc],
   dependencies : deps,
   gnu_symbol_visibility : 'hidden',

@@ -280,5 +280,17 @@ done
 if [ "$rc" -ge 1 ] && [ "$rc" -lt 128 ] && [ "$(complete_of sweep.h5)" = 0 ] && [ "$cases_ok" = 1 ] &&
     [ "$stopped_seen" = 1 ] && ! grep -q warning run.err; then ok; else bad "sweep SIGINT: exit $rc, root $(complete_of sweep.h5), cases ok $cases_ok, stopped case seen $stopped_seen"; fi
 
+# Provenance: the command line stored in the file is the one given, quoted so it can be
+# pasted back into a shell (an argument with a space and one with a quote).
+printf '[mesh]\nmidline = 5\nhalf_rows = 2\n[flow]\nt_end = 1\n' >prov.ini
+"$vm" run prov.ini -o "my run.h5" --quiet --set "output.file=it's.h5" >/dev/null 2>&1
+stored=$(h5dump -a /command_line "my run.h5" 2>/dev/null | sed -n 's/^ *(0): "\(.*\)"$/\1/p')
+want="veinmorph run prov.ini -o 'my run.h5' --quiet --set 'output.file=it'\\''s.h5'"
+[ "$stored" = "$want" ] && ok || bad "command_line '$stored', expected '$want'"
+# Pasted back, it names the same arguments.
+eval "set -- ${stored#veinmorph }"
+[ "$#" = 7 ] && [ "$4" = "my run.h5" ] && [ "$7" = "output.file=it's.h5" ] && ok ||
+    bad "command_line does not split back into the arguments: $*"
+
 echo "test_cli_errors: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

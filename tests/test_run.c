@@ -12,6 +12,7 @@
 #include "veinmorph/run.h"
 #include "veinmorph/scene.h"
 #include "vmtest.h"
+#include "describe_check.h"
 
 static const char small_scene[] = "[mesh]\nmidline = 9\nhalf_rows = 4\n"
                                   "[design]\nfamily = fork\nrows = 0 4\n"
@@ -65,7 +66,9 @@ static void test_layout_and_flow_agreement(void)
     vm_error err;
     vm_run_summary sum;
     const char *out = vm_test_path("small.h5");
-    CHECK(vm_run(sc, out, NULL, &sum, &err) == VM_OK, "%s", err.message);
+    const time_t t_start = time(NULL);
+    const vm_run_hooks hooks = {.command_line = "veinmorph run 'small scene.ini' --set a.b=c"};
+    CHECK(vm_run(sc, out, &hooks, &sum, &err) == VM_OK, "%s", err.message);
     CHECK(sum.n_outputs == 11 && sum.n_shapes == 11 && sum.n_converged == 11,
           "outputs %d shapes %d converged %d", sum.n_outputs, sum.n_shapes, sum.n_converged);
 
@@ -76,6 +79,16 @@ static void test_layout_and_flow_agreement(void)
         return;
     }
     CHECK(root_int(f, "complete") == 1, "complete = %lld", root_int(f, "complete"));
+    /* Every dataset says its units and what it holds; the root says where it came from. */
+    CHECK(vm_test_check_described(f) == 23, "a shape run writes 23 datasets");
+    vm_test_check_provenance(f, hooks.command_line, t_start);
+    char text[256];
+    CHECK(vm_test_text_attr(f, "flow/time", text, sizeof text) == -1, "no stray attribute");
+    hid_t dk = H5Dopen2(f, "/shape/gaussian_curvature", H5P_DEFAULT);
+    CHECK(vm_test_text_attr(dk, "units", text, sizeof text) == 0 &&
+              strcmp(text, "1/length^2 (length in the unit of rho0)") == 0,
+          "curvature units '%s'", text);
+    H5Dclose(dk);
     double *t, *w, *x, *conv, *rt, *K;
     hsize_t d[3];
     CHECK(read_all(f, "/flow/time", &t, d) == 11 && t[10] == 10.0, "time");
@@ -205,6 +218,8 @@ static void test_flow_only_and_prescribed(void)
         CHECK(vm_run(sc, out, NULL, NULL, &err) == VM_OK, "%s", err.message);
         hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
         CHECK(H5Lexists(f, "/shape", H5P_DEFAULT) == 0, "flow-only scene wrote /shape");
+        CHECK(vm_test_check_described(f) == 9, "a flow-only run storing w writes 9 datasets");
+        vm_test_check_provenance(f, "", 0); /* no hooks: an empty command line */
         CHECK(H5Lexists(f, "/flow/pressure", H5P_DEFAULT) == 0, "store excluded pressure");
         CHECK(H5Lexists(f, "/flow/relative_fluid", H5P_DEFAULT) > 0, "relative_fluid missing");
         H5Fclose(f);
@@ -239,6 +254,7 @@ static void test_flow_only_and_prescribed(void)
         for (long j = 0; j < n; j++)
             kmax = fmax(kmax, fabs(K[j]));
         CHECK(n == mesh->n_nodes && kmax < 1e-8, "n %ld, max |K| %.3g", n, kmax);
+        vm_test_check_described(f);
         CHECK(H5Lexists(f, "/design", H5P_DEFAULT) == 0 &&
                   H5Lexists(f, "/flow/pressure", H5P_DEFAULT) == 0,
               "prescribed scene built a flow network");

@@ -6,6 +6,7 @@
 
 #include "veinmorph/sweep.h"
 #include "vmtest.h"
+#include "describe_check.h"
 
 static long read_doubles(hid_t file, const char *name, double **out)
 {
@@ -55,8 +56,16 @@ int main(void)
         return vm_test_summary("test_sweep");
     CHECK(sw->n_cases == 4, "%d cases", sw->n_cases);
     const char *out1 = vm_test_path("j1.h5"), *out2 = vm_test_path("j2.h5");
-    CHECK(vm_sweep_run(sw, NULL, 0, out1, 1, NULL, &err) == VM_OK, "%s", err.message);
+    const time_t t_start = time(NULL);
+    const vm_sweep_hooks hooks = {.command_line = "veinmorph sweep sweep.ini -j 1"};
+    CHECK(vm_sweep_run(sw, NULL, 0, out1, 1, &hooks, &err) == VM_OK, "%s", err.message);
     CHECK(vm_sweep_run(sw, NULL, 0, out2, 2, NULL, &err) == VM_OK, "%s", err.message);
+    /* Every dataset of every case and of /summary is described; the root has provenance. */
+    hid_t p = H5Fopen(out1, H5F_ACC_RDONLY, H5P_DEFAULT);
+    CHECK(vm_test_check_described(p) == 4 * 23 + 12, "4 cases of 23 datasets and 12 summary "
+                                                     "columns");
+    vm_test_check_provenance(p, hooks.command_line, t_start);
+    H5Fclose(p);
 
     hid_t a = H5Fopen(out1, H5F_ACC_RDONLY, H5P_DEFAULT), b = H5Fopen(out2, H5F_ACC_RDONLY, H5P_DEFAULT);
     CHECK(a >= 0 && b >= 0, "cannot open the results");

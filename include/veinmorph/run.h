@@ -31,6 +31,9 @@ typedef struct vm_run_hooks {
     /* When non-NULL and it becomes nonzero, the run stops after the current output time,
      * closes the file valid with complete = 0, and returns VM_ERR_INTERRUPTED. */
     volatile sig_atomic_t *stop;
+    /* The command that started the run, written as the file's command_line attribute
+     * (NULL writes ""). Borrowed for the call. */
+    const char *command_line;
 } vm_run_hooks;
 
 /* Summary figures of one run (also written as attributes). */
@@ -46,7 +49,7 @@ typedef struct vm_run_summary {
     double wall_flow, wall_shape, wall_analysis, wall_total; /* seconds */
 } vm_run_summary;
 
-/* Runs `scene` and writes the result to `out_path` (the layout of INTERFACE.md). hooks and
+/* Runs `scene` and writes the result to `out_path` (the layout of docs/file-format.md). hooks and
  * summary may be NULL. Fails before creating the file when the scene cannot be built (bad
  * design, unstable time step, unreadable fluid field); a failure after that leaves the file
  * with complete = 0 and the finished output times. A shape solve that does not converge is

@@ -29,6 +29,9 @@ typedef struct vm_sweep_hooks {
     /* When it becomes nonzero, running cases stop after their current output time, no new
      * case starts, and the file is closed valid with complete = 0. */
     volatile sig_atomic_t *stop;
+    /* The command that started the sweep, written as the file's command_line attribute
+     * (NULL writes ""). Borrowed for the call. */
+    const char *command_line;
 } vm_sweep_hooks;
 
 /* Runs every case of `sweep` with `threads` threads (>= 1), applying the command line's

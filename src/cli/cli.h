@@ -45,6 +45,11 @@ int vm_cli_parse(const char *cmd, const char *what, unsigned allow, int argc, ch
                  vm_cli_options *o);
 void vm_cli_options_free(vm_cli_options *o);
 
+/* "veinmorph COMMAND ARG ..." with each argument quoted for a POSIX shell where it needs
+ * it, so the string can be pasted back: the command_line attribute of result files.
+ * Returns a malloc'd string (the caller frees it), NULL when out of memory. */
+char *vm_cli_command_line(const char *command, int argc, char **argv);
+
 int vm_cli_info(int argc, char **argv);
 
 /* Writes OUT.xmf (or OUT_CASE.xmf for a sweep case) beside a result file so ParaView opens

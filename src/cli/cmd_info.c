@@ -34,6 +34,17 @@ static herr_t print_attr(hid_t loc, const char *name, const H5A_info_t *info, vo
             printf("%s", buf);
         }
         H5Tclose(mt);
+    } else if (cls == H5T_STRING && n == 1) {
+        /* A variable-length string (units, description, provenance). */
+        char *text = NULL;
+        hid_t mt = H5Tcopy(H5T_C_S1);
+        if (mt >= 0 && H5Tset_size(mt, H5T_VARIABLE) >= 0 &&
+            H5Tset_cset(mt, H5Tget_cset(type)) >= 0 && H5Aread(attr, mt, &text) >= 0 && text) {
+            printf("%s", text);
+            H5free_memory(text);
+        }
+        if (mt >= 0)
+            H5Tclose(mt);
     } else if ((cls == H5T_FLOAT || cls == H5T_INTEGER) && n >= 1 && n <= 16) {
         double v[16];
         if (H5Aread(attr, H5T_NATIVE_DOUBLE, v) >= 0)

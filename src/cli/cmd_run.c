@@ -88,9 +88,20 @@ int vm_cli_run(int argc, char **argv)
     volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
 
     progress_state ps = {.quiet = quiet, .tty = isatty(STDERR_FILENO)};
-    vm_run_hooks hooks = {.progress = print_progress, .user = &ps, .stop = stop_requested};
+    char *command_line = vm_cli_command_line("run", argc, argv);
+    if (!command_line) {
+        vm_scene_destroy(scene);
+        vm_error_set(&err, VM_ERR_NOMEM, "out of memory");
+        code = vm_cli_fail(&err);
+        goto done;
+    }
+    vm_run_hooks hooks = {.progress = print_progress,
+                          .user = &ps,
+                          .stop = stop_requested,
+                          .command_line = command_line};
     vm_run_summary sum = {0};
     const vm_status st = vm_run(scene, out, &hooks, &sum, &err);
+    free(command_line);
     /* An index for ParaView beside every file that holds output times, partial ones too. */
     if (sum.n_outputs > 0 && st != VM_ERR_IO) /* an I/O failure (disk full) left no file to index,
                                                   and its warning was a second stderr line */

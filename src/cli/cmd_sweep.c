@@ -97,8 +97,19 @@ int vm_cli_sweep(int argc, char **argv)
     /* Index only the cases that wrote output times: an interrupted sweep gave one warning
      * line per case that never started. */
     sweep_view view = {.quiet = quiet, .has_output = calloc((size_t)sw->n_cases, 1)};
-    const vm_sweep_hooks hooks = {.case_done = print_case, .user = &view, .stop = stop_requested};
+    char *command_line = vm_cli_command_line("sweep", argc, argv);
+    if (!command_line) {
+        free(view.has_output);
+        vm_error_set(&err, VM_ERR_NOMEM, "out of memory");
+        code = vm_cli_fail(&err);
+        goto done;
+    }
+    const vm_sweep_hooks hooks = {.case_done = print_case,
+                                  .user = &view,
+                                  .stop = stop_requested,
+                                  .command_line = command_line};
     const vm_status st = vm_sweep_run(sw, o.sets, o.n_sets, out, threads, &hooks, &err);
+    free(command_line);
     if (st == VM_OK || access(out, F_OK) == 0)
         for (int c = 0; c < sw->n_cases; c++)
             if (!view.has_output || view.has_output[c])

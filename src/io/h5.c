@@ -4,6 +4,10 @@
 #include <errno.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "vm_git.h"
 
 void vm_h5_quiet(void)
 {
@@ -154,6 +158,62 @@ vm_status vm_h5_attr_string(hid_t loc, const char *name, const char *value, vm_e
         st = write_attr(loc, name, type, type, value, err);
     H5Tclose(type);
     return st;
+}
+
+vm_status vm_h5_attr_text(hid_t loc, const char *name, const char *value, vm_error *err)
+{
+    hid_t type = H5Tcopy(H5T_C_S1);
+    if (type < 0)
+        return vm_error_set(err, VM_ERR_IO, "HDF5: cannot make a string type");
+    vm_status st;
+    if (H5Tset_size(type, H5T_VARIABLE) < 0 || H5Tset_cset(type, H5T_CSET_UTF8) < 0)
+        st = vm_error_set(err, VM_ERR_IO, "HDF5: cannot make the type of attribute %s", name);
+    else {
+        const char *v = value ? value : "";
+        st = write_attr(loc, name, type, type, &v, err);
+    }
+    H5Tclose(type);
+    return st;
+}
+
+vm_status vm_h5_describe(hid_t dset, const char *units, const char *description,
+                         vm_error *err)
+{
+    vm_status st = vm_h5_attr_text(dset, "units", units, err);
+    if (st == VM_OK)
+        st = vm_h5_attr_text(dset, "description", description, err);
+    return st;
+}
+
+vm_status vm_h5_describe_at(hid_t loc, const char *path, const char *units,
+                            const char *description, vm_error *err)
+{
+    hid_t d = H5Oopen(loc, path, H5P_DEFAULT);
+    if (d < 0)
+        return vm_error_set(err, VM_ERR_IO, "HDF5: cannot open %s to describe it", path);
+    vm_status st = vm_h5_describe(d, units, description, err);
+    if (st != VM_OK)
+        vm_error_prefix(err, "%s: ", path);
+    H5Oclose(d);
+    return st;
+}
+
+vm_status vm_h5_provenance(hid_t loc, const char *command_line, vm_error *err)
+{
+    char created[32] = "unknown", host[256] = "unknown";
+    const time_t now = time(NULL);
+    struct tm utc;
+    if (now != (time_t)-1 && gmtime_r(&now, &utc))
+        strftime(created, sizeof created, "%Y-%m-%dT%H:%M:%SZ", &utc);
+    if (gethostname(host, sizeof host) != 0)
+        snprintf(host, sizeof host, "unknown");
+    host[sizeof host - 1] = '\0';
+    vm_status st;
+    if ((st = vm_h5_attr_text(loc, "git_commit", VM_GIT_COMMIT, err)) != VM_OK ||
+        (st = vm_h5_attr_text(loc, "created", created, err)) != VM_OK ||
+        (st = vm_h5_attr_text(loc, "host", host, err)) != VM_OK)
+        return st;
+    return vm_h5_attr_text(loc, "command_line", command_line ? command_line : "", err);
 }
 
 vm_status vm_h5_series_create(hid_t loc, const char *name, hid_t type, int n_tail,

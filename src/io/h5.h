@@ -30,6 +30,26 @@ vm_status vm_h5_write_strings(hid_t loc, const char *name, int n, const char *co
 vm_status vm_h5_attr_double(hid_t loc, const char *name, double value, vm_error *err);
 vm_status vm_h5_attr_int(hid_t loc, const char *name, long long value, vm_error *err);
 vm_status vm_h5_attr_string(hid_t loc, const char *name, const char *value, vm_error *err);
+/* A scalar string attribute stored as a variable-length UTF-8 string (h5py reads it as
+ * str). The form for every new string attribute; the older ones above stay fixed-length
+ * ASCII so that existing readers see what they always saw. */
+vm_status vm_h5_attr_text(hid_t loc, const char *name, const char *value, vm_error *err);
+
+/* Gives dataset (or group) `dset` its `units` and `description` attributes, both
+ * variable-length UTF-8 strings. units names the unit of the stored numbers ("1" for
+ * counts, flags and ratios); description says what one element is. Replaces earlier
+ * values, so it may be called again. */
+vm_status vm_h5_describe(hid_t dset, const char *units, const char *description,
+                         vm_error *err);
+
+/* The same for the dataset at `path` under loc (e.g. "flow/time"), opened and closed here. */
+vm_status vm_h5_describe_at(hid_t loc, const char *path, const char *units,
+                            const char *description, vm_error *err);
+
+/* Provenance attributes at `loc` (a file's root): git_commit (of the source tree the
+ * program was built from, "unknown" outside a git checkout), created (UTC, ISO 8601),
+ * host, and command_line (as the caller gives it; "" for NULL, e.g. a library caller). */
+vm_status vm_h5_provenance(hid_t loc, const char *command_line, vm_error *err);
 
 /* A dataset that grows along its first axis, one row (the trailing dims) per append. */
 typedef struct vm_h5_series {

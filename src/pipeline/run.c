@@ -446,6 +446,8 @@ static vm_status write_head(const vm_run_state *s, hid_t loc, run_files *f, vm_e
         return st;
     if ((st = open_series(s, loc, f, err)) != VM_OK)
         return st;
+    if ((st = vm_run_describe(loc, err)) != VM_OK)
+        return st;
     if (!s->flow)
         return vm_h5_attr_string(f->g_flow, "source", "prescribed", err);
     if ((st = vm_h5_attr_string(f->g_flow, "integrator",
@@ -678,7 +680,9 @@ vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks
     hid_t file;
     st = vm_h5_create(out_path, &file, err);
     if (st == VM_OK) {
-        st = vm_run_execute(s, file, file, hooks, summary, err);
+        st = vm_h5_provenance(file, hooks ? hooks->command_line : NULL, err);
+        if (st == VM_OK)
+            st = vm_run_execute(s, file, file, hooks, summary, err);
         if (H5Fclose(file) < 0 && st == VM_OK)
             st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
     }

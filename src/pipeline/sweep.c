@@ -66,6 +66,8 @@ static vm_status write_summary(hid_t file, const vm_sweep *sw, const case_result
     COLUMN("converged_fraction", s->n_shapes ? (double)s->n_converged / s->n_shapes : NAN);
     COLUMN("wall_time", s->wall_total);
 #undef COLUMN
+    if ((st = vm_run_describe(file, err)) != VM_OK)
+        goto done;
     st = vm_h5_attr_string(g, "columns",
                            "name status message tau peak_r peak_r_time peak_slope "
                            "peak_intercept max_abs_K max_extent converged_fraction wall_time",
@@ -110,7 +112,8 @@ vm_status vm_sweep_run(const vm_sweep *sw, const char *const *overrides, int n_o
         (st = vm_h5_attr_string(file, "version", VM_VERSION_STRING, err)) != VM_OK ||
         (st = vm_h5_attr_string(file, "kind", "sweep", err)) != VM_OK ||
         (st = vm_h5_attr_string(file, "sweep_file", sw->path, err)) != VM_OK ||
-        (st = vm_h5_attr_int(file, "n_cases", n, err)) != VM_OK)
+        (st = vm_h5_attr_int(file, "n_cases", n, err)) != VM_OK ||
+        (st = vm_h5_provenance(file, hooks ? hooks->command_line : NULL, err)) != VM_OK)
         goto done;
     for (int c = 0; c < n; c++)
         if ((st = vm_h5_group(file, sw->cases[c].name, &groups[c], err)) != VM_OK)

@@ -1,0 +1,112 @@
+/* Units and descriptions of every dataset a run or a sweep writes (docs/file-format.md),
+ * in one table so a new dataset gets its row here beside the others.
+ *
+ * Units are those of the model (docs/model.md §2, §4): lengths in the unit of rho0 and m
+ * (rho0 = 1 by default, the paper's length unit; the flat sheet at t = 0 is rho0 times the
+ * unit lattice of /mesh/xy), time in the unit in which C and Rc are given (C Rc / 2 at the
+ * paper's C = 2, Rc = 1, so the paper's time unit), pressure in the unit of Pp and Ps,
+ * resistance in the unit of R, Rc and Rp, energy in eps times a squared length. "1" marks
+ * counts, indices, flags and ratios. */
+#include "pipeline/run_internal.h"
+
+#include <string.h>
+
+#include "io/h5.h"
+
+#define LEN "length (unit of rho0; rho0 = 1 by default)"
+#define TIME "model time unit (= C Rc / 2 at the default C = 2, Rc = 1)"
+#define CURV "1/length^2 (length in the unit of rho0)"
+#define ENERGY "eps length^2 (length in the unit of rho0)"
+
+typedef struct described {
+    const char *path, *units, *description;
+} described;
+
+static const described datasets[] = {
+    /* /mesh */
+    {"mesh/xy", "lattice spacing", "position (x, y) of each node on the unit lattice: x = i + "
+                                   "|k|/2, y = k sqrt(3)/2 (the flat sheet is rho0 times this)"},
+    {"mesh/lattice", "1", "lattice coordinates (row k, column i) of each node"},
+    {"mesh/edges", "1", "the two node indices (0-based) of each edge"},
+    {"mesh/faces", "1", "the three node indices (0-based) of each triangle, counter-clockwise "
+                        "in the flat sheet"},
+    {"mesh/boundary", "1", "1 for a boundary node (fewer than 6 neighbours), else 0"},
+    /* /design */
+    {"design/resistance", "resistance (unit of Rc and Rp)", "hydraulic resistance R_e of "
+                                                            "each edge"},
+    {"design/major", "1", "1 for a major vein edge (R_maj = R_min / ratio), else 0"},
+    /* /flow: one row per output time */
+    {"flow/time", TIME, "output times"},
+    {"flow/pressure", "pressure (unit of Pp)", "node pressure P at each output time"},
+    {"flow/fluid", "capacitance x pressure (unit of C Pp)",
+     "fluid stored at each node, W = C V (V the capacitor's pressure), at each output time"},
+    {"flow/relative_fluid", "1", "relative fluid content w = W / (C (Pp - Ps)) of each node at "
+                                 "each output time; 0 empty, 1 full"},
+    /* /shape: one row per output time */
+    {"shape/positions", LEN, "3D position of each node in the least-energy shape at each "
+                             "output time (rest lengths rho = rho0 + (m/2)(w_j + w_k))"},
+    {"shape/energy", ENERGY, "total elastic energy (stretching + bending) of the shape"},
+    {"shape/energy_stretch", ENERGY, "stretching energy: sum over edges of eps/2 (l - rho)^2"},
+    {"shape/energy_bend", ENERGY, "bending energy: sum over hinges of kappa (1 - n_a . n_b)"},
+    {"shape/gradient_norm", "eps length (length in the unit of rho0)",
+     "largest absolute component of the energy's gradient at the returned shape"},
+    {"shape/iterations", "1", "iterations of the minimiser for this output time"},
+    {"shape/converged", "1", "1 when the minimiser met its tolerance; a 0 row is not a valid "
+                             "equilibrium shape"},
+    {"shape/gaussian_curvature", CURV,
+     "Gaussian curvature K of each node by angle deficit, (2 pi - sum of angles) / (one "
+     "third of the incident area); 0 on boundary nodes"},
+    /* /regression: one row per output time in the regression window */
+    {"regression/time", TIME, "output times of the regression window"},
+    {"regression/slope", CURV, "slope of the least-squares line K = slope w + intercept over "
+                               "the interior nodes"},
+    {"regression/intercept", CURV, "intercept of the line K = slope w + intercept"},
+    {"regression/r", "1", "Pearson correlation of K and w over the interior nodes"},
+    /* /summary of a sweep file: one row per case */
+    {"summary/name", "1", "case name (the case's group in this file)"},
+    {"summary/message", "1", "why the case failed; empty when it ran"},
+    {"summary/status", "1", "the case's status code: 0 ran, else the veinmorph error code"},
+    {"summary/tau", TIME, "time constant of the mean relative fluid, fit a - B exp(-t/tau); "
+                          "NaN when not fitted"},
+    {"summary/peak_r", "1", "largest Pearson r of K on w over the regression window"},
+    {"summary/peak_r_time", TIME, "the output time of peak_r"},
+    {"summary/peak_slope", CURV, "regression slope at peak_r_time"},
+    {"summary/peak_intercept", CURV, "regression intercept at peak_r_time"},
+    {"summary/max_abs_K", CURV, "largest |K| over the interior nodes and output times"},
+    {"summary/max_extent", LEN, "largest out-of-plane extent of the shapes: the spread of "
+                                "the positions along their least principal axis"},
+    {"summary/converged_fraction", "1", "fraction of the shape solves that converged"},
+    {"summary/wall_time", "s", "wall-clock seconds of the case"},
+};
+
+/* 1 when every group on path (and the object itself) exists under loc. */
+static int exists(hid_t loc, const char *path)
+{
+    char prefix[128];
+    for (const char *p = path;; p++) {
+        if (*p == '/' || *p == '\0') {
+            const size_t len = (size_t)(p - path);
+            if (len >= sizeof prefix)
+                return 0;
+            memcpy(prefix, path, len);
+            prefix[len] = '\0';
+            if (H5Lexists(loc, prefix, H5P_DEFAULT) <= 0)
+                return 0;
+        }
+        if (*p == '\0')
+            return 1;
+    }
+}
+
+vm_status vm_run_describe(hid_t loc, vm_error *err)
+{
+    for (size_t k = 0; k < sizeof datasets / sizeof datasets[0]; k++) {
+        const described *d = &datasets[k];
+        if (!exists(loc, d->path))
+            continue;
+        const vm_status st = vm_h5_describe_at(loc, d->path, d->units, d->description, err);
+        if (st != VM_OK)
+            return st;
+    }
+    return VM_OK;
+}
