@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates every figure of REPRODUCTION.md from scratch: the paper's sweep (16 runs),
-# the sweep of MODEL.md's two choices, then every plot into results/figures/.
+# the sweep of the two choices of docs/model.md, then every plot into results/figures/.
 # Usage: bash analysis/make_paper_figures.sh [BUILD_DIR] [THREADS]   (from the repository root)
 set -euo pipefail
 cd "$(dirname "$0")/.."

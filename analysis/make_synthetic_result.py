@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Writes a synthetic veinmorph result file with the exact layout of INTERFACE.md
+"""Writes a synthetic veinmorph result file with the exact layout of docs/file-format.md
 ("Result files (HDF5)"), for developing and testing the figure scripts without the solver.
 
 Nothing here is physics: the fluid w_i(t) = 1 - exp(-t / tau_i) fills each node with a
@@ -63,7 +63,7 @@ def make_mesh(M=37, H=16):
                 source=index[(0, 0)], index=index, M=M, H=H)
 
 
-# -- designs (MODEL.md section 3, the suggested lettered cases) -----------------------------
+# -- designs (docs/model.md §3, the suggested lettered cases) -----------------------------
 def design_major(mesh, name):
     fam, letter = name.split("_")
     M, H, idx = mesh["M"], mesh["H"], mesh["index"]
@@ -145,7 +145,7 @@ def resistance_distance(mesh, R):
 # -- geometry ---------------------------------------------------------------------------------
 def angle_deficit_curvature(pos, faces, boundary):
     """K_i = (2 pi - sum of face angles at i) / (one third of the incident faces' area);
-    0 on boundary nodes (MODEL.md section 5)."""
+    0 on boundary nodes (docs/model.md §5)."""
     N = len(pos)
     ang = np.zeros(N)
     area = np.zeros(N)

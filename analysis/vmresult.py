@@ -1,4 +1,4 @@
-"""Reading veinmorph result files (the HDF5 layout of INTERFACE.md, "Result files").
+"""Reading veinmorph result files (the HDF5 layout of docs/file-format.md, "Result files").
 
 One run sits either at the root of a file (`veinmorph run`) or in a group per case
 (`veinmorph sweep`, e.g. /fork_c).  `Run` gives the mesh, the output times, the per-time

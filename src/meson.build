@@ -1,4 +1,4 @@
-# Library sources by layer (see ARCHITECTURE in the README): model, io, pipeline.
+# Library sources by layer (README, "Layout of the source"): model, io, pipeline.
 model_sources = files(
   'model/status.c',
   'model/clock.c',

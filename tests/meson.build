@@ -55,3 +55,14 @@ test('analysis', find_program('test_analysis.sh'),
 test('paraview', find_program('bash'),
   args : [files('test_paraview.sh'), veinmorph_exe, meson.project_source_root()],
   suite : 'cli', timeout : 300)
+
+# The documents hold together: every relative markdown link and anchor resolves, every
+# "docs/model.md §N" names a section, and no file cites a document the repository does not
+# hold. The self-test runs the same checks on a tree with known faults.
+docs_python = find_program('/usr/bin/python3', required : false)
+if docs_python.found()
+  test('docs', docs_python, args : [files('check_docs.py'), meson.project_source_root()],
+    suite : 'docs')
+  test('docs_self_test', docs_python, args : [files('check_docs.py'), '--self-test'],
+    suite : 'docs')
+endif

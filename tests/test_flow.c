@@ -1,6 +1,6 @@
 /* Flow network: known answers (one RC node, two nodes in closed form, the modal solution),
  * invariants (mass balance, steady state, mirror symmetry), observed convergence orders,
- * MODEL.md §6 reference figures, stiff scenes, and refused parameters. */
+ * docs/model.md §6 reference figures, stiff scenes, and refused parameters. */
 #include "veinmorph/flow.h"
 #include "veinmorph/mesh.h"
 #include "vmtest.h"
@@ -18,7 +18,7 @@ static double *uniform_r(const vm_mesh *m, double R)
     return r;
 }
 
-/* Fork by hand (MODEL.md §3): left-boundary spine plus rows |k| = rows[], two levels
+/* Fork by hand (docs/model.md §3): left-boundary spine plus rows |k| = rows[], two levels
  * under the cost rule with R0 = 0.2 and `ratio`. Kept independent of design.c on purpose. */
 static double *fork_r(const vm_mesh *m, const int *rows, int n_rows, double ratio)
 {
@@ -371,7 +371,7 @@ static void test_default_vs_exact(const vm_mesh *m)
     free(rf);
 }
 
-/* MODEL.md §6 figures (independent implementation). Tolerance 2% where the figure has
+/* docs/model.md §6 figures (independent implementation). Tolerance 2% where the figure has
  * four digits; the fork figures have two digits (rounding alone is up to 2%), so 4%. */
 static void test_reference_figures(const vm_mesh *m)
 {
@@ -381,10 +381,10 @@ static void test_reference_figures(const vm_mesh *m)
         double *r = uniform_r(m, Rs[j]);
         vm_flow_params p = params(VM_INTEGRATOR_CHEBYSHEV, 0.01);
         const double t1 = fit_tau_of(m, r, p, 500);
-        /* MODEL.md lists the zero_pressure figures as "Rp = 0.2"; with Rp = 0.2 we get
-         * 477 and 571 for R = 0.05 and 0.1 (748 for R = 0.2), while Rp = R reproduces all
-         * three (192.5, 381.7, 747.7): the reference evidently set Rp = R. Reported to the
-         * lead; checked here as Rp = R, which is the same case for R = 0.2. */
+        /* The reference figures came labelled "Rp = 0.2"; with Rp = 0.2 we get 477 and 571
+         * for R = 0.05 and 0.1 (748 for R = 0.2), while Rp = R reproduces all three (192.5,
+         * 381.7, 747.7): the reference evidently set Rp = R, as docs/model.md §6 now
+         * states them. Checked as Rp = R, which is the same case for R = 0.2. */
         p.Rp = Rs[j];
         p.initial = VM_INITIAL_ZERO_PRESSURE;
         const double t2 = fit_tau_of(m, r, p, 500);
@@ -413,7 +413,7 @@ static void test_reference_figures(const vm_mesh *m)
 }
 
 /* Paper's Euler dt = 0.01 vs the exact solution, zero_pressure Rp = 0.2 R = 0.2,
- * t <= 500: MODEL.md says about 5e-3; accept a factor 2 either way. */
+ * t <= 500: docs/model.md §6 says about 5e-3; accept a factor 2 either way. */
 static void test_euler_reference(const vm_mesh *m)
 {
     double *r = uniform_r(m, 0.2);
@@ -504,7 +504,7 @@ static void test_refusals(void)
     CHECK(vm_flow_create(m, r, &p, &f, &err) == VM_ERR_INVALID && strstr(err.message, "edge 3"),
           "negative R: %s", err.message);
     r[3] = 0.2;
-    /* Euler beyond the bound; the bound sits between MODEL's 2 C Rc and a bit above. */
+    /* Euler beyond the bound; the bound sits between docs/model.md's 2 C Rc and a bit above. */
     p = params(VM_INTEGRATOR_EULER, 0.01);
     double bound = 0;
     CHECK(vm_flow_stability_bound_of(m, r, &p, &bound, &err) == VM_OK, "%s", err.message);

@@ -1,5 +1,5 @@
-/* Scene files: MODEL.md defaults, every key through --set, every error path with the file,
- * line and key in its message, design files and their relative paths, precedence of scene
+/* Scene files: the defaults of docs/model.md, every key through --set, every error path
+ * with the file, line and key in its message, design files and their relative paths, precedence of scene
  * over design file over defaults, and every file under designs/ and experiments/.
  * VM_SOURCE_DIR (set by meson) points at the source tree. */
 #include "veinmorph/design.h"
@@ -605,7 +605,7 @@ static void test_design_files(void)
     vm_scene_destroy(s);
 }
 
-/* Every shipped design and experiment loads; the designs say what MODEL.md §3 says and build
+/* Every shipped design and experiment loads; the designs say what docs/model.md §3 says and build
  * on the default mesh under the conserved cost. */
 /* 1 when the file's text contains `needle`. */
 static int file_has(const char *path, const char *needle)

@@ -1,4 +1,4 @@
-/* Measuring a shape (MODEL.md §5): Gaussian curvature by angle deficit, and the linear
+/* Measuring a shape (docs/model.md §5): Gaussian curvature by angle deficit, and the linear
  * regression of curvature on relative fluid content.
  *
  * The curvature works on any triangle mesh described by a vm_surface (plain arrays, owned
@@ -36,7 +36,7 @@ typedef struct vm_regression {
 } vm_regression;
 
 /* Fits K on w over the nodes with skip[v] == 0 (skip may be NULL: all nodes; pass the mesh's
- * boundary flags to leave boundary nodes out, as MODEL.md §5 asks). work holds 2 n doubles
+ * boundary flags to leave boundary nodes out, as docs/model.md §5 asks). work holds 2 n doubles
  * (may be NULL: then it is allocated and freed here). r is NaN when K or w does not vary
  * (the correlation is undefined); slope and intercept need w to vary (VM_ERR_NUMERIC
  * otherwise). Fewer than 3 points: VM_ERR_INVALID. */

@@ -1,5 +1,5 @@
 /* Vein designs: which edges are major veins, and the resistance of every edge under the
- * conserved vein cost sum_e 1/sqrt(R_e) = E / sqrt(R0) (MODEL.md §3).
+ * conserved vein cost sum_e 1/sqrt(R_e) = E / sqrt(R0) (docs/model.md §3).
  *
  * Designs name nodes by lattice coordinates (k, i), so a design reads the same on any mesh
  * that contains it. A design is plain data after vm_design_build; the arrays belong to it. */

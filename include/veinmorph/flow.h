@@ -1,4 +1,4 @@
-/* The flow network (MODEL.md §2): node pressures P, capacitor voltages V and stored fluid
+/* The flow network (docs/model.md §2): node pressures P, capacitor voltages V and stored fluid
  * W = C V on the mesh, fed by the source pressure Pp through Rp into the source node.
  *
  * Units are the model's own: pressure in units of Pp's unit, resistance and capacitance as
@@ -39,7 +39,7 @@ VM_API vm_status vm_integrator_from_name(const char *name, vm_integrator *integr
 #define VM_INTEGRATOR_NAMES "euler, backward_euler, crank_nicolson, bdf2, exact, chebyshev"
 
 typedef enum vm_initial {
-    VM_INITIAL_EMPTY,        /* V(0) = 0: empty capacitors (MODEL.md default) */
+    VM_INITIAL_EMPTY,        /* V(0) = 0: empty capacitors (docs/model.md §2 default) */
     VM_INITIAL_ZERO_PRESSURE /* P(0) = 0: the paper's literal start */
 } vm_initial;
 
@@ -103,7 +103,7 @@ VM_API const vm_flow_params *vm_flow_get_params(const vm_flow *flow);
 /* Largest dt for which explicit Euler is stable on this network: 2 / g(lambda_G), with
  * g(lambda) = lambda / (C (1 + Rc lambda)) the decay rate of an L-mode and lambda_G the
  * Gershgorin upper bound on the largest eigenvalue of L. It is safe (never above the true
- * bound) and never below MODEL.md's 2 C Rc. */
+ * bound) and never below the 2 C Rc of docs/model.md §2. */
 VM_API double vm_flow_stability_bound(const vm_flow *flow);
 
 /* The same bound computed without building a flow (no factorisation): for scene checks. */

@@ -1,4 +1,4 @@
-/* The sheet: a hexagon-shaped patch of the unit triangular lattice (MODEL.md §1).
+/* The sheet: a hexagon-shaped patch of the unit triangular lattice (docs/model.md §1).
  *
  * Row k runs from -H to H and holds M - |k| nodes, column i = 0 .. M-1-|k|, at
  * x = i + |k|/2, y = k sqrt(3)/2. Nodes are numbered row by row from k = -H, then by

@@ -1,4 +1,4 @@
-/* Scene files: every number of one run, read from an INI file (INTERFACE.md "Scene files"),
+/* Scene files: every number of one run, read from an INI file (docs/file-format.md, "Scene files"),
  * checked, and handed to the pipeline as a plain struct.
  *
  * One registry lists every key (section, key, type, default, allowed values, help); it drives
@@ -6,7 +6,7 @@
  * parameters "as given and as defaulted" that result files store.
  *
  * Where values come from, lowest to highest precedence:
- *   1. the registry defaults (MODEL.md),
+ *   1. the registry defaults (docs/model.md),
  *   2. the design file named by `[design] file` (an INI file with only a `[design]` section),
  *   3. the scene file's own sections (so a scene's `[design] ratio = 100` overrides the design
  *      file's ratio),
@@ -68,7 +68,7 @@ typedef struct vm_scene_mesh {
 
 typedef struct vm_scene_flow {
     double C, Rc, Rp, Pp;   /* capacitance, capacitor resistance, source resistance and
-                               pressure (MODEL.md §2); all > 0 */
+                               pressure (docs/model.md §2); all > 0 */
     const char *integrator; /* "auto" (the flow library's default), "euler", "backward_euler",
                                "crank_nicolson", "bdf2", "exact", "chebyshev"; static storage */
     double dt;              /* time step, > 0, divides output_every */
@@ -127,7 +127,7 @@ typedef struct vm_scene {
 VM_API vm_status vm_scene_load(const char *path, const char *const *overrides, int n_overrides,
                                vm_scene **out, vm_error *err);
 
-/* The scene of all defaults (MODEL.md), as vm_scene_load(NULL, NULL, 0, ...). */
+/* The scene of all defaults (docs/model.md), as vm_scene_load(NULL, NULL, 0, ...). */
 VM_API vm_status vm_scene_default(vm_scene **out, vm_error *err);
 
 /* Frees the scene; accepts NULL. */
@@ -157,7 +157,7 @@ VM_API void vm_scene_print_keys(FILE *stream);
 /* Flow integrator names a scene accepts, NULL-terminated; the first is the default. */
 VM_API const char *const *vm_scene_integrator_names(void);
 
-/* ---- Sweep files: many scenes in one run (INTERFACE.md "Sweep files").
+/* ---- Sweep files: many scenes in one run (docs/file-format.md, "Sweep files").
  *
  *   [sweep]
  *   scenes = fork_a.ini fork_b.ini     ; paths relative to the sweep file; case = file stem

@@ -1,4 +1,4 @@
-/* The sheet's shape (MODEL.md §4): the spring-and-hinge energy, its derivatives, and the
+/* The sheet's shape (docs/model.md §4): the spring-and-hinge energy, its derivatives, and the
  * minimisers that find the least-energy shape for the rest lengths the stored fluid sets.
  *
  * Units: lengths in the lattice unit rho0 (the flat mesh has unit edges, scaled by rho0),
@@ -165,7 +165,7 @@ VM_API vm_status vm_shape_iterate(vm_shape *s, vm_error *err);
 VM_API vm_status vm_shape_test(const vm_shape *s);
 VM_API void vm_shape_get_report(const vm_shape *s, vm_shape_report *rep);
 
-/* Effective thickness h = 2 sqrt(2 kappa / eps) (MODEL.md §4). */
+/* Effective thickness h = 2 sqrt(2 kappa / eps) (docs/model.md §4). */
 VM_API double vm_shape_thickness(double eps, double kappa);
 
 #endif

@@ -1,4 +1,4 @@
-/* The flow network as a SPICE netlist (INTERFACE.md, `veinmorph export-spice`), so any
+/* The flow network as a SPICE netlist (`veinmorph export-spice`, README "Commands"), so any
  * circuit simulator can check the flow integrators.
  *
  * Node n<i> is mesh node i (its pressure P_i), c<i> its capacitor's top plate (V_i);

@@ -832,7 +832,7 @@ static vm_status check_readable(const scene_full *sf, int k, const char *path, v
     return fail_at(sf, k, winner(sf, k), VM_ERR_IO, err, "cannot open %s: %s", path, reason);
 }
 
-/* Edges of the hexagonal patch (MODEL.md §1): each row's horizontal edges, and two edges
+/* Edges of the hexagonal patch (docs/model.md §1): each row's horizontal edges, and two edges
  * from every node of the shorter of two neighbouring rows to the longer. */
 static long mesh_edge_count(int M, int H)
 {

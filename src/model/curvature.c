@@ -1,5 +1,5 @@
 /* Angle-deficit Gaussian curvature on a triangle mesh, and the regression of curvature on
- * fluid content (MODEL.md §5). */
+ * fluid content (docs/model.md §5). */
 #include "veinmorph/analysis.h"
 
 #include <gsl/gsl_errno.h>

@@ -1,4 +1,4 @@
-/* Design generators and the conserved vein cost (MODEL.md §3).
+/* Design generators and the conserved vein cost (docs/model.md §3).
  *
  * Every two-level design is a major-edge mask turned into resistances by one rule:
  * R_maj = R_min / ratio and R_min = R0 (n_maj sqrt(ratio) + n_min)^2 / E^2, so that

@@ -1,4 +1,4 @@
-/* The sheet's elastic energy (MODEL.md §4): springs on edges, hinges on interior edges, with
+/* The sheet's elastic energy (docs/model.md §4): springs on edges, hinges on interior edges, with
  * the analytic gradient and the analytic sparse Hessian.
  *
  * Bending term of a hinge, faces A = (a, b, c) and B = (b, a, d): f = kappa (1 - n_A . n_B)

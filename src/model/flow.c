@@ -307,8 +307,8 @@ vm_status vm_flow_create(const vm_mesh *mesh, const double *resistance,
             return vm_error_set(err, VM_ERR_UNSTABLE,
                                 "flow: explicit euler with dt = %g is unstable on this network: "
                                 "it needs dt < %.6g (2 C (1 + Rc lambda) / lambda with lambda = "
-                                "%.6g, the Gershgorin bound on L's largest eigenvalue; MODEL.md's "
-                                "safe bound 2 C Rc = %.6g). Lower dt or use integrator = bdf2 "
+                                "%.6g, the Gershgorin bound on L's largest eigenvalue; the safe "
+                                "bound 2 C Rc = %.6g). Lower dt or use integrator = bdf2 "
                                 "(implicit) or chebyshev (default, exact)",
                                 params->dt, bound, lambda_g, 2 * params->C * params->Rc);
     }

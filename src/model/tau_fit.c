@@ -1,4 +1,4 @@
-/* Time-constant fit y(t) = a - B exp(-t / tau) (MODEL.md §2, "Time constant").
+/* Time-constant fit y(t) = a - B exp(-t / tau) (docs/model.md §2, "Time constant").
  *
  * For a fixed rate k = 1/tau the model is linear in (a, B), so a coarse scan over log k
  * with the linear least-squares (a, B) at each k gives a start inside the basin; GSL's

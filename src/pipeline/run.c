@@ -619,7 +619,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         }
     }
 
-    /* Time constant of the mean fluid content, over the output times t >= 1 (MODEL §2). */
+    /* Time constant of the mean fluid content, over the output times t >= 1 (docs/model.md §2). */
     int fitted = 0;
     if (s->flow && sc->analysis.tau_fit && !stopped) {
         int first = 0;
