@@ -1,4 +1,4 @@
-/* XDMF index of a result file, so ParaView or VisIt open a run directly.
+/* XDMF index of a result file, so ParaView opens a run directly.
  *
  * The .xmf file holds no numbers of its own: it is a temporal collection with one Grid per
  * output time whose Topology, Geometry and node Attributes point into the HDF5 result file

@@ -1,5 +1,5 @@
 /* veinmorph xdmf: writes the XDMF index of a result file (one .xmf per run or sweep case)
- * so ParaView or VisIt open the shapes over time with the fluid and curvature fields. */
+ * so ParaView opens the shapes over time with the fluid and curvature fields. */
 #include <hdf5.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -19,8 +19,9 @@ static const char xdmf_help[] =
     "\n"
     "Open the default (xdmf3) file in ParaView with the reader it offers for .xmf, the\n"
     "Xdmf3 reader (in pvpython: OpenDataFile('./VIEW.xmf'); that reader fails on a bare\n"
-    "file name without a folder). ParaView's legacy \"XDMF Reader\" and other XDMF 2\n"
-    "readers (VisIt) need --form xdmf2, which the Xdmf3 reader in turn cannot read.\n"
+    "file name without a folder). ParaView's legacy \"XDMF Reader\" needs --form xdmf2\n"
+    "(so, presumably, do other XDMF 2 readers such as VisIt's; not tested), which the\n"
+    "Xdmf3 reader in turn cannot read.\n"
     "\n"
     "  -o VIEW.xmf   output file (default: OUT.xmf beside OUT.h5; for a sweep file,\n"
     "                OUT_CASE.xmf for each case)\n"
