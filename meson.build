@@ -36,12 +36,13 @@ conf.set_quoted('VM_VERSION_STRING', meson.project_version())
 configure_file(output : 'vm_config.h', configuration : conf)
 build_inc = include_directories('.')
 
-# The commit the program was built from, when the source is a git checkout (the CLI's
-# --version prints it; 'unknown' for a tarball). Refreshed at every build.
-git_h = vcs_tag(input : 'src/cli/vm_git.h.in', output : 'vm_git.h',
+# The git commit of the source tree, refreshed at every build (vm_git.h, VM_GIT_COMMIT): the
+# result files' provenance and the CLI's --version. "unknown" when git or the .git folder is
+# missing.
+git_h = vcs_tag(
   command : ['git', '-C', meson.project_source_root(), 'describe', '--always', '--dirty',
-             '--abbrev=12'],
-  fallback : 'unknown')
+             '--abbrev=40', '--match=no-tag-matches-this'],
+  input : 'src/vm_git.h.in', output : 'vm_git.h', fallback : 'unknown')
 
 subdir('include/veinmorph')
 
