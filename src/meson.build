@@ -12,6 +12,7 @@ model_sources = files(
   'model/newton.c',
   'model/lbfgs.c',
   'model/curvature.c',
+  'model/selfcheck.c',
 )
 
 io_sources = files(
