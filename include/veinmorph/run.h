@@ -21,6 +21,8 @@ typedef struct vm_run_progress {
     int shape_done;       /* 1 when a shape was solved at this time */
     int converged;        /* that solve converged */
     int iterations;       /* its iterations */
+    int self_intersections; /* that shape's self-intersections (veinmorph/selfcheck.h) */
+    double min_gap;       /* its smallest gap between non-adjacent elements */
     double elapsed;       /* wall seconds since the run started */
 } vm_run_progress;
 
@@ -44,6 +46,12 @@ typedef struct vm_run_summary {
     double max_extent;                      /* largest out-of-plane extent: the spread of the
                                                positions along their least principal axis */
     double wall_flow, wall_shape, wall_analysis, wall_total; /* seconds */
+    /* Shapes that pass through themselves (veinmorph/selfcheck.h): output times with a
+     * self-intersection, the first and last of them (NaN when none), and the smallest gap
+     * over all shapes (+inf without shapes). */
+    int n_self_intersecting;
+    double self_intersection_t_first, self_intersection_t_last;
+    double min_gap;
 } vm_run_summary;
 
 /* Runs `scene` and writes the result to `out_path` (the layout of INTERFACE.md). hooks and

@@ -105,6 +105,19 @@ int vm_cli_info(int argc, char **argv)
     }
     printf("%s: %s\n", path,
            complete ? "complete run" : "INCOMPLETE: the run did not finish; data are partial");
+    /* A run whose shapes pass through themselves says so before anything else. */
+    long long n_self = 0;
+    if (H5Aexists(file, "self_intersecting_times") > 0) {
+        hid_t a = H5Aopen(file, "self_intersecting_times", H5P_DEFAULT);
+        if (a >= 0) {
+            H5Aread(a, H5T_NATIVE_LLONG, &n_self);
+            H5Aclose(a);
+        }
+    }
+    if (n_self > 0)
+        printf("%s: SELF-INTERSECTING: the sheet passes through itself at %lld output times "
+               "(/shape/self_intersections): not a physical shape\n",
+               path, n_self);
     H5Aiterate2(file, H5_INDEX_NAME, H5_ITER_INC, NULL, print_attr, "  ");
     H5Ovisit2(file, H5_INDEX_NAME, H5_ITER_INC, print_object, NULL, H5O_INFO_BASIC);
     H5Fclose(file);

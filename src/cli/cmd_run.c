@@ -52,6 +52,8 @@ static void print_progress(void *user, const vm_run_progress *p)
     if (p->shape_done)
         fprintf(stderr, "  shape: %d it%s", p->iterations,
                 p->converged ? "" : " NOT CONVERGED");
+    if (p->shape_done && p->self_intersections > 0)
+        fprintf(stderr, "  SELF-INTERSECTING (%d crossings)", p->self_intersections);
     fprintf(stderr, "  %.1f s%s", p->elapsed, ps->tty && !last ? "   " : "\n");
 }
 
@@ -107,6 +109,13 @@ int vm_cli_run(int argc, char **argv)
             fprintf(stderr, ", tau = %.4g", sum.tau);
         fprintf(stderr, " (%.2f s)\n", sum.wall_total);
     }
+    /* Even with --quiet: this is about the result, not the progress. */
+    if (sum.n_self_intersecting > 0)
+        fprintf(stderr,
+                "warning: the sheet intersects itself at %d output times (t = %g..%g): not a "
+                "physical shape\n",
+                sum.n_self_intersecting, sum.self_intersection_t_first,
+                sum.self_intersection_t_last);
     vm_scene_destroy(scene);
 done:
     vm_cli_options_free(&o);

@@ -50,6 +50,10 @@ static void print_case(void *user, const vm_sweep_progress *p)
         fprintf(stderr, "[%d/%d] %-14s tau %-8.4g peak r %-7.3f at t = %-5g %d/%d converged  %.1f s\n",
                 p->done, p->n_cases, p->name, s->tau, s->peak_r, s->peak_r_time, s->n_converged,
                 s->n_shapes, s->wall_total);
+        if (s->n_self_intersecting > 0)
+            fprintf(stderr, "        %-14s SELF-INTERSECTING at %d output times (t = %g..%g): not "
+                    "a physical shape\n", p->name, s->n_self_intersecting,
+                    s->self_intersection_t_first, s->self_intersection_t_last);
     } else {
         fprintf(stderr, "[%d/%d] %-14s FAILED: %s\n", p->done, p->n_cases, p->name, p->message);
     }

@@ -15,6 +15,7 @@
 #include "veinmorph/design.h"
 #include "veinmorph/flow.h"
 #include "veinmorph/mesh.h"
+#include "veinmorph/selfcheck.h"
 #include "veinmorph/shape.h"
 #include "vm_config.h"
 #include "model/clock.h"
@@ -28,6 +29,7 @@ struct vm_run_state {
     double *field;            /* prescribed w, n_field_rows x N; NULL otherwise */
     int n_field_rows;
     vm_shape *shape;          /* NULL when mechanics is off */
+    vm_selfcheck *selfcheck;  /* with shape: does each shape pass through itself? */
     vm_shape_params shape_params;
     int n_outputs;
     double dt_out;
@@ -38,6 +40,7 @@ void vm_run_state_destroy(vm_run_state *s)
 {
     if (!s)
         return;
+    vm_selfcheck_destroy(s->selfcheck);
     vm_shape_destroy(s->shape);
     vm_flow_destroy(s->flow);
     free(s->field);
@@ -125,6 +128,8 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
         st = vm_run_shape_params(sc, &s->shape_params, err);
         if (st == VM_OK)
             st = vm_shape_create(s->mesh, &s->shape_params, &s->shape, err);
+        if (st == VM_OK)
+            st = vm_selfcheck_create(s->mesh, &s->selfcheck, err);
         if (st != VM_OK)
             goto fail;
     }
@@ -225,6 +230,7 @@ typedef struct run_files {
     hid_t g_flow, g_shape, g_reg;
     vm_h5_series time, pressure, fluid, relative;
     vm_h5_series positions, energy, e_stretch, e_bend, gnorm, iters, converged, curvature;
+    vm_h5_series self_x, min_gap;
     vm_h5_series r_time, r_slope, r_intercept, r_r;
 } run_files;
 
@@ -233,7 +239,7 @@ static void run_files_close(run_files *f)
     vm_h5_series *all[] = {&f->time,   &f->pressure,  &f->fluid,     &f->relative, &f->positions,
                            &f->energy, &f->e_stretch, &f->e_bend,    &f->gnorm,    &f->iters,
                            &f->converged, &f->curvature, &f->r_time, &f->r_slope, &f->r_intercept,
-                           &f->r_r};
+                           &f->r_r, &f->self_x, &f->min_gap};
     for (size_t j = 0; j < sizeof all / sizeof all[0]; j++)
         vm_h5_series_close(all[j]);
     if (f->g_flow >= 0)
@@ -251,6 +257,7 @@ static void run_files_init(run_files *f)
     f->time = f->pressure = f->fluid = f->relative = none;
     f->positions = f->energy = f->e_stretch = f->e_bend = f->gnorm = none;
     f->iters = f->converged = f->curvature = none;
+    f->self_x = f->min_gap = none;
     f->r_time = f->r_slope = f->r_intercept = f->r_r = none;
 }
 
@@ -285,6 +292,9 @@ static vm_status open_series(const vm_run_state *s, hid_t loc, run_files *f, vm_
         SERIES(f->g_shape, "gradient_norm", H5T_NATIVE_DOUBLE, 0, NULL, &f->gnorm);
         SERIES(f->g_shape, "iterations", H5T_NATIVE_INT32, 0, NULL, &f->iters);
         SERIES(f->g_shape, "converged", H5T_NATIVE_UINT8, 0, NULL, &f->converged);
+        /* Always: a shape that passes through itself must never read as a prediction. */
+        SERIES(f->g_shape, "self_intersections", H5T_NATIVE_INT32, 0, NULL, &f->self_x);
+        SERIES(f->g_shape, "min_gap", H5T_NATIVE_DOUBLE, 0, NULL, &f->min_gap);
         if (sc->analysis.curvature && (store & VM_STORE_GAUSSIAN_CURVATURE))
             SERIES(f->g_shape, "gaussian_curvature", H5T_NATIVE_DOUBLE, 1, &N, &f->curvature);
         if ((st = vm_h5_attr_double(f->g_shape, "h",
@@ -361,6 +371,7 @@ typedef struct time_record {
     const double *pressure, *fluid, *w;  /* NULL when not computed */
     int shape_done;
     vm_shape_report rep;
+    vm_selfcheck_report self;
     const double *positions;
     const double *K;                     /* NULL when curvature is off */
     int regressed;
@@ -420,7 +431,9 @@ static vm_status write_time(run_files *f, const time_record *r, vm_error *err)
             (st = put(&f->e_bend, &r->rep.energy_bend, err)) != VM_OK ||
             (st = put(&f->gnorm, &r->rep.grad_inf, err)) != VM_OK ||
             (st = put(&f->iters, &iters, err)) != VM_OK ||
-            (st = put(&f->converged, &conv, err)) != VM_OK)
+            (st = put(&f->converged, &conv, err)) != VM_OK ||
+            (st = put(&f->self_x, &r->self.crossings, err)) != VM_OK ||
+            (st = put(&f->min_gap, &r->self.min_gap, err)) != VM_OK)
             return st;
     }
     if (r->K && (st = put(&f->curvature, r->K, err)) != VM_OK)
@@ -471,6 +484,14 @@ static vm_status write_tail(const vm_run_state *s, hid_t loc, const run_files *f
         (st = vm_h5_attr_double(loc, "wall_analysis", sum->wall_analysis, err)) != VM_OK ||
         (st = vm_h5_attr_double(loc, "wall_total", sum->wall_total, err)) != VM_OK)
         return st;
+    if (s->shape && ((st = vm_h5_attr_int(loc, "self_intersecting_times",
+                                          sum->n_self_intersecting, err)) != VM_OK ||
+                     (st = vm_h5_attr_double(loc, "self_intersection_t_first",
+                                             sum->self_intersection_t_first, err)) != VM_OK ||
+                     (st = vm_h5_attr_double(loc, "self_intersection_t_last",
+                                             sum->self_intersection_t_last, err)) != VM_OK ||
+                     (st = vm_h5_attr_double(loc, "min_gap", sum->min_gap, err)) != VM_OK))
+        return st;
     if (s->shape)
         return vm_h5_attr_double(
             loc, "h", vm_shape_thickness(s->shape_params.eps, s->shape_params.kappa), err);
@@ -487,6 +508,8 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
     memset(&sum, 0, sizeof sum);
     sum.tau = sum.tau_a = sum.tau_B = sum.tau_residual = NAN;
     sum.peak_r = sum.peak_r_time = sum.peak_slope = sum.peak_intercept = NAN;
+    sum.self_intersection_t_first = sum.self_intersection_t_last = NAN;
+    sum.min_gap = INFINITY;
     const double t_start = vm_clock_seconds();
 
     run_files f;
@@ -558,6 +581,14 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             sum.wall_shape += vm_clock_seconds() - t0;
             give_up = !rec.rep.converged && s->stop_on_failure;
             t0 = vm_clock_seconds();
+            /* Reads the positions only: every other output stays as it was. */
+            if ((st = vm_selfcheck_eval(s->selfcheck, rec.positions, NULL, &rec.self, err)) !=
+                VM_OK) {
+                vm_error_prefix(err, "t = %g: ", rec.t);
+                goto done;
+            }
+            prog.self_intersections = rec.self.crossings;
+            prog.min_gap = rec.self.min_gap;
             if (sc->analysis.curvature && !give_up) {
                 if ((st = vm_gaussian_curvature(&surf, rec.positions, K, NULL, err)) != VM_OK)
                     goto done;
@@ -600,6 +631,14 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         if (flush)
             last_flush = vm_clock_seconds();
         sum.n_outputs = j + 1;
+        if (rec.shape_done) {
+            sum.min_gap = fmin(sum.min_gap, rec.self.min_gap);
+            if (rec.self.crossings > 0) {
+                if (sum.n_self_intersecting++ == 0)
+                    sum.self_intersection_t_first = rec.t;
+                sum.self_intersection_t_last = rec.t;
+            }
+        }
         if (give_up) {
             st = vm_error_set(err, VM_WARN_NOT_CONVERGED,
                               "t = %g: shape solve did not converge (gradient %.3g > gtol %.3g "
@@ -669,6 +708,8 @@ vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks
         memset(summary, 0, sizeof *summary);
         summary->tau = summary->tau_a = summary->tau_B = summary->tau_residual = NAN;
         summary->peak_r = summary->peak_r_time = NAN;
+        summary->self_intersection_t_first = summary->self_intersection_t_last = NAN;
+        summary->min_gap = INFINITY;
     }
     vm_h5_quiet(); /* before prepare, which may read an HDF5 fluid field */
     vm_run_state *s = NULL;

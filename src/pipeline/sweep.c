@@ -65,10 +65,14 @@ static vm_status write_summary(hid_t file, const vm_sweep *sw, const case_result
     COLUMN("max_extent", s->n_shapes ? s->max_extent : NAN);
     COLUMN("converged_fraction", s->n_shapes ? (double)s->n_converged / s->n_shapes : NAN);
     COLUMN("wall_time", s->wall_total);
+    /* Output times whose shape passes through itself, and the smallest gap (selfcheck.h). */
+    COLUMN("self_intersecting_times", s->n_shapes ? (double)s->n_self_intersecting : NAN);
+    COLUMN("min_gap", s->n_shapes ? s->min_gap : NAN);
 #undef COLUMN
     st = vm_h5_attr_string(g, "columns",
                            "name status message tau peak_r peak_r_time peak_slope "
-                           "peak_intercept max_abs_K max_extent converged_fraction wall_time",
+                           "peak_intercept max_abs_K max_extent converged_fraction wall_time "
+                           "self_intersecting_times min_gap",
                            err);
 done:
     free(col);
