@@ -16,6 +16,7 @@ test_programs = {
   'extremes' : 'test_extremes.c',
   'inverse_forward' : 'test_inverse_forward.c',
   'xdmf' : 'test_xdmf.c',
+  'selfcheck' : 'test_selfcheck.c',
 }
 
 foreach name, src : test_programs
