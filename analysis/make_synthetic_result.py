@@ -12,13 +12,26 @@ nodes, so every stored number is consistent with the others, as in a real run.
   make_synthetic_result.py OUT.h5                       one run (fork_c) at the root
   make_synthetic_result.py --sweep OUT.h5               a sweep of the paper's 16 cases
   make_synthetic_result.py OUT.h5 --sweep --cases fork_a leaf_b
+  make_synthetic_result.py OUT.h5 --fold-through 10 11   shapes at t = 10, 11 pass through
+                                                          themselves
+
+The bowls, saddles and ripples are graphs z = f(x, y) and cannot cross themselves:
+/shape/self_intersections is 0 there. With --fold-through, the shape at those times is
+instead folded so that its upper half passes through the lower half (rows k >= 1 reflected
+under the rest and tilted through it), and /shape/self_intersections holds the crossings
+counted by vmresult.crossing_faces. (/shape/min_gap is not written: nothing here needs it.)
 """
 import argparse
 import heapq
 import sys
 
+import os
+
 import numpy as np
 import h5py
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import vmresult as vr  # noqa: E402
 
 ALL_CASES = (["uniform_" + c for c in "abc"] + ["fork_" + c for c in "abcde"] +
              ["leaf_" + c for c in "abcd"] + ["loop_" + c for c in "abcd"])
@@ -181,7 +194,20 @@ def fit_tau(t, mean_w):
 
 
 # -- one case ---------------------------------------------------------------------------------
-def write_case(g, mesh, name, t_end, reg_window, seed):
+def fold_through(flat_pos, lattice, j=2, s=0.5):
+    """The flat sheet with rows k >= 1 reflected onto y < 0, shifted by 1/4 along x and
+    tilted through the lower half along the line midway between rows j and j + 1."""
+    pos = flat_pos.copy()
+    yL = (j + 0.5) * np.sqrt(3.0) / 2
+    up = lattice[:, 0] >= 1
+    y = flat_pos[up, 1]
+    pos[up, 0] += 0.25
+    pos[up, 1] = -y
+    pos[up, 2] = s * (yL - y)
+    return pos
+
+
+def write_case(g, mesh, name, t_end, reg_window, seed, fold_times=()):
     rng = np.random.default_rng(seed)
     fam = name.split("_")[0]
     N = len(mesh["xy"])
@@ -216,6 +242,9 @@ def write_case(g, mesh, name, t_end, reg_window, seed):
         pos[j, :, 0] = grow * xy[:, 0]
         pos[j, :, 1] = grow * xy[:, 1]
         pos[j, :, 2] = grow * z
+        if any(abs(t - ft) < 1e-9 for ft in fold_times):
+            flat = np.column_stack([xy, np.zeros(N)])
+            pos[j] = grow * fold_through(flat, mesh["lattice"])
         K[j] = angle_deficit_curvature(pos[j], mesh["faces"], mesh["boundary"])
     interior = mesh["boundary"] == 0
 
@@ -256,6 +285,12 @@ def write_case(g, mesh, name, t_end, reg_window, seed):
         sh.create_dataset(k, data=np.abs(rng.standard_normal(T)), dtype="<f8")
     sh.create_dataset("iterations", data=np.full(T, 10), dtype="<i4")
     sh.create_dataset("converged", data=np.ones(T), dtype="u1")
+    crossings = np.zeros(T, np.int32)
+    for j, t in enumerate(times):
+        if any(abs(t - ft) < 1e-9 for ft in fold_times):
+            crossings[j] = vr.crossing_faces(pos[j], mesh["edges"].astype(np.int64),
+                                             mesh["faces"].astype(np.int64))[1]
+    sh.create_dataset("self_intersections", data=crossings, dtype="<i4")
     sh.attrs["h"] = 2 * np.sqrt(2 * 0.093636)
 
     win = (times >= reg_window[0] - 1e-9) & (times <= reg_window[1] + 1e-9)
@@ -285,6 +320,8 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=60.0, help="last output time (default 60)")
     ap.add_argument("--midline", type=int, default=37, help="M (default 37: the 949-node mesh)")
     ap.add_argument("--half-rows", type=int, default=16, help="H (default 16)")
+    ap.add_argument("--fold-through", type=float, nargs="+", default=(), metavar="T",
+                    help="output times whose shape passes through itself (see above)")
     a = ap.parse_args(argv)
     cases = a.cases or (ALL_CASES if a.sweep else ["fork_c"])
     for c in cases:
@@ -296,11 +333,12 @@ def main(argv=None):
     window = (1.0, min(50.0, a.t_end))
     with h5py.File(a.out, "w") as f:
         if not a.sweep:
-            write_case(f, mesh, cases[0], a.t_end, window, seed=1)
+            write_case(f, mesh, cases[0], a.t_end, window, seed=1, fold_times=a.fold_through)
         else:
             rows = []
             for n, c in enumerate(cases):
-                s = write_case(f.create_group(c), mesh, c, a.t_end, window, seed=1 + n)
+                s = write_case(f.create_group(c), mesh, c, a.t_end, window, seed=1 + n,
+                               fold_times=a.fold_through)
                 rows.append((c.encode(), c.split("_")[0].encode(), s["tau"], s["peak_r"],
                              s["peak_r_time"], 1))
             dt = np.dtype([("case", "S32"), ("family", "S16"), ("tau", "<f8"), ("peak_r", "<f8"),

@@ -6,6 +6,9 @@ bar for all panels), equal aspect, tau in the title.
 Each shape is centred and rotated into its principal frame (largest-variance axis = x,
 smallest = up), with signs tied to the flat sheet, so the views compare across times.
 All panels share one box (the largest extent over the chosen times), so sizes compare too.
+A shape that passes through itself (/shape/self_intersections > 0 at that time) is no
+physical shape: its panel title says so and red markers sit on the triangles involved
+(those crossed by an edge that shares no node with them, and those holding such an edge).
 
   plot_shapes.py RESULT.h5 OUT_PREFIX [--case fork_c] [--times 5 10 25 50]
 writes OUT_PREFIX.png and OUT_PREFIX.pdf.
@@ -56,10 +59,18 @@ def face_colours(run, w, norm, cmap, tri_pos, shade=True):
     return rgba
 
 
-def draw_shape(ax, run, pos, w, norm, cmap, limits, view, shade=True, zoom=1.45):
-    """Draws one shape (canonical coordinates, N x 3) on a 3D axis."""
+CROSSING_COLOUR = "red"
+
+
+def draw_shape(ax, run, pos, w, norm, cmap, limits, view, shade=True, zoom=1.45, marked=None):
+    """Draws one shape (canonical coordinates, N x 3) on a 3D axis; `marked` (a boolean
+    per face, or None) puts a red marker on each marked triangle."""
     tri = pos[run.faces]
     fc = face_colours(run, w, norm, cmap, tri, shade)
+    if marked is not None and marked.any():
+        c = tri[marked].mean(axis=1)
+        ax.scatter(c[:, 0], c[:, 1], c[:, 2], s=14, c=CROSSING_COLOUR, depthshade=False,
+                   zorder=10)
     # Edges in the face colour close the hairline gaps antialiasing leaves between faces.
     pc = Poly3DCollection(tri, facecolors=fc, edgecolors=fc, linewidths=0.3)
     # Rasterised in vector output: 1792 tiny polygons per panel make huge, slow PDFs.
@@ -99,14 +110,23 @@ def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=S
                           top=1 - 0.65 / figh, bottom=0.03, wspace=0.02, hspace=0.0)
     for c, (j, p) in enumerate(zip(idx, shapes)):
         w = run.relative_fluid(j)
+        n_self = run.self_intersections(j)
+        marked = None
+        if n_self:
+            marked, found = vr.crossing_faces(p, run.edges, run.faces)
+            print("warning: t = %g: the sheet passes through itself (%d crossings stored, %d "
+                  "found); %d triangles marked %s" % (run.times[j], n_self, found, marked.sum(),
+                                                      CROSSING_COLOUR), file=sys.stderr)
         # Seen along its long axis the box's projection is narrow: zoom the side view more.
         for r, (view, zoom) in enumerate(((front, 1.3), (side, 1.8))):
             ax = fig.add_subplot(gs[r, c], projection="3d")
-            draw_shape(ax, run, p, w, norm, W_CMAP, limits, view, shade, zoom)
+            draw_shape(ax, run, p, w, norm, W_CMAP, limits, view, shade, zoom, marked)
             if r == 0:
                 conv = run.converged(j)
-                ax.set_title("t = %g%s" % (run.times[j], "" if conv in (None, True)
-                                           else " (not converged)"), fontsize=10, pad=0)
+                ax.set_title("t = %g%s%s" % (run.times[j], "" if conv in (None, True)
+                                             else " (not converged)",
+                                             "\nSELF-INTERSECTING" if n_self else ""),
+                             fontsize=10, pad=0, color=CROSSING_COLOUR if n_self else "black")
     fig.text(0.05 / figw, 0.62, "front", rotation=90, fontsize=9, va="center")
     fig.text(0.05 / figw, 0.18, "side", rotation=90, fontsize=9, va="center")
     cax = fig.add_axes([right + 0.2 / figw, 0.18, 0.14 / figw, 0.62])

@@ -130,6 +130,14 @@ class Run:
     def curvature(self, j):
         return self._series("shape/gaussian_curvature")[j, :]
 
+    def self_intersections(self, j):
+        """Self-intersections the run found at output j (/shape/self_intersections), or
+        None when the file predates that dataset or holds no row j."""
+        d = "shape/self_intersections"
+        if d not in self.g or j >= self.g[d].shape[0]:
+            return None
+        return int(self.g[d][j])
+
     def converged(self, j):
         if "shape/converged" not in self.g or j >= self.g["shape/converged"].shape[0]:
             return None
@@ -269,6 +277,56 @@ def canonical_frame(pos, xy):
         e2 = -e2
     e3 = np.cross(e1, e2)
     return c @ np.column_stack([e1, e2, e3])
+
+
+def crossing_faces(pos, edges, faces, tol=1e-12):
+    """Where a shape passes through itself: a boolean per face, True for every triangle
+    crossed by an edge that shares no node with it and for the triangles holding such an
+    edge, and the number of such (edge, triangle) crossings.  The same rules as the
+    library's self-check (src/model/selfcheck.c): the end points strictly on opposite
+    sides of the plane (beyond tol times the configuration's size), the line through the
+    closed triangle.  Bounding boxes select the candidate pairs, so it stays quick."""
+    pos = np.asarray(pos, float)
+    P, Q = pos[edges[:, 0]], pos[edges[:, 1]]
+    A, B, C = pos[faces[:, 0]], pos[faces[:, 1]], pos[faces[:, 2]]
+    elo, ehi = np.minimum(P, Q), np.maximum(P, Q)
+    flo, fhi = np.minimum(np.minimum(A, B), C), np.maximum(np.maximum(A, B), C)
+    marked = np.zeros(len(faces), bool)
+    count = 0
+    for e0 in range(0, len(edges), 512):
+        sl = slice(e0, e0 + 512)
+        near = np.all((elo[sl, None, :] <= fhi[None, :, :]) & (flo[None, :, :] <= ehi[sl, None, :]),
+                      axis=2)
+        ei, fi = np.nonzero(near)
+        ei = ei + e0
+        share = np.zeros(len(ei), bool)
+        for s in range(2):
+            for c in range(3):
+                share |= edges[ei, s] == faces[fi, c]
+        ei, fi = ei[~share], fi[~share]
+        if len(ei) == 0:
+            continue
+        p, q, a, b, c = P[ei], Q[ei], A[fi], B[fi], C[fi]
+        n = np.cross(b - a, c - a)
+        sp = np.einsum("ij,ij->i", n, p - a)
+        sq = np.einsum("ij,ij->i", n, q - a)
+        size = np.sqrt(np.max([np.sum(v * v, axis=1) for v in (b - a, c - a, c - b, p - a, q - a)],
+                              axis=0))
+        t = tol * size * np.linalg.norm(n, axis=1)
+        opposite = ((sp > t) & (sq < -t)) | ((sp < -t) & (sq > t))
+
+        def vol(u, v):
+            return np.einsum("ij,ij->i", np.cross(u - p, v - p), q - p)
+        w = np.array([vol(a, b), vol(b, c), vol(c, a)])
+        inside = np.all(w >= 0, axis=0) | np.all(w <= 0, axis=0)
+        hit = opposite & inside
+        count += int(hit.sum())
+        marked[fi[hit]] = True
+        for e in np.unique(ei[hit]):
+            # The triangles that hold edge e: both its end points are corners.
+            holds = np.sum(np.isin(faces, edges[e]), axis=1) == 2
+            marked[holds] = True
+    return marked, count
 
 
 def fit_line(w, K):

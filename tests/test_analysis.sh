@@ -59,6 +59,28 @@ done
 run "$py" "$an/plot_shapes.py" "$work/run.h5" "$work/shapes" --times 5 20
 png "$work/shapes.png"
 [ -s "$work/shapes.pdf" ] && ok || bad "shapes.pdf not written"
+# A shape that passes through itself: the warning names the stored and recounted
+# crossings (134 = 4 (M - j - 1) - 2 for the fold of make_synthetic_result.py, M = 37,
+# j = 2), and red markers appear on the panels (below the titles, which may be red too);
+# the unfolded figure above has none.
+run "$py" "$an/make_synthetic_result.py" --t-end 30 "$work/fold.h5" --fold-through 20
+if "$py" "$an/plot_shapes.py" "$work/fold.h5" "$work/fold" --times 5 20 >"$work/log" 2>&1 &&
+    grep -q "^warning: t = 20: the sheet passes through itself (134 crossings stored, 134 found); [1-9][0-9]* triangles marked red" "$work/log" &&
+    ! grep -q "t = 5:" "$work/log"; then ok; else bad "plot_shapes on a self-intersecting shape"; cat "$work/log" >&2; fi
+png "$work/fold.png"
+red_pixels() {
+    "$py" - "$1" <<'EOF2'
+import sys
+import matplotlib.image as mpimg
+im = mpimg.imread(sys.argv[1])
+low = im[int(0.3 * im.shape[0]):, :, :3]
+print(int(((low[..., 0] > 0.85) & (low[..., 1] < 0.15) & (low[..., 2] < 0.15)).sum()))
+EOF2
+}
+nf=$(red_pixels "$work/fold.png")
+n0=$(red_pixels "$work/shapes.png")
+[ "${nf:-0}" -gt 20 ] && [ "${n0:-1}" -eq 0 ] && ok ||
+    bad "red crossing markers: $nf red pixels on the folded figure, $n0 on the plain one"
 run "$py" "$an/plot_maps.py" "$work/sweep.h5" "$work/maps" --case loop_c --times 5 25
 png "$work/maps.png"
 run "$py" "$an/plot_regression.py" "$work/sweep.h5" "$work/reg_fork" --family fork
