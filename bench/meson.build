@@ -16,3 +16,9 @@ bench_inverse_exe = executable('bench_inverse', 'bench_inverse.c',
   link_with : libveinmorph,
   dependencies : deps)
 benchmark('inverse', bench_inverse_exe, timeout : 3600)
+# The self-intersection check against the shape solve it follows (fork_c, default mesh).
+bench_selfcheck_exe = executable('bench_selfcheck', 'bench_selfcheck.c',
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps)
+benchmark('selfcheck', bench_selfcheck_exe, timeout : 1800)

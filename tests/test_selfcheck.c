@@ -2,7 +2,7 @@
  * known answers; two triangles that pierce each other (2 crossings) and the same pair apart
  * (known gap); the flat lattice (0 crossings, gap sqrt(3)/2 rho0); a sheet folded so that its
  * flap passes through the rest (a count derived below) and one folded onto a parallel layer
- * at a known height; invariance under rigid motions; the spatial hash against all pairs on
+ * at a known height; invariance under rigid motions; the tree search against all pairs on
  * random crumpled sheets; and the fork_c run end to end, whose stored counts must be what all
  * pairs find on the stored positions. The all-pairs count exists only here. */
 #include <hdf5.h>
@@ -77,13 +77,19 @@ static vm_selfcheck_report check(const vm_mesh *m, const double *x, unsigned cha
 
 /* ---------- small meshes ---------- */
 
-/* A mesh of loose triangles (no hinges), enough for vm_selfcheck: faces, sorted edges and
- * the adjacency vm_mesh_edge reads. */
+/* A mesh of loose triangles (no hinges), enough for vm_selfcheck: faces, sorted edges, the
+ * adjacency vm_mesh_edge reads, the faces of each node and some flat coordinates. */
 static vm_mesh *triangles_mesh(int nv, int nf, const int *faces)
 {
     vm_mesh *m = calloc(1, sizeof *m);
     m->n_nodes = nv;
     m->n_faces = nf;
+    /* Flat coordinates only steer the tree's splits (any split is correct). */
+    m->xy = malloc(sizeof(double) * 2 * (size_t)nv);
+    for (int v = 0; v < nv; v++) {
+        m->xy[2 * v] = v;
+        m->xy[2 * v + 1] = 0.0;
+    }
     m->faces = malloc(sizeof(int) * 3 * (size_t)nf);
     memcpy(m->faces, faces, sizeof(int) * 3 * (size_t)nf);
     m->edges = malloc(sizeof(int) * 6 * (size_t)nf);
@@ -118,16 +124,31 @@ static vm_mesh *triangles_mesh(int nv, int nf, const int *faces)
             m->adj_edge[fill[v]++] = e;
         }
     free(fill);
+    /* Faces per node, in face order. */
+    m->node_face_ptr = calloc((size_t)nv + 1, sizeof(int));
+    m->node_faces = malloc(sizeof(int) * 3 * (size_t)nf);
+    for (int t = 0; t < 3 * nf; t++)
+        m->node_face_ptr[faces[t] + 1]++;
+    for (int v = 0; v < nv; v++)
+        m->node_face_ptr[v + 1] += m->node_face_ptr[v];
+    fill = malloc(sizeof(int) * (size_t)nv);
+    memcpy(fill, m->node_face_ptr, sizeof(int) * (size_t)nv);
+    for (int t = 0; t < 3 * nf; t++)
+        m->node_faces[fill[faces[t]]++] = t / 3;
+    free(fill);
     return m;
 }
 
 static void triangles_mesh_free(vm_mesh *m)
 {
+    free(m->xy);
     free(m->faces);
     free(m->edges);
     free(m->adj_ptr);
     free(m->adj);
     free(m->adj_edge);
+    free(m->node_face_ptr);
+    free(m->node_faces);
     free(m);
 }
 
@@ -416,7 +437,7 @@ static void test_fold_gap(void)
 }
 
 /* Random crumpled sheets: the lattice shrunk in the plane and thrown about by smooth waves
- * and noise. The hash must find what all pairs find, exactly (the same tests on the same
+ * and noise. The tree search must find what all pairs find, exactly (the same tests on the same
  * numbers), with and without crossings, and keep it under rigid motions. */
 static void test_random_against_all_pairs(void)
 {
@@ -443,7 +464,7 @@ static void test_random_against_all_pairs(void)
         const brute b = brute_force(m, x);
         agree += r.crossings == b.crossings && r.min_gap == b.min_gap;
         if (r.crossings != b.crossings || r.min_gap != b.min_gap)
-            fprintf(stderr, "sheet %d: hash %d crossings gap %.17g, all pairs %d gap %.17g\n", k,
+            fprintf(stderr, "sheet %d: search %d crossings gap %.17g, all pairs %d gap %.17g\n", k,
                     r.crossings, r.min_gap, b.crossings, b.min_gap);
         with += b.crossings > 0;
         without += b.crossings == 0;

@@ -30,10 +30,12 @@
  *   only when it passes exactly through the side;
  * - a triangle of zero area is crossed by nothing; distances to it are those to its sides.
  *
- * The search hashes the triangles' bounding boxes into a uniform grid (cell size the
- * largest box extent), so a call costs O(elements) for a sheet without pathological
- * crowding instead of O(edges x triangles). The workspace holds every array the search
- * needs; it is built once per mesh and a call allocates nothing. One workspace per thread. */
+ * The search walks a bounding-volume hierarchy of the triangles against itself (the tree
+ * built once per mesh from the flat sheet, its boxes refitted to the positions at every
+ * call), so a call costs about O(elements log elements) instead of O(edges x triangles):
+ * on the default 949-node mesh some 2e4 exact tests instead of 1e7. The workspace holds
+ * every array the search needs; it is built once per mesh and a call allocates nothing.
+ * One workspace per thread. */
 #ifndef VEINMORPH_SELFCHECK_H
 #define VEINMORPH_SELFCHECK_H
 

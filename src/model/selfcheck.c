@@ -1,13 +1,15 @@
 /* Self-intersections and the smallest gap of the sheet (see veinmorph/selfcheck.h).
  *
- * The search: every triangle's bounding box goes into a uniform grid of cubic cells whose
- * side h is at least the largest box extent (so a box covers at most 2 x 2 x 2 cells),
- * hashed into buckets by a counting sort. A query (an edge's or a node's box, grown by the
- * gap found so far) visits the cells it covers and tests the triangles listed there; a stamp
- * per triangle and per edge keeps a query from testing one twice. The gap is bounded from
- * above before the search by the node-to-triangle distances across every hinge (a node and
- * the triangle on the other side of an interior edge share no node), so queries never grow
- * beyond that bound, and h is at least it. */
+ * The search: a bounding-volume hierarchy of the triangles, whose tree is built once per
+ * mesh by median splits of the flat sheet and whose boxes are refitted to the positions at
+ * every call (any tree is correct once refitted; the flat sheet's makes it quick, because
+ * mesh neighbours stay neighbours however the sheet deforms). The tree is walked against
+ * itself: every pair of distinct triangles whose boxes come within the gap found so far
+ * (within 0 for crossings) is met once, and the element pairs they own are tested. Each
+ * edge belongs to its first face and each node to its first face, so every (edge,
+ * triangle), (node, triangle) and (edge, edge) pair is tested in exactly one face pair. The
+ * walk reaches leaves depth first, so the gap bound is tight (a lattice spacing or less)
+ * before any large subtree pair is compared. */
 #include "veinmorph/selfcheck.h"
 
 #include <math.h>
@@ -15,16 +17,24 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* Leaves hold up to this many faces. */
+#define LEAF_SIZE 2
+
 struct vm_selfcheck {
     const vm_mesh *mesh;
-    int *face_edges;    /* n_faces x 3: edge indices of each face's sides */
-    int *edge_faces;    /* n_edges x 2: the faces holding each edge, -1 for none */
-    double *fbox;       /* n_faces x 6: lo xyz, hi xyz */
-    int *start;         /* n_buckets + 1: bucket b's entries are entries[start[b] .. start[b+1]) */
-    int *entries;       /* face indices, bucketed; capacity 8 n_faces */
-    int *fstamp;        /* n_faces: last query that tested the face */
-    int *estamp;        /* n_edges: last query that tested the edge */
-    unsigned n_buckets; /* a power of two */
+    int *face_edges;  /* n_faces x 3: edge indices of each face's sides */
+    int *edge_faces;  /* n_edges x 2: the faces holding each edge, -1 for none */
+    unsigned char *owns; /* n_faces: bit s (s < 3) when the face owns its side s (it is the
+                            edge's first face), bit 3 + s when it owns its corner s (the
+                            node's first face) */
+    double *fbox;     /* n_faces x 6: lo xyz, hi xyz */
+    double *ebox;     /* n_edges x 6 */
+    double *fsph, *esph; /* n_faces x 4, n_edges x 4: a ball around each (centre, radius) */
+    /* The tree, nodes in preorder (children after their parent): child[2 i], child[2 i + 1]
+     * of an inner node; a leaf (child[2 i] < 0) holds order[first[i] .. first[i] + count[i]). */
+    int n_tree;
+    int *child, *first, *count, *order;
+    double *tbox;     /* n_tree x 6 */
 };
 
 /* ---------- geometric tests ---------- */
@@ -101,6 +111,8 @@ int vm_segment_crosses_triangle(const double *p, const double *q, const double *
     sub3(q, a, aq);
     cross3(ab, ac, n);
     const double sp = dot3(n, ap), sq = dot3(n, aq);
+    if (!((sp > 0 && sq < 0) || (sp < 0 && sq > 0)))
+        return 0; /* the common case, decided before the tolerance's square roots */
     /* On the plane within rounding: |s| / |n| (the distance) <= PLANE_TOL R. */
     const double R = sqrt(fmax(fmax(dot3(ab, ab), dot3(ac, ac)),
                                fmax(dot3(bc, bc), fmax(dot3(ap, ap), dot3(aq, aq)))));
@@ -112,15 +124,28 @@ int vm_segment_crosses_triangle(const double *p, const double *q, const double *
     return (w0 >= 0 && w1 >= 0 && w2 >= 0) || (w0 <= 0 && w1 <= 0 && w2 <= 0);
 }
 
-static double dist3(const double *a, const double *b)
+static inline double dist2(const double *a, const double *b)
 {
     double d[3];
     sub3(a, b, d);
-    return sqrt(dot3(d, d));
+    return dot3(d, d);
 }
 
-double vm_segment_distance(const double *p0, const double *p1, const double *q0,
-                           const double *q1)
+static double dist3(const double *a, const double *b)
+{
+    return sqrt(dist2(a, b));
+}
+
+/* x clamped to [0, 1] (x finite). */
+static inline double clamp01(double x)
+{
+    return x < 0.0 ? 0.0 : x > 1.0 ? 1.0 : x;
+}
+
+/* The squared distances: the search compares these and takes one square root per
+ * improvement; the public functions are their square roots, so both give the same bits. */
+static inline double segment_dist2(const double *p0, const double *p1, const double *q0,
+                                   const double *q1)
 {
     /* Closest points p0 + s d1 and q0 + t d2 with s, t in [0, 1]: minimise over s for the
      * unconstrained t, clamp, and recompute the other parameter after each clamp. */
@@ -131,26 +156,26 @@ double vm_segment_distance(const double *p0, const double *p1, const double *q0,
     const double a = dot3(d1, d1), e = dot3(d2, d2), f = dot3(d2, r);
     double s, t;
     if (a <= 0 && e <= 0)
-        return sqrt(dot3(r, r));
+        return dot3(r, r);
     if (a <= 0) {
         s = 0;
-        t = fmin(fmax(f / e, 0.0), 1.0);
+        t = clamp01(f / e);
     } else {
         const double c = dot3(d1, r);
         if (e <= 0) {
             t = 0;
-            s = fmin(fmax(-c / a, 0.0), 1.0);
+            s = clamp01(-c / a);
         } else {
             const double b = dot3(d1, d2), denom = a * e - b * b;
             /* Parallel segments (denom 0): any s works; take the start. */
-            s = denom > 0 ? fmin(fmax((b * f - c * e) / denom, 0.0), 1.0) : 0.0;
+            s = denom > 0 ? clamp01((b * f - c * e) / denom) : 0.0;
             t = (b * s + f) / e;
             if (t < 0) {
                 t = 0;
-                s = fmin(fmax(-c / a, 0.0), 1.0);
+                s = clamp01(-c / a);
             } else if (t > 1) {
                 t = 1;
-                s = fmin(fmax((b - c) / a, 0.0), 1.0);
+                s = clamp01((b - c) / a);
             }
         }
     }
@@ -159,60 +184,73 @@ double vm_segment_distance(const double *p0, const double *p1, const double *q0,
         cp[k] = p0[k] + s * d1[k];
         cq[k] = q0[k] + t * d2[k];
     }
-    return dist3(cp, cq);
+    return dist2(cp, cq);
 }
 
-double vm_point_triangle_distance(const double *p, const double *a, const double *b,
-                                  const double *c)
+double vm_segment_distance(const double *p0, const double *p1, const double *q0,
+                           const double *q1)
+{
+    return sqrt(segment_dist2(p0, p1, q0, q1));
+}
+
+static inline double point_triangle_dist2(const double *p, const double *a, const double *b,
+                                          const double *c)
 {
     double ab[3], ac[3], ap[3], n[3];
     sub3(b, a, ab);
     sub3(c, a, ac);
     cross3(ab, ac, n);
     if (dot3(n, n) <= 0) { /* zero area: the nearest of its sides */
-        const double d0 = vm_segment_distance(p, p, a, b), d1 = vm_segment_distance(p, p, b, c),
-                     d2 = vm_segment_distance(p, p, c, a);
+        const double d0 = segment_dist2(p, p, a, b), d1 = segment_dist2(p, p, b, c),
+                     d2 = segment_dist2(p, p, c, a);
         return fmin(d0, fmin(d1, d2));
     }
     /* The Voronoi region of p among the corners, sides and face (barycentric tests). */
     sub3(p, a, ap);
     const double d1 = dot3(ab, ap), d2 = dot3(ac, ap);
     if (d1 <= 0 && d2 <= 0)
-        return dist3(p, a);
+        return dist2(p, a);
     double bp[3];
     sub3(p, b, bp);
     const double d3 = dot3(ab, bp), d4 = dot3(ac, bp);
     if (d3 >= 0 && d4 <= d3)
-        return dist3(p, b);
+        return dist2(p, b);
     double cp[3];
     sub3(p, c, cp);
     const double d5 = dot3(ab, cp), d6 = dot3(ac, cp);
     if (d6 >= 0 && d5 <= d6)
-        return dist3(p, c);
+        return dist2(p, c);
     double q[3];
     const double vc = d1 * d4 - d3 * d2;
     if (vc <= 0 && d1 >= 0 && d3 <= 0) {
         const double v = d1 / (d1 - d3);
         for (int k = 0; k < 3; k++)
             q[k] = a[k] + v * ab[k];
-        return dist3(p, q);
+        return dist2(p, q);
     }
     const double vb = d5 * d2 - d1 * d6;
     if (vb <= 0 && d2 >= 0 && d6 <= 0) {
         const double w = d2 / (d2 - d6);
         for (int k = 0; k < 3; k++)
             q[k] = a[k] + w * ac[k];
-        return dist3(p, q);
+        return dist2(p, q);
     }
     const double va = d3 * d6 - d5 * d4;
     if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) {
         const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
         for (int k = 0; k < 3; k++)
             q[k] = b[k] + w * (c[k] - b[k]);
-        return dist3(p, q);
+        return dist2(p, q);
     }
     /* Inside: the distance to the plane. */
-    return fabs(dot3(n, ap)) / sqrt(dot3(n, n));
+    const double h = dot3(n, ap);
+    return h * h / dot3(n, n);
+}
+
+double vm_point_triangle_distance(const double *p, const double *a, const double *b,
+                                  const double *c)
+{
+    return sqrt(point_triangle_dist2(p, a, b, c));
 }
 
 /* ---------- workspace ---------- */
@@ -223,12 +261,79 @@ void vm_selfcheck_destroy(vm_selfcheck *w)
         return;
     free(w->face_edges);
     free(w->edge_faces);
+    free(w->owns);
     free(w->fbox);
-    free(w->start);
-    free(w->entries);
-    free(w->fstamp);
-    free(w->estamp);
+    free(w->ebox);
+    free(w->fsph);
+    free(w->esph);
+    free(w->child);
+    free(w->first);
+    free(w->count);
+    free(w->order);
+    free(w->tbox);
     free(w);
+}
+
+/* Moves the faces of order[lo .. hi) so that the one with the k-th smallest key (key[j] for
+ * order[j], moved along) sits at k, smaller keys before it and larger after (quickselect,
+ * middle pivot; ties need no care). */
+static void select_kth(int *order, double *key, int lo, int hi, int k)
+{
+    while (hi - lo > 1) {
+        const double pivot = key[lo + (hi - lo) / 2];
+        int i = lo, j = hi - 1;
+        while (i <= j) {
+            while (key[i] < pivot)
+                i++;
+            while (key[j] > pivot)
+                j--;
+            if (i <= j) {
+                const double tk = key[i];
+                key[i] = key[j];
+                key[j] = tk;
+                const int to = order[i];
+                order[i] = order[j];
+                order[j] = to;
+                i++;
+                j--;
+            }
+        }
+        if (k <= j)
+            hi = j + 1;
+        else if (k >= i)
+            lo = i;
+        else
+            return;
+    }
+}
+
+/* Builds the subtree over order[lo .. hi) from the faces' flat centroids c (2 per face),
+ * splitting at the median along the wider axis; returns its node index. */
+static int build_tree(vm_selfcheck *w, const double *c, double *key, int lo, int hi)
+{
+    const int id = w->n_tree++;
+    if (hi - lo <= LEAF_SIZE) {
+        w->child[2 * id] = w->child[2 * id + 1] = -1;
+        w->first[id] = lo;
+        w->count[id] = hi - lo;
+        return id;
+    }
+    double mn[2] = {INFINITY, INFINITY}, mx[2] = {-INFINITY, -INFINITY};
+    for (int j = lo; j < hi; j++)
+        for (int a = 0; a < 2; a++) {
+            mn[a] = fmin(mn[a], c[2 * w->order[j] + a]);
+            mx[a] = fmax(mx[a], c[2 * w->order[j] + a]);
+        }
+    const int axis = mx[1] - mn[1] > mx[0] - mn[0];
+    for (int j = lo; j < hi; j++)
+        key[j] = c[2 * w->order[j] + axis];
+    const int mid = lo + (hi - lo) / 2;
+    select_kth(w->order, key, lo, hi, mid);
+    w->first[id] = lo;
+    w->count[id] = hi - lo;
+    w->child[2 * id] = build_tree(w, c, key, lo, mid);
+    w->child[2 * id + 1] = build_tree(w, c, key, mid, hi);
+    return id;
 }
 
 vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error *err)
@@ -239,71 +344,83 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
     if (!mesh)
         return vm_error_set(err, VM_ERR_INVALID, "vm_selfcheck_create: NULL mesh");
     const int F = mesh->n_faces, E = mesh->n_edges;
-    if (F > INT32_MAX / 8)
+    if (F > INT32_MAX / 4)
         return vm_error_set(err, VM_ERR_INVALID, "vm_selfcheck_create: %d faces is too many", F);
     vm_selfcheck *w = calloc(1, sizeof *w);
     if (!w)
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
     w->mesh = mesh;
-    /* About four buckets per face: few collisions between the <= 8 cells of each box. */
-    w->n_buckets = 1;
-    while (w->n_buckets < 4u * (unsigned)(F > 0 ? F : 1) && w->n_buckets < (1u << 30))
-        w->n_buckets <<= 1;
-    const size_t nf = (size_t)(F > 0 ? F : 1), ne = (size_t)(E > 0 ? E : 1);
+    const size_t nf = (size_t)(F > 0 ? F : 1), ne = (size_t)(E > 0 ? E : 1),
+                 nt = 2 * nf;
     w->face_edges = malloc(sizeof(int) * 3 * nf);
     w->edge_faces = malloc(sizeof(int) * 2 * ne);
+    w->owns = calloc(nf, 1);
     w->fbox = malloc(sizeof(double) * 6 * nf);
-    w->start = malloc(sizeof(int) * ((size_t)w->n_buckets + 1));
-    w->entries = malloc(sizeof(int) * 8 * nf);
-    w->fstamp = malloc(sizeof(int) * nf);
-    w->estamp = malloc(sizeof(int) * ne);
-    if (!w->face_edges || !w->edge_faces || !w->fbox || !w->start || !w->entries || !w->fstamp ||
-        !w->estamp) {
+    w->ebox = malloc(sizeof(double) * 6 * ne);
+    w->fsph = malloc(sizeof(double) * 4 * nf);
+    w->esph = malloc(sizeof(double) * 4 * ne);
+    w->child = malloc(sizeof(int) * 2 * nt);
+    w->first = malloc(sizeof(int) * nt);
+    w->count = malloc(sizeof(int) * nt);
+    w->order = malloc(sizeof(int) * nf);
+    w->tbox = malloc(sizeof(double) * 6 * nt);
+    double *c = malloc(sizeof(double) * 2 * nf), *key = malloc(sizeof(double) * nf);
+    if (!w->face_edges || !w->edge_faces || !w->owns || !w->fbox || !w->ebox || !w->fsph ||
+        !w->esph || !w->child || !w->first ||
+        !w->count || !w->order || !w->tbox || !c || !key) {
+        free(c);
+        free(key);
         vm_selfcheck_destroy(w);
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
     }
     for (int e = 0; e < 2 * E; e++)
         w->edge_faces[e] = -1;
-    for (int f = 0; f < F; f++)
+    for (int f = 0; f < F; f++) {
+        c[2 * f] = c[2 * f + 1] = 0.0;
         for (int k = 0; k < 3; k++) {
             const int a = mesh->faces[3 * f + k], b = mesh->faces[3 * f + (k + 1) % 3];
             const int e = vm_mesh_edge(mesh, a, b);
             if (e < 0) {
+                free(c);
+                free(key);
                 vm_selfcheck_destroy(w);
                 return vm_error_set(err, VM_ERR_INTERNAL,
                                     "face %d: side %d-%d is not a mesh edge", f, a, b);
             }
             w->face_edges[3 * f + k] = e;
             w->edge_faces[2 * e + (w->edge_faces[2 * e] >= 0)] = f;
+            c[2 * f] += mesh->xy[2 * a] / 3;
+            c[2 * f + 1] += mesh->xy[2 * a + 1] / 3;
         }
+        w->order[f] = f;
+    }
+    for (int f = 0; f < F; f++)
+        for (int k = 0; k < 3; k++) {
+            if (w->edge_faces[2 * w->face_edges[3 * f + k]] == f)
+                w->owns[f] |= (unsigned char)(1u << k);
+            const int v = mesh->faces[3 * f + k];
+            if (mesh->node_face_ptr[v] < mesh->node_face_ptr[v + 1] &&
+                mesh->node_faces[mesh->node_face_ptr[v]] == f)
+                w->owns[f] |= (unsigned char)(8u << k);
+        }
+    if (F > 0)
+        build_tree(w, c, key, 0, F);
+    free(c);
+    free(key);
     *out = w;
     return VM_OK;
 }
 
 /* ---------- the search ---------- */
 
-/* The grid of one call. */
-typedef struct grid {
-    double lo[3], h;
-    int n[3]; /* cells per axis */
-} grid;
-
-static inline unsigned bucket_of(const vm_selfcheck *w, int i, int j, int k)
+static inline double min2(double a, double b)
 {
-    return ((unsigned)i * 73856093u ^ (unsigned)j * 19349663u ^ (unsigned)k * 83492791u) &
-           (w->n_buckets - 1);
+    return a < b ? a : b;
 }
 
-/* Cell range [c0, c1] per axis of the box [blo - r, bhi + r], clipped to the grid. */
-static void cell_range(const grid *g, const double *blo, const double *bhi, double r, int *c0,
-                       int *c1)
+static inline double max2(double a, double b)
 {
-    for (int a = 0; a < 3; a++) {
-        const double x0 = floor((blo[a] - r - g->lo[a]) / g->h),
-                     x1 = floor((bhi[a] + r - g->lo[a]) / g->h);
-        c0[a] = x0 < 0 ? 0 : x0 > g->n[a] - 1 ? g->n[a] - 1 : (int)x0;
-        c1[a] = x1 < 0 ? 0 : x1 > g->n[a] - 1 ? g->n[a] - 1 : (int)x1;
-    }
+    return a > b ? a : b;
 }
 
 /* Boxes a and b (lo xyz, hi xyz) within r of each other along every axis. */
@@ -313,11 +430,20 @@ static inline int boxes_near(const double *a, const double *b, double r)
            a[2] - b[5] <= r && b[2] - a[5] <= r;
 }
 
+/* Balls a and b (centre, radius) within r of each other; a slack of 1e-12 relative keeps
+ * rounding from dropping a pair at distance exactly r. */
+static inline int balls_near(const double *a, const double *b, double r)
+{
+    const double d0 = a[0] - b[0], d1 = a[1] - b[1], d2 = a[2] - b[2];
+    const double reach = (a[3] + b[3] + r) * (1 + 1e-12);
+    return d0 * d0 + d1 * d1 + d2 * d2 <= reach * reach;
+}
+
 static inline void seg_box(const double *p, const double *q, double *box)
 {
     for (int a = 0; a < 3; a++) {
-        box[a] = fmin(p[a], q[a]);
-        box[3 + a] = fmax(p[a], q[a]);
+        box[a] = min2(p[a], q[a]);
+        box[3 + a] = max2(p[a], q[a]);
     }
 }
 
@@ -328,88 +454,222 @@ static inline int face_has(const int *f, int v)
 
 /* The current closest pair. */
 typedef struct gap_state {
-    double best;
+    double best, best2; /* the smallest distance so far and its square */
     vm_gap_kind kind;
     int a, b;
 } gap_state;
 
-static inline void gap_offer(gap_state *g, double d, vm_gap_kind kind, int a, int b)
+/* Offers a squared distance. */
+static inline void gap_offer(gap_state *g, double d2, vm_gap_kind kind, int a, int b)
 {
-    if (d < g->best) {
-        g->best = d;
+    if (d2 < g->best2) {
+        g->best2 = d2;
+        g->best = sqrt(d2);
         g->kind = kind;
         g->a = a;
         g->b = b;
     }
 }
 
-/* Fills the grid with the faces' boxes. */
-static vm_status build_grid(vm_selfcheck *w, const double *x, double bound, grid *g,
-                            vm_error *err)
+/* Edge and face boxes, then the tree's boxes bottom up (children come after their
+ * parent). */
+static void refit(vm_selfcheck *w, const double *x)
 {
     const vm_mesh *m = w->mesh;
-    const int F = m->n_faces, N = m->n_nodes;
-    double glo[3] = {INFINITY, INFINITY, INFINITY}, ghi[3] = {-INFINITY, -INFINITY, -INFINITY};
-    for (int v = 0; v < N; v++)
-        for (int a = 0; a < 3; a++) {
-            glo[a] = fmin(glo[a], x[3 * v + a]);
-            ghi[a] = fmax(ghi[a], x[3 * v + a]);
-        }
-    double hf = 0.0;
-    for (int f = 0; f < F; f++) {
+    for (int e = 0; e < m->n_edges; e++) {
+        const double *p = x + 3 * m->edges[2 * e], *q = x + 3 * m->edges[2 * e + 1];
+        seg_box(p, q, w->ebox + 6 * e);
+        double *b = w->esph + 4 * e;
+        for (int a = 0; a < 3; a++)
+            b[a] = 0.5 * (p[a] + q[a]);
+        b[3] = 0.5 * dist3(p, q) * (1 + 1e-12);
+    }
+    for (int f = 0; f < m->n_faces; f++) {
+        const int *fc = m->faces + 3 * f;
+        double *b = w->fsph + 4 * f;
+        for (int a = 0; a < 3; a++)
+            b[a] = (x[3 * fc[0] + a] + x[3 * fc[1] + a] + x[3 * fc[2] + a]) / 3;
+        /* The farthest corner from the centroid, with a margin for its rounding. */
+        b[3] = max2(dist3(b, x + 3 * fc[0]), max2(dist3(b, x + 3 * fc[1]), dist3(b, x + 3 * fc[2]))) *
+               (1 + 1e-12);
+    }
+    for (int f = 0; f < m->n_faces; f++) {
         double *bx = w->fbox + 6 * f;
         const int *fc = m->faces + 3 * f;
         for (int a = 0; a < 3; a++) {
             const double p = x[3 * fc[0] + a], q = x[3 * fc[1] + a], r = x[3 * fc[2] + a];
-            bx[a] = fmin(p, fmin(q, r));
-            bx[3 + a] = fmax(p, fmax(q, r));
-            hf = fmax(hf, bx[3 + a] - bx[a]);
+            bx[a] = min2(p, min2(q, r));
+            bx[3 + a] = max2(p, max2(q, r));
         }
     }
-    /* The margin keeps rounding from spreading a box of extent hf over a third cell. */
-    double h = fmax(hf * (1 + 1e-6), bound);
-    double extent = 0.0;
-    for (int a = 0; a < 3; a++)
-        extent = fmax(extent, ghi[a] - glo[a]);
-    if (!(h > 0))
-        h = extent > 0 ? extent : 1.0;
-    /* At most 2^20 cells per axis, so cell indices stay small integers. */
-    if (extent / h > 1048576.0)
-        h = extent / 1048576.0;
-    g->h = h;
-    for (int a = 0; a < 3; a++) {
-        g->lo[a] = glo[a];
-        g->n[a] = (int)floor((ghi[a] - glo[a]) / h) + 1;
-    }
-    /* Counting sort of (face, cell) entries into buckets. */
-    const unsigned nb = w->n_buckets;
-    memset(w->start, 0, sizeof(int) * ((size_t)nb + 1));
-    long total = 0;
-    for (int f = 0; f < F; f++) {
-        int c0[3], c1[3];
-        cell_range(g, w->fbox + 6 * f, w->fbox + 6 * f + 3, 0.0, c0, c1);
-        for (int i = c0[0]; i <= c1[0]; i++)
-            for (int j = c0[1]; j <= c1[1]; j++)
-                for (int k = c0[2]; k <= c1[2]; k++) {
-                    w->start[bucket_of(w, i, j, k)]++;
-                    total++;
+    for (int i = w->n_tree - 1; i >= 0; i--) {
+        double *tb = w->tbox + 6 * i;
+        if (w->child[2 * i] < 0) {
+            const double *b0 = w->fbox + 6 * w->order[w->first[i]];
+            memcpy(tb, b0, sizeof(double) * 6);
+            for (int j = 1; j < w->count[i]; j++) {
+                const double *bj = w->fbox + 6 * w->order[w->first[i] + j];
+                for (int a = 0; a < 3; a++) {
+                    tb[a] = min2(tb[a], bj[a]);
+                    tb[3 + a] = max2(tb[3 + a], bj[3 + a]);
                 }
+            }
+        } else {
+            const double *l = w->tbox + 6 * w->child[2 * i], *r = w->tbox + 6 * w->child[2 * i + 1];
+            for (int a = 0; a < 3; a++) {
+                tb[a] = min2(l[a], r[a]);
+                tb[3 + a] = max2(l[3 + a], r[3 + a]);
+            }
+        }
     }
-    if (total > 8L * F)
-        return vm_error_set(err, VM_ERR_INTERNAL,
-                            "self-check grid: %ld cell entries for %d faces (more than 8 each)",
-                            total, F);
-    for (unsigned b = 1; b <= nb; b++)
-        w->start[b] += w->start[b - 1];
-    for (int f = 0; f < F; f++) {
-        int c0[3], c1[3];
-        cell_range(g, w->fbox + 6 * f, w->fbox + 6 * f + 3, 0.0, c0, c1);
-        for (int i = c0[0]; i <= c1[0]; i++)
-            for (int j = c0[1]; j <= c1[1]; j++)
-                for (int k = c0[2]; k <= c1[2]; k++)
-                    w->entries[--w->start[bucket_of(w, i, j, k)]] = f;
+}
+
+/* One call's state while the tree is walked. */
+typedef struct walk {
+    vm_selfcheck *w;
+    const double *x;
+    unsigned char *involved;
+    gap_state gs;
+    int crossings, first_e, first_f;
+    long tests;
+} walk;
+
+/* Edge e (nodes p, q; box eb) against face g: the crossing, when they share no node. */
+static void edge_face(walk *k, int e, int g)
+{
+    const vm_mesh *m = k->w->mesh;
+    const double *x = k->x;
+    const int p = m->edges[2 * e], q = m->edges[2 * e + 1];
+    const int *gc = m->faces + 3 * g;
+    if (face_has(gc, p) || face_has(gc, q))
+        return;
+    if (!boxes_near(k->w->ebox + 6 * e, k->w->fbox + 6 * g, 0.0) ||
+        !balls_near(k->w->esph + 4 * e, k->w->fsph + 4 * g, 0.0))
+        return;
+    k->tests++;
+    if (!vm_segment_crosses_triangle(x + 3 * p, x + 3 * q, x + 3 * gc[0], x + 3 * gc[1],
+                                     x + 3 * gc[2]))
+        return;
+    if (k->crossings++ == 0) {
+        k->first_e = e;
+        k->first_f = g;
     }
-    return VM_OK;
+    if (k->involved) {
+        k->involved[g] = 1;
+        for (int s = 0; s < 2; s++)
+            if (k->w->edge_faces[2 * e + s] >= 0)
+                k->involved[k->w->edge_faces[2 * e + s]] = 1;
+    }
+}
+
+/* Node v against face g, when g does not hold it. */
+static void node_face(walk *k, int v, int g)
+{
+    const int *gc = k->w->mesh->faces + 3 * g;
+    if (face_has(gc, v))
+        return;
+    const double *xv = k->x + 3 * v;
+    const double vb[6] = {xv[0], xv[1], xv[2], xv[0], xv[1], xv[2]};
+    const double vs[4] = {xv[0], xv[1], xv[2], 0.0};
+    if (!boxes_near(vb, k->w->fbox + 6 * g, k->gs.best) ||
+        !balls_near(vs, k->w->fsph + 4 * g, k->gs.best))
+        return;
+    k->tests++;
+    gap_offer(&k->gs,
+              point_triangle_dist2(xv, k->x + 3 * gc[0], k->x + 3 * gc[1], k->x + 3 * gc[2]),
+              VM_GAP_POINT_TRIANGLE, v, g);
+}
+
+/* Edges e1 and e2, when they share no node. */
+static void edge_edge(walk *k, int e1, int e2)
+{
+    const int *E = k->w->mesh->edges;
+    const int p = E[2 * e1], q = E[2 * e1 + 1], u = E[2 * e2], v = E[2 * e2 + 1];
+    if (u == p || u == q || v == p || v == q)
+        return;
+    const double *x = k->x;
+    if (!boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->gs.best) ||
+        !balls_near(k->w->esph + 4 * e1, k->w->esph + 4 * e2, k->gs.best))
+        return;
+    k->tests++;
+    /* The lower edge index first, so the number does not depend on the walk. */
+    const double d = e1 < e2 ? segment_dist2(x + 3 * p, x + 3 * q, x + 3 * u, x + 3 * v)
+                             : segment_dist2(x + 3 * u, x + 3 * v, x + 3 * p, x + 3 * q);
+    gap_offer(&k->gs, d, VM_GAP_EDGE_EDGE, e1 < e2 ? e1 : e2, e1 < e2 ? e2 : e1);
+}
+
+/* Faces f != g whose boxes are near: every element pair they own, once. Each edge is owned
+ * by its first face and each node by its first face (vm_selfcheck_create), so every
+ * (edge, face), (node, face) and (edge, edge) pair is met in exactly one face pair. */
+static void face_pair(walk *k, int f, int g)
+{
+    const vm_selfcheck *w = k->w;
+    const unsigned char of = w->owns[f], og = w->owns[g];
+    if (!balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->gs.best))
+        return;
+    for (int s = 0; s < 3; s++) {
+        if (of & (1u << s))
+            edge_face(k, w->face_edges[3 * f + s], g);
+        if (og & (1u << s))
+            edge_face(k, w->face_edges[3 * g + s], f);
+    }
+    for (int s = 0; s < 3; s++) {
+        if (of & (8u << s))
+            node_face(k, w->mesh->faces[3 * f + s], g);
+        if (og & (8u << s))
+            node_face(k, w->mesh->faces[3 * g + s], f);
+    }
+    for (int s = 0; s < 3; s++)
+        if (of & (1u << s))
+            for (int t = 0; t < 3; t++)
+                if (og & (1u << t))
+                    edge_edge(k, w->face_edges[3 * f + s], w->face_edges[3 * g + t]);
+}
+
+/* Every face pair under tree nodes a and b (a != b) whose boxes are near. */
+static void walk_pair(walk *k, int a, int b)
+{
+    const vm_selfcheck *w = k->w;
+    if (!boxes_near(w->tbox + 6 * a, w->tbox + 6 * b, k->gs.best))
+        return;
+    const int la = w->child[2 * a] < 0, lb = w->child[2 * b] < 0;
+    if (la && lb) {
+        for (int i = 0; i < w->count[a]; i++) {
+            const int f = w->order[w->first[a] + i];
+            for (int j = 0; j < w->count[b]; j++) {
+                const int g = w->order[w->first[b] + j];
+                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, k->gs.best))
+                    face_pair(k, f, g);
+            }
+        }
+        return;
+    }
+    /* Descend the node with more faces (a leaf cannot be split). */
+    if (lb || (!la && w->count[a] >= w->count[b])) {
+        walk_pair(k, w->child[2 * a], b);
+        walk_pair(k, w->child[2 * a + 1], b);
+    } else {
+        walk_pair(k, a, w->child[2 * b]);
+        walk_pair(k, a, w->child[2 * b + 1]);
+    }
+}
+
+/* Every face pair within the subtree of node a. */
+static void walk_self(walk *k, int a)
+{
+    const vm_selfcheck *w = k->w;
+    if (w->child[2 * a] < 0) {
+        for (int i = 0; i < w->count[a]; i++)
+            for (int j = i + 1; j < w->count[a]; j++) {
+                const int f = w->order[w->first[a] + i], g = w->order[w->first[a] + j];
+                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, k->gs.best))
+                    face_pair(k, f, g);
+            }
+        return;
+    }
+    walk_self(k, w->child[2 * a]);
+    walk_self(k, w->child[2 * a + 1]);
+    walk_pair(k, w->child[2 * a], w->child[2 * a + 1]);
 }
 
 vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *involved,
@@ -418,7 +678,7 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
     if (!w || !x || !rep)
         return vm_error_set(err, VM_ERR_INVALID, "vm_selfcheck_eval: NULL argument");
     const vm_mesh *m = w->mesh;
-    const int N = m->n_nodes, E = m->n_edges, F = m->n_faces;
+    const int N = m->n_nodes, F = m->n_faces;
     for (int i = 0; i < 3 * N; i++)
         if (!isfinite(x[i]))
             return vm_error_set(err, VM_ERR_NUMERIC,
@@ -431,131 +691,22 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
         rep->min_gap = INFINITY;
         return VM_OK;
     }
-    long tests = 0;
-    /* Upper bound of the gap: across each hinge (a, b, c, d), node d and face (a, b, c). */
-    gap_state gs = {INFINITY, VM_GAP_NONE, -1, -1};
-    for (int hh = 0; hh < m->n_hinges; hh++) {
-        const int *hn = m->hinges + 4 * hh;
-        const int f = w->edge_faces[2 * m->hinge_edge[hh]];
-        const int *fc = m->faces + 3 * f;
-        /* The hinge's face that holds a, b but not d; the other corner is opposite d. */
-        const int face = face_has(fc, hn[3]) ? w->edge_faces[2 * m->hinge_edge[hh] + 1] : f;
-        const int *fa = m->faces + 3 * face;
-        gap_offer(&gs,
-                  vm_point_triangle_distance(x + 3 * hn[3], x + 3 * fa[0], x + 3 * fa[1],
-                                             x + 3 * fa[2]),
-                  VM_GAP_POINT_TRIANGLE, hn[3], face);
-        tests++;
-    }
-    grid g;
-    vm_status st = build_grid(w, x, isfinite(gs.best) ? gs.best : 0.0, &g, err);
-    if (st != VM_OK)
-        return st;
-    /* Without a hinge there is no bound: let queries cover the whole grid. */
-    const double reach_cap = isfinite(gs.best) ? gs.best : g.h * (g.n[0] + g.n[1] + g.n[2]);
-    for (int f = 0; f < F; f++)
-        w->fstamp[f] = -1;
-    for (int e = 0; e < E; e++)
-        w->estamp[e] = -1;
-
-    int crossings = 0, first_e = -1, first_f = -1;
-    /* Queries 0 .. E-1: the edges (crossings and edge-edge gaps). */
-    for (int e = 0; e < E; e++) {
-        const int p = m->edges[2 * e], q = m->edges[2 * e + 1];
-        const double *xp = x + 3 * p, *xq = x + 3 * q;
-        double eb[6];
-        seg_box(xp, xq, eb);
-        const double r = fmin(gs.best, reach_cap);
-        int c0[3], c1[3];
-        cell_range(&g, eb, eb + 3, r, c0, c1);
-        for (int i = c0[0]; i <= c1[0]; i++)
-            for (int j = c0[1]; j <= c1[1]; j++)
-                for (int k = c0[2]; k <= c1[2]; k++) {
-                    const unsigned b = bucket_of(w, i, j, k);
-                    for (int t = w->start[b]; t < w->start[b + 1]; t++) {
-                        const int f = w->entries[t];
-                        if (w->fstamp[f] == e)
-                            continue;
-                        w->fstamp[f] = e;
-                        const double *fb = w->fbox + 6 * f;
-                        if (!boxes_near(eb, fb, fmin(gs.best, reach_cap)))
-                            continue;
-                        const int *fc = m->faces + 3 * f;
-                        if (!face_has(fc, p) && !face_has(fc, q) && boxes_near(eb, fb, 0.0)) {
-                            tests++;
-                            if (vm_segment_crosses_triangle(xp, xq, x + 3 * fc[0], x + 3 * fc[1],
-                                                            x + 3 * fc[2])) {
-                                if (crossings++ == 0) {
-                                    first_e = e;
-                                    first_f = f;
-                                }
-                                if (involved) {
-                                    involved[f] = 1;
-                                    for (int s = 0; s < 2; s++)
-                                        if (w->edge_faces[2 * e + s] >= 0)
-                                            involved[w->edge_faces[2 * e + s]] = 1;
-                                }
-                            }
-                        }
-                        /* Each pair of edges once: from the lower index. */
-                        for (int s = 0; s < 3; s++) {
-                            const int e2 = w->face_edges[3 * f + s];
-                            if (e2 <= e || w->estamp[e2] == e)
-                                continue;
-                            w->estamp[e2] = e;
-                            const int u = m->edges[2 * e2], v = m->edges[2 * e2 + 1];
-                            if (u == p || u == q || v == p || v == q)
-                                continue;
-                            double b2[6];
-                            seg_box(x + 3 * u, x + 3 * v, b2);
-                            if (!boxes_near(eb, b2, gs.best))
-                                continue;
-                            tests++;
-                            gap_offer(&gs, vm_segment_distance(xp, xq, x + 3 * u, x + 3 * v),
-                                      VM_GAP_EDGE_EDGE, e, e2);
-                        }
-                    }
-                }
-    }
-    /* Queries E .. E+N-1: the nodes (node-triangle gaps). */
-    for (int v = 0; v < N; v++) {
-        const int qid = E + v;
-        const double *xv = x + 3 * v;
-        const double vb[6] = {xv[0], xv[1], xv[2], xv[0], xv[1], xv[2]};
-        int c0[3], c1[3];
-        cell_range(&g, vb, vb + 3, fmin(gs.best, reach_cap), c0, c1);
-        for (int i = c0[0]; i <= c1[0]; i++)
-            for (int j = c0[1]; j <= c1[1]; j++)
-                for (int k = c0[2]; k <= c1[2]; k++) {
-                    const unsigned b = bucket_of(w, i, j, k);
-                    for (int t = w->start[b]; t < w->start[b + 1]; t++) {
-                        const int f = w->entries[t];
-                        if (w->fstamp[f] == qid)
-                            continue;
-                        w->fstamp[f] = qid;
-                        const int *fc = m->faces + 3 * f;
-                        if (face_has(fc, v) || !boxes_near(vb, w->fbox + 6 * f, gs.best))
-                            continue;
-                        tests++;
-                        gap_offer(&gs,
-                                  vm_point_triangle_distance(xv, x + 3 * fc[0], x + 3 * fc[1],
-                                                             x + 3 * fc[2]),
-                                  VM_GAP_POINT_TRIANGLE, v, f);
-                    }
-                }
-    }
-    rep->crossings = crossings;
-    rep->n_tests = tests;
-    if (crossings > 0) {
+    walk k = {w, x, involved, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, 0, -1, -1, 0};
+    refit(w, x);
+    /* Pairs of distinct faces only: the elements of one face all share nodes. */
+    walk_self(&k, 0);
+    rep->crossings = k.crossings;
+    rep->n_tests = k.tests;
+    if (k.crossings > 0) {
         rep->min_gap = 0.0;
         rep->gap_kind = VM_GAP_CROSSING;
-        rep->gap_a = first_e;
-        rep->gap_b = first_f;
+        rep->gap_a = k.first_e;
+        rep->gap_b = k.first_f;
     } else {
-        rep->min_gap = gs.best;
-        rep->gap_kind = gs.kind;
-        rep->gap_a = gs.a;
-        rep->gap_b = gs.b;
+        rep->min_gap = k.gs.best;
+        rep->gap_kind = k.gs.kind;
+        rep->gap_a = k.gs.a;
+        rep->gap_b = k.gs.b;
     }
     return VM_OK;
 }
