@@ -581,14 +581,6 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             sum.wall_shape += vm_clock_seconds() - t0;
             give_up = !rec.rep.converged && s->stop_on_failure;
             t0 = vm_clock_seconds();
-            /* Reads the positions only: every other output stays as it was. */
-            if ((st = vm_selfcheck_eval(s->selfcheck, rec.positions, NULL, &rec.self, err)) !=
-                VM_OK) {
-                vm_error_prefix(err, "t = %g: ", rec.t);
-                goto done;
-            }
-            prog.self_intersections = rec.self.crossings;
-            prog.min_gap = rec.self.min_gap;
             if (sc->analysis.curvature && !give_up) {
                 if ((st = vm_gaussian_curvature(&surf, rec.positions, K, NULL, err)) != VM_OK)
                     goto done;
@@ -619,6 +611,19 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         }
         if ((st = check_record(&rec, N, s->flow == NULL, err)) != VM_OK)
             goto done;
+        if (rec.shape_done) {
+            /* After the finiteness checks, which name a bad position better; reads the
+             * positions only, so every other output stays as it was. */
+            t0 = vm_clock_seconds();
+            if ((st = vm_selfcheck_eval(s->selfcheck, rec.positions, NULL, &rec.self, err)) !=
+                VM_OK) {
+                vm_error_prefix(err, "t = %g: ", rec.t);
+                goto done;
+            }
+            prog.self_intersections = rec.self.crossings;
+            prog.min_gap = rec.self.min_gap;
+            sum.wall_analysis += vm_clock_seconds() - t0;
+        }
         const int flush = flush_file >= 0 && vm_clock_seconds() - last_flush > 1.0;
 #pragma omp critical(vm_hdf5)
         {
