@@ -37,6 +37,11 @@ test('cli_errors', find_program('bash'), args : [files('test_cli_errors.sh'), ve
 test('cli_design', find_program('bash'), args : [files('test_cli_design.sh'), veinmorph_exe],
   suite : 'cli', timeout : 300)
 
+# What `veinmorph run` and `veinmorph info` say about a shape that passes through itself
+# (fork_c to t = 14; needs /usr/bin/python3 with h5py).
+test('cli_selfcheck', find_program('bash'), args : [files('test_cli_selfcheck.sh'), veinmorph_exe],
+  suite : 'cli', timeout : 300, env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
+
 # valgrind memcheck of a small run (not with the sanitizers, which valgrind cannot host).
 valgrind_prog = find_program('valgrind', required : false)
 if valgrind_prog.found() and get_option('b_sanitize') == 'none'
