@@ -1,6 +1,6 @@
 /* Does the sheet pass through itself? A shape with self-intersections is no shape a real
- * sheet can take (the energy of MODEL.md §4 has no contact term, so a minimiser may return
- * one); this module finds them, and the closest approach of the sheet to itself, from the
+ * sheet can take (the sheet's energy has no contact term, so a minimiser may return one);
+ * this module finds them, and the closest approach of the sheet to itself, from the
  * positions alone. It never changes them.
  *
  * Elements are the mesh's triangles (faces), their edges and their corners (nodes). Two
@@ -26,8 +26,9 @@
  * - the line test computes each triangle side's orientation with the side's end points in
  *   one fixed order (lexicographic by coordinates), so the two triangles that share a side
  *   see the same number with opposite signs: an edge that pierces the sheet near a shared
- *   side or corner is counted once, never zero times, and twice (once per closed triangle)
- *   only when it passes exactly through the side;
+ *   side or corner is never missed by both; it counts twice only when it passes exactly
+ *   through the side (closed triangles) or when the two triangles are bent so that it
+ *   meets both;
  * - a triangle of zero area is crossed by nothing; distances to it are those to its sides.
  *
  * The search walks a bounding-volume hierarchy of the triangles against itself (the tree
