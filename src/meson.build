@@ -16,6 +16,7 @@ model_sources = files(
   'model/curvature.c',
   'model/curvature_vjp.c',
   'model/shape_adjoint.c',
+  'model/selfcheck.c',
 )
 
 io_sources = files(

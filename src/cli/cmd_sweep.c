@@ -65,13 +65,17 @@ static void print_case(void *user, const vm_sweep_progress *p)
     /* The time left extrapolates the cases run so far in this invocation. */
     char clock[96];
     vm_cli_eta(clock, sizeof clock, p->elapsed, p->done - v->n_kept, p->n_cases - v->n_kept, 0);
-    if (p->status == VM_OK)
+    if (p->status == VM_OK) {
         fprintf(stderr,
                 "[%d/%d] %-14s tau %-8.4g peak r %-7.3f at t = %-5g %d/%d converged  %.1f s  "
                 "(sweep %s)\n",
                 p->done, p->n_cases, p->name, s->tau, s->peak_r, s->peak_r_time, s->n_converged,
                 s->n_shapes, s->wall_total, clock);
-    else
+        if (s->n_self_intersecting > 0)
+            fprintf(stderr, "        %-14s SELF-INTERSECTING at %d output times (t = %g..%g): not "
+                    "a physical shape\n", p->name, s->n_self_intersecting,
+                    s->self_intersection_t_first, s->self_intersection_t_last);
+    } else
         fprintf(stderr, "[%d/%d] %-14s FAILED: %s  (sweep %s)\n", p->done, p->n_cases, p->name,
                 p->message, clock);
 }

@@ -56,6 +56,11 @@ static const described datasets[] = {
     {"shape/gaussian_curvature", CURV,
      "Gaussian curvature K of each node by angle deficit, (2 pi - sum of angles) / (one "
      "third of the incident area); 0 on boundary nodes"},
+    {"shape/self_intersections", "1",
+     "edge-triangle crossings between elements sharing no node: the sheet passes through "
+     "itself where > 0, a shape no real sheet can take"},
+    {"shape/min_gap", LEN, "smallest node-triangle or edge-edge distance between elements "
+                           "sharing no node; 0 when the sheet crosses itself"},
     /* /regression: one row per output time in the regression window */
     {"regression/time", TIME, "output times of the regression window"},
     {"regression/slope", CURV, "slope of the least-squares line K = slope w + intercept over "
@@ -77,6 +82,10 @@ static const described datasets[] = {
                                 "the positions along their least principal axis"},
     {"summary/converged_fraction", "1", "fraction of the shape solves that converged"},
     {"summary/wall_time", "s", "wall-clock seconds of the case"},
+    {"summary/self_intersecting_times", "1", "output times at which the case's sheet crosses "
+                                             "itself"},
+    {"summary/min_gap", LEN, "smallest gap between non-adjacent elements over the case's "
+                             "output times"},
 };
 
 /* 1 when every group on path (and the object itself) exists under loc. */
