@@ -102,7 +102,7 @@ static int start_is_target(const vm_space *space, const vm_search_params *p,
     double x[VM_SPACE_MAX_DIM], ratio;
     int hit = 0;
     for (int s = 0; s < p->n_starts; s++) {
-        vm_search_start_point(space, p->seed, s, x);
+        vm_search_start_point(space, p, s, x);
         vm_space_mask(space, w, x, mask, &ratio);
         int same = 1;
         for (int e = 0; e < m->n_edges && same; e++)
@@ -155,6 +155,7 @@ static void search_row(const char *label, const vm_mesh *m, const vm_target *t,
            s.best_objective, s.n_evals, s.n_forward, s.n_cache_hits, s.wall, first,
            st == VM_WARN_STOPPED ? " time limit" : "");
     fflush(stdout);
+    vm_search_summary_free(&s);
     vm_space_destroy(space);
 }
 
@@ -317,6 +318,7 @@ int main(int argc, char **argv)
             vm_search_summary s;
             vm_search(space, t, &model, &p, NULL, &s, NULL);
             eps[j - 1] = s.evals_per_second;
+            vm_search_summary_free(&s);
             printf("multistart on %d thread%s (mesh %dx%d, t = 10, 4 starts): %ld evaluations "
                    "in %.2f s, %.3f evaluations/s\n",
                    j, j > 1 ? "s" : "", m->midline, m->half_rows, s.n_forward, s.wall,

@@ -441,8 +441,21 @@ static void test_search_params(void)
     snprintf(p.algorithm, sizeof p.algorithm, "LN_FOO");
     CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID && strstr(err.message, "LN_SBPLX"),
           "unknown algorithm: %s", err.message);
-    snprintf(p.algorithm, sizeof p.algorithm, "LD_LBFGS");
-    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "gradient algorithm refused");
+    /* The gradient algorithms are known names; vm_search refuses them on a space without a
+     * gradient (test_edges_space). */
+    static const char *const gradient_algs[] = {"LD_MMA", "LD_CCSAQ", "LD_SLSQP", "LD_LBFGS"};
+    for (int j = 0; j < 4; j++) {
+        snprintf(p.algorithm, sizeof p.algorithm, "%s", gradient_algs[j]);
+        CHECK(vm_search_params_check(&p, &err) == VM_OK, "%s: %s", gradient_algs[j],
+              err.message);
+    }
+    snprintf(p.algorithm, sizeof p.algorithm, "LD_TNEWTON");
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "an unlisted gradient algorithm");
+    snprintf(p.algorithm, sizeof p.algorithm, "GN_CRS2_LM");
+    p.perturbation = 1.5;
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID && strstr(err.message, "perturb"),
+          "perturbation > 1: %s", err.message);
+    p.perturbation = 0.1;
     snprintf(p.algorithm, sizeof p.algorithm, "GN_CRS2_LM");
     p.max_evals = 0;
     CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "0 evaluations");
@@ -618,9 +631,12 @@ static void test_driver(const vm_mesh *m)
             free(rx);
             free(rr);
             free(L3.t);
+            vm_search_summary_free(&s3);
         }
         free(L1.t);
         free(L2.t);
+        vm_search_summary_free(&s1);
+        vm_search_summary_free(&s2);
     }
 
     /* Stop: the search ends early, says so, and keeps what it found. */
@@ -639,6 +655,7 @@ static void test_driver(const vm_mesh *m)
         CHECK(L.n >= 15 && L.n <= 17 && isfinite(s.best_objective),
               "stop: %d trials, best %g", L.n, s.best_objective);
         free(L.t);
+        vm_search_summary_free(&s);
     }
     vm_target_destroy(target);
     vm_space_destroy(space);
@@ -746,6 +763,7 @@ static void test_kill_resume(const vm_mesh *m)
               ref.n);
         CHECK(s.best_objective == sref.best_objective, "resumed best %g vs %g",
               s.best_objective, sref.best_objective);
+        vm_search_summary_free(&s);
         vm_trial_log_close(L);
     }
     vm_replay_free(&rp);
@@ -753,6 +771,7 @@ static void test_kill_resume(const vm_mesh *m)
 out:
     unlink(path);
     free(ref.t);
+    vm_search_summary_free(&sref);
     vm_target_destroy(target);
     vm_space_destroy(space);
 }
@@ -886,7 +905,7 @@ static void test_shipped_files(const vm_mesh *m)
         double x[VM_SPACE_MAX_DIM], ratio;
         int hits = 0;
         for (int st = 0; st < c->search.n_starts; st++) {
-            vm_search_start_point(space, c->search.seed, st, x);
+            vm_search_start_point(space, &c->search, st, x);
             vm_space_mask(space, w, x, mask, &ratio);
             int same = 1;
             for (int e = 0; e < m->n_edges && same; e++)
@@ -905,6 +924,198 @@ static void test_shipped_files(const vm_mesh *m)
     vm_inverse_config_destroy(c);
 }
 
+/* A pseudo-random number in [0, 1) (a fixed sequence: the test is reproducible). */
+static double unit_rand(unsigned long long *state)
+{
+    *state = *state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return (double)(*state >> 11) * 0x1.0p-53;
+}
+
+/* The edges space: the cost at every point, the uniform start, two-level layouts inside the
+ * box, the chain rule against central differences, and what it refuses. */
+static void test_edges_space(const vm_mesh *m)
+{
+    vm_space_params sp;
+    vm_space_params_default(&sp);
+    sp.kind = VM_SPACE_EDGES;
+    sp.R0 = 0.2;
+    sp.ratio = sp.ratio_lo = sp.ratio_hi = 1000;
+    vm_space *space = NULL;
+    vm_error err;
+    CHECK(vm_space_create(m, &sp, &space, &err) == VM_OK, "%s", err.message);
+    if (!space)
+        return;
+    const int E = m->n_edges, D = vm_space_dim(space);
+    CHECK(D == E, "dimension %d, edges %d", D, E);
+    CHECK(vm_space_differentiable(space) == 1, "edges space differentiable");
+    double lo, hi;
+    vm_space_param_bounds(space, 0, &lo, &hi);
+    CHECK_NEAR(hi - lo, log(1000.0), 1e-12);
+    double *x = malloc(sizeof(double) * (size_t)E), *R = malloc(sizeof(double) * (size_t)E);
+    double *xp = malloc(sizeof(double) * (size_t)E), *Rp = malloc(sizeof(double) * (size_t)E);
+    double *c = malloc(sizeof(double) * (size_t)E), *g = malloc(sizeof(double) * (size_t)E);
+    double *dir = malloc(sizeof(double) * (size_t)E);
+    unsigned long long rs = 12345;
+    const double cost = E / sqrt(0.2);
+
+    /* x = 0: the uniform network at R0, the shipped start 0. */
+    vm_search_params prm;
+    vm_search_params_default(&prm);
+    vm_search_start_point(space, &prm, 0, x);
+    vm_space_resistance(space, x, R);
+    double worst = 0.0;
+    for (int e = 0; e < E; e++)
+        worst = fmax(worst, fabs(R[e] / 0.2 - 1));
+    CHECK(worst <= 1e-13, "start 0 is the uniform network: max |R/R0 - 1| = %.3g", worst);
+
+    /* The cost holds at random points, near the bounds and past them (clamped). */
+    for (int trial = 0; trial < 20; trial++) {
+        const double spread = trial < 10 ? 1.0 : 3.0;
+        for (int e = 0; e < E; e++)
+            x[e] = spread * (lo + (hi - lo) * unit_rand(&rs));
+        vm_space_resistance(space, x, R);
+        double sum = 0.0;
+        for (int e = 0; e < E; e++)
+            sum += 1.0 / sqrt(R[e]);
+        CHECK(fabs(sum - cost) <= 1e-12 * cost, "trial %d: cost %.17g, expected %.17g", trial,
+              sum, cost);
+    }
+    /* Adding a constant changes nothing. */
+    for (int e = 0; e < E; e++) {
+        x[e] = lo + (hi - lo) * unit_rand(&rs);
+        xp[e] = x[e] + 0.3;
+    }
+    vm_space_set_bounds(space, "log_g", -10, 10, &err);
+    vm_space_resistance(space, x, R);
+    vm_space_resistance(space, xp, Rp);
+    worst = 0.0;
+    for (int e = 0; e < E; e++)
+        worst = fmax(worst, fabs(Rp[e] / R[e] - 1));
+    CHECK(worst <= 1e-13, "shift invariance: %.3g", worst);
+
+    /* Every two-level layout at the ratio lies in the default box: its corners give the
+     * design that vm_design_from_mask builds for the same mask. */
+    CHECK(vm_space_set_bounds(space, "log_g", lo, hi, &err) == VM_OK, "%s", err.message);
+    unsigned char *mask = malloc((size_t)E), *mask2 = malloc((size_t)E);
+    for (int e = 0; e < E; e++) {
+        mask[e] = unit_rand(&rs) < 0.2;
+        x[e] = mask[e] ? hi : lo;
+    }
+    vm_design *two = NULL, *cont = NULL;
+    vm_space_work *w = NULL;
+    CHECK(vm_space_work_create(space, &w, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_design_from_mask(m, mask, 0.2, 1000, &two, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_space_design(space, w, x, &cont, &err) == VM_OK, "%s", err.message);
+    if (two && cont) {
+        worst = 0.0;
+        int same_mask = 1;
+        for (int e = 0; e < E; e++) {
+            worst = fmax(worst, fabs(cont->resistance[e] / two->resistance[e] - 1));
+            same_mask &= cont->major[e] == two->major[e];
+        }
+        CHECK(worst <= 1e-12, "a two-level corner of the box = the mask's design: %.3g", worst);
+        CHECK(same_mask && cont->n_major == two->n_major, "major edges read back");
+        CHECK(fabs(cont->cost - two->cost) <= 1e-12 * cost, "cost %.17g vs %.17g", cont->cost,
+              two->cost);
+    }
+    double ratio;
+    vm_space_mask(space, w, x, mask2, &ratio);
+    CHECK(memcmp(mask, mask2, (size_t)E) == 0 && ratio == 1000, "mask of a corner");
+    vm_design_destroy(two);
+    vm_design_destroy(cont);
+
+    /* The chain rule against central differences, for J = sum c_e log R_e +
+     * (sum c_e R_e)^2 / E (a nonlinear J), on random directions and single edges. */
+    for (int e = 0; e < E; e++) {
+        c[e] = 2 * unit_rand(&rs) - 1;
+        x[e] = 0.8 * (lo + (hi - lo) * unit_rand(&rs));
+    }
+    double *dJ_dR = malloc(sizeof(double) * (size_t)E);
+    vm_space_resistance(space, x, R);
+    double lin = 0.0;
+    for (int e = 0; e < E; e++)
+        lin += c[e] * R[e];
+    for (int e = 0; e < E; e++)
+        dJ_dR[e] = c[e] / R[e] + 2 * lin * c[e] / E;
+    vm_space_resistance_vjp(space, x, dJ_dR, g);
+    for (int trial = 0; trial < 6; trial++) {
+        for (int e = 0; e < E; e++)
+            dir[e] = trial < 3 ? 2 * unit_rand(&rs) - 1 : (e == (trial * 977) % E);
+        double Jv[2];
+        const double h = 1e-5;
+        for (int sgn = 0; sgn < 2; sgn++) {
+            for (int e = 0; e < E; e++)
+                xp[e] = x[e] + (sgn ? -h : h) * dir[e];
+            vm_space_resistance(space, xp, Rp);
+            double a = 0.0, b = 0.0;
+            for (int e = 0; e < E; e++) {
+                a += c[e] * log(Rp[e]);
+                b += c[e] * Rp[e];
+            }
+            Jv[sgn] = a + b * b / E;
+        }
+        const double fd = (Jv[0] - Jv[1]) / (2 * h);
+        double an = 0.0;
+        for (int e = 0; e < E; e++)
+            an += g[e] * dir[e];
+        CHECK(fabs(fd - an) <= 1e-6 * fabs(an), "direction %d: analytic %.12g, central "
+              "difference %.12g", trial, an, fd);
+    }
+    /* The gradient is orthogonal to the all-ones direction (the shift invariance). */
+    double gsum = 0.0, gabs = 0.0;
+    for (int e = 0; e < E; e++) {
+        gsum += g[e];
+        gabs += fabs(g[e]);
+    }
+    CHECK(fabs(gsum) <= 1e-12 * gabs, "sum of dJ/dx = %.3g (|g|_1 = %.3g)", gsum, gabs);
+
+    /* Refused: the ratio as a parameter, bounds outside the allowed range; a gradient
+     * algorithm on a mask space. */
+    CHECK(vm_space_set_bounds(space, "log_g", -30, 1, &err) == VM_ERR_INVALID,
+          "bounds past [-20, 20]");
+    vm_space *bad = NULL;
+    sp.ratio_lo = 10;
+    sp.ratio_hi = 1000;
+    CHECK(vm_space_create(m, &sp, &bad, &err) == VM_ERR_INVALID && strstr(err.message, "ratio"),
+          "searched ratio in the edges space: %s", err.message);
+    vm_space_destroy(bad);
+    vm_space_params fp;
+    vm_space_params_default(&fp);
+    vm_space *fam = NULL;
+    CHECK(vm_space_create(m, &fp, &fam, &err) == VM_OK, "%s", err.message);
+    vm_target *target = NULL;
+    const double t1 = 10;
+    CHECK(vm_target_from_preset(m, VM_PRESET_BOWL, 0.01, 1, 1, &t1, NULL, &target, &err) == VM_OK,
+          "%s", err.message);
+    vm_mock_config mc = {.length = 5, .gain = 1};
+    const vm_forward_model mock = vm_forward_mock(&mc);
+    snprintf(prm.algorithm, sizeof prm.algorithm, "LD_MMA");
+    vm_search_summary sum;
+    memset(&sum, 0, sizeof sum);
+    CHECK(fam && target &&
+              vm_search(fam, target, &mock, &prm, NULL, &sum, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "edges"),
+          "a gradient algorithm on the family space: %s", err.message);
+    CHECK(target && vm_search(space, target, &mock, &prm, NULL, &sum, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "no"),
+          "a gradient algorithm with a model without gradient: %s", err.message);
+    vm_search_summary_free(&sum);
+    vm_target_destroy(target);
+    vm_space_destroy(fam);
+    vm_space_work_destroy(w);
+    free(mask);
+    free(mask2);
+    free(dJ_dR);
+    free(x);
+    free(R);
+    free(xp);
+    free(Rp);
+    free(c);
+    free(g);
+    free(dir);
+    vm_space_destroy(space);
+}
+
 int main(void)
 {
     vm_mesh *m = NULL;
@@ -919,6 +1130,7 @@ int main(void)
     test_connect(m);
     test_targets(m);
     test_search_params();
+    test_edges_space(m);
     test_config();
     test_shipped_files(m);
     test_driver(m);

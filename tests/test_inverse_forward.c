@@ -137,6 +137,9 @@ int main(void)
     printf("recovery (fork rows 0,4 on 11x4, t = 8, %s, 4 starts x %d): error %.3g, "
            "%ld evaluations (%ld forward, %ld cache hits), %.2f s\n",
            p.algorithm, p.max_evals, s3.best_objective, s3.n_evals, s3.n_forward, s3.n_cache_hits, s3.wall);
+    vm_search_summary_free(&s1);
+    vm_search_summary_free(&s2);
+    vm_search_summary_free(&s3);
     free(r1);
     free(r2);
     free(r3);

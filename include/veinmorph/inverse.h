@@ -88,8 +88,10 @@ VM_API double vm_target_relative_error(const vm_target *target, int j, const dou
 /* ---------- search spaces ---------- */
 
 typedef enum vm_space_kind {
-    VM_SPACE_FAMILY,  /* fork, leaf or loop generator with continuous parameters */
-    VM_SPACE_SEGMENTS /* n straight major-vein segments, each start, direction and length */
+    VM_SPACE_FAMILY,   /* fork, leaf or loop generator with continuous parameters */
+    VM_SPACE_SEGMENTS, /* n straight major-vein segments, each start, direction and length */
+    VM_SPACE_EDGES     /* one continuous variable per mesh edge: the log of its conductance,
+                          normalised to the vein cost (differentiable: gradient algorithms) */
 } vm_space_kind;
 
 /* How major veins that do not reach the source are handled. */
@@ -105,6 +107,8 @@ VM_API const char *vm_connect_name(vm_connect connect);
 VM_API vm_status vm_connect_from_name(const char *name, vm_connect *out);
 
 #define VM_SPACE_MAX_SEGMENTS 16
+/* Largest dimension of the mask spaces (family, segments); the edges space has one
+ * parameter per mesh edge, whatever the mesh. */
 #define VM_SPACE_MAX_DIM 72
 
 typedef struct vm_space_params {
@@ -133,9 +137,17 @@ VM_API void vm_space_params_default(vm_space_params *params);
  *   loop:  leaf's four plus row_spacing [1, H+1], row_offset [0, 1).
  *   segments: for each segment s = 1..n: x_s [x range of the sheet], y_s [y range],
  *          angle_s [-180, 180] degrees, length_s [0, M - 1] (lattice units).
+ *   edges: log_g_e for every mesh edge e (0-based, mesh edge order), allowed [-20, 20],
+ *          bounds [-ln(ratio)/2, ln(ratio)/2] by default, so that every two-level layout at
+ *          the design's ratio lies in the box; "log_g" (no suffix) names them all. The map
+ *          is continuous: sqrt(g_e) = c exp(x_e/2) / sum_k exp(x_k/2) with
+ *          c = n_edges / sqrt(R0), so the vein cost sum_e 1/sqrt(R_e) = n_edges / sqrt(R0)
+ *          holds at every point, and x = 0 is the uniform network R_e = R0. Adding a
+ *          constant to every x_e changes nothing. The ratio is not searched here.
  *   ratio: as above, when searched.
- * Real-valued parameters are mapped onto the lattice by rounding (counts, rows, columns)
- * and by drawing straight lines onto lattice edges, so many parameter values give one mask. */
+ * In the mask spaces, real-valued parameters are mapped onto the lattice by rounding
+ * (counts, rows, columns) and by drawing straight lines onto lattice edges, so many
+ * parameter values give one mask. */
 typedef struct vm_space vm_space;
 
 VM_API vm_status vm_space_create(const vm_mesh *mesh, const vm_space_params *params,
@@ -147,6 +159,8 @@ VM_API int vm_space_dim(const vm_space *space);
 VM_API const char *vm_space_param_name(const vm_space *space, int j);
 /* Current bounds (dim entries each; caller's arrays). */
 VM_API void vm_space_bounds(const vm_space *space, double *lo, double *hi);
+/* Current bounds of parameter j (0 .. dim-1). */
+VM_API void vm_space_param_bounds(const vm_space *space, int j, double *lo, double *hi);
 /* Narrows the bounds of the parameters called `name`; for segments, "x" (no suffix) sets
  * every x_s. Fails on an unknown name, non-finite or lo > hi, or bounds outside the
  * parameter's allowed range (the message gives it). lo == hi fixes the parameter. */
@@ -162,13 +176,28 @@ VM_API vm_status vm_space_work_create(const vm_space *space, vm_space_work **out
 VM_API void vm_space_work_destroy(vm_space_work *work);
 
 /* Maps the parameters x (dim values, clamped to the bounds) to a major-edge mask
- * (n_edges, caller's) and the ratio to use. Never allocates. */
+ * (n_edges, caller's) and the ratio to use. Never allocates. For the edges space the mask
+ * marks the edges whose x_e lies above the middle of its bounds (a two-level reading of a
+ * continuous layout), and the ratio is the design's. */
 VM_API void vm_space_mask(const vm_space *space, vm_space_work *work, const double *x,
                           unsigned char *mask, double *ratio);
 
-/* The design of x: vm_space_mask then vm_design_from_mask with the space's R0. */
+/* The design of x: vm_space_mask then vm_design_from_mask with the space's R0; for the edges
+ * space the per-edge resistances of vm_space_resistance (major: as vm_space_mask marks). */
 VM_API vm_status vm_space_design(const vm_space *space, vm_space_work *work, const double *x,
                                  vm_design **out, vm_error *err);
+
+/* 1 when the space maps parameters to resistances differentiably (edges), 0 for the mask
+ * spaces, whose map is piecewise constant. */
+VM_API int vm_space_differentiable(const vm_space *space);
+
+/* Edges space only: the resistance of every edge (n_edges, caller's) for x (clamped to the
+ * bounds), and the chain rule back through that map: dJ_dx (dim) from dJ_dR (n_edges), at the
+ * same x. With q_k = exp(x_k/2) / sum exp(x/2): dJ/dx_k = q_k sum_e R_e dJ/dR_e - R_k dJ/dR_k
+ * (zero for a parameter pinned at a bound by the clamp). */
+VM_API void vm_space_resistance(const vm_space *space, const double *x, double *R);
+VM_API void vm_space_resistance_vjp(const vm_space *space, const double *x, const double *dJ_dR,
+                                    double *dJ_dx);
 
 /* Draws the straight segment from (x0, y0) along `angle` (degrees) for `length` onto lattice
  * edges: the sequence of nearest lattice nodes along it, consecutive ones joined by an edge.
@@ -184,6 +213,9 @@ typedef struct vm_forward_out {
     double *w;     /* n_times x n_nodes relative fluid, same */
     int converged; /* 1 when every shape solve the evaluation made converged */
     int n_solves;  /* shape solves made */
+    int verified;  /* 1 when K comes from the full path from t = 0, as `veinmorph run` */
+    int branch_jump; /* 1 when a continuation state and the full path disagreed here (the
+                        full path's K is the one returned) */
 } vm_forward_out;
 
 /* A forward model: create builds one thread's workspace for a mesh and target times, eval
@@ -196,6 +228,13 @@ typedef struct vm_forward_model {
                       vm_error *err);
     void (*destroy)(void *work);
     const void *config;
+    /* Optional (NULL when the model has no gradient): after a successful eval, the
+     * vector-Jacobian product of that evaluation: dJ_dR (n_edges) = sum over the target
+     * times and nodes of dJ_dK (n_times x n_nodes) times dK/dR_e. */
+    vm_status (*vjp)(void *work, const double *dJ_dK, double *dJ_dR, vm_error *err);
+    /* Optional: forget any state carried from one evaluation to the next (continuation);
+     * the driver calls it at the beginning of every start. */
+    void (*reset)(void *work);
 } vm_forward_model;
 
 /* A cheap stand-in for tests of the driver: w_i = exp(-d_i / (length * t)), d_i the
@@ -222,17 +261,28 @@ typedef struct vm_eval_result {
     int converged;
     int cached;                             /* 1 when it came from the mask cache */
     double wall;                            /* seconds spent (0 for a cache hit) */
+    double grad_norm;                       /* |dJ/dx| (2-norm over the free parameters);
+                                               NaN when no gradient was computed */
+    int verified;                           /* 1 when K came from the full path */
+    int branch_jump;                        /* see vm_forward_out */
 } vm_eval_result;
 
 /* Objective and regression summaries from K and w (n_times x n_nodes). */
 VM_API void vm_objective_from_fields(const vm_target *target, const double *K, const double *w,
                                      vm_eval_result *res);
 
+/* The objective's gradient with respect to K (n_times x n_nodes, caller's):
+ * weight_j (K_j - K*_j) / (||K_j - K*_j|| ||K*_j||) on interior nodes, 0 elsewhere (and 0 at
+ * a time whose error is exactly 0, where the norm has no gradient). */
+VM_API void vm_objective_gradient(const vm_target *target, const double *K, double *dJ_dK);
+
 /* ---------- search ---------- */
 
 typedef struct vm_search_params {
     char algorithm[32];  /* NLopt name without the NLOPT_ prefix: GN_CRS2_LM, GN_ISRES,
-                            GN_DIRECT_L, LN_SBPLX, LN_BOBYQA, LN_COBYLA, LN_NELDERMEAD */
+                            GN_DIRECT_L, LN_SBPLX, LN_BOBYQA, LN_COBYLA, LN_NELDERMEAD;
+                            with a differentiable space (edges) also the gradient algorithms
+                            LD_MMA, LD_CCSAQ, LD_SLSQP, LD_LBFGS */
     int n_starts;        /* >= 1 */
     int max_evals;       /* per start, >= 1 */
     double max_time;     /* seconds for the whole search; 0 = no limit */
@@ -242,6 +292,9 @@ typedef struct vm_search_params {
     double xtol_rel;     /* NLopt's relative x tolerance; 0 = off */
     double initial_step; /* local algorithms' first step, as a fraction of each bound
                             interval (0 = NLopt's choice) */
+    double perturbation; /* edges space: start s > 0 begins at the uniform network plus
+                            uniform noise of this amplitude, as a fraction of each bound
+                            interval (start 0 is the uniform network itself) */
 } vm_search_params;
 
 /* LN_SBPLX, 4 starts, 200 evaluations each, no time limit, seed 1, 1 thread, cache 4096,
@@ -256,6 +309,7 @@ typedef struct vm_trial {
     int start, eval;          /* start index, evaluation index within the start (0-based) */
     int dim;
     const double *x;          /* dim parameters */
+    const double *grad;       /* dim: dJ/dx, or NULL when no gradient was computed */
     const unsigned char *mask;/* n_edges */
     int n_edges;
     const vm_eval_result *res;
@@ -267,6 +321,7 @@ typedef struct vm_replay {
     int n;
     const int *start, *eval;  /* n each */
     const double *x;          /* n x dim */
+    const double *grad;       /* n x dim, or NULL when the log holds no gradients */
     const vm_eval_result *res;/* n */
 } vm_replay;
 
@@ -284,7 +339,7 @@ typedef struct vm_search_hooks {
 typedef struct vm_search_summary {
     double best_objective;
     int best_start;
-    double best_x[VM_SPACE_MAX_DIM];
+    double *best_x;        /* dim values, owned: vm_search_summary_free */
     vm_eval_result best;
     long n_evals;          /* objective calls, cache hits and replays included */
     long n_forward;        /* forward-model evaluations actually run */
@@ -307,8 +362,14 @@ VM_API vm_status vm_search(const vm_space *space, const vm_target *target,
                            const vm_search_hooks *hooks, vm_search_summary *summary,
                            vm_error *err);
 
-/* The start point of start s (dim values, caller's array). */
-VM_API void vm_search_start_point(const vm_space *space, unsigned long seed, int s, double *x);
+/* Frees what vm_search allocated in the summary (best_x); accepts a zeroed summary. */
+VM_API void vm_search_summary_free(vm_search_summary *summary);
+
+/* The start point of start s (dim values, caller's array): uniform in the bounds for the mask
+ * spaces; for the edges space, start 0 is the uniform network (x = 0, clamped) and start s > 0
+ * adds uniform noise of +-perturbation times each bound interval. */
+VM_API void vm_search_start_point(const vm_space *space, const vm_search_params *params, int s,
+                                  double *x);
 
 /* ---------- inverse-design files and the whole run ---------- */
 
@@ -329,12 +390,16 @@ typedef struct vm_inverse_bound {
  *   [target]  source = preset|file|csv, preset = bowl|saddle|alternating, amplitude = 0.01,
  *             periods = 1.5, file = PATH, dataset = /shape/gaussian_curvature,
  *             times = 25 (list), weights = 1 (list, one per time; default all 1)
- *   [search]  space = family|segments, family = fork|leaf|loop, segments = 4,
+ *   [search]  space = family|segments|edges, family = fork|leaf|loop, segments = 4,
  *             connect = path|none, algorithm = LN_SBPLX, max_evals = 200 (per start),
  *             max_time = 0 (seconds, whole search; 0 = none), starts = 4, seed = 1,
  *             cache = 4096, xtol_rel = 1e-4, initial_step = 0.25,
  *             warm_every = 1 (shape solves every warm_every output times on the way to the
- *             target times: 1 follows `veinmorph run` exactly; larger is faster)
+ *             target times: 1 follows `veinmorph run` exactly; larger is faster),
+ *             continuation = false (start each target time's equilibrium from the previous
+ *             evaluation's: see vm_forward_config), verify_every = 10 (with continuation:
+ *             one evaluation in this many follows the full path), perturbation = 0.1 (edges
+ *             space: noise of the starts after the first, a fraction of each bound interval)
  *   [bounds]  NAME = LO HI for any parameter of the space (see vm_space), and ratio = LO HI
  *             to search the major/minor ratio too
  *   [output]  file = OUT.h5, forward = true (run the best layout and store it in /forward)
@@ -356,6 +421,7 @@ typedef struct vm_inverse_config {
     vm_space_params space;      /* R0 and ratio are taken from the scene's design */
     vm_search_params search;
     int warm_every;
+    int continuation, verify_every;
     int n_bounds;
     vm_inverse_bound bounds[VM_SPACE_MAX_DIM];
     char *output_file;          /* resolved, or NULL: the command line's -o decides */

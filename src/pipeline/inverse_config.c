@@ -22,7 +22,8 @@ static const char *const keys_target[] = {"source", "preset", "amplitude", "peri
 static const char *const keys_search[] = {"space",   "family",    "segments",  "connect",
                                           "algorithm", "max_evals", "max_time",  "starts",
                                           "seed",    "cache",     "xtol_rel",  "initial_step",
-                                          "warm_every", ""};
+                                          "warm_every", "continuation", "verify_every",
+                                          "perturbation", ""};
 static const char *const keys_output[] = {"file", "forward", ""};
 
 typedef struct reader {
@@ -256,7 +257,7 @@ static vm_status entry(reader *r, const char *section, const char *key, const ch
         ok = vm_space_kind_from_name(value, &c->space.kind) == VM_OK;
         if (!ok)
             return bad(r, VM_ERR_INVALID, section, key, value,
-                       "unknown space (allowed: family, segments)");
+                       "unknown space (allowed: family, segments, edges)");
     } else if (!strcmp(key, "family")) {
         vm_family f;
         ok = vm_family_from_name(value, &f) == VM_OK &&
@@ -293,6 +294,11 @@ static vm_status entry(reader *r, const char *section, const char *key, const ch
         ok = parse_int(value, 0, 10000000, &sp->cache_size);
     } else if (!strcmp(key, "warm_every")) {
         ok = parse_int(value, 1, 1000000, &c->warm_every);
+    } else if (!strcmp(key, "verify_every")) {
+        ok = parse_int(value, 1, 1000000, &c->verify_every);
+    } else if (!strcmp(key, "continuation")) {
+        if (!parse_bool(value, &c->continuation))
+            return bad(r, VM_ERR_INVALID, section, key, value, "expected true or false");
     } else {
         double x;
         ok = parse_real(value, &x) && x >= 0;
@@ -300,17 +306,22 @@ static vm_status entry(reader *r, const char *section, const char *key, const ch
             sp->max_time = x;
         else if (ok && !strcmp(key, "xtol_rel"))
             sp->xtol_rel = x;
-        else if (ok) {
+        else if (ok && !strcmp(key, "perturbation")) {
+            ok = x <= 1;
+            sp->perturbation = x;
+        } else if (ok) {
             ok = x <= 1;
             sp->initial_step = x;
         }
     }
     if (!ok)
         return bad(r, VM_ERR_INVALID, section, key, value,
-                   !strcmp(key, "initial_step") ? "expected a number in [0, 1]"
+                   !strcmp(key, "initial_step") || !strcmp(key, "perturbation")
+                       ? "expected a number in [0, 1]"
                    : (!strcmp(key, "max_time") || !strcmp(key, "xtol_rel"))
                        ? "expected a number >= 0"
-                       : "expected an integer in range (starts, max_evals, warm_every >= 1; "
+                       : "expected an integer in range (starts, max_evals, warm_every, "
+                         "verify_every >= 1; "
                          "seed, cache >= 0)");
     return VM_OK;
 }
@@ -361,6 +372,7 @@ vm_status vm_inverse_config_load(const char *path, const char *const *overrides,
     vm_space_params_default(&c->space);
     vm_search_params_default(&c->search);
     c->warm_every = 1;
+    c->verify_every = 10;
     c->forward = 1;
     c->scene_overrides = calloc((size_t)(n_overrides > 0 ? n_overrides : 1), sizeof(char *));
     vm_status st = VM_OK;

@@ -49,6 +49,19 @@ void vm_objective_from_fields(const vm_target *t, const double *K, const double 
     res->objective = isfinite(obj) ? obj : INFINITY;
 }
 
+void vm_objective_gradient(const vm_target *t, const double *K, double *dJ_dK)
+{
+    const int N = t->n_nodes;
+    for (int j = 0; j < t->n_times; j++) {
+        const double *Kj = K + (size_t)j * N, *Ks = t->K + (size_t)j * N;
+        double *g = dJ_dK + (size_t)j * N;
+        const double dist = vm_target_relative_error(t, j, Kj) * t->norm[j];
+        const double scale = dist > 0 ? t->weights[j] / (dist * t->norm[j]) : 0.0;
+        for (int v = 0; v < N; v++)
+            g[v] = t->interior[v] ? scale * (Kj[v] - Ks[v]) : 0.0;
+    }
+}
+
 /* ---------- mock forward model ---------- */
 
 typedef struct mock_work {
@@ -135,6 +148,6 @@ static vm_status mock_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
 
 vm_forward_model vm_forward_mock(const vm_mock_config *config)
 {
-    vm_forward_model m = {mock_create, mock_eval, mock_destroy, config};
+    vm_forward_model m = {mock_create, mock_eval, mock_destroy, config, NULL, NULL};
     return m;
 }

@@ -17,6 +17,14 @@ typedef struct real_work {
     int n_steps;       /* solve times in `steps` */
     double *steps;     /* output times at which shapes are solved, increasing */
     int *target_of;    /* n_steps: index of the target time solved there, or -1 */
+    /* The last evaluation, kept for its gradient and for continuation. */
+    vm_flow *flow;     /* its network */
+    double *xs;        /* n_times x 3 n_nodes: the equilibria at the target times */
+    double *rest;      /* n_times x n_edges: their rest lengths */
+    double *Kc;        /* n_times x n_nodes: scratch for a continuation pass */
+    double *dx, *drest, *lambda; /* vjp scratch */
+    int have_state;    /* xs and rest hold the last evaluation's equilibria */
+    int since_verify;  /* continuation evaluations since the last full path */
 } real_work;
 
 static void real_destroy(void *p)
@@ -25,9 +33,23 @@ static void real_destroy(void *p)
     if (!r)
         return;
     vm_shape_destroy(r->shape);
+    vm_flow_destroy(r->flow);
     free(r->steps);
     free(r->target_of);
+    free(r->xs);
+    free(r->rest);
+    free(r->Kc);
+    free(r->dx);
+    free(r->drest);
+    free(r->lambda);
     free(r);
+}
+
+static void real_reset(void *p)
+{
+    real_work *r = p;
+    r->have_state = 0;
+    r->since_verify = 0;
 }
 
 static vm_status real_create(const void *config, const vm_mesh *mesh, const vm_target *target,
@@ -53,8 +75,22 @@ static vm_status real_create(const void *config, const vm_mesh *mesh, const vm_t
     r->steps = malloc(sizeof(double) * (size_t)(n_warm + target->n_times));
     r->target_of = malloc(sizeof(int) * (size_t)(n_warm + target->n_times));
     vm_status st = VM_OK;
-    if (!r->steps || !r->target_of) {
+    const size_t N = (size_t)mesh->n_nodes, E = (size_t)mesh->n_edges,
+                 T = (size_t)target->n_times;
+    r->xs = malloc(sizeof(double) * 3 * N * T);
+    r->rest = malloc(sizeof(double) * E * T);
+    r->Kc = malloc(sizeof(double) * N * T);
+    r->dx = malloc(sizeof(double) * 3 * N);
+    r->drest = malloc(sizeof(double) * E);
+    r->lambda = malloc(sizeof(double) * N * T);
+    if (!r->steps || !r->target_of || !r->xs || !r->rest || !r->Kc || !r->dx ||
+        !r->drest || !r->lambda) {
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        goto fail;
+    }
+    if (cfg->continuation && cfg->verify_every < 1) {
+        st = vm_error_set(err, VM_ERR_INVALID, "forward model: verify_every = %d must be >= 1",
+                          cfg->verify_every);
         goto fail;
     }
     /* Merge the warm-start times with the target times (a target time that is also a warm
@@ -87,38 +123,41 @@ fail:
     return st;
 }
 
-static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_error *err)
+/* Keeps target time j's equilibrium for the gradient and for continuation. */
+static void keep_state(real_work *r, int j)
 {
-    real_work *r = p;
+    const size_t N = (size_t)r->mesh->n_nodes, E = (size_t)r->mesh->n_edges;
+    memcpy(r->xs + (size_t)j * 3 * N, vm_shape_positions(r->shape), sizeof(double) * 3 * N);
+    memcpy(r->rest + (size_t)j * E, vm_shape_rest(r->shape), sizeof(double) * E);
+}
+
+/* The full path from the seeded flat sheet, as `veinmorph run` follows it. */
+static vm_status full_path(real_work *r, vm_forward_out *out, vm_error *err)
+{
     const int N = r->mesh->n_nodes;
-    vm_flow *flow = NULL;
-    vm_status st = vm_flow_create(r->mesh, d->resistance, &r->cfg->flow, &flow, err);
-    if (st != VM_OK)
-        return st;
     /* A fresh shape workspace per evaluation: a reused one carries solver state (factor
      * reuse, shifts) from earlier designs, and the result of an evaluation must depend on
      * its design alone, or the search would depend on the thread count. The set-up
      * (pattern, symbolic analysis) is small beside the solves. */
     vm_shape_destroy(r->shape);
     r->shape = NULL;
-    if ((st = vm_shape_create(r->mesh, &r->cfg->shape, &r->shape, err)) != VM_OK) {
-        vm_flow_destroy(flow);
+    vm_status st = vm_shape_create(r->mesh, &r->cfg->shape, &r->shape, err);
+    if (st != VM_OK)
         return st;
-    }
     out->converged = 1;
     out->n_solves = 0;
     for (int s = 0; s < r->n_steps; s++) {
         const double t = r->steps[s];
-        if ((st = vm_flow_advance(flow, t, err)) != VM_OK)
-            break;
-        const double *w = vm_flow_relative_fluid(flow);
+        if ((st = vm_flow_advance(r->flow, t, err)) != VM_OK)
+            return st;
+        const double *w = vm_flow_relative_fluid(r->flow);
         if ((st = vm_shape_set_fluid(r->shape, w, err)) != VM_OK)
-            break;
+            return st;
         vm_shape_report rep;
         st = vm_shape_relax(r->shape, &rep, err);
         if (st < 0) {
             vm_error_prefix(err, "t = %g: ", t);
-            break;
+            return st;
         }
         st = VM_OK;
         out->n_solves++;
@@ -128,15 +167,128 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
             memcpy(out->w + (size_t)j * N, w, sizeof(double) * (size_t)N);
             if ((st = vm_gaussian_curvature(&r->surf, vm_shape_positions(r->shape),
                                             out->K + (size_t)j * N, NULL, err)) != VM_OK)
-                break;
+                return st;
+            keep_state(r, j);
         }
     }
-    vm_flow_destroy(flow);
+    r->have_state = 1;
+    r->since_verify = 0;
+    return VM_OK;
+}
+
+/* One equilibrium per target time, each from the last evaluation's equilibrium there.
+ * VM_WARN_NOT_CONVERGED (state unchanged for the times not reached) when a solve does not
+ * converge: the caller then follows the full path. */
+static vm_status continuation_pass(real_work *r, double *K, vm_forward_out *out,
+                                   vm_error *err)
+{
+    const int N = r->mesh->n_nodes;
+    const vm_target *t = r->target;
+    vm_status st;
+    out->n_solves = 0;
+    for (int j = 0; j < t->n_times; j++) {
+        if ((st = vm_flow_advance(r->flow, t->times[j], err)) != VM_OK)
+            return st;
+        const double *w = vm_flow_relative_fluid(r->flow);
+        if ((st = vm_shape_set_fluid(r->shape, w, err)) != VM_OK ||
+            (st = vm_shape_set_positions(r->shape, r->xs + (size_t)j * 3 * N, err)) != VM_OK)
+            return st;
+        vm_shape_report rep;
+        st = vm_shape_relax(r->shape, &rep, err);
+        out->n_solves++;
+        if (st < 0 || !rep.converged)
+            return VM_WARN_NOT_CONVERGED;
+        memcpy(out->w + (size_t)j * N, w, sizeof(double) * (size_t)N);
+        if ((st = vm_gaussian_curvature(&r->surf, vm_shape_positions(r->shape),
+                                        K + (size_t)j * N, NULL, err)) != VM_OK)
+            return st;
+        keep_state(r, j);
+    }
+    return VM_OK;
+}
+
+static vm_status new_flow(real_work *r, const vm_design *d, vm_error *err)
+{
+    vm_flow_destroy(r->flow);
+    r->flow = NULL;
+    return vm_flow_create(r->mesh, d->resistance, &r->cfg->flow, &r->flow, err);
+}
+
+static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_error *err)
+{
+    real_work *r = p;
+    const vm_target *t = r->target;
+    const int N = r->mesh->n_nodes;
+    out->verified = 0;
+    out->branch_jump = 0;
+    vm_status st = new_flow(r, d, err);
+    if (st != VM_OK)
+        return st;
+    const int cont = r->cfg->continuation && r->have_state;
+    if (cont) {
+        const int verify = r->since_verify + 1 >= r->cfg->verify_every;
+        double *K = verify ? r->Kc : out->K;
+        vm_error cerr;
+        vm_error_clear(&cerr);
+        const vm_status cst = continuation_pass(r, K, out, &cerr);
+        if (cst < 0) {
+            if (err)
+                *err = cerr;
+            return cst;
+        }
+        if (cst == VM_OK && !verify) {
+            out->converged = 1;
+            r->since_verify++;
+            return VM_OK;
+        }
+        /* A verification (or a continuation solve that failed): the full path decides. */
+        if ((st = new_flow(r, d, err)) != VM_OK || (st = full_path(r, out, err)) != VM_OK)
+            return st;
+        out->verified = 1;
+        if (cst == VM_OK)
+            for (int j = 0; j < t->n_times; j++)
+                if (fabs(vm_target_relative_error(t, j, r->Kc + (size_t)j * N) -
+                         vm_target_relative_error(t, j, out->K + (size_t)j * N)) > 1e-6)
+                    out->branch_jump = 1;
+        return VM_OK;
+    }
+    if ((st = full_path(r, out, err)) == VM_OK)
+        out->verified = 1;
     return st;
+}
+
+/* The chain back from dJ/dK at the target times to dJ/dR_e: at each target time the
+ * curvature's vector-Jacobian product, the implicit function theorem at the equilibrium (one
+ * solve with the Hessian) and the rest-length map give dJ/dw(t_j); the flow network's
+ * adjoint turns these into dJ/dR_e. */
+static vm_status real_vjp(void *p, const double *dJ_dK, double *dJ_dR, vm_error *err)
+{
+    real_work *r = p;
+    const vm_target *t = r->target;
+    const size_t N = (size_t)r->mesh->n_nodes, E = (size_t)r->mesh->n_edges;
+    if (!r->have_state || !r->flow)
+        return vm_error_set(err, VM_ERR_INVALID, "forward model: vjp before an evaluation");
+    vm_status st;
+    for (int j = 0; j < t->n_times; j++) {
+        const double *x = r->xs + (size_t)j * 3 * N;
+        if ((st = vm_shape_set_rest(r->shape, r->rest + (size_t)j * E, err)) != VM_OK ||
+            (st = vm_shape_set_positions(r->shape, x, err)) != VM_OK ||
+            (st = vm_gaussian_curvature_vjp(&r->surf, x, dJ_dK + (size_t)j * N, r->dx, err)) !=
+                VM_OK)
+            return st;
+        st = vm_shape_adjoint(r->shape, r->dx, r->drest, err);
+        if (st != VM_OK) {
+            vm_error_prefix(err, "t = %g: ", t->times[j]);
+            return st < 0 ? st : VM_ERR_NUMERIC;
+        }
+        vm_rest_lengths_vjp(r->mesh, r->cfg->shape.m, r->drest, r->lambda + (size_t)j * N);
+    }
+    return vm_flow_sensitivity_resistance(r->flow, r->mesh, t->n_times, t->times, r->lambda,
+                                          dJ_dR, err);
 }
 
 vm_forward_model vm_forward_real(const vm_forward_config *config)
 {
-    vm_forward_model m = {real_create, real_eval, real_destroy, config};
+    vm_forward_model m = {real_create, real_eval, real_destroy, config, real_vjp, real_reset};
     return m;
 }

@@ -9,19 +9,22 @@
 
 enum {
     COL_START, COL_PARAMS, COL_MASK, COL_COST, COL_NMAJOR, COL_OBJECTIVE, COL_ERROR, COL_SLOPE,
-    COL_INTERCEPT, COL_R, COL_CONVERGED, COL_CACHED, COL_WALL, COL_ELAPSED,
+    COL_INTERCEPT, COL_R, COL_CONVERGED, COL_CACHED, COL_WALL, COL_ELAPSED, COL_GRAD,
+    COL_GRADNORM, COL_VERIFIED, COL_BRANCH,
     COL_EVAL, /* last: its length counts the complete rows */
     N_COLS
 };
 
 static const char *const col_names[N_COLS] = {
     "start", "params", "mask",  "cost",   "n_major", "objective", "error", "slope",
-    "intercept", "r",  "converged", "cached", "wall", "elapsed", "eval"};
+    "intercept", "r",  "converged", "cached", "wall", "elapsed", "gradient", "gradient_norm",
+    "verified", "branch_jump", "eval"};
 
 struct vm_trial_log {
     hid_t group, file;
     int dim, n_edges, n_times;
     vm_h5_series col[N_COLS];
+    double *nan_row;   /* dim NaNs, for the gradient of a row that has none */
 };
 
 static hid_t col_type(int c)
@@ -34,6 +37,8 @@ static hid_t col_type(int c)
     case COL_MASK:
     case COL_CONVERGED:
     case COL_CACHED:
+    case COL_VERIFIED:
+    case COL_BRANCH:
         return H5T_NATIVE_UINT8;
     default:
         return H5T_NATIVE_DOUBLE;
@@ -45,6 +50,7 @@ static hsize_t col_tail(const vm_trial_log *L, int c)
 {
     switch (c) {
     case COL_PARAMS:
+    case COL_GRAD:
         return (hsize_t)L->dim;
     case COL_MASK:
         return (hsize_t)L->n_edges;
@@ -66,6 +72,7 @@ void vm_trial_log_close(vm_trial_log *L)
         vm_h5_series_close(&L->col[c]);
     if (L->group >= 0)
         H5Gclose(L->group);
+    free(L->nan_row);
     free(L);
 }
 
@@ -175,7 +182,19 @@ vm_status vm_trial_log_append(vm_trial_log *L, const vm_trial *tr, vm_error *err
     const vm_eval_result *r = tr->res;
     const int32_t start = tr->start, eval = tr->eval, n_major = r->n_major;
     const unsigned char conv = (unsigned char)r->converged, cached = (unsigned char)r->cached;
+    const unsigned char verified = (unsigned char)r->verified,
+                        branch = (unsigned char)r->branch_jump;
+    /* Rows without a gradient hold NaN there. */
+    if (!tr->grad && !L->nan_row) {
+        L->nan_row = malloc(sizeof(double) * (size_t)(L->dim > 0 ? L->dim : 1));
+        if (!L->nan_row)
+            return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        for (int j = 0; j < L->dim; j++)
+            L->nan_row[j] = NAN;
+    }
     const void *row[N_COLS] = {
+        [COL_GRAD] = tr->grad ? tr->grad : L->nan_row, [COL_GRADNORM] = &r->grad_norm,
+        [COL_VERIFIED] = &verified,   [COL_BRANCH] = &branch,
         [COL_START] = &start,         [COL_PARAMS] = tr->x,       [COL_MASK] = tr->mask,
         [COL_COST] = &r->cost,        [COL_NMAJOR] = &n_major,    [COL_OBJECTIVE] = &r->objective,
         [COL_ERROR] = r->error,       [COL_SLOPE] = r->slope,     [COL_INTERCEPT] = r->intercept,
@@ -227,6 +246,7 @@ void vm_replay_free(vm_replay *rp)
     free((void *)rp->start);
     free((void *)rp->eval);
     free((void *)rp->x);
+    free((void *)rp->grad);
     free((void *)rp->res);
     memset(rp, 0, sizeof *rp);
 }
@@ -242,7 +262,8 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
     const size_t n = (size_t)vm_trial_log_rows(L), T = (size_t)n_times;
     const hid_t g = L->group;
     void *start = NULL, *eval = NULL, *x = NULL, *cost = NULL, *nmaj = NULL, *obj = NULL,
-         *e = NULL, *sl = NULL, *ic = NULL, *r = NULL, *conv = NULL, *wall = NULL;
+         *e = NULL, *sl = NULL, *ic = NULL, *r = NULL, *conv = NULL, *wall = NULL,
+         *grad = NULL, *gnorm = NULL, *ver = NULL, *br = NULL;
     if ((st = read_col(g, "start", H5T_NATIVE_INT, n, 0, sizeof(int), &start, err)) ||
         (st = read_col(g, "eval", H5T_NATIVE_INT, n, 0, sizeof(int), &eval, err)) ||
         (st = read_col(g, "params", H5T_NATIVE_DOUBLE, n, (size_t)dim, sizeof(double), &x,
@@ -255,7 +276,13 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
         (st = read_col(g, "intercept", H5T_NATIVE_DOUBLE, n, T, sizeof(double), &ic, err)) ||
         (st = read_col(g, "r", H5T_NATIVE_DOUBLE, n, T, sizeof(double), &r, err)) ||
         (st = read_col(g, "converged", H5T_NATIVE_UCHAR, n, 0, 1, &conv, err)) ||
-        (st = read_col(g, "wall", H5T_NATIVE_DOUBLE, n, 0, sizeof(double), &wall, err)))
+        (st = read_col(g, "wall", H5T_NATIVE_DOUBLE, n, 0, sizeof(double), &wall, err)) ||
+        (st = read_col(g, "gradient", H5T_NATIVE_DOUBLE, n, (size_t)dim, sizeof(double), &grad,
+                       err)) ||
+        (st = read_col(g, "gradient_norm", H5T_NATIVE_DOUBLE, n, 0, sizeof(double), &gnorm,
+                       err)) ||
+        (st = read_col(g, "verified", H5T_NATIVE_UCHAR, n, 0, 1, &ver, err)) ||
+        (st = read_col(g, "branch_jump", H5T_NATIVE_UCHAR, n, 0, 1, &br, err)))
         goto done;
     vm_eval_result *res = calloc(n ? n : 1, sizeof *res);
     if (!res) {
@@ -269,6 +296,9 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
         q->n_major = ((int *)nmaj)[j];
         q->converged = ((unsigned char *)conv)[j];
         q->wall = ((double *)wall)[j];
+        q->grad_norm = ((double *)gnorm)[j];
+        q->verified = ((unsigned char *)ver)[j];
+        q->branch_jump = ((unsigned char *)br)[j];
         for (size_t t = 0; t < VM_TARGET_MAX_TIMES; t++) {
             const int in = t < T;
             q->error[t] = in ? ((double *)e)[j * T + t] : NAN;
@@ -281,8 +311,9 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
     out->start = start;
     out->eval = eval;
     out->x = x;
+    out->grad = grad;
     out->res = res;
-    start = eval = x = NULL;
+    start = eval = x = grad = NULL;
 done:
     free(start);
     free(eval);
@@ -296,6 +327,10 @@ done:
     free(r);
     free(conv);
     free(wall);
+    free(grad);
+    free(gnorm);
+    free(ver);
+    free(br);
     vm_trial_log_close(L);
     return st;
 }

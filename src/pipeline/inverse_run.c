@@ -35,7 +35,7 @@ static void stage(const vm_inverse_hooks *h, const char *msg)
         h->stage(h->user, msg);
 }
 
-static vm_status forward_config_from_scene(const vm_scene *sc, int warm_every,
+static vm_status forward_config_from_scene(const vm_scene *sc, const vm_inverse_config *c,
                                            vm_forward_config *fc, vm_error *err)
 {
     memset(fc, 0, sizeof *fc);
@@ -43,7 +43,9 @@ static vm_status forward_config_from_scene(const vm_scene *sc, int warm_every,
     if (st == VM_OK)
         st = vm_run_shape_params(sc, &fc->shape, err);
     fc->output_every = sc->flow.output_every;
-    fc->warm_every = warm_every;
+    fc->warm_every = c->warm_every;
+    fc->continuation = c->continuation;
+    fc->verify_every = c->verify_every;
     return st;
 }
 
@@ -79,17 +81,47 @@ static void sibling(const char *out_path, const char *suffix, char *buf, size_t 
     snprintf(buf, n, "%.*s%s", (int)stem, out_path, suffix);
 }
 
-/* The best layout as a design file: explicit major edges by lattice coordinates, lines kept
- * under the scene reader's limit by indented continuations. */
-static vm_status write_design_file(const char *path, const vm_mesh *mesh, const vm_design *d,
-                                   const vm_inverse_config *c, double objective, vm_error *err)
+/* The per-edge resistances of a continuous layout, one per line in mesh edge order, to 17
+ * digits so that a run reads back exactly these numbers. */
+static vm_status write_resistance_file(const char *path, const vm_design *d, vm_error *err)
 {
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot create the resistance file", path);
+    fprintf(f, "# one resistance per mesh edge, in mesh edge order (%d edges)\n", d->n_edges);
+    for (int e = 0; e < d->n_edges; e++)
+        fprintf(f, "%.17g\n", d->resistance[e]);
+    if (fclose(f) != 0)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot write (disk full?)", path);
+    return VM_OK;
+}
+
+/* The best layout as a design file: explicit major edges by lattice coordinates, lines kept
+ * under the scene reader's limit by indented continuations; for a continuous layout
+ * (resistance_file given) a file of per-edge resistances beside it. */
+static vm_status write_design_file(const char *path, const vm_mesh *mesh, const vm_design *d,
+                                   const vm_inverse_config *c, double objective,
+                                   const char *resistance_file, vm_error *err)
+{
+    if (resistance_file) {
+        vm_status st = write_resistance_file(resistance_file, d, err);
+        if (st != VM_OK)
+            return st;
+    }
     FILE *f = fopen(path, "w");
     if (!f)
         return vm_error_set(err, VM_ERR_IO, "%s: cannot create the design file", path);
     fprintf(f, "# Found by 'veinmorph design %s' (objective %.6g: sum of relative L2 errors of\n"
                "# the Gaussian curvature against the target). Cost sum 1/sqrt(R) = %.10g.\n",
             c->path, objective, d->cost);
+    if (resistance_file) {
+        const char *slash = strrchr(resistance_file, '/');
+        fprintf(f, "[design]\nfamily = explicit\nR0 = %.17g\nresistance_file = %s\n", d->R0,
+                slash ? slash + 1 : resistance_file);
+        if (fclose(f) != 0)
+            return vm_error_set(err, VM_ERR_IO, "%s: cannot write (disk full?)", path);
+        return VM_OK;
+    }
     fprintf(f, "[design]\nfamily = explicit\nR0 = %.17g\nratio = %.17g\nmajor =", d->R0,
             d->ratio);
     int col = 7, first = 1;
@@ -179,12 +211,23 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
     if (st != VM_OK || (st = vm_h5_group(file, "search", &g, err)) != VM_OK)
         return st;
     const vm_space_params *sp = vm_space_get_params(space);
+    const int D = vm_space_dim(space);
+    /* The edges space has one parameter per edge: its names follow one pattern. */
     char names[VM_SPACE_MAX_DIM * 24] = "";
     size_t len = 0;
-    for (int j = 0; j < vm_space_dim(space); j++)
-        len += (size_t)snprintf(names + len, sizeof names - len, "%s%s", j ? " " : "",
-                                vm_space_param_name(space, j));
-    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM];
+    if (sp->kind == VM_SPACE_EDGES)
+        snprintf(names, sizeof names, "log_g_0 .. log_g_%d", D - 1);
+    else
+        for (int j = 0; j < D; j++)
+            len += (size_t)snprintf(names + len, sizeof names - len, "%s%s", j ? " " : "",
+                                    vm_space_param_name(space, j));
+    double *lo = malloc(sizeof(double) * (size_t)D), *hi = malloc(sizeof(double) * (size_t)D);
+    if (!lo || !hi) {
+        free(lo);
+        free(hi);
+        H5Gclose(g);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
     vm_space_bounds(space, lo, hi);
     if ((st = vm_h5_attr_string(g, "space", vm_space_kind_name(sp->kind), err)) == VM_OK &&
         (st = vm_h5_attr_string(g, "family", vm_family_name(sp->family), err)) == VM_OK &&
@@ -196,9 +239,14 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
         (st = vm_h5_attr_double(g, "max_time", c->search.max_time, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "seed", (long long)c->search.seed, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "warm_every", c->warm_every, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "continuation", c->continuation, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "verify_every", c->verify_every, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "perturbation", c->search.perturbation, err)) == VM_OK &&
         (st = vm_h5_attr_string(g, "param_names", names, err)) == VM_OK &&
-        (st = write_rows(g, "lower", vm_space_dim(space), 0, lo, err)) == VM_OK)
-        st = write_rows(g, "upper", vm_space_dim(space), 0, hi, err);
+        (st = write_rows(g, "lower", D, 0, lo, err)) == VM_OK)
+        st = write_rows(g, "upper", D, 0, hi, err);
+    free(lo);
+    free(hi);
     H5Gclose(g);
     return st;
 }
@@ -359,7 +407,7 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
             goto done;
         }
     vm_forward_config fc;
-    if ((st = forward_config_from_scene(scene, c->warm_every, &fc, err)) != VM_OK)
+    if ((st = forward_config_from_scene(scene, c, &fc, err)) != VM_OK)
         goto done;
     const vm_forward_model model = vm_forward_real(&fc);
     vm_search_params sp = c->search;
@@ -418,7 +466,10 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
         goto done;
     sibling(out_path, "_best.ini", sum->design_file, sizeof sum->design_file);
     sibling(out_path, "_best_scene.ini", sum->scene_file, sizeof sum->scene_file);
+    char resistance_file[1024];
+    sibling(out_path, "_best_resistance.txt", resistance_file, sizeof resistance_file);
     if ((st = write_design_file(sum->design_file, mesh, best, c, sum->search.best_objective,
+                                vm_space_differentiable(space) ? resistance_file : NULL,
                                 err)) != VM_OK ||
         (st = write_scene_file(sum->scene_file, sum->design_file, scene, err)) != VM_OK ||
         (st = write_best(file, &sum->search, space, best, target, sum->design_file, err)) !=
@@ -456,6 +507,7 @@ done:
     vm_replay_free(&replay);
     if (file >= 0 && H5Fclose(file) < 0 && st >= 0)
         st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
+    vm_search_summary_free(&sum->search); /* best_x: the parameters are in the file */
     vm_design_destroy(best);
     vm_space_work_destroy(work);
     vm_space_destroy(space);

@@ -22,8 +22,14 @@
 static const char *const allowed_algorithms[] = {
     "GN_CRS2_LM", "GN_ISRES",  "GN_DIRECT_L", "GN_DIRECT",     "GN_ESCH",
     "LN_SBPLX",   "LN_BOBYQA", "LN_COBYLA",   "LN_NELDERMEAD", "LN_PRAXIS",
-    "LN_NEWUOA_BOUND",
+    "LN_NEWUOA_BOUND", "LD_MMA", "LD_CCSAQ", "LD_SLSQP", "LD_LBFGS",
 };
+
+/* NLopt's gradient-based algorithms are named LD_* and GD_*. */
+static int is_gradient_algorithm(const char *name)
+{
+    return name[0] && name[1] == 'D' && name[2] == '_';
+}
 #define N_ALLOWED (int)(sizeof allowed_algorithms / sizeof allowed_algorithms[0])
 
 void vm_search_params_default(vm_search_params *p)
@@ -38,6 +44,7 @@ void vm_search_params_default(vm_search_params *p)
     p->cache_size = 4096;
     p->xtol_rel = 1e-4;
     p->initial_step = 0.25;
+    p->perturbation = 0.1;
 }
 
 static int algorithm_allowed(const char *name, nlopt_algorithm *alg)
@@ -82,6 +89,11 @@ vm_status vm_search_params_check(const vm_search_params *p, vm_error *err)
     if (!(isfinite(p->xtol_rel) && p->xtol_rel >= 0))
         return vm_error_set(err, VM_ERR_INVALID, "search.xtol_rel = %g must be >= 0",
                             p->xtol_rel);
+    if (!(isfinite(p->perturbation) && p->perturbation >= 0 && p->perturbation <= 1))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.perturbation = %g (allowed: 0 .. 1, a fraction of each "
+                            "bound interval)",
+                            p->perturbation);
     if (!(isfinite(p->initial_step) && p->initial_step >= 0 && p->initial_step <= 1))
         return vm_error_set(err, VM_ERR_INVALID,
                             "search.initial_step = %g (allowed: 0 .. 1, a fraction of each "
@@ -99,16 +111,33 @@ static uint64_t splitmix(uint64_t *state)
     return z ^ (z >> 31);
 }
 
-void vm_search_start_point(const vm_space *space, unsigned long seed, int s, double *x)
+void vm_search_start_point(const vm_space *space, const vm_search_params *params, int s,
+                           double *x)
 {
     const int D = vm_space_dim(space);
-    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM];
-    vm_space_bounds(space, lo, hi);
-    uint64_t state = (uint64_t)seed * 0x100000001b3ULL + (uint64_t)s * 0x9e3779b97f4a7c15ULL;
+    const int edges = vm_space_get_params(space)->kind == VM_SPACE_EDGES;
+    uint64_t state =
+        (uint64_t)params->seed * 0x100000001b3ULL + (uint64_t)s * 0x9e3779b97f4a7c15ULL;
     for (int j = 0; j < D; j++) {
+        double lo, hi;
+        vm_space_param_bounds(space, j, &lo, &hi);
         const double u = (double)(splitmix(&state) >> 11) * 0x1.0p-53;
-        x[j] = lo[j] + u * (hi[j] - lo[j]);
+        if (edges) {
+            /* The uniform network, perturbed for every start but the first. */
+            const double v = s == 0 ? 0.0 : params->perturbation * (hi - lo) * (2 * u - 1);
+            x[j] = v < lo ? lo : v > hi ? hi : v;
+        } else {
+            x[j] = lo + u * (hi - lo);
+        }
     }
+}
+
+void vm_search_summary_free(vm_search_summary *summary)
+{
+    if (!summary)
+        return;
+    free(summary->best_x);
+    summary->best_x = NULL;
 }
 
 /* ---------- per-thread mask cache ---------- */
@@ -216,8 +245,9 @@ typedef struct search_shared {
     const vm_search_hooks *hooks;
     double t_start, deadline;     /* deadline: INFINITY without max_time */
     int dim, n_free;
-    int free_index[VM_SPACE_MAX_DIM];
-    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM];
+    int gradient;                 /* the algorithm uses gradients */
+    int *free_index;              /* n_free */
+    double *lo, *hi;              /* dim */
     int *replay_index;            /* n_starts x replay_width, -1 for none; NULL without replay */
     int replay_width;
     volatile int abort_all;       /* set (inside the critical section) when a hook failed */
@@ -230,13 +260,14 @@ typedef struct thread_state {
     vm_space_work *space_work;
     unsigned char *mask, *packed;
     double *K, *w;
+    double *dJ_dK, *dJ_dR, *grad_full; /* gradient scratch (gradient algorithms only) */
     mask_cache cache;
     /* the start in progress */
     nlopt_opt opt;
     int start, eval;
     int replay_ok;
-    double x_full[VM_SPACE_MAX_DIM];
-    double best_obj, best_x[VM_SPACE_MAX_DIM];
+    double *x_full;               /* dim */
+    double best_obj, *best_x;     /* dim */
     vm_eval_result best_res;
     long n_evals, n_forward, n_hits, n_replayed, n_failed;
     double forward_wall;
@@ -252,6 +283,11 @@ static void thread_free(thread_state *ts)
     free(ts->packed);
     free(ts->K);
     free(ts->w);
+    free(ts->dJ_dK);
+    free(ts->dJ_dR);
+    free(ts->grad_full);
+    free(ts->x_full);
+    free(ts->best_x);
     cache_free(&ts->cache);
 }
 
@@ -261,12 +297,24 @@ static vm_status thread_init(thread_state *ts, search_shared *sh, vm_error *err)
     ts->sh = sh;
     const vm_mesh *mesh = vm_space_mesh(sh->space);
     const size_t NT = (size_t)mesh->n_nodes * (size_t)sh->target->n_times;
+    const size_t D = (size_t)sh->dim;
     ts->mask = malloc((size_t)mesh->n_edges);
     ts->packed = malloc((size_t)(mesh->n_edges + 7) / 8);
     ts->K = malloc(sizeof(double) * NT);
     ts->w = malloc(sizeof(double) * NT);
-    if (!ts->mask || !ts->packed || !ts->K || !ts->w ||
-        !cache_init(&ts->cache, sh->params->cache_size, mesh->n_edges))
+    ts->x_full = malloc(sizeof(double) * D);
+    ts->best_x = calloc(D, sizeof(double));
+    int ok = ts->mask && ts->packed && ts->K && ts->w && ts->x_full && ts->best_x;
+    if (sh->gradient) {
+        ts->dJ_dK = malloc(sizeof(double) * NT);
+        ts->dJ_dR = malloc(sizeof(double) * (size_t)mesh->n_edges);
+        ts->grad_full = malloc(sizeof(double) * D);
+        ok = ok && ts->dJ_dK && ts->dJ_dR && ts->grad_full;
+    }
+    /* The mask cache serves the mask spaces, where many parameter values map to one layout;
+     * a continuous space seldom meets a layout twice. */
+    const int cache = vm_space_differentiable(sh->space) ? 0 : sh->params->cache_size;
+    if (!ok || !cache_init(&ts->cache, cache, mesh->n_edges))
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory for a search thread");
     vm_status st = vm_space_work_create(sh->space, &ts->space_work, err);
     if (st == VM_OK)
@@ -281,8 +329,19 @@ static int replay_lookup(const search_shared *sh, int start, int eval)
     return sh->replay_index[(size_t)start * sh->replay_width + eval];
 }
 
-/* Evaluates the full parameter vector ts->x_full into *res (cache, then the model). */
-static void evaluate(thread_state *ts, vm_eval_result *res)
+static void mark_failed(thread_state *ts, vm_eval_result *res)
+{
+    res->objective = INFINITY;
+    for (int j = 0; j < VM_TARGET_MAX_TIMES; j++)
+        res->error[j] = res->slope[j] = res->intercept[j] = res->r[j] = NAN;
+    res->converged = 0;
+    res->grad_norm = NAN;
+    ts->n_failed++;
+}
+
+/* Evaluates the full parameter vector ts->x_full into *res (cache, then the model); with
+ * `want_grad`, also dJ/dx into ts->grad_full (zero where the evaluation failed). */
+static void evaluate(thread_state *ts, vm_eval_result *res, int want_grad)
 {
     search_shared *sh = ts->sh;
     const vm_mesh *mesh = vm_space_mesh(sh->space);
@@ -300,11 +359,11 @@ static void evaluate(thread_state *ts, vm_eval_result *res)
     }
     const double t0 = vm_clock_seconds();
     memset(res, 0, sizeof *res);
+    res->grad_norm = NAN;
     vm_design *d = NULL;
     vm_error e;
     vm_error_clear(&e);
-    vm_status st = vm_design_from_mask(mesh, ts->mask, vm_space_get_params(sh->space)->R0, ratio,
-                                       &d, &e);
+    vm_status st = vm_space_design(sh->space, ts->space_work, ts->x_full, &d, &e);
     if (st == VM_OK) {
         res->cost = d->cost;
         res->n_major = d->n_major;
@@ -313,17 +372,31 @@ static void evaluate(thread_state *ts, vm_eval_result *res)
         if (st >= 0) {
             vm_objective_from_fields(sh->target, ts->K, ts->w, res);
             res->converged = fo.converged;
+            res->verified = fo.verified;
+            res->branch_jump = fo.branch_jump;
+        }
+        if (st >= 0 && want_grad && isfinite(res->objective)) {
+            vm_objective_gradient(sh->target, ts->K, ts->dJ_dK);
+            st = sh->model->vjp(ts->model_work, ts->dJ_dK, ts->dJ_dR, &e);
+            if (st >= 0) {
+                vm_space_resistance_vjp(sh->space, ts->x_full, ts->dJ_dR, ts->grad_full);
+                double g2 = 0.0;
+                for (int j = 0; j < sh->n_free; j++) {
+                    const double gj = ts->grad_full[sh->free_index[j]];
+                    g2 += gj * gj;
+                }
+                res->grad_norm = sqrt(g2);
+                if (!isfinite(res->grad_norm))
+                    st = VM_ERR_NUMERIC;
+            }
         }
     }
     vm_design_destroy(d);
     ts->n_forward++;
-    if (st < 0 || !isfinite(res->objective)) {
-        res->objective = INFINITY;
-        for (int j = 0; j < VM_TARGET_MAX_TIMES; j++)
-            res->error[j] = res->slope[j] = res->intercept[j] = res->r[j] = NAN;
-        res->converged = 0;
-        ts->n_failed++;
-    }
+    if (st < 0 || !isfinite(res->objective))
+        mark_failed(ts, res);
+    if (want_grad && !(res->grad_norm >= 0))
+        memset(ts->grad_full, 0, sizeof(double) * (size_t)sh->dim);
     res->wall = vm_clock_seconds() - t0;
     ts->forward_wall += res->wall;
     cache_put(&ts->cache, h, ratio, ts->packed, res);
@@ -331,7 +404,6 @@ static void evaluate(thread_state *ts, vm_eval_result *res)
 
 static double objective(unsigned n, const double *xf, double *grad, void *data)
 {
-    (void)grad;
     thread_state *ts = data;
     search_shared *sh = ts->sh;
     for (unsigned j = 0; j < n; j++)
@@ -340,6 +412,8 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
         (sh->hooks && sh->hooks->stop && *sh->hooks->stop)) {
         ts->stopped = 1;
         nlopt_force_stop(ts->opt);
+        if (grad)
+            memset(grad, 0, sizeof(double) * n);
         return FAILED_OBJECTIVE;
     }
     vm_eval_result res;
@@ -347,7 +421,8 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
     if (ts->replay_ok) {
         const int r = replay_lookup(sh, ts->start, ts->eval);
         const vm_replay *rp = sh->hooks->replay;
-        if (r >= 0) {
+        /* A row logged without a gradient cannot answer a gradient algorithm. */
+        if (r >= 0 && (!grad || (rp->grad && !isnan(rp->grad[(size_t)r * sh->dim])))) {
             int same = 1;
             for (int j = 0; j < sh->dim && same; j++) {
                 const double a = rp->x[(size_t)r * sh->dim + j], b = ts->x_full[j];
@@ -355,6 +430,9 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
             }
             if (same) {
                 res = rp->res[r];
+                if (grad)
+                    memcpy(ts->grad_full, rp->grad + (size_t)r * sh->dim,
+                           sizeof(double) * (size_t)sh->dim);
                 replayed = 1;
                 ts->n_replayed++;
             } else {
@@ -363,9 +441,15 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
         } else {
             ts->replay_ok = 0;
         }
+        /* Going live after a replay: no continuation state is held for this start. */
+        if (!ts->replay_ok && sh->model->reset)
+            sh->model->reset(ts->model_work);
     }
     if (!replayed)
-        evaluate(ts, &res);
+        evaluate(ts, &res, grad != NULL);
+    if (grad)
+        for (unsigned j = 0; j < n; j++)
+            grad[j] = ts->grad_full[sh->free_index[j]];
     ts->n_evals++;
     if (res.objective < ts->best_obj) {
         ts->best_obj = res.objective;
@@ -378,6 +462,7 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
                        .eval = ts->eval,
                        .dim = sh->dim,
                        .x = ts->x_full,
+                       .grad = grad ? ts->grad_full : NULL,
                        .mask = ts->mask,
                        .n_edges = mesh->n_edges,
                        .res = &res,
@@ -406,9 +491,9 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
     ts->start = s;
     ts->eval = 0;
     ts->replay_ok = sh->replay_index != NULL;
-    double x0[VM_SPACE_MAX_DIM];
-    vm_search_start_point(sh->space, p->seed, s, x0);
-    memcpy(ts->x_full, x0, sizeof(double) * (size_t)sh->dim);
+    if (sh->model->reset)
+        sh->model->reset(ts->model_work);
+    vm_search_start_point(sh->space, p, s, ts->x_full);
     for (int j = 0; j < sh->dim; j++)
         if (sh->lo[j] == sh->hi[j])
             ts->x_full[j] = sh->lo[j];
@@ -420,17 +505,18 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
     nlopt_algorithm alg = NLOPT_LN_SBPLX;
     algorithm_allowed(p->algorithm, &alg);
     const unsigned n = (unsigned)sh->n_free;
-    ts->opt = nlopt_create(alg, n);
+    double *lo = malloc(sizeof(double) * n), *hi = malloc(sizeof(double) * n);
+    double *xf = malloc(sizeof(double) * n), *dx = malloc(sizeof(double) * n);
+    ts->opt = lo && hi && xf && dx ? nlopt_create(alg, n) : NULL;
     if (!ts->opt) {
         *nlopt_code = NLOPT_OUT_OF_MEMORY;
-        return;
+        goto done;
     }
-    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM], xf[VM_SPACE_MAX_DIM], dx[VM_SPACE_MAX_DIM];
     for (unsigned j = 0; j < n; j++) {
         const int k = sh->free_index[j];
         lo[j] = sh->lo[k];
         hi[j] = sh->hi[k];
-        xf[j] = x0[k];
+        xf[j] = ts->x_full[k];
         dx[j] = p->initial_step * (hi[j] - lo[j]);
     }
     /* Stochastic algorithms draw from NLopt's generator, which is thread-local in Debian's
@@ -443,7 +529,8 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
     if (p->xtol_rel > 0)
         nlopt_set_xtol_rel(ts->opt, p->xtol_rel);
     if (p->initial_step > 0 && alg != NLOPT_GN_CRS2_LM && alg != NLOPT_GN_ISRES &&
-        alg != NLOPT_GN_DIRECT_L && alg != NLOPT_GN_DIRECT && alg != NLOPT_GN_ESCH)
+        alg != NLOPT_GN_DIRECT_L && alg != NLOPT_GN_DIRECT && alg != NLOPT_GN_ESCH &&
+        !sh->gradient)
         nlopt_set_initial_step(ts->opt, dx);
     /* The time limit is enforced by the objective through the shared deadline rather than
      * nlopt_set_maxtime, so that all starts stop together. */
@@ -451,12 +538,19 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
     *nlopt_code = (int)nlopt_optimize(ts->opt, xf, &f);
     nlopt_destroy(ts->opt);
     ts->opt = NULL;
+done:
+    free(lo);
+    free(hi);
+    free(xf);
+    free(dx);
 }
 
 vm_status vm_search(const vm_space *space, const vm_target *target,
                     const vm_forward_model *model, const vm_search_params *params,
                     const vm_search_hooks *hooks, vm_search_summary *summary, vm_error *err)
 {
+    if (summary)
+        memset(summary, 0, sizeof *summary);
     vm_status st = vm_search_params_check(params, err);
     if (st != VM_OK)
         return st;
@@ -466,7 +560,19 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
         return vm_error_set(err, VM_ERR_INVALID,
                             "target has %d nodes, the search space's mesh %d", target->n_nodes,
                             vm_space_mesh(space)->n_nodes);
-    memset(summary, 0, sizeof *summary);
+    const int gradient = is_gradient_algorithm(params->algorithm);
+    if (gradient && !vm_space_differentiable(space))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.algorithm = %s needs gradients, and the %s space maps its "
+                            "parameters to a layout piecewise-constantly (no gradient): use "
+                            "space = edges, or a derivative-free algorithm (GN_*, LN_*)",
+                            params->algorithm,
+                            vm_space_kind_name(vm_space_get_params(space)->kind));
+    if (gradient && !model->vjp)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.algorithm = %s needs gradients, and this forward model has "
+                            "none",
+                            params->algorithm);
     summary->best_objective = INFINITY;
     summary->best_start = -1;
 
@@ -477,12 +583,27 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
     sh.model = model;
     sh.params = params;
     sh.hooks = hooks;
+    sh.gradient = gradient;
     sh.dim = vm_space_dim(space);
+    const size_t D = (size_t)sh.dim;
+    const int S = params->n_starts;
+    int *codes = malloc(sizeof(int) * (size_t)S);
+    double *start_best = malloc(sizeof(double) * (size_t)S);
+    double *start_x = malloc(sizeof(double) * (size_t)S * D);
+    vm_eval_result *start_res = malloc(sizeof(vm_eval_result) * (size_t)S);
+    sh.lo = malloc(sizeof(double) * D);
+    sh.hi = malloc(sizeof(double) * D);
+    sh.free_index = malloc(sizeof(int) * D);
+    summary->best_x = calloc(D, sizeof(double));
+    if (!codes || !start_best || !start_x || !start_res || !sh.lo || !sh.hi || !sh.free_index ||
+        !summary->best_x) {
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        goto done;
+    }
     vm_space_bounds(space, sh.lo, sh.hi);
     for (int j = 0; j < sh.dim; j++)
         if (sh.hi[j] > sh.lo[j])
             sh.free_index[sh.n_free++] = j;
-    const int S = params->n_starts;
     if (hooks && hooks->replay && hooks->replay->n > 0) {
         const vm_replay *rp = hooks->replay;
         int width = 0;
@@ -491,8 +612,10 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
                 width = rp->eval[r] + 1;
         sh.replay_width = width;
         sh.replay_index = malloc(sizeof(int) * (size_t)S * (size_t)width);
-        if (!sh.replay_index)
-            return vm_error_set(err, VM_ERR_NOMEM, "out of memory for the replay index");
+        if (!sh.replay_index) {
+            st = vm_error_set(err, VM_ERR_NOMEM, "out of memory for the replay index");
+            goto done;
+        }
         for (size_t j = 0; j < (size_t)S * (size_t)width; j++)
             sh.replay_index[j] = -1;
         for (int r = 0; r < rp->n; r++)
@@ -502,14 +625,6 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
     sh.t_start = vm_clock_seconds();
     sh.deadline = params->max_time > 0 ? sh.t_start + params->max_time : INFINITY;
 
-    int *codes = malloc(sizeof(int) * (size_t)S);
-    double *start_best = malloc(sizeof(double) * (size_t)S);
-    double *start_x = malloc(sizeof(double) * (size_t)S * VM_SPACE_MAX_DIM);
-    vm_eval_result *start_res = malloc(sizeof(vm_eval_result) * (size_t)S);
-    if (!codes || !start_best || !start_x || !start_res) {
-        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-        goto done;
-    }
     for (int s = 0; s < S; s++) {
         codes[s] = 0;
         start_best[s] = INFINITY;
@@ -548,8 +663,7 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
                 ts.stopped = 0;
                 run_start(&ts, s, &codes[s]);
                 start_best[s] = ts.best_obj;
-                memcpy(start_x + (size_t)s * VM_SPACE_MAX_DIM, ts.best_x,
-                       sizeof(double) * (size_t)sh.dim);
+                memcpy(start_x + (size_t)s * D, ts.best_x, sizeof(double) * D);
                 start_res[s] = ts.best_res;
                 any_stopped |= ts.stopped;
             }
@@ -582,8 +696,7 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
         if (start_best[s] < summary->best_objective) {
             summary->best_objective = start_best[s];
             summary->best_start = s;
-            memcpy(summary->best_x, start_x + (size_t)s * VM_SPACE_MAX_DIM,
-                   sizeof(double) * (size_t)sh.dim);
+            memcpy(summary->best_x, start_x + (size_t)s * D, sizeof(double) * D);
             summary->best = start_res[s];
         }
     }
@@ -595,7 +708,12 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
         st = summary->stopped ? VM_WARN_STOPPED : VM_OK;
     }
 done:
+    if (st < 0)
+        vm_search_summary_free(summary);
     free(sh.replay_index);
+    free(sh.lo);
+    free(sh.hi);
+    free(sh.free_index);
     free(codes);
     free(start_best);
     free(start_x);

@@ -24,7 +24,9 @@ struct vm_space {
     vm_space_params p;
     int dim;
     int ratio_index;        /* -1 when the ratio is fixed */
-    param_info par[VM_SPACE_MAX_DIM];
+    param_info *par;        /* dim entries (cap allocated) */
+    int cap;
+    double cost_c;          /* edges: n_edges / sqrt(R0), the cost every layout keeps */
 };
 
 struct vm_space_work {
@@ -34,18 +36,20 @@ struct vm_space_work {
 };
 
 static const char *const kind_names[] = {[VM_SPACE_FAMILY] = "family",
-                                         [VM_SPACE_SEGMENTS] = "segments"};
+                                         [VM_SPACE_SEGMENTS] = "segments",
+                                         [VM_SPACE_EDGES] = "edges"};
+#define N_KINDS 3
 static const char *const connect_names[] = {[VM_CONNECT_PATH] = "path",
                                             [VM_CONNECT_NONE] = "none"};
 
 const char *vm_space_kind_name(vm_space_kind kind)
 {
-    return (unsigned)kind < 2 ? kind_names[kind] : NULL;
+    return (unsigned)kind < N_KINDS ? kind_names[kind] : NULL;
 }
 
 vm_status vm_space_kind_from_name(const char *name, vm_space_kind *out)
 {
-    for (int j = 0; name && j < 2; j++)
+    for (int j = 0; name && j < N_KINDS; j++)
         if (strcmp(name, kind_names[j]) == 0) {
             *out = (vm_space_kind)j;
             return VM_OK;
@@ -82,6 +86,8 @@ void vm_space_params_default(vm_space_params *p)
 
 static void add_param(vm_space *s, const char *name, double lo, double hi)
 {
+    if (s->dim == s->cap)
+        return; /* cannot happen: cap is the dimension the kind needs */
     param_info *q = &s->par[s->dim++];
     snprintf(q->name, sizeof q->name, "%s", name);
     q->lo = q->blo = lo;
@@ -109,8 +115,14 @@ vm_status vm_space_create(const vm_mesh *mesh, const vm_space_params *p, vm_spac
         return vm_error_set(err, VM_ERR_INVALID, "search.connect: unknown value %d",
                             (int)p->connect);
     vm_space *s = calloc(1, sizeof *s);
-    if (!s)
+    if (s) {
+        s->cap = p->kind == VM_SPACE_EDGES ? mesh->n_edges + 1 : VM_SPACE_MAX_DIM;
+        s->par = calloc((size_t)s->cap, sizeof *s->par);
+    }
+    if (!s || !s->par) {
+        vm_space_destroy(s);
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
     s->mesh = mesh;
     s->p = *p;
     const double M = mesh->midline, H = mesh->half_rows;
@@ -134,14 +146,14 @@ vm_status vm_space_create(const vm_mesh *mesh, const vm_space_params *p, vm_spac
             }
             break;
         default:
-            free(s);
+            vm_space_destroy(s);
             return vm_error_set(err, VM_ERR_INVALID,
                                 "search.family = %s: the family space takes fork, leaf or loop",
                                 vm_family_name(p->family) ? vm_family_name(p->family) : "?");
         }
     } else if (p->kind == VM_SPACE_SEGMENTS) {
         if (p->n_segments < 1 || p->n_segments > VM_SPACE_MAX_SEGMENTS) {
-            free(s);
+            vm_space_destroy(s);
             return vm_error_set(err, VM_ERR_INVALID, "search.segments = %d (allowed: 1 .. %d)",
                                 p->n_segments, VM_SPACE_MAX_SEGMENTS);
         }
@@ -156,8 +168,27 @@ vm_status vm_space_create(const vm_mesh *mesh, const vm_space_params *p, vm_spac
             snprintf(name, sizeof name, "length_%d", j);
             add_param(s, name, 0, M - 1);
         }
+    } else if (p->kind == VM_SPACE_EDGES) {
+        if (p->ratio_hi > p->ratio_lo) {
+            vm_space_destroy(s);
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "[bounds] ratio: the edges space sets every resistance itself; "
+                                "the ratio is not a parameter there");
+        }
+        const double half = 0.5 * log(p->ratio);
+        for (int e = 0; e < mesh->n_edges; e++) {
+            char name[24];
+            snprintf(name, sizeof name, "log_g_%d", e);
+            add_param(s, name, -20, 20);
+            s->par[e].blo = -half;
+            s->par[e].bhi = half;
+        }
+        s->cost_c = mesh->n_edges / sqrt(p->R0);
+        s->ratio_index = -1;
+        *out = s;
+        return VM_OK;
     } else {
-        free(s);
+        vm_space_destroy(s);
         return vm_error_set(err, VM_ERR_INVALID, "search.space: unknown kind %d", (int)p->kind);
     }
     s->ratio_index = -1;
@@ -173,7 +204,66 @@ vm_status vm_space_create(const vm_mesh *mesh, const vm_space_params *p, vm_spac
 
 void vm_space_destroy(vm_space *s)
 {
+    if (!s)
+        return;
+    free(s->par);
     free(s);
+}
+
+int vm_space_differentiable(const vm_space *s)
+{
+    return s->p.kind == VM_SPACE_EDGES;
+}
+
+/* x clamped to the bounds (non-finite values to the lower bound), as every map reads it. */
+static double param_value(const vm_space *s, const double *x, int j)
+{
+    const param_info *q = &s->par[j];
+    const double v = isfinite(x[j]) ? x[j] : q->blo;
+    return v < q->blo ? q->blo : v > q->bhi ? q->bhi : v;
+}
+
+/* The edges map: t_e = exp(x_e/2), S = sum t, sqrt(g_e) = c t_e / S, so
+ * R_e = (S / (c t_e))^2 and sum_e 1/sqrt(R_e) = c exactly. The exponent is taken about the
+ * largest x so that no term overflows. */
+void vm_space_resistance(const vm_space *s, const double *x, double *R)
+{
+    const int E = s->mesh->n_edges;
+    double xmax = -INFINITY;
+    for (int e = 0; e < E; e++)
+        xmax = fmax(xmax, param_value(s, x, e));
+    double S = 0.0;
+    for (int e = 0; e < E; e++)
+        S += exp(0.5 * (param_value(s, x, e) - xmax));
+    for (int e = 0; e < E; e++) {
+        const double r = S / (s->cost_c * exp(0.5 * (param_value(s, x, e) - xmax)));
+        R[e] = r * r;
+    }
+}
+
+/* ln R_e = 2 ln S - 2 ln c - x_e, so d ln R_e / d x_k = q_k - delta_ek with q_k = t_k / S. */
+void vm_space_resistance_vjp(const vm_space *s, const double *x, const double *dJ_dR,
+                             double *dJ_dx)
+{
+    const int E = s->mesh->n_edges;
+    double xmax = -INFINITY;
+    for (int e = 0; e < E; e++)
+        xmax = fmax(xmax, param_value(s, x, e));
+    double S = 0.0, RdR = 0.0;
+    for (int e = 0; e < E; e++)
+        S += exp(0.5 * (param_value(s, x, e) - xmax));
+    /* R_e dJ/dR_e, with R_e from the same formula as vm_space_resistance. */
+    for (int e = 0; e < E; e++) {
+        const double r = S / (s->cost_c * exp(0.5 * (param_value(s, x, e) - xmax)));
+        dJ_dx[e] = r * r * dJ_dR[e];
+        RdR += dJ_dx[e];
+    }
+    for (int e = 0; e < E; e++) {
+        const double q = exp(0.5 * (param_value(s, x, e) - xmax)) / S;
+        const param_info *p = &s->par[e];
+        const int pinned = isfinite(x[e]) && (x[e] < p->blo || x[e] > p->bhi);
+        dJ_dx[e] = pinned ? 0.0 : q * RdR - dJ_dx[e];
+    }
 }
 
 int vm_space_dim(const vm_space *s)
@@ -192,6 +282,12 @@ void vm_space_bounds(const vm_space *s, double *lo, double *hi)
         lo[j] = s->par[j].blo;
         hi[j] = s->par[j].bhi;
     }
+}
+
+void vm_space_param_bounds(const vm_space *s, int j, double *lo, double *hi)
+{
+    *lo = s->par[j].blo;
+    *hi = s->par[j].bhi;
 }
 
 const vm_mesh *vm_space_mesh(const vm_space *s)
@@ -479,6 +575,12 @@ void vm_space_mask(const vm_space *s, vm_space_work *w, const double *x_in, unsi
                    double *ratio)
 {
     const vm_mesh *mesh = s->mesh;
+    if (s->p.kind == VM_SPACE_EDGES) {
+        for (int e = 0; e < mesh->n_edges; e++)
+            mask[e] = param_value(s, x_in, e) > 0.5 * (s->par[e].blo + s->par[e].bhi);
+        *ratio = s->p.ratio;
+        return;
+    }
     double x[VM_SPACE_MAX_DIM];
     for (int j = 0; j < s->dim; j++)
         x[j] = clampd(isfinite(x_in[j]) ? x_in[j] : s->par[j].blo, s->par[j].blo, s->par[j].bhi);
@@ -528,7 +630,30 @@ vm_status vm_space_design(const vm_space *s, vm_space_work *w, const double *x, 
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
     double ratio;
     vm_space_mask(s, w, x, mask, &ratio);
-    const vm_status st = vm_design_from_mask(s->mesh, mask, s->p.R0, ratio, out, err);
+    vm_status st;
+    if (s->p.kind == VM_SPACE_EDGES) {
+        double *R = malloc(sizeof(double) * (size_t)s->mesh->n_edges);
+        if (!R) {
+            free(mask);
+            return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        }
+        vm_space_resistance(s, x, R);
+        vm_design_params dp;
+        vm_design_params_default(&dp);
+        dp.family = VM_FAMILY_EXPLICIT;
+        dp.R0 = s->p.R0;
+        dp.ratio = s->p.ratio;
+        dp.edge_resistance = R;
+        st = vm_design_build(s->mesh, &dp, out, err);
+        if (st == VM_OK) {
+            (*out)->n_major = 0;
+            for (int e = 0; e < s->mesh->n_edges; e++)
+                (*out)->n_major += (*out)->major[e] = mask[e];
+        }
+        free(R);
+    } else {
+        st = vm_design_from_mask(s->mesh, mask, s->p.R0, ratio, out, err);
+    }
     free(mask);
     return st;
 }
