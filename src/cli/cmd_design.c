@@ -32,10 +32,17 @@ static const char design_help[] =
     "\n"
     "Inverse-design file sections: [scene] file; [target] source = preset|file|csv,\n"
     "preset = bowl|saddle|alternating, amplitude, periods, file, dataset, times, weights;\n"
-    "[search] space = family|segments, family = fork|leaf|loop, segments, connect =\n"
-    "path|none, algorithm (GN_CRS2_LM, GN_ISRES, GN_DIRECT_L, LN_SBPLX, LN_BOBYQA,\n"
-    "LN_COBYLA, ...), max_evals (per start), max_time (s), starts, seed, cache,\n"
-    "xtol_rel, initial_step, warm_every; [bounds] PARAM = LO HI; [output] file, forward.\n"
+    "[search] space = family|segments|edges, family = fork|leaf|loop, segments,\n"
+    "connect = path|none, algorithm (GN_CRS2_LM, GN_ISRES, GN_DIRECT_L, LN_SBPLX,\n"
+    "LN_BOBYQA, LN_COBYLA, ...; with space = edges also the gradient algorithms LD_MMA,\n"
+    "LD_CCSAQ, LD_SLSQP, LD_LBFGS), max_evals (per start), max_time (s), starts, seed,\n"
+    "cache, xtol_rel, initial_step, warm_every, continuation (true: each evaluation\n"
+    "starts from the last one's shapes), verify_every (continuation: one evaluation in N\n"
+    "follows the full path), perturbation (edges: noise of starts after the first);\n"
+    "[bounds] PARAM = LO HI (edges: log_g = LO HI for every edge); [output] file, forward.\n"
+    "The edges space has one parameter per mesh edge, the log of its conductance, with the\n"
+    "vein cost held exactly; its best layout is written as per-edge resistances\n"
+    "(OUT_best_resistance.txt, named by OUT_best.ini). See docs/inverse.md.\n"
     "\n"
     "Exit status: 0 success, 1 failed or stopped, 2 bad usage or input.\n";
 
@@ -52,8 +59,13 @@ static void on_trial(void *user, const vm_trial *t, long n_done)
     if (p->quiet || (!p->tty && t->elapsed - p->last < 5.0))
         return;
     p->last = t->elapsed;
-    fprintf(stderr, "%strial %ld (start %d, eval %d): objective %.4g, best %.4g  %.1f s%s",
-            p->tty ? "\r" : "", n_done, t->start, t->eval, t->res->objective, p->best,
+    char extra[64] = "";
+    if (t->grad)
+        snprintf(extra, sizeof extra, ", |grad| %.3g%s%s", t->res->grad_norm,
+                 t->res->verified ? ", full path" : "",
+                 t->res->branch_jump ? " (branch changed)" : "");
+    fprintf(stderr, "%strial %ld (start %d, eval %d): objective %.4g, best %.4g%s  %.1f s%s",
+            p->tty ? "\r" : "", n_done, t->start, t->eval, t->res->objective, p->best, extra,
             t->elapsed, p->tty ? "   " : "\n");
 }
 
