@@ -5,6 +5,7 @@ model_sources = files(
   'model/mesh.c',
   'model/flow.c',
   'model/flow_integrators.c',
+  'model/flow_adjoint.c',
   'model/tau_fit.c',
   'model/design.c',
   'model/energy.c',
@@ -12,6 +13,8 @@ model_sources = files(
   'model/newton.c',
   'model/lbfgs.c',
   'model/curvature.c',
+  'model/curvature_vjp.c',
+  'model/shape_adjoint.c',
 )
 
 io_sources = files(

@@ -2,6 +2,7 @@
 test_programs = {
   'mesh' : 'test_mesh.c',
   'flow' : 'test_flow.c',
+  'flow_adjoint' : 'test_flow_adjoint.c',
   'spice' : 'test_spice.c',
   'design' : 'test_design.c',
   'run' : 'test_run.c',
@@ -12,6 +13,7 @@ test_programs = {
   'energy' : 'test_energy.c',
   'shape' : 'test_shape.c',
   'curvature' : 'test_curvature.c',
+  'adjoint' : 'test_adjoint.c',
   'field' : 'test_field.c',
   'extremes' : 'test_extremes.c',
   'inverse_forward' : 'test_inverse_forward.c',
