@@ -61,6 +61,9 @@ def main(argv=None):
         obj = f["trials/objective"][:n]
         order = f["trials/eval"][:n]
         major = f["best/major"][:] if "best" in f else None
+        resistance = f["best/resistance"][:] if "best" in f else None
+        space = f["search"].attrs.get("space", b"") if "search" in f else b""
+        space = space.decode() if isinstance(space, bytes) else str(space)
         best_obj = f["best"].attrs["objective"] if "best" in f else np.nan
 
     # Maps: target, achieved, error, one row per target time.
@@ -110,17 +113,34 @@ def main(argv=None):
     fig.savefig(prefix + "_objective.png", dpi=110)
     plt.close(fig)
 
-    # The layout: minor edges thin and grey, major edges thick.
+    # The layout: minor edges thin and grey, major edges thick; a continuous layout (the
+    # edges space) with line widths by conductance, 1/R, on a log scale.
     if major is not None:
         fig, ax = plt.subplots(figsize=(8, 4.5))
-        for e, (a_, b_) in enumerate(edges):
-            big = major[e] != 0
-            ax.plot(xy[[a_, b_], 0], xy[[a_, b_], 1], "-", color="C3" if big else "0.8",
-                    lw=2.5 if big else 0.5, zorder=2 if big else 1)
+        if space == "edges" and resistance is not None:
+            lg = np.log(1.0 / resistance)
+            span = lg.max() - lg.min()
+            u = (lg - lg.min()) / span if span > 0 else np.zeros_like(lg)
+            segs = [xy[[a_, b_]] for a_, b_ in edges]
+            from matplotlib.collections import LineCollection
+            lc = LineCollection(segs, linewidths=0.3 + 3.2 * u, cmap="viridis")
+            lc.set_array(np.log10(1.0 / resistance))
+            ax.add_collection(lc)
+            fig.colorbar(lc, ax=ax, shrink=0.8, label="log10 conductance 1/R")
+            title = (f"best layout (continuous, {len(resistance)} edges), "
+                     f"R {resistance.min():.3g} .. {resistance.max():.3g}, "
+                     f"objective {best_obj:.3g}")
+        else:
+            for e, (a_, b_) in enumerate(edges):
+                big = major[e] != 0
+                ax.plot(xy[[a_, b_], 0], xy[[a_, b_], 1], "-", color="C3" if big else "0.8",
+                        lw=2.5 if big else 0.5, zorder=2 if big else 1)
+            title = f"best layout: {int(major.sum())} major edges, objective {best_obj:.3g}"
         src = xy[np.argmin(np.abs(xy[:, 1]) + xy[:, 0] * 1e-3)]
         ax.plot(src[0], src[1], "ko", ms=6)
         ax.set_aspect("equal")
-        ax.set_title(f"best layout: {int(major.sum())} major edges, objective {best_obj:.3g}")
+        ax.autoscale_view()
+        ax.set_title(title, fontsize=9)
         ax.set_xticks([])
         ax.set_yticks([])
         fig.tight_layout()

@@ -16,3 +16,8 @@ bench_inverse_exe = executable('bench_inverse', 'bench_inverse.c',
   link_with : libveinmorph,
   dependencies : deps)
 benchmark('inverse', bench_inverse_exe, timeout : 3600)
+bench_gradient_exe = executable('bench_gradient', 'bench_gradient.c',
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps)
+benchmark('gradient', bench_gradient_exe, args : ['--timing'], timeout : 1800)

@@ -17,6 +17,7 @@ test_programs = {
   'field' : 'test_field.c',
   'extremes' : 'test_extremes.c',
   'inverse_forward' : 'test_inverse_forward.c',
+  'inverse_gradient' : 'test_inverse_gradient.c',
   'xdmf' : 'test_xdmf.c',
 }
 

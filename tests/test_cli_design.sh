@@ -11,7 +11,9 @@
 #   (d) bad input (unknown algorithm, empty bounds, target with the wrong node count, zero
 #       target): non-zero exit, exactly one line on stderr naming the problem, no output;
 #   (e) analysis/plot_inverse.py draws the three figures of (a)'s output (PNG, > 10 kB each)
-#       and refuses a run's result file, which is not a design output, in one line.
+#       and refuses a run's result file, which is not a design output, in one line;
+#   (f) the edges space with LD_MMA and continuation descends, keeps the cost, logs the
+#       gradients, and its best per-edge resistances rerun to the reported error.
 #   tests/test_cli_design.sh path/to/veinmorph
 set -u
 vm=$(readlink -f "$1")
@@ -207,6 +209,68 @@ EOF
 ); then ok; else bad "(c) $msg"; fi
 fi
 
+# ---- (f) the edges space with a gradient algorithm ----
+# Start from a fork with rows 0 2 (its sheet buckles at t = 10 on this mesh; from a layout
+# whose sheet stays flat, K and its gradient vanish and a gradient search cannot move), the
+# target is rows 0 2 4. The best layout's resistances rerun through `veinmorph run` to the
+# reported full-path error.
+sed 's/^rows = 0 2 4$/rows = 0 2/' tiny.ini >start02.ini
+cat >edges.ini <<'EOF'
+[scene]
+file = start02.ini
+[target]
+source = file
+file = target.h5
+times = 10
+[search]
+space = edges
+algorithm = LD_MMA
+start = scene
+continuation = true
+verify_every = 5
+starts = 2
+max_evals = 25
+[output]
+forward = true
+EOF
+if ! "$vm" design edges.ini -o edges.h5 -j 2 -q 2>edges.err; then
+    bad "(f) design exited non-zero: $(cat edges.err)"
+elif [ ! -f edges_best_resistance.txt ] || ! grep -q '^resistance_file = edges_best_resistance.txt$' edges_best.ini; then
+    bad "(f) no per-edge resistance file named by edges_best.ini"
+elif ! "$vm" run edges_best_scene.ini -o edges_rerun.h5 -q 2>rerun.err; then
+    bad "(f) veinmorph run of the best scene failed: $(cat rerun.err)"
+else
+    if msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+d = h5py.File('edges.h5', 'r'); r = h5py.File('edges_rerun.h5', 'r')
+t = d['/trials']; n = t['eval'].shape[0]
+E = d['/mesh/edges'].shape[0]
+assert t['params'].shape == (n, E) and t['gradient'].shape == (n, E), 'one parameter per edge'
+ok = np.isfinite(t['objective'][:])
+assert ok.sum() > 10, 'only %d evaluations succeeded' % ok.sum()
+assert np.all(np.isfinite(t['gradient_norm'][:][ok])) and np.all(t['gradient_norm'][:][ok] > 0)
+first = t['objective'][0]
+best = float(d['/best'].attrs['objective'])
+assert best < 0.95 * first, 'the search did not descend: first %g, best %g' % (first, best)
+# Cost: sum 1/sqrt(R) = E / sqrt(R0) for the best layout.
+R = d['/best/resistance'][:]
+assert abs(np.sum(1 / np.sqrt(R)) - E / np.sqrt(0.2)) <= 1e-9 * E / np.sqrt(0.2)
+# Verifications: the first evaluation of each start follows the full path.
+v = t['verified'][:]; ev = t['eval'][:]
+assert np.all(v[ev == 0] == 1) and 0 < v.sum() < n
+interior = d['/mesh/boundary'][:] == 0
+Kt = d['/target/gaussian_curvature'][0]
+row = np.flatnonzero(np.abs(r['/flow/time'][:] - 10.0) < 1e-9)
+K = r['/shape/gaussian_curvature'][row[0]]
+e = np.linalg.norm((K - Kt)[interior]) / np.linalg.norm(Kt[interior])
+fo = float(d['/forward'].attrs['objective'])
+assert abs(e - fo) <= 1e-9 * fo, 'rerun error %.12g, /forward %.12g' % (e, fo)
+assert np.array_equal(r['/design/resistance'][:], R), 'the rerun read other resistances'
+print('first %.4g, best %.4g, rerun %.4g' % (first, best, e))
+EOF
+); then ok; echo "(f) $msg"; else bad "(f) $msg"; fi
+fi
+
 # ---- (d) bad input ----
 # expect_fail NAME NEEDLE design-args...: non-zero exit below 128, one stderr line holding
 # NEEDLE, and no output file.
@@ -244,6 +308,11 @@ expect_fail "csv target with 10 values" "10 values, but the mesh has 79 nodes" s
 $py -c "print(','.join(['0'] * 79))" >zero.csv
 printf '[scene]\nfile = tiny.ini\n[target]\nsource = csv\nfile = zero.csv\ntimes = 6\n' >zero.ini
 expect_fail "zero target" "zero on every interior node" zero.ini
+expect_fail "gradient algorithm on the family space" "needs gradients" fam.ini --set search.algorithm=LD_MMA
+expect_fail "start = scene on the family space" "start = scene needs space = edges" fam.ini --set search.start=scene
+expect_fail "unknown start" "unknown start (allowed: uniform, scene)" edges.ini --set search.start=middle
+expect_fail "searched ratio in the edges space" "the ratio is not a parameter there" edges.ini --set "bounds.ratio=10 100"
+expect_fail "edges bounds past the allowed range" "log_g" edges.ini --set "bounds.log_g=-30 3"
 
 echo "cli_design: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

@@ -292,9 +292,11 @@ typedef struct vm_search_params {
     double xtol_rel;     /* NLopt's relative x tolerance; 0 = off */
     double initial_step; /* local algorithms' first step, as a fraction of each bound
                             interval (0 = NLopt's choice) */
-    double perturbation; /* edges space: start s > 0 begins at the uniform network plus
-                            uniform noise of this amplitude, as a fraction of each bound
-                            interval (start 0 is the uniform network itself) */
+    double perturbation; /* edges space: start s > 0 begins at the uniform network (or
+                            start_x) plus uniform noise of this amplitude, as a fraction of
+                            each bound interval (start 0 is that point itself) */
+    const double *start_x; /* edges space: dim values to start from instead of the uniform
+                              network (borrowed; NULL: x = 0) */
 } vm_search_params;
 
 /* LN_SBPLX, 4 starts, 200 evaluations each, no time limit, seed 1, 1 thread, cache 4096,
@@ -362,12 +364,18 @@ VM_API vm_status vm_search(const vm_space *space, const vm_target *target,
                            const vm_search_hooks *hooks, vm_search_summary *summary,
                            vm_error *err);
 
+/* Whether the algorithm suits the space and the model: a gradient algorithm (LD_*) needs a
+ * differentiable space (edges) and a model with a vjp. vm_search checks this too; callers
+ * check first to fail before creating anything. */
+VM_API vm_status vm_search_check(const vm_space *space, const vm_forward_model *model,
+                                 const vm_search_params *params, vm_error *err);
+
 /* Frees what vm_search allocated in the summary (best_x); accepts a zeroed summary. */
 VM_API void vm_search_summary_free(vm_search_summary *summary);
 
 /* The start point of start s (dim values, caller's array): uniform in the bounds for the mask
- * spaces; for the edges space, start 0 is the uniform network (x = 0, clamped) and start s > 0
- * adds uniform noise of +-perturbation times each bound interval. */
+ * spaces; for the edges space, start 0 is the uniform network (x = 0) or params->start_x, and
+ * start s > 0 adds uniform noise of +-perturbation times each bound interval (clamped). */
 VM_API void vm_search_start_point(const vm_space *space, const vm_search_params *params, int s,
                                   double *x);
 
@@ -399,7 +407,9 @@ typedef struct vm_inverse_bound {
  *             continuation = false (start each target time's equilibrium from the previous
  *             evaluation's: see vm_forward_config), verify_every = 10 (with continuation:
  *             one evaluation in this many follows the full path), perturbation = 0.1 (edges
- *             space: noise of the starts after the first, a fraction of each bound interval)
+ *             space: noise of the starts after the first, a fraction of each bound interval),
+ *             start = uniform|scene (edges space: the first start is the uniform network or
+ *             the forward scene's own design)
  *   [bounds]  NAME = LO HI for any parameter of the space (see vm_space), and ratio = LO HI
  *             to search the major/minor ratio too
  *   [output]  file = OUT.h5, forward = true (run the best layout and store it in /forward)
@@ -422,6 +432,7 @@ typedef struct vm_inverse_config {
     vm_search_params search;
     int warm_every;
     int continuation, verify_every;
+    int start_from_scene;       /* edges space: start from the scene's design, not uniform */
     int n_bounds;
     vm_inverse_bound bounds[VM_SPACE_MAX_DIM];
     char *output_file;          /* resolved, or NULL: the command line's -o decides */

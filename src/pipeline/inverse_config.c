@@ -23,7 +23,7 @@ static const char *const keys_search[] = {"space",   "family",    "segments",  "
                                           "algorithm", "max_evals", "max_time",  "starts",
                                           "seed",    "cache",     "xtol_rel",  "initial_step",
                                           "warm_every", "continuation", "verify_every",
-                                          "perturbation", ""};
+                                          "perturbation", "start", ""};
 static const char *const keys_output[] = {"file", "forward", ""};
 
 typedef struct reader {
@@ -296,6 +296,11 @@ static vm_status entry(reader *r, const char *section, const char *key, const ch
         ok = parse_int(value, 1, 1000000, &c->warm_every);
     } else if (!strcmp(key, "verify_every")) {
         ok = parse_int(value, 1, 1000000, &c->verify_every);
+    } else if (!strcmp(key, "start")) {
+        if (strcmp(value, "uniform") && strcmp(value, "scene"))
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "unknown start (allowed: uniform, scene)");
+        c->start_from_scene = !strcmp(value, "scene");
     } else if (!strcmp(key, "continuation")) {
         if (!parse_bool(value, &c->continuation))
             return bad(r, VM_ERR_INVALID, section, key, value, "expected true or false");

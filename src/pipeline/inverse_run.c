@@ -242,6 +242,8 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
         (st = vm_h5_attr_int(g, "continuation", c->continuation, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "verify_every", c->verify_every, err)) == VM_OK &&
         (st = vm_h5_attr_double(g, "perturbation", c->search.perturbation, err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "start", c->start_from_scene ? "scene" : "uniform", err)) ==
+            VM_OK &&
         (st = vm_h5_attr_string(g, "param_names", names, err)) == VM_OK &&
         (st = write_rows(g, "lower", D, 0, lo, err)) == VM_OK)
         st = write_rows(g, "upper", D, 0, hi, err);
@@ -340,6 +342,43 @@ done:
     return st;
 }
 
+/* [search] start = scene: the scene's own design as the first point of the edges space,
+ * x_e = -ln R_e about the middle of its range (the map is blind to a common constant), so a
+ * two-level design at the space's ratio lands on a corner of the default box; values beyond
+ * the bounds are clamped by the map. */
+static vm_status scene_start(const vm_inverse_config *c, const vm_scene *scene,
+                             const vm_mesh *mesh, const vm_space *space, double **out,
+                             vm_error *err)
+{
+    if (vm_space_get_params(space)->kind != VM_SPACE_EDGES)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "%s: [search] start = scene needs space = edges (the mask spaces "
+                            "draw their start points in their bounds)",
+                            c->path);
+    vm_design *d = NULL;
+    vm_status st = vm_design_build(mesh, &scene->design, &d, err);
+    if (st != VM_OK) {
+        vm_error_prefix(err, "%s: [search] start = scene: ", c->path);
+        return st;
+    }
+    double *x = malloc(sizeof(double) * (size_t)mesh->n_edges);
+    if (!x) {
+        vm_design_destroy(d);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
+    double lo = INFINITY, hi = -INFINITY;
+    for (int e = 0; e < mesh->n_edges; e++) {
+        x[e] = -log(d->resistance[e]);
+        lo = fmin(lo, x[e]);
+        hi = fmax(hi, x[e]);
+    }
+    for (int e = 0; e < mesh->n_edges; e++)
+        x[e] -= 0.5 * (lo + hi);
+    vm_design_destroy(d);
+    *out = x;
+    return VM_OK;
+}
+
 vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
                          int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
                          vm_error *err)
@@ -358,6 +397,7 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
     vm_replay replay;
     memset(&replay, 0, sizeof replay);
     vm_run_state *run = NULL;
+    double *start_x = NULL;
     hid_t file = H5I_INVALID_HID;
     vm_status search_st = VM_OK;
 
@@ -412,8 +452,12 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
     const vm_forward_model model = vm_forward_real(&fc);
     vm_search_params sp = c->search;
     sp.n_threads = n_threads;
-    if ((st = vm_search_params_check(&sp, err)) != VM_OK)
+    if ((st = vm_search_params_check(&sp, err)) != VM_OK ||
+        (st = vm_search_check(space, &model, &sp, err)) != VM_OK)
         goto done;
+    if (c->start_from_scene && (st = scene_start(c, scene, mesh, space, &start_x, err)) != VM_OK)
+        goto done;
+    sp.start_x = start_x;
 
     /* The output file: new, or the log of the search to resume. */
     vm_h5_quiet();
@@ -508,6 +552,7 @@ done:
     if (file >= 0 && H5Fclose(file) < 0 && st >= 0)
         st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
     vm_search_summary_free(&sum->search); /* best_x: the parameters are in the file */
+    free(start_x);
     vm_design_destroy(best);
     vm_space_work_destroy(work);
     vm_space_destroy(space);

@@ -124,7 +124,9 @@ void vm_search_start_point(const vm_space *space, const vm_search_params *params
         const double u = (double)(splitmix(&state) >> 11) * 0x1.0p-53;
         if (edges) {
             /* The uniform network, perturbed for every start but the first. */
-            const double v = s == 0 ? 0.0 : params->perturbation * (hi - lo) * (2 * u - 1);
+            const double x0 = params->start_x ? params->start_x[j] : 0.0;
+            const double v =
+                x0 + (s == 0 ? 0.0 : params->perturbation * (hi - lo) * (2 * u - 1));
             x[j] = v < lo ? lo : v > hi ? hi : v;
         } else {
             x[j] = lo + u * (hi - lo);
@@ -545,6 +547,26 @@ done:
     free(dx);
 }
 
+vm_status vm_search_check(const vm_space *space, const vm_forward_model *model,
+                          const vm_search_params *params, vm_error *err)
+{
+    if (!is_gradient_algorithm(params->algorithm))
+        return VM_OK;
+    if (!vm_space_differentiable(space))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.algorithm = %s needs gradients, and the %s space maps its "
+                            "parameters to a layout piecewise-constantly (no gradient): use "
+                            "space = edges, or a derivative-free algorithm (GN_*, LN_*)",
+                            params->algorithm,
+                            vm_space_kind_name(vm_space_get_params(space)->kind));
+    if (!model->vjp)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.algorithm = %s needs gradients, and this forward model has "
+                            "none",
+                            params->algorithm);
+    return VM_OK;
+}
+
 vm_status vm_search(const vm_space *space, const vm_target *target,
                     const vm_forward_model *model, const vm_search_params *params,
                     const vm_search_hooks *hooks, vm_search_summary *summary, vm_error *err)
@@ -560,19 +582,9 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
         return vm_error_set(err, VM_ERR_INVALID,
                             "target has %d nodes, the search space's mesh %d", target->n_nodes,
                             vm_space_mesh(space)->n_nodes);
+    if ((st = vm_search_check(space, model, params, err)) != VM_OK)
+        return st;
     const int gradient = is_gradient_algorithm(params->algorithm);
-    if (gradient && !vm_space_differentiable(space))
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "search.algorithm = %s needs gradients, and the %s space maps its "
-                            "parameters to a layout piecewise-constantly (no gradient): use "
-                            "space = edges, or a derivative-free algorithm (GN_*, LN_*)",
-                            params->algorithm,
-                            vm_space_kind_name(vm_space_get_params(space)->kind));
-    if (gradient && !model->vjp)
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "search.algorithm = %s needs gradients, and this forward model has "
-                            "none",
-                            params->algorithm);
     summary->best_objective = INFINITY;
     summary->best_start = -1;
 

@@ -1,0 +1,351 @@
+/* Benchmark of the gradient inverse design in the edges space (prints figures; never fails on
+ * timing). Default mesh (37 x 16), one target time t = 10; the target is K of a two-level
+ * layout that no family draws: the spine plus three diagonal veins from it.
+ *   --timing      one full-path evaluation, one continuation evaluation, one gradient (vjp),
+ *                 medians of repeats on one core, and the ratio gradient / forward;
+ *   --recovery    the search from the uniform network (start 0) with each gradient algorithm
+ *                 and continuation, --seconds S each on --threads T (default 120 s, 2), and
+ *                 the full-path error of the best layout found;
+ *   --reach       the best error a short search reaches for the presets (bowl, saddle,
+ *                 alternating) at five amplitudes 1e-4 .. 1e-2, at t = 10 and 25
+ *                 (--seconds S per row, default 60).
+ * usage: bench_gradient [--timing] [--recovery] [--reach] [--seconds S] [--threads T]
+ *                       [--algorithms A,B,...] [--mesh M H]  (no mode: --timing) */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "veinmorph/design.h"
+#include "veinmorph/inverse_forward.h"
+#include "model/clock.h"
+
+static int cmp_d(const void *a, const void *b)
+{
+    const double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static double median(double *v, int n)
+{
+    qsort(v, (size_t)n, sizeof *v, cmp_d);
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+static void die(const char *what, const vm_error *err)
+{
+    fprintf(stderr, "bench_gradient: %s: %s\n", what, err ? err->message : "failed");
+    exit(1);
+}
+
+/* The spine plus three diagonal veins (rows -H/2 and 0 up-right, H/2 down-right). */
+static void diagonal_mask(const vm_mesh *m, unsigned char *mask)
+{
+    memset(mask, 0, (size_t)m->n_edges);
+    for (int k = -m->half_rows; k < m->half_rows; k++)
+        mask[vm_mesh_edge(m, vm_mesh_node(m, k, 0), vm_mesh_node(m, k + 1, 0))] = 1;
+    const int rows[3] = {-m->half_rows / 2, 0, m->half_rows / 2};
+    for (int r = 0; r < 3; r++)
+        vm_lattice_draw_segment(m, 0.5 * abs(rows[r]), rows[r] * 0.86602540378443864676,
+                                r == 2 ? -60 : 60, 0.6 * m->midline, mask);
+}
+
+/* K of the design at time t (a full path), as a target. */
+static vm_target *target_of(const vm_mesh *m, const vm_forward_config *fc, const vm_design *d,
+                            double t)
+{
+    const int N = m->n_nodes;
+    double *K = malloc(sizeof(double) * (size_t)N), *w = malloc(sizeof(double) * (size_t)N);
+    for (int v = 0; v < N; v++)
+        K[v] = 1;
+    vm_target *probe = NULL, *out = NULL;
+    vm_error err;
+    vm_target_create(m, 1, &t, NULL, K, &probe, NULL);
+    const vm_forward_model model = vm_forward_real(fc);
+    void *work = NULL;
+    vm_forward_out fo = {.K = K, .w = w};
+    if (model.create(model.config, m, probe, &work, &err) != VM_OK ||
+        model.eval(work, d, &fo, &err) != VM_OK ||
+        vm_target_create(m, 1, &t, NULL, K, &out, &err) != VM_OK)
+        die("target", &err);
+    model.destroy(work);
+    vm_target_destroy(probe);
+    free(K);
+    free(w);
+    return out;
+}
+
+static vm_space *edges_space(const vm_mesh *m)
+{
+    vm_space_params sp;
+    vm_space_params_default(&sp);
+    sp.kind = VM_SPACE_EDGES;
+    vm_space *space = NULL;
+    vm_error err;
+    if (vm_space_create(m, &sp, &space, &err) != VM_OK)
+        die("space", &err);
+    return space;
+}
+
+/* The full-path objective of layout x (what `veinmorph run` of the written design gives). */
+static double verified_objective(const vm_mesh *m, const vm_space *space,
+                                 const vm_forward_config *fc, const vm_target *t,
+                                 const double *x)
+{
+    vm_forward_config full = *fc;
+    full.continuation = 0;
+    const vm_forward_model model = vm_forward_real(&full);
+    vm_space_work *sw = NULL;
+    vm_design *d = NULL;
+    void *work = NULL;
+    vm_error err;
+    double *K = malloc(sizeof(double) * (size_t)m->n_nodes);
+    double *w = malloc(sizeof(double) * (size_t)m->n_nodes);
+    vm_forward_out fo = {.K = K, .w = w};
+    vm_eval_result res = {.objective = NAN};
+    if (vm_space_work_create(space, &sw, &err) == VM_OK &&
+        vm_space_design(space, sw, x, &d, &err) == VM_OK &&
+        model.create(model.config, m, t, &work, &err) == VM_OK &&
+        model.eval(work, d, &fo, &err) == VM_OK)
+        vm_objective_from_fields(t, K, w, &res);
+    model.destroy(work);
+    vm_design_destroy(d);
+    vm_space_work_destroy(sw);
+    free(K);
+    free(w);
+    return res.objective;
+}
+
+static void timing(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
+                   const unsigned char *mask)
+{
+    vm_space *space = edges_space(m);
+    vm_space_work *sw = NULL;
+    vm_error err;
+    if (vm_space_work_create(space, &sw, &err) != VM_OK)
+        die("space work", &err);
+    const int N = m->n_nodes, E = m->n_edges;
+    double lo, hi;
+    vm_space_param_bounds(space, 0, &lo, &hi);
+    double *x = malloc(sizeof(double) * (size_t)E), *g = malloc(sizeof(double) * (size_t)E);
+    double *K = malloc(sizeof(double) * (size_t)N), *w = malloc(sizeof(double) * (size_t)N);
+    double *dK = malloc(sizeof(double) * (size_t)N), *dR = malloc(sizeof(double) * (size_t)E);
+    unsigned long long rs = 7;
+    for (int e = 0; e < E; e++) {
+        rs = rs * 6364136223846793005ULL + 1442695040888963407ULL;
+        const double u = (double)(rs >> 11) * 0x1.0p-53;
+        x[e] = 0.6 * (mask[e] ? hi : lo) + 0.2 * (2 * u - 1);
+    }
+    vm_forward_config cc = *fc;
+    cc.continuation = 1;
+    cc.verify_every = 1000000;
+    const vm_forward_model model = vm_forward_real(&cc);
+    void *work = NULL;
+    if (model.create(model.config, m, t, &work, &err) != VM_OK)
+        die("model", &err);
+    vm_forward_out fo = {.K = K, .w = w};
+    enum { R = 5 };
+    double t_full[3], t_cont[R], t_grad[R], t_both[R];
+    vm_design *d = NULL;
+    for (int r = 0; r < 3; r++) {
+        model.reset(work);
+        vm_space_design(space, sw, x, &d, &err);
+        const double t0 = vm_clock_seconds();
+        if (model.eval(work, d, &fo, &err) < 0)
+            die("full path", &err);
+        t_full[r] = vm_clock_seconds() - t0;
+        vm_design_destroy(d);
+    }
+    int solves = 0;
+    for (int r = 0; r < R; r++) {
+        /* A small step, as between consecutive iterates. */
+        for (int e = 0; e < E; e += 7)
+            x[e] += 1e-3 * ((r + e) % 3 - 1);
+        vm_space_design(space, sw, x, &d, &err);
+        double t0 = vm_clock_seconds();
+        if (model.eval(work, d, &fo, &err) < 0)
+            die("continuation", &err);
+        t_cont[r] = vm_clock_seconds() - t0;
+        solves += fo.n_solves;
+        vm_eval_result res;
+        vm_objective_from_fields(t, K, w, &res);
+        vm_objective_gradient(t, K, dK);
+        t0 = vm_clock_seconds();
+        if (model.vjp(work, dK, dR, &err) != VM_OK)
+            die("gradient", &err);
+        vm_space_resistance_vjp(space, x, dR, g);
+        t_grad[r] = vm_clock_seconds() - t0;
+        t_both[r] = t_cont[r] + t_grad[r];
+        vm_design_destroy(d);
+        if (fo.verified)
+            printf("(evaluation %d followed the full path: continuation did not converge)\n", r);
+    }
+    const double mf = median(t_full, 3), mc = median(t_cont, R), mg = median(t_grad, R),
+                 mb = median(t_both, R);
+    printf("| mesh | full-path evaluation | continuation evaluation | gradient (vjp) | "
+           "continuation + gradient | gradient / full path | gradient / continuation |\n");
+    printf("|---|---|---|---|---|---|---|\n");
+    printf("| %dx%d, t = 10, %d edges | %.3f s | %.3f s | %.3f s | %.3f s | %.2f | %.2f |\n",
+           m->midline, m->half_rows, E, mf, mc, mg, mb, mg / mf, mg / mc);
+    printf("(medians: 3 full paths, %d continuation evaluations with %d shape solves in all)\n",
+           R, solves);
+    model.destroy(work);
+    vm_space_work_destroy(sw);
+    vm_space_destroy(space);
+    free(x);
+    free(g);
+    free(K);
+    free(w);
+    free(dK);
+    free(dR);
+}
+
+typedef struct progress {
+    double first_hit_t;
+    long n, first_hit_n;
+    long verified, jumps;
+} progress;
+
+static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
+{
+    (void)err;
+    progress *p = user;
+    p->n++;
+    p->verified += tr->res->verified;
+    p->jumps += tr->res->branch_jump;
+    if (p->first_hit_t < 0 && tr->res->verified && tr->res->objective <= 0.05) {
+        p->first_hit_t = tr->elapsed;
+        p->first_hit_n = p->n;
+    }
+    return VM_OK;
+}
+
+/* One search from the uniform network; prints a table row. */
+static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
+                       const char *label, const char *alg, double seconds, int threads,
+                       int starts)
+{
+    vm_space *space = edges_space(m);
+    vm_forward_config cc = *fc;
+    cc.continuation = 1;
+    cc.verify_every = 10;
+    const vm_forward_model model = vm_forward_real(&cc);
+    vm_search_params p;
+    vm_search_params_default(&p);
+    snprintf(p.algorithm, sizeof p.algorithm, "%s", alg);
+    p.n_starts = starts;
+    p.max_evals = 100000;
+    p.max_time = seconds;
+    p.n_threads = threads;
+    p.xtol_rel = 0;
+    progress pr = {.first_hit_t = -1};
+    vm_search_hooks h = {.trial = on_trial, .user = &pr};
+    vm_search_summary s;
+    vm_error err;
+    const vm_status st = vm_search(space, t, &model, &p, &h, &s, &err);
+    if (st < 0)
+        die(alg, &err);
+    const double ver = verified_objective(m, space, fc, t, s.best_x);
+    char first[48] = "never";
+    if (pr.first_hit_t >= 0)
+        snprintf(first, sizeof first, "%.1f s (%ld evals)", pr.first_hit_t, pr.first_hit_n);
+    printf("| %-22s | %-8s | %8.4f | %8.4f | %5ld (%ld full path, %ld branch jumps, %ld "
+           "failed) | %6.1f s | %s |\n",
+           label, alg, s.best_objective, ver, s.n_evals, pr.verified, pr.jumps, s.n_failed,
+           s.wall, first);
+    fflush(stdout);
+    vm_search_summary_free(&s);
+    vm_space_destroy(space);
+}
+
+int main(int argc, char **argv)
+{
+    int do_timing = 0, do_recovery = 0, do_reach = 0, threads = 2, midline = 37, half = 16;
+    double seconds = -1;
+    const char *algs = "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP";
+    for (int a = 1; a < argc; a++) {
+        if (!strcmp(argv[a], "--timing"))
+            do_timing = 1;
+        else if (!strcmp(argv[a], "--recovery"))
+            do_recovery = 1;
+        else if (!strcmp(argv[a], "--reach"))
+            do_reach = 1;
+        else if (!strcmp(argv[a], "--seconds") && a + 1 < argc)
+            seconds = atof(argv[++a]);
+        else if (!strcmp(argv[a], "--threads") && a + 1 < argc)
+            threads = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--algorithms") && a + 1 < argc)
+            algs = argv[++a];
+        else if (!strcmp(argv[a], "--mesh") && a + 2 < argc) {
+            midline = atoi(argv[++a]);
+            half = atoi(argv[++a]);
+        } else {
+            fprintf(stderr, "usage: bench_gradient [--timing] [--recovery] [--reach] "
+                            "[--seconds S] [--threads T] [--algorithms A,B] [--mesh M H]\n");
+            return 2;
+        }
+    }
+    if (!do_timing && !do_recovery && !do_reach)
+        do_timing = 1;
+    if (threads < 1 || midline < 3 || half < 1) {
+        fprintf(stderr, "bench_gradient: bad --threads or --mesh\n");
+        return 2;
+    }
+    vm_mesh *m = NULL;
+    vm_error err;
+    if (vm_mesh_create(midline, half, &m, &err) != VM_OK)
+        die("mesh", &err);
+    vm_forward_config fc = {.flow = vm_flow_params_default(),
+                            .shape = vm_shape_params_default(),
+                            .output_every = 1,
+                            .warm_every = 1};
+    unsigned char *mask = malloc((size_t)m->n_edges);
+    diagonal_mask(m, mask);
+    vm_design *d = NULL;
+    if (vm_design_from_mask(m, mask, 0.2, 1000, &d, &err) != VM_OK)
+        die("design", &err);
+    vm_target *t = target_of(m, &fc, d, 10);
+    if (do_timing)
+        timing(m, &fc, t, mask);
+    if (do_recovery) {
+        printf("\nRecovery of the diagonal layout's K at t = 10 (%dx%d), edges space, start "
+               "0 = uniform network, continuation (verify_every 10), %g s limit, %d thread%s\n",
+               midline, half, seconds > 0 ? seconds : 120, threads, threads > 1 ? "s" : "");
+        printf("| target | algorithm | best | full path | evaluations | wall | first "
+               "verified <= 5 %% |\n|---|---|---|---|---|---|---|\n");
+        char list[256];
+        snprintf(list, sizeof list, "%s", algs);
+        for (char *save = NULL, *a = strtok_r(list, ",", &save); a; a = strtok_r(NULL, ",", &save))
+            search_row(m, &fc, t, "diagonal veins t=10", a, seconds > 0 ? seconds : 120,
+                       threads, 1);
+    }
+    if (do_reach) {
+        printf("\nPresets: best error of an edges-space search (LD_MMA, continuation, %g s per "
+               "row, %d thread%s, %dx%d)\n",
+               seconds > 0 ? seconds : 60, threads, threads > 1 ? "s" : "", midline, half);
+        printf("| target | algorithm | best | full path | evaluations | wall | first "
+               "verified <= 5 %% |\n|---|---|---|---|---|---|---|\n");
+        const vm_target_preset presets[3] = {VM_PRESET_BOWL, VM_PRESET_SADDLE,
+                                             VM_PRESET_ALTERNATING};
+        const double amps[5] = {1e-4, 3e-4, 1e-3, 3e-3, 1e-2}, times[2] = {10, 25};
+        for (int ti = 0; ti < 2; ti++)
+            for (int pi = 0; pi < 3; pi++)
+                for (int ai = 0; ai < 5; ai++) {
+                    vm_target *pt = NULL;
+                    if (vm_target_from_preset(m, presets[pi], amps[ai], 1.5, 1, &times[ti],
+                                              NULL, &pt, &err) != VM_OK)
+                        die("preset", &err);
+                    char label[64];
+                    snprintf(label, sizeof label, "%s %.0e t=%g",
+                             vm_target_preset_name(presets[pi]), amps[ai], times[ti]);
+                    search_row(m, &fc, pt, label, "LD_MMA", seconds > 0 ? seconds : 60,
+                               threads, threads);
+                    vm_target_destroy(pt);
+                }
+    }
+    vm_target_destroy(t);
+    vm_design_destroy(d);
+    free(mask);
+    vm_mesh_destroy(m);
+    return 0;
+}
