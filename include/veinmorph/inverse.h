@@ -297,6 +297,10 @@ typedef struct vm_search_params {
                             each bound interval (start 0 is that point itself) */
     const double *start_x; /* edges space: dim values to start from instead of the uniform
                               network (borrowed; NULL: x = 0) */
+    double penalty;      /* >= 0: adds penalty * P(x) to the objective, P the mean over the
+                            free parameters of 4 (x - lo)(hi - x) / (hi - lo)^2 (0 at a bound,
+                            1 in the middle): the push toward two levels of the edges
+                            space's levels = two continuation. 0 (default) = none */
 } vm_search_params;
 
 /* LN_SBPLX, 4 starts, 200 evaluations each, no time limit, seed 1, 1 thread, cache 4096,
@@ -409,7 +413,8 @@ typedef struct vm_inverse_bound {
  *             one evaluation in this many follows the full path), perturbation = 0.1 (edges
  *             space: noise of the starts after the first, a fraction of each bound interval),
  *             start = uniform|scene (edges space: the first start is the uniform network or
- *             the forward scene's own design)
+ *             the forward scene's own design), levels = continuous|two (edges space: also
+ *             a two-level layout at the design's ratio, see vm_inverse_run)
  *   [bounds]  NAME = LO HI for any parameter of the space (see vm_space), and ratio = LO HI
  *             to search the major/minor ratio too
  *   [output]  file = OUT.h5, forward = true (run the best layout and store it in /forward)
@@ -433,6 +438,7 @@ typedef struct vm_inverse_config {
     int warm_every;
     int continuation, verify_every;
     int start_from_scene;       /* edges space: start from the scene's design, not uniform */
+    int two_levels;             /* edges space: levels = two (see vm_inverse_run) */
     int n_bounds;
     vm_inverse_bound bounds[VM_SPACE_MAX_DIM];
     char *output_file;          /* resolved, or NULL: the command line's -o decides */
@@ -464,9 +470,22 @@ typedef struct vm_inverse_summary {
     double forward_error[VM_TARGET_MAX_TIMES];
     char design_file[1024];     /* the best layout as a design file */
     char scene_file[1024];      /* a scene that runs it: veinmorph run SCENE */
+    /* levels = two: the two-level layout after the penalised continuation, and the plain
+     * threshold of the continuous answer, each scored by a full path (NaN when not run). */
+    double two_level_objective, threshold_objective;
+    int two_level_major;
+    char two_level_design_file[1024];
 } vm_inverse_summary;
 
-/* The whole inverse design: loads the scene, builds the target and the space, runs the
+/* levels = two (edges space): after the search, the best continuous layout is pushed toward
+ * two levels by three more searches from it with the penalty 0.02, 0.1 and 0.5 (each at most
+ * max_evals evaluations, one start, not logged in /trials), then thresholded at the middle of
+ * the box into a major-edge mask at the design's ratio; that layout and the plain threshold of
+ * the continuous answer are each scored by a full path, /best_two_level holds the first
+ * (mask, resistance, error; attributes objective, threshold_objective, n_major) and
+ * OUT_best_two_level.ini is its design file.
+ *
+ * The whole inverse design: loads the scene, builds the target and the space, runs the
  * search with the real forward model, logging every trial to `out_path` (/trials), writes
  * /target, /best and (cfg->forward) /forward (a run of the best layout laid out as a result
  * file), and the best layout as OUT_best.ini with a runnable OUT_best_scene.ini beside the

@@ -38,7 +38,10 @@ static const char design_help[] =
     "LD_CCSAQ, LD_SLSQP, LD_LBFGS), max_evals (per start), max_time (s), starts, seed,\n"
     "cache, xtol_rel, initial_step, warm_every, continuation (true: each evaluation\n"
     "starts from the last one's shapes), verify_every (continuation: one evaluation in N\n"
-    "follows the full path), perturbation (edges: noise of starts after the first);\n"
+    "follows the full path), perturbation (edges: noise of starts after the first),\n"
+    "start = uniform|scene (edges: begin at the scene's own design), levels =\n"
+    "continuous|two (edges: also a two-level layout at the design's ratio, by a\n"
+    "penalised continuation, written as OUT_best_two_level.ini);\n"
     "[bounds] PARAM = LO HI (edges: log_g = LO HI for every edge); [output] file, forward.\n"
     "The edges space has one parameter per mesh edge, the log of its conductance, with the\n"
     "vein cost held exactly; its best layout is written as per-edge resistances\n"
@@ -128,6 +131,12 @@ int vm_cli_design(int argc, char **argv)
                         "intercept %.4g, r %.4f\n",
                         cfg->times[j], s->best.error[j], sum.forward_error[j], s->best.slope[j],
                         s->best.intercept[j], s->best.r[j]);
+            if (sum.two_level_design_file[0])
+                fprintf(stderr,
+                        "two levels: %d major edges, objective %.4g (full path; the plain "
+                        "threshold of the continuous layout: %.4g), %s\n",
+                        sum.two_level_major, sum.two_level_objective, sum.threshold_objective,
+                        sum.two_level_design_file);
             fprintf(stderr, "wrote %s, %s, %s\n", out, sum.design_file, sum.scene_file);
         }
         if (st == VM_WARN_STOPPED)

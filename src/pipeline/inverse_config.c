@@ -23,7 +23,7 @@ static const char *const keys_search[] = {"space",   "family",    "segments",  "
                                           "algorithm", "max_evals", "max_time",  "starts",
                                           "seed",    "cache",     "xtol_rel",  "initial_step",
                                           "warm_every", "continuation", "verify_every",
-                                          "perturbation", "start", ""};
+                                          "perturbation", "start", "levels", ""};
 static const char *const keys_output[] = {"file", "forward", ""};
 
 typedef struct reader {
@@ -296,6 +296,11 @@ static vm_status entry(reader *r, const char *section, const char *key, const ch
         ok = parse_int(value, 1, 1000000, &c->warm_every);
     } else if (!strcmp(key, "verify_every")) {
         ok = parse_int(value, 1, 1000000, &c->verify_every);
+    } else if (!strcmp(key, "levels")) {
+        if (strcmp(value, "continuous") && strcmp(value, "two"))
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "unknown levels (allowed: continuous, two)");
+        c->two_levels = !strcmp(value, "two");
     } else if (!strcmp(key, "start")) {
         if (strcmp(value, "uniform") && strcmp(value, "scene"))
             return bad(r, VM_ERR_INVALID, section, key, value,

@@ -342,6 +342,127 @@ done:
     return st;
 }
 
+/* The full-path objective of a two-level layout (major-edge mask) at the space's ratio. */
+static vm_status score_mask(const vm_mesh *mesh, const vm_space *space, const vm_target *t,
+                            const vm_forward_config *fc, const unsigned char *mask,
+                            vm_design **out, vm_eval_result *res, vm_error *err)
+{
+    vm_forward_config full = *fc;
+    full.continuation = 0;
+    const vm_forward_model model = vm_forward_real(&full);
+    const size_t NT = (size_t)mesh->n_nodes * (size_t)t->n_times;
+    double *K = malloc(sizeof(double) * NT), *w = malloc(sizeof(double) * NT);
+    void *work = NULL;
+    vm_status st = K && w ? VM_OK : vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    const vm_space_params *sp = vm_space_get_params(space);
+    if (st == VM_OK)
+        st = vm_design_from_mask(mesh, mask, sp->R0, sp->ratio, out, err);
+    if (st == VM_OK)
+        st = model.create(model.config, mesh, t, &work, err);
+    vm_forward_out fo = {.K = K, .w = w};
+    if (st == VM_OK && (st = model.eval(work, *out, &fo, err)) >= 0) {
+        vm_objective_from_fields(t, K, w, res);
+        res->converged = fo.converged;
+        st = VM_OK;
+    }
+    model.destroy(work);
+    free(K);
+    free(w);
+    return st;
+}
+
+/* levels = two: the penalised continuation from the best continuous layout, the threshold,
+ * and the scores of both two-level layouts (see vm_inverse_run in inverse.h). */
+static vm_status two_level(const vm_inverse_config *c, const vm_mesh *mesh,
+                           const vm_space *space, const vm_target *target,
+                           const vm_forward_model *model, const vm_search_params *sp0,
+                           const vm_forward_config *fc, const double *x_best, hid_t file,
+                           const char *out_path, const vm_inverse_hooks *hooks,
+                           vm_inverse_summary *sum, vm_error *err)
+{
+    const int D = vm_space_dim(space), E = mesh->n_edges;
+    double *x = malloc(sizeof(double) * (size_t)D);
+    unsigned char *mask = malloc((size_t)E), *mask0 = malloc((size_t)E);
+    vm_space_work *work = NULL;
+    vm_design *two = NULL, *thr = NULL;
+    vm_status st = x && mask && mask0 ? VM_OK : vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    if (st == VM_OK)
+        st = vm_space_work_create(space, &work, err);
+    if (st != VM_OK)
+        goto done;
+    memcpy(x, x_best, sizeof(double) * (size_t)D);
+    static const double betas[3] = {0.02, 0.1, 0.5};
+    double stage_obj[3] = {NAN, NAN, NAN};
+    for (int k = 0; k < 3; k++) {
+        char msg[96];
+        snprintf(msg, sizeof msg, "two levels: continuation stage %d of 3 (penalty %g)", k + 1,
+                 betas[k]);
+        stage(hooks, msg);
+        vm_search_params sp = *sp0;
+        sp.n_starts = 1;
+        sp.n_threads = 1;
+        sp.perturbation = 0;
+        sp.start_x = x;
+        sp.penalty = betas[k];
+        vm_search_hooks h = {.stop = hooks ? hooks->stop : NULL};
+        vm_search_summary ss;
+        const vm_status sst = vm_search(space, target, model, &sp, &h, &ss, err);
+        if (sst < 0) {
+            st = sst;
+            goto done;
+        }
+        if (isfinite(ss.best_objective))
+            memcpy(x, ss.best_x, sizeof(double) * (size_t)D);
+        stage_obj[k] = ss.best_objective;
+        vm_search_summary_free(&ss);
+        if (sst == VM_WARN_STOPPED)
+            break;
+    }
+    double ratio;
+    vm_space_mask(space, work, x, mask, &ratio);
+    vm_space_mask(space, work, x_best, mask0, &ratio);
+    stage(hooks, "two levels: full-path runs of the thresholded layouts");
+    vm_eval_result r2, r0;
+    if ((st = score_mask(mesh, space, target, fc, mask, &two, &r2, err)) != VM_OK ||
+        (st = score_mask(mesh, space, target, fc, mask0, &thr, &r0, err)) != VM_OK)
+        goto done;
+    sum->two_level_objective = r2.objective;
+    sum->threshold_objective = r0.objective;
+    sum->two_level_major = two->n_major;
+    sibling(out_path, "_best_two_level.ini", sum->two_level_design_file,
+            sizeof sum->two_level_design_file);
+    if ((st = write_design_file(sum->two_level_design_file, mesh, two, c, r2.objective, NULL,
+                                err)) != VM_OK)
+        goto done;
+    hid_t g;
+    if (H5Lexists(file, "best_two_level", H5P_DEFAULT) > 0)
+        H5Ldelete(file, "best_two_level", H5P_DEFAULT);
+    if ((st = vm_h5_group(file, "best_two_level", &g, err)) != VM_OK)
+        goto done;
+    const hsize_t e1[1] = {(hsize_t)E};
+    if ((st = vm_h5_write(g, "major", H5T_NATIVE_UINT8, 1, e1, two->major, err)) == VM_OK &&
+        (st = vm_h5_write(g, "resistance", H5T_NATIVE_DOUBLE, 1, e1, two->resistance, err)) ==
+            VM_OK &&
+        (st = write_rows(g, "error", target->n_times, 0, r2.error, err)) == VM_OK &&
+        (st = write_rows(g, "stage_objective", 3, 0, stage_obj, err)) == VM_OK &&
+        (st = write_rows(g, "stage_penalty", 3, 0, betas, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "objective", r2.objective, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "threshold_objective", r0.objective, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "threshold_n_major", thr->n_major, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_major", two->n_major, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "ratio", two->ratio, err)) == VM_OK)
+        st = vm_h5_attr_string(g, "design_file", sum->two_level_design_file, err);
+    H5Gclose(g);
+done:
+    vm_design_destroy(two);
+    vm_design_destroy(thr);
+    vm_space_work_destroy(work);
+    free(x);
+    free(mask);
+    free(mask0);
+    return st;
+}
+
 /* [search] start = scene: the scene's own design as the first point of the edges space,
  * x_e = -ln R_e about the middle of its range (the map is blind to a common constant), so a
  * two-level design at the space's ratio lands on a corner of the default box; values beyond
@@ -385,6 +506,7 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
 {
     memset(sum, 0, sizeof *sum);
     sum->forward_objective = NAN;
+    sum->two_level_objective = sum->threshold_objective = NAN;
     for (int j = 0; j < VM_TARGET_MAX_TIMES; j++)
         sum->forward_error[j] = NAN;
     vm_scene *scene = NULL, *best_scene = NULL;
@@ -457,6 +579,13 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
         goto done;
     if (c->start_from_scene && (st = scene_start(c, scene, mesh, space, &start_x, err)) != VM_OK)
         goto done;
+    if (c->two_levels && (spp.kind != VM_SPACE_EDGES || !(spp.ratio > 1))) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s: [search] levels = two needs space = edges and a ratio > 1 (the "
+                          "forward scene's design.ratio = %g)",
+                          c->path, spp.ratio);
+        goto done;
+    }
     sp.start_x = start_x;
 
     /* The output file: new, or the log of the search to resume. */
@@ -520,6 +649,10 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
             VM_OK)
         goto done;
     H5Fflush(file, H5F_SCOPE_GLOBAL);
+    if (c->two_levels && search_st == VM_OK &&
+        (st = two_level(c, mesh, space, target, &model, &sp, &fc, sum->search.best_x, file,
+                        out_path, hooks, sum, err)) != VM_OK)
+        goto done;
 
     /* A forward run of it, exactly as `veinmorph run BEST_SCENE` does it. */
     if (c->forward) {

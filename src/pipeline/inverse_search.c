@@ -94,6 +94,9 @@ vm_status vm_search_params_check(const vm_search_params *p, vm_error *err)
                             "search.perturbation = %g (allowed: 0 .. 1, a fraction of each "
                             "bound interval)",
                             p->perturbation);
+    if (!(isfinite(p->penalty) && p->penalty >= 0))
+        return vm_error_set(err, VM_ERR_INVALID, "search penalty = %g must be >= 0",
+                            p->penalty);
     if (!(isfinite(p->initial_step) && p->initial_step >= 0 && p->initial_step <= 1))
         return vm_error_set(err, VM_ERR_INVALID,
                             "search.initial_step = %g (allowed: 0 .. 1, a fraction of each "
@@ -331,6 +334,23 @@ static int replay_lookup(const search_shared *sh, int start, int eval)
     return sh->replay_index[(size_t)start * sh->replay_width + eval];
 }
 
+/* The two-level penalty P(x) = mean over the free parameters of 4 (x-lo)(hi-x)/(hi-lo)^2:
+ * 0 at either bound, 1 in the middle. With grad, adds penalty * dP/dx to it. */
+static double penalty(const search_shared *sh, const double *x, double *grad)
+{
+    double P = 0.0;
+    const double scale = 1.0 / (sh->n_free > 0 ? sh->n_free : 1);
+    for (int j = 0; j < sh->n_free; j++) {
+        const int k = sh->free_index[j];
+        const double lo = sh->lo[k], hi = sh->hi[k], w = hi - lo;
+        const double v = x[k] < lo ? lo : x[k] > hi ? hi : x[k];
+        P += 4 * (v - lo) * (hi - v) / (w * w) * scale;
+        if (grad)
+            grad[k] += sh->params->penalty * 4 * (lo + hi - 2 * v) / (w * w) * scale;
+    }
+    return P;
+}
+
 static void mark_failed(thread_state *ts, vm_eval_result *res)
 {
     res->objective = INFINITY;
@@ -377,11 +397,15 @@ static void evaluate(thread_state *ts, vm_eval_result *res, int want_grad)
             res->verified = fo.verified;
             res->branch_jump = fo.branch_jump;
         }
+        if (st >= 0 && sh->params->penalty > 0 && isfinite(res->objective))
+            res->objective += sh->params->penalty * penalty(sh, ts->x_full, NULL);
         if (st >= 0 && want_grad && isfinite(res->objective)) {
             vm_objective_gradient(sh->target, ts->K, ts->dJ_dK);
             st = sh->model->vjp(ts->model_work, ts->dJ_dK, ts->dJ_dR, &e);
             if (st >= 0) {
                 vm_space_resistance_vjp(sh->space, ts->x_full, ts->dJ_dR, ts->grad_full);
+                if (sh->params->penalty > 0)
+                    penalty(sh, ts->x_full, ts->grad_full);
                 double g2 = 0.0;
                 for (int j = 0; j < sh->n_free; j++) {
                     const double gj = ts->grad_full[sh->free_index[j]];
