@@ -2,14 +2,17 @@
  * reference (dense eigendecomposition, exact time integrals), against central finite
  * differences of the real forward flow (chebyshev and exact) on single edges and random
  * directions, on a small mesh and on the paper's mesh with fork_c; invariants (mirror
- * symmetry, superposition over target times, independence of the forward integrator, the
- * flow's state untouched); and refused input. */
+ * symmetry, superposition over target times, the scaling identity of L, independence of the
+ * forward integrator, the flow's state untouched); and refused input. */
 #include "veinmorph/design.h"
 #include "veinmorph/flow.h"
 #include "veinmorph/mesh.h"
+#include "model/flow_internal.h"
 #include "vmtest.h"
 
 #include <gsl/gsl_eigen.h>
+#include <gsl/gsl_blas.h>
+#include <gsl/gsl_linalg.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -102,11 +105,14 @@ static double *adjoint(const vm_mesh *m, const double *r, const vm_flow_params *
     return g;
 }
 
-/* Central difference of J along the relative conductance direction dir (g_e -> g_e (1 +
- * h dir_e)): estimates sum_e g_e dir_e dJ/dg_e. */
-static double fd_direction(const vm_mesh *m, const double *r, const vm_flow_params *p,
-                           int n_times, const double *times, const double *lambda,
-                           const double *dir, double h)
+/* Derivative of J along the relative conductance direction dir (g_e -> g_e (1 + eps dir_e)
+ * at eps = 0), i.e. sum_e g_e dir_e dJ/dg_e, by central differences D(h) extrapolated once
+ * (Richardson): (4 D(h/2) - D(h)) / 3 has truncation error O(h^4) (~1e-12 at h = 2e-3)
+ * and noise ~1.5 delta / h, delta the forward error in J. A plain central difference at
+ * h = 1e-4 has ~1e-8 truncation but noise 5 delta / h, which the zero-pressure start (its
+ * source spike Rc/Rp = 1000 multiplies the forward's error) makes ~1e-6 of small terms. */
+static double central(const vm_mesh *m, const double *r, const vm_flow_params *p, int n_times,
+                      const double *times, const double *lambda, const double *dir, double h)
 {
     const int ne = m->n_edges;
     double *rp = malloc(sizeof(double) * (size_t)ne), *rm = malloc(sizeof(double) * (size_t)ne);
@@ -121,11 +127,25 @@ static double fd_direction(const vm_mesh *m, const double *r, const vm_flow_para
     return (Jp - Jm) / (2 * h);
 }
 
+static double fd_direction(const vm_mesh *m, const double *r, const vm_flow_params *p,
+                           int n_times, const double *times, const double *lambda,
+                           const double *dir, double h)
+{
+    return (4 * central(m, r, p, n_times, times, lambda, dir, h / 2) -
+            central(m, r, p, n_times, times, lambda, dir, h)) / 3;
+}
+
+/* max(w, x) that keeps a NAN (fmax would drop it, and a NAN must fail a check). */
+static double worse(double w, double x)
+{
+    return isnan(w) || isnan(x) ? NAN : fmax(w, x);
+}
+
 static double max_abs(const double *x, int n)
 {
     double b = 0;
     for (int i = 0; i < n; i++)
-        b = fmax(b, fabs(x[i]));
+        b = worse(b, fabs(x[i]));
     return b;
 }
 
@@ -152,11 +172,7 @@ static double fd_check(const vm_mesh *m, const double *r, const vm_flow_params *
                        int n_dir, const char *label)
 {
     const int ne = m->n_edges;
-    /* Relative step on the conductance: the central difference's truncation error is
-     * ~h^2 (J'''/J') ~ 1e-8, its noise ~ (forward error ~1e-12) / h ~ 1e-8 (the
-     * zero-pressure start's source spike Rc/Rp = 1000 makes the forward error and the noise
-     * larger). */
-    const double h = 1e-4;
+    const double h = 2e-3; /* relative step on the conductance, see fd_direction */
     double worst = 0;
     double *dir = calloc((size_t)ne, sizeof(double));
     int edges[16];
@@ -168,7 +184,7 @@ static double fd_check(const vm_mesh *m, const double *r, const vm_flow_params *
         const double fd = fd_direction(m, r, p, n_times, times, lambda, dir, h);
         const double an = grad[e] / r[e]; /* g_e dJ/dg_e */
         const double rel = fabs(fd - an) / fabs(an);
-        worst = fmax(worst, rel);
+        worst = worse(worst, rel);
         CHECK(rel <= 1e-6, "%s edge %d: adjoint %.12e, FD %.12e, rel %.2e", label, e, an, fd,
               rel);
     }
@@ -180,7 +196,7 @@ static double fd_check(const vm_mesh *m, const double *r, const vm_flow_params *
         }
         const double fd = fd_direction(m, r, p, n_times, times, lambda, dir, h);
         const double rel = fabs(fd - an) / fabs(an);
-        worst = fmax(worst, rel);
+        worst = worse(worst, rel);
         CHECK(rel <= 1e-6, "%s direction %d: adjoint %.12e, FD %.12e, rel %.2e", label, d, an,
               fd, rel);
     }
@@ -196,7 +212,8 @@ static double *modal_reference(const vm_mesh *m, const double *r, const vm_flow_
                                int n_times, const double *times, const double *lambda)
 {
     const int n = m->n_nodes, ne = m->n_edges;
-    gsl_matrix *L = gsl_matrix_calloc((size_t)n, (size_t)n), *Q = gsl_matrix_alloc((size_t)n, (size_t)n);
+    gsl_matrix *L = gsl_matrix_calloc((size_t)n, (size_t)n);
+    gsl_matrix *Q = gsl_matrix_alloc((size_t)n, (size_t)n);
     gsl_vector *lam = gsl_vector_alloc((size_t)n);
     gsl_eigen_symmv_workspace *ws = gsl_eigen_symmv_alloc((size_t)n);
     for (int e = 0; e < ne; e++) {
@@ -235,17 +252,18 @@ static double *modal_reference(const vm_mesh *m, const double *r, const vm_flow_
         }
         for (int i = 0; i < n; i++)
             for (int k = 0; k < n; k++) {
-                /* phi = e^{-mu_k t} int_0^t e^{-(mu_i - mu_k) s} ds, without cancellation. */
-                const double del = mu[i] - mu[k];
-                const double x = del * t;
-                const double ratio = fabs(x) < 1e-12 ? 1 - x / 2 : -expm1(-x) / x;
-                const double phi = exp(-mu[k] * t) * t * ratio;
+                /* phi is symmetric in (i, k): with lo <= hi the rates,
+                 * phi = e^{-lo t} t (1 - e^{-x}) / x, x = (hi - lo) t >= 0, no overflow. */
+                const double lo = fmin(mu[i], mu[k]), x = fabs(mu[i] - mu[k]) * t;
+                const double ratio = x < 1e-12 ? 1 - x / 2 : -expm1(-x) / x;
+                const double phi = exp(-lo * t) * t * ratio;
                 G[(size_t)i * n + k] = alpha[i] * c[i] * alpha[k] * d[k] * phi;
             }
         for (int e = 0; e < ne; e++) {
             const int a = m->edges[2 * e], b = m->edges[2 * e + 1];
             for (int i = 0; i < n; i++)
-                beta[i] = gsl_matrix_get(Q, (size_t)a, (size_t)i) - gsl_matrix_get(Q, (size_t)b, (size_t)i);
+                beta[i] = gsl_matrix_get(Q, (size_t)a, (size_t)i) -
+                          gsl_matrix_get(Q, (size_t)b, (size_t)i);
             double sum = 0;
             for (int i = 0; i < n; i++) {
                 double row = 0;
@@ -296,7 +314,7 @@ static void test_small(void)
         const double scale = max_abs(ref, ne);
         double worst = 0;
         for (int e = 0; e < ne; e++)
-            worst = fmax(worst, fabs(grad[e] - ref[e]));
+            worst = worse(worst, fabs(grad[e] - ref[e]));
         printf("small %s: max |adjoint - modal| / max |modal| = %.2e (scale %.3e)\n",
                vm_initial_name(initial), worst / scale, scale);
         CHECK(worst <= 1e-10 * scale, "%s: adjoint vs modal %.3e (scale %.3e)",
@@ -320,7 +338,7 @@ static void test_small(void)
         CHECK(vm_flow_sensitivity(f, m, nt, times, lambda, gg, &err) == VM_OK, "%s", err.message);
         double worst = 0;
         for (int e = 0; e < ne; e++)
-            worst = fmax(worst, fabs(gR[e] + gg[e] / (r[e] * r[e])) / fabs(gg[e] / (r[e] * r[e])));
+            worst = worse(worst, fabs(gR[e] + gg[e] / (r[e] * r[e])) / fabs(gg[e] / (r[e] * r[e])));
         CHECK(worst <= 1e-14, "dJ/dR = -dJ/dg / R^2: worst relative %.2e", worst);
         int e;
         top_edges(gg, r, ne, 1, &e);
@@ -339,6 +357,53 @@ static void test_small(void)
         free(gR);
         free(gg);
         vm_flow_destroy(f);
+    }
+    free(r);
+    free(lambda);
+    vm_mesh_destroy(m);
+}
+
+/* Against the modal closed form where the layout differs: a target at every unit time (one
+ * short panel per interval, few points, one adjoint restart per target), and a stiff
+ * network (C Rc = 1e-4, rho t ~ 3e4 while the slowest mode still matters) whose Chebyshev
+ * series restart windows (beyond 1024 terms, and beyond the coefficient budget). */
+static void test_modal_layouts(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(5, 2, &m, NULL);
+    const int n = m->n_nodes, ne = m->n_edges;
+    double *r = lognormal_r(m, 0.2, 1.0);
+    double times[40];
+    for (int j = 0; j < 40; j++)
+        times[j] = j + 1;
+    double *lambda = random_lambda(40, n);
+    for (int stiff = 0; stiff < 2; stiff++) {
+        vm_flow_params p = params(VM_INTEGRATOR_CHEBYSHEV, VM_INITIAL_EMPTY);
+        int nt = 40;
+        const double *tt = times;
+        const double stiff_times[] = {10.0, 35.0};
+        if (stiff) {
+            p.C = 1;
+            p.Rc = 1e-4;
+            p.integrator = VM_INTEGRATOR_BDF2; /* chebyshev refuses this network */
+            p.dt = 0.01;
+            nt = 2;
+            tt = stiff_times;
+        }
+        double *grad = adjoint(m, r, &p, nt, tt, lambda);
+        double *ref = modal_reference(m, r, &p, nt, tt, lambda);
+        if (grad && ref) {
+            const double scale = max_abs(ref, ne);
+            double worst = 0;
+            for (int e = 0; e < ne; e++)
+                worst = worse(worst, fabs(grad[e] - ref[e]));
+            printf("%s: max |adjoint - modal| / max |modal| = %.2e (scale %.3e)\n",
+                   stiff ? "stiff, 2 targets" : "40 unit-spaced targets", worst / scale, scale);
+            CHECK(worst <= 1e-10 * scale, "%s: adjoint vs modal %.3e (scale %.3e)",
+                  stiff ? "stiff" : "unit targets", worst, scale);
+        }
+        free(grad);
+        free(ref);
     }
     free(r);
     free(lambda);
@@ -399,11 +464,13 @@ static void test_invariants(void)
     const int n = m->n_nodes, ne = m->n_edges;
     vm_error err;
     /* Mirror k -> -k: symmetric resistances (by the mirror edge) and lambda. */
-    int *mirror_node = malloc(sizeof(int) * (size_t)n), *mirror_edge = malloc(sizeof(int) * (size_t)ne);
+    int *mirror_node = malloc(sizeof(int) * (size_t)n);
+    int *mirror_edge = malloc(sizeof(int) * (size_t)ne);
     for (int v = 0; v < n; v++)
         mirror_node[v] = vm_mesh_node(m, -m->lattice[2 * v], m->lattice[2 * v + 1]);
     for (int e = 0; e < ne; e++)
-        mirror_edge[e] = vm_mesh_edge(m, mirror_node[m->edges[2 * e]], mirror_node[m->edges[2 * e + 1]]);
+        mirror_edge[e] =
+            vm_mesh_edge(m, mirror_node[m->edges[2 * e]], mirror_node[m->edges[2 * e + 1]]);
     double *r = lognormal_r(m, 0.2, 0.8);
     for (int e = 0; e < ne; e++)
         if (mirror_edge[e] > e)
@@ -420,7 +487,8 @@ static void test_invariants(void)
         const double scale = max_abs(grad, ne);
         double worst = 0;
         for (int e = 0; e < ne; e++)
-            worst = fmax(worst, fabs(grad[e] - grad[mirror_edge[e]]));
+            worst = worse(worst, fabs(grad[e] - grad[mirror_edge[e]]));
+        printf("mirror symmetry: max |grad - mirrored| / max |grad| = %.2e\n", worst / scale);
         CHECK(worst <= 1e-12 * scale, "mirror symmetry: %.3e (scale %.3e)", worst, scale);
 
         /* Superposition: one sweep over three times = three single-time adjoints. */
@@ -434,7 +502,9 @@ static void test_invariants(void)
         }
         worst = 0;
         for (int e = 0; e < ne; e++)
-            worst = fmax(worst, fabs(grad[e] - sum[e]));
+            worst = worse(worst, fabs(grad[e] - sum[e]));
+        printf("superposition: max |sweep - sum of single-time| / max |grad| = %.2e\n",
+               worst / scale);
         CHECK(worst <= 1e-11 * scale, "superposition over times: %.3e (scale %.3e)", worst,
               scale);
         free(sum);
@@ -453,7 +523,8 @@ static void test_invariants(void)
                   err.message);
             worst = 0;
             for (int e = 0; e < ne; e++)
-                worst = fmax(worst, fabs(grad[e] - gb[e]));
+                worst = worse(worst, fabs(grad[e] - gb[e]));
+            printf("bdf2 flow at t = 3 vs fresh chebyshev flow: %.2e\n", worst / scale);
             CHECK(worst <= 1e-13 * scale, "bdf2 flow vs chebyshev flow: %.3e (scale %.3e)",
                   worst, scale);
             CHECK(vm_flow_time(f) == 3.0, "time moved to %g", vm_flow_time(f));
@@ -481,6 +552,95 @@ static void test_invariants(void)
     free(lambda);
     free(mirror_node);
     free(mirror_edge);
+    vm_mesh_destroy(m);
+}
+
+/* Scaling identity. Scaling every conductance of L (edges and 1/Rp) by c, with Rc fixed,
+ * gives dM/dc = M A^{-1}; as A^{-1} commutes with M, the adjoint integrand of that direction,
+ * mu(s) . M A^{-1} v(s) = lambda/Pp . e^{-t M} M A^{-1} v(0), does not depend on s, so
+ *   sum_e g_e dJ/dg_e + (1/Rp) dJ/d(1/Rp) = sum_j t_j lambda_j . A^{-1} v'(t_j) / Pp
+ * exactly (empty start), with A^{-1} v' = -(1/C) A^{-1} L (P - Pp) from the forward flow.
+ * Also dJ/d(1/Rp) against central differences in Rp, for both starts. */
+static void test_scaling_identity(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(6, 3, &m, NULL);
+    const int n = m->n_nodes, ne = m->n_edges;
+    double *r = lognormal_r(m, 0.2, 1.0);
+    const double times[] = {2.0, 7.5, 30.0};
+    const int nt = 3;
+    double *lambda = random_lambda(nt, n);
+    vm_error err;
+    for (int init = 0; init < 2; init++) {
+        vm_flow_params p = params(VM_INTEGRATOR_CHEBYSHEV,
+                                  init ? VM_INITIAL_ZERO_PRESSURE : VM_INITIAL_EMPTY);
+        vm_flow *f = NULL;
+        CHECK(vm_flow_create(m, r, &p, &f, &err) == VM_OK, "%s", err.message);
+        if (!f)
+            continue;
+        double *grad = malloc(sizeof(double) * (size_t)ne), gsrc = NAN;
+        CHECK(vm_flow_sensitivity_full(f, m, nt, times, lambda, grad, &gsrc, &err) == VM_OK,
+              "%s", err.message);
+        if (!init) {
+            /* Dense L and A = I + Rc L. */
+            gsl_matrix *L = gsl_matrix_calloc((size_t)n, (size_t)n);
+            gsl_matrix *A = gsl_matrix_alloc((size_t)n, (size_t)n);
+            for (int e = 0; e < ne; e++) {
+                const size_t a = (size_t)m->edges[2 * e], b = (size_t)m->edges[2 * e + 1];
+                const double g = 1 / r[e];
+                *gsl_matrix_ptr(L, a, a) += g;
+                *gsl_matrix_ptr(L, b, b) += g;
+                *gsl_matrix_ptr(L, a, b) -= g;
+                *gsl_matrix_ptr(L, b, a) -= g;
+            }
+            *gsl_matrix_ptr(L, (size_t)m->source, (size_t)m->source) += 1 / p.Rp;
+            for (int i = 0; i < n; i++)
+                for (int k = 0; k < n; k++)
+                    gsl_matrix_set(A, (size_t)i, (size_t)k,
+                                   (i == k) + p.Rc * gsl_matrix_get(L, (size_t)i, (size_t)k));
+            CHECK(gsl_linalg_cholesky_decomp1(A) == 0, "Cholesky of A");
+            gsl_vector *u = gsl_vector_alloc((size_t)n), *y = gsl_vector_alloc((size_t)n);
+            double rhs = 0, lhs = (1 / p.Rp) * gsrc, mag = fabs(lhs);
+            for (int e = 0; e < ne; e++) {
+                lhs += grad[e] / r[e];
+                mag += fabs(grad[e] / r[e]);
+            }
+            for (int j = 0; j < nt; j++) {
+                CHECK(vm_flow_advance(f, times[j], &err) == VM_OK, "%s", err.message);
+                const double *P = vm_flow_pressure(f);
+                for (int i = 0; i < n; i++)
+                    gsl_vector_set(u, (size_t)i, P[i] - p.Pp);
+                gsl_blas_dgemv(CblasNoTrans, 1.0, L, u, 0.0, y);
+                gsl_linalg_cholesky_svx(A, y);
+                for (int i = 0; i < n; i++)
+                    rhs += times[j] * lambda[(size_t)j * n + i] *
+                           (-gsl_vector_get(y, (size_t)i) / p.C) / p.Pp;
+            }
+            printf("scaling identity: sum g dJ/dg + (1/Rp) dJ/d(1/Rp) = %.15e, t lambda . dP/dt "
+                   "/ Pp = %.15e (sum of |terms| %.3e)\n", lhs, rhs, mag);
+            CHECK(fabs(lhs - rhs) <= 1e-11 * mag, "scaling identity: %.15e vs %.15e", lhs, rhs);
+            gsl_matrix_free(L);
+            gsl_matrix_free(A);
+            gsl_vector_free(u);
+            gsl_vector_free(y);
+        }
+        /* dJ/d(1/Rp) by central differences: 1/Rp -> (1 +- h)/Rp. */
+        const double h = 1e-4;
+        vm_flow_params pp = p, pm = p;
+        pp.Rp = p.Rp / (1 + h);
+        pm.Rp = p.Rp / (1 - h);
+        const double fd = (objective(m, r, &pp, nt, times, lambda) -
+                           objective(m, r, &pm, nt, times, lambda)) / (2 * h);
+        const double an = gsrc / p.Rp;
+        CHECK(fabs(fd - an) <= 1e-6 * fabs(an), "%s: (1/Rp) dJ/d(1/Rp) %.12e vs FD %.12e",
+              vm_initial_name(p.initial), an, fd);
+        printf("%s: (1/Rp) dJ/d(1/Rp) = %.10e, FD relative disagreement %.2e\n",
+               vm_initial_name(p.initial), an, fabs(fd - an) / fabs(an));
+        free(grad);
+        vm_flow_destroy(f);
+    }
+    free(r);
+    free(lambda);
     vm_mesh_destroy(m);
 }
 
@@ -533,7 +693,9 @@ int main(void)
 {
     test_bad_input();
     test_invariants();
+    test_scaling_identity();
     test_small();
+    test_modal_layouts();
     test_default_mesh();
     return vm_test_summary("flow_adjoint");
 }

@@ -10,8 +10,9 @@
  *
  * the product of the edge's pressure drop in the forward flow (A^{-1} v = P - Pp) and in the
  * adjoint one. v(0) does not depend on g for either initial condition (L 1 = e_s / Rp), so
- * there is no start term. The adjoint is swept backwards once, from t_K to 0, jumping by
- * lambda_j / Pp at each t_j; the forward states at the quadrature nodes are stored.
+ * there is no start term (there is one for 1/Rp with the zero-pressure start). The adjoint
+ * is swept backwards once, from t_K to 0, jumping by lambda_j / Pp at each t_j; the forward
+ * states at the quadrature nodes are stored.
  *
  * Both propagations are Chebyshev series of exp(-tau M) in Y = I - (2/rho) M, as the
  * chebyshev integrator (same coefficients, same tail bound), streamed: the basis vectors
@@ -22,6 +23,7 @@
  * the number of points follow from an a-priori bound (gl_log_bound). */
 #include "flow_internal.h"
 
+#include <gsl/gsl_errno.h>
 #include <gsl/gsl_integration.h>
 #include <math.h>
 #include <stdlib.h>
@@ -33,6 +35,9 @@
 #define VM_ADJ_QUAD_TOL 1e-14
 /* Chebyshev degree of one window of the streamed series. */
 #define VM_ADJ_CHEB_CAP 1024
+/* Coefficients one window may hold (all its points' series), in doubles (16 MB): a longer
+ * run restarts the series at the window's last point. */
+#define VM_ADJ_TAB_BUDGET 2000000
 /* Quadrature nodes times nodes of the mesh (the stored forward states), at most. */
 #define VM_ADJ_MAX_STORE 1.0e8
 
@@ -122,11 +127,15 @@ static void work_free(adj_work *w)
 }
 
 /* Appends the coefficients of one point at offset tau from the window start; returns its
- * degree, or -1 when the window cannot reach it. */
-static int window_add(adj_work *w, int slot, double tau, vm_error *err, vm_status *s)
+ * degree, or -1 when the window cannot reach it (or, with `budget`, when the window's table
+ * is full and already has a point). */
+static int window_add(adj_work *w, int slot, double tau, int budget, vm_error *err,
+                      vm_status *s)
 {
     const int m = vm_flow_cheb_coefficients(tau * w->z_rate, w->kmax, w->tail_tol, w->coef, err, s);
     if (*s || m < 0)
+        return -1;
+    if (budget && slot > 0 && w->tab_len + (size_t)m + 1 > VM_ADJ_TAB_BUDGET)
         return -1;
     if (slot >= w->pts_cap) {
         const int cap = w->pts_cap ? 2 * w->pts_cap : 64;
@@ -165,7 +174,8 @@ static int window_add(adj_work *w, int slot, double tau, vm_error *err, vm_statu
 /* x(tau) = exp(-tau M) x0 at the offsets tau[0] <= ... <= tau[nq-1] (>= 0): writes
  * A^{-1} x(tau_q) to out + q n, and, when x_end is not NULL, x(tau_end) to x_end
  * (tau_end >= tau[nq-1]). x0 may alias x_end. Windows restart as the chebyshev
- * integrator's do, at the latest point reached. */
+ * integrator's do, at the latest point reached: when the series would need more than
+ * VM_ADJ_CHEB_CAP terms, or the window's coefficients more than VM_ADJ_TAB_BUDGET. */
 static vm_status propagate(adj_work *w, const double *x0, int nq, const double *tau,
                            double *out, double tau_end, double *x_end, vm_error *err)
 {
@@ -182,7 +192,7 @@ static vm_status propagate(adj_work *w, const double *x0, int nq, const double *
         w->tab_len = 0;
         int j = q;
         for (; j < nq; j++) {
-            const int m = window_add(w, j - q, tau[j] - t0, err, &s);
+            const int m = window_add(w, j - q, tau[j] - t0, 1, err, &s);
             if (s)
                 return s;
             if (m < 0)
@@ -192,7 +202,7 @@ static vm_status propagate(adj_work *w, const double *x0, int nq, const double *
         int x_row = -1, is_end = 0;
         double t_next = t0;
         if (j == nq && need_end) {
-            const int m = window_add(w, nw, tau_end - t0, err, &s);
+            const int m = window_add(w, nw, tau_end - t0, 0, err, &s);
             if (s)
                 return s;
             if (m >= 0) {
@@ -203,7 +213,7 @@ static vm_status propagate(adj_work *w, const double *x0, int nq, const double *
         if (!is_end && (j < nq || need_end)) {
             /* Restart at the last node reached, or as far as a window goes. */
             t_next = nw > 0 ? tau[j - 1] : t0 + w->tau_max;
-            const int m = window_add(w, nw, t_next - t0, err, &s);
+            const int m = window_add(w, nw, t_next - t0, 0, err, &s);
             if (s)
                 return s;
             if (m < 0)
@@ -330,8 +340,9 @@ static long quad_layout(double rho, int n_times, const double *times, int *n_pan
     return total;
 }
 
-vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, const double *times,
-                              const double *lambda, double *grad, vm_error *err)
+vm_status vm_flow_sensitivity_full(vm_flow *f, const vm_mesh *mesh, int n_times,
+                                   const double *times, const double *lambda, double *grad,
+                                   double *grad_source, vm_error *err)
 {
     vm_status s = check_input(f, mesh, n_times, times, lambda, grad, err);
     if (s)
@@ -357,11 +368,11 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
     const long nq = quad_layout(rho, n_times, times, n_pan, n_pt);
     if (nq < 0 || (double)nq * n > VM_ADJ_MAX_STORE) {
         s = vm_error_set(err, VM_ERR_INVALID,
-                            "flow sensitivity: t = %g is %.3g times the fastest decay time of "
-                            "this network (C Rc = %g): the quadrature would store more than "
-                            "%.0e values",
-                            times[n_times - 1], rho * times[n_times - 1], C * f->p.Rc,
-                            VM_ADJ_MAX_STORE);
+                         "flow sensitivity: t = %g is %.3g times the fastest decay time of "
+                         "this network (C Rc = %g): the quadrature would store more than "
+                         "%.0e values",
+                         times[n_times - 1], rho * times[n_times - 1], C * f->p.Rc,
+                         VM_ADJ_MAX_STORE);
         goto done;
     }
 
@@ -392,7 +403,12 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
             const long q0 = q;
             for (int i = 0; i < p; i++, q++) {
                 double xi, wi;
-                gsl_integration_glfixed_point(pa, pb, (size_t)i, &xi, &wi, gl[p]);
+                const int gs = gsl_integration_glfixed_point(pa, pb, (size_t)i, &xi, &wi, gl[p]);
+                if (gs) {
+                    s = vm_error_set(err, VM_ERR_INTERNAL, "flow sensitivity: Gauss-Legendre "
+                                     "point %d of %d failed: %s", i, p, gsl_strerror(gs));
+                    goto done;
+                }
                 long r = q;
                 while (r > q0 && s_node[r - 1] > xi) {
                     s_node[r] = s_node[r - 1];
@@ -428,6 +444,7 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
     }
     for (int e = 0; e < ne; e++)
         grad[e] = 0;
+    double src = 0;
     for (int i = 0; i < n; i++)
         state[i] = 0;
     for (int j = n_times - 1; j >= 0; j--) {
@@ -439,7 +456,9 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
         for (int r = 0; r < m; r++)
             tau[r] = times[j] - s_node[q1 - 1 - r];
         const double len = times[j] - (j ? times[j - 1] : 0.0);
-        if ((s = propagate(&w, state, m, tau, adj, len, j ? state : NULL, err)))
+        /* mu(0) is needed only for the zero-pressure start's dependence on Rp. */
+        const int want_start = grad_source && f->p.initial == VM_INITIAL_ZERO_PRESSURE;
+        if ((s = propagate(&w, state, m, tau, adj, len, j || want_start ? state : NULL, err)))
             goto done;
         for (int r = 0; r < m; r++) {
             const long qq = q1 - 1 - r;
@@ -449,10 +468,19 @@ vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, cons
                 const int ea = mesh->edges[2 * e], eb = mesh->edges[2 * e + 1];
                 grad[e] += wq * (a[ea] - a[eb]) * (b[ea] - b[eb]);
             }
+            /* The source resistor: b = e_s in the same formula, g = 1/Rp. */
+            src += wq * a[f->source] * b[f->source];
         }
     }
     for (int e = 0; e < ne; e++)
         grad[e] *= -1.0 / C;
+    if (grad_source) {
+        *grad_source = -src / C;
+        /* zero_pressure: v(0) = -Pp (1 + (Rc/Rp) e_s) moves with 1/Rp by -Pp Rc e_s, which
+         * changes J by mu(0) . dv(0) (state now holds mu(0)). */
+        if (f->p.initial == VM_INITIAL_ZERO_PRESSURE)
+            *grad_source -= Pp * f->p.Rc * state[f->source];
+    }
 done:
     for (int p = 0; p <= VM_ADJ_MAX_POINTS; p++)
         if (gl[p])
@@ -468,6 +496,12 @@ done:
     free(adj);
     free(state);
     return s;
+}
+
+vm_status vm_flow_sensitivity(vm_flow *f, const vm_mesh *mesh, int n_times, const double *times,
+                              const double *lambda, double *grad, vm_error *err)
+{
+    return vm_flow_sensitivity_full(f, mesh, n_times, times, lambda, grad, NULL, err);
 }
 
 vm_status vm_flow_sensitivity_resistance(vm_flow *f, const vm_mesh *mesh, int n_times,
