@@ -271,6 +271,38 @@ EOF
 ); then ok; echo "(f) $msg"; else bad "(f) $msg"; fi
 fi
 
+# levels = two: the same search, then a two-level layout at the ratio, scored by a full path
+# and written as a design file that `veinmorph run` reproduces.
+if ! "$vm" design edges.ini -o two.h5 -j 2 -q --set search.levels=two --set search.max_evals=12 2>two.err; then
+    bad "(f) levels = two exited non-zero: $(cat two.err)"
+elif [ ! -f two_best_two_level.ini ]; then
+    bad "(f) levels = two wrote no two_best_two_level.ini"
+else
+    sed 's/^file = .*_best.ini$/file = two_best_two_level.ini/' two_best_scene.ini >two_level_scene.ini
+    if ! "$vm" run two_level_scene.ini -o two_rerun.h5 -q 2>rerun.err; then
+        bad "(f) run of the two-level layout failed: $(cat rerun.err)"
+    elif msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+d = h5py.File('two.h5', 'r'); r = h5py.File('two_rerun.h5', 'r')
+g = d['/best_two_level']
+R = g['resistance'][:]; major = g['major'][:]
+assert len(np.unique(R)) == 2 and major.sum() == int(g.attrs['n_major']) > 0, 'not two levels'
+assert abs(R.max() / R.min() - 1000) <= 1e-9 * 1000, 'ratio %g' % (R.max() / R.min())
+E = len(R)
+assert abs(np.sum(1 / np.sqrt(R)) - E / np.sqrt(0.2)) <= 1e-9 * E / np.sqrt(0.2)
+interior = d['/mesh/boundary'][:] == 0
+Kt = d['/target/gaussian_curvature'][0]
+row = np.flatnonzero(np.abs(r['/flow/time'][:] - 10.0) < 1e-9)
+K = r['/shape/gaussian_curvature'][row[0]]
+e = np.linalg.norm((K - Kt)[interior]) / np.linalg.norm(Kt[interior])
+o = float(g.attrs['objective'])
+assert abs(e - o) <= 1e-9 * o, 'rerun error %.12g, reported %.12g' % (e, o)
+assert np.array_equal(r['/design/major'][:], major)
+print('two levels: %d major edges, error %.4g (threshold %.4g)' % (major.sum(), o, g.attrs['threshold_objective']))
+EOF
+); then ok; echo "(f) $msg"; else bad "(f) $msg"; fi
+fi
+
 # ---- (d) bad input ----
 # expect_fail NAME NEEDLE design-args...: non-zero exit below 128, one stderr line holding
 # NEEDLE, and no output file.
@@ -313,6 +345,8 @@ expect_fail "start = scene on the family space" "start = scene needs space = edg
 expect_fail "unknown start" "unknown start (allowed: uniform, scene)" edges.ini --set search.start=middle
 expect_fail "searched ratio in the edges space" "the ratio is not a parameter there" edges.ini --set "bounds.ratio=10 100"
 expect_fail "edges bounds past the allowed range" "log_g" edges.ini --set "bounds.log_g=-30 3"
+expect_fail "levels = two on the family space" "levels = two needs space = edges" fam.ini --set search.levels=two
+expect_fail "unknown levels" "unknown levels (allowed: continuous, two)" edges.ini --set search.levels=three
 
 echo "cli_design: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

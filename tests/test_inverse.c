@@ -940,6 +940,7 @@ static void test_edges_space(const vm_mesh *m)
     sp.kind = VM_SPACE_EDGES;
     sp.R0 = 0.2;
     sp.ratio = sp.ratio_lo = sp.ratio_hi = 1000;
+    sp.connect = VM_CONNECT_NONE; /* the mask as thresholded, not joined to the source */
     vm_space *space = NULL;
     vm_error err;
     CHECK(vm_space_create(m, &sp, &space, &err) == VM_OK, "%s", err.message);

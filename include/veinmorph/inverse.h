@@ -178,7 +178,9 @@ VM_API void vm_space_work_destroy(vm_space_work *work);
 /* Maps the parameters x (dim values, clamped to the bounds) to a major-edge mask
  * (n_edges, caller's) and the ratio to use. Never allocates. For the edges space the mask
  * marks the edges whose x_e lies above the middle of its bounds (a two-level reading of a
- * continuous layout), and the ratio is the design's. */
+ * continuous layout; with connect = path, pieces cut off from the source are joined to it by
+ * shortest lattice paths, so the mask is a valid two-level design), and the ratio is the
+ * design's. */
 VM_API void vm_space_mask(const vm_space *space, vm_space_work *work, const double *x,
                           unsigned char *mask, double *ratio);
 

@@ -578,6 +578,8 @@ void vm_space_mask(const vm_space *s, vm_space_work *w, const double *x_in, unsi
     if (s->p.kind == VM_SPACE_EDGES) {
         for (int e = 0; e < mesh->n_edges; e++)
             mask[e] = param_value(s, x_in, e) > 0.5 * (s->par[e].blo + s->par[e].bhi);
+        if (s->p.connect == VM_CONNECT_PATH)
+            connect_to_source(mesh, w, mask);
         *ratio = s->p.ratio;
         return;
     }
