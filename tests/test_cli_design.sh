@@ -161,12 +161,14 @@ sleep 1
 kill -INT "$pid"
 wait "$pid"
 rc=$?
-if [ "$rc" -eq 0 ] || [ "$rc" -ge 128 ]; then
-    bad "(b) exit status $rc after SIGINT (want 1: stopped, not killed, not success)"
+if [ "$rc" -ne 130 ]; then
+    bad "(b) exit status $rc after SIGINT (want 130: stopped on SIGINT, trials kept)"
 elif [ "$(complete_of seg.h5)" != 0 ]; then
     bad "(b) seg.h5: complete = $(complete_of seg.h5), want 0"
 elif ! grep -q '^stopped' seg.err; then
     bad "(b) no 'stopped' summary on stderr: $(tail -3 seg.err)"
+elif ! grep -qE '^trial [0-9]+/120 .* [0-9.]+ s, ~[0-9.]+ (s|min [0-9]+ s|h [0-9]+ min) left$' seg.err; then
+    bad "(b) no progress line with the time left (trial N/120 ... left): $(head -3 seg.err)"
 else
     if msg=$($py - <<'EOF' 2>&1
 import h5py, numpy as np

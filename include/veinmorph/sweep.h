@@ -21,6 +21,7 @@ typedef struct vm_sweep_progress {
     const char *message;           /* the failure's message ("" on success) */
     const vm_run_summary *summary;
     double elapsed;                /* wall seconds since the sweep started */
+    int resumed;                   /* 1: finished by an earlier run, kept (vm_sweep_resume) */
 } vm_sweep_progress;
 
 typedef struct vm_sweep_hooks {
@@ -35,9 +36,23 @@ typedef struct vm_sweep_hooks {
  * `n_overrides` --set strings to every case, and writes `out_path`. Every case's scene is
  * loaded before anything runs, so a bad scene fails the sweep before a file exists. A case
  * that fails at run time is recorded in /summary (status, message) and the others go on;
- * the sweep then returns that failure and the file's `complete` stays 0. */
+ * the sweep then returns that failure and the file's `complete` stays 0. A case that
+ * finishes gets attribute `sweep_summary` on its group (n_outputs, n_shapes, n_converged,
+ * tau, peak_r, peak_r_time, peak_slope, peak_intercept, max_abs_K, max_extent, wall_total)
+ * and the file is flushed, for vm_sweep_resume. */
 VM_API vm_status vm_sweep_run(const vm_sweep *sweep, const char *const *overrides,
                               int n_overrides, const char *out_path, int threads,
                               const vm_sweep_hooks *hooks, vm_error *err);
+
+/* As vm_sweep_run, continuing the sweep that an earlier vm_sweep_run or vm_sweep_resume
+ * left in `out_path` (stopped, killed, or with failed cases): a case whose group says
+ * complete = 1 and holds its `sweep_summary` attribute (written, and flushed to disk, when
+ * the case finished) is kept as it is; every other case is run again from its start in a
+ * fresh group, so its data are those of an uninterrupted sweep. Refuses (VM_ERR_INVALID) a
+ * file that is not a sweep, has another number of cases, a case this sweep does not make,
+ * or other `overrides` (the root attribute `overrides`). A missing file starts the sweep. */
+VM_API vm_status vm_sweep_resume(const vm_sweep *sweep, const char *const *overrides,
+                                 int n_overrides, const char *out_path, int threads,
+                                 const vm_sweep_hooks *hooks, vm_error *err);
 
 #endif
