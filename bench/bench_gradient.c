@@ -4,8 +4,11 @@
  *   --timing      one full-path evaluation, one continuation evaluation, one gradient (vjp),
  *                 medians of repeats on one core, and the ratio gradient / forward;
  *   --recovery    the search from the uniform network (start 0) with each gradient algorithm
- *                 and continuation, --seconds S each on --threads T (default 120 s, 2), and
- *                 the full-path error of the best layout found;
+ *                 and continuation, --seconds S each (default 120 s), and the full-path error
+ *                 of the best layout found; --masks adds the fork family and 4 segments with
+ *                 GN_CRS2_LM (2 T starts on --threads T, default 2); --fork-b adds fork_b's
+ *                 K at t = 10 as a second target; --csv FILE logs every trial (elapsed,
+ *                 objective, verified) for analysis/plot_error_time.py;
  *   --reach       the best error a short search reaches for the presets (bowl, saddle,
  *                 alternating) at five amplitudes 1e-4 .. 1e-2, at t = 10 and 25
  *                 (--seconds S per row, default 60).
@@ -204,6 +207,8 @@ typedef struct progress {
     double first_hit_t;
     long n, first_hit_n;
     long verified, jumps;
+    FILE *csv;            /* one row per trial, or NULL */
+    const char *label, *space, *alg;
 } progress;
 
 static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
@@ -213,6 +218,9 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
     p->n++;
     p->verified += tr->res->verified;
     p->jumps += tr->res->branch_jump;
+    if (p->csv)
+        fprintf(p->csv, "%s,%s,%s,%d,%d,%.4f,%.10g,%d\n", p->label, p->space, p->alg, tr->start,
+                tr->eval, tr->elapsed, tr->res->objective, tr->res->verified);
     if (p->first_hit_t < 0 && tr->res->verified && tr->res->objective <= 0.05) {
         p->first_hit_t = tr->elapsed;
         p->first_hit_n = p->n;
@@ -221,14 +229,29 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
 }
 
 /* One search from the uniform network; prints a table row. */
+static FILE *csv_out;
+
+/* One search; prints a table row. kind: the edges space (continuation on, start 0 the
+ * uniform network) or a mask space (fork family or 4 segments, full paths, uniform random
+ * starts, verified by construction). */
 static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
                        const char *label, const char *alg, double seconds, int threads,
-                       int starts)
+                       int starts, vm_space_kind kind)
 {
-    vm_space *space = edges_space(m);
+    vm_space *space = NULL;
     vm_forward_config cc = *fc;
-    cc.continuation = 1;
-    cc.verify_every = 10;
+    if (kind == VM_SPACE_EDGES) {
+        space = edges_space(m);
+        cc.continuation = 1;
+        cc.verify_every = 10;
+    } else {
+        vm_space_params spp;
+        vm_space_params_default(&spp);
+        spp.kind = kind;
+        vm_error e;
+        if (vm_space_create(m, &spp, &space, &e) != VM_OK)
+            die("space", &e);
+    }
     const vm_forward_model model = vm_forward_real(&cc);
     vm_search_params p;
     vm_search_params_default(&p);
@@ -238,21 +261,26 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
     p.max_time = seconds;
     p.n_threads = threads;
     p.xtol_rel = 0;
-    progress pr = {.first_hit_t = -1};
+    progress pr = {.first_hit_t = -1,
+                   .csv = csv_out,
+                   .label = label,
+                   .space = vm_space_kind_name(kind),
+                   .alg = alg};
     vm_search_hooks h = {.trial = on_trial, .user = &pr};
     vm_search_summary s;
     vm_error err;
     const vm_status st = vm_search(space, t, &model, &p, &h, &s, &err);
     if (st < 0)
         die(alg, &err);
-    const double ver = verified_objective(m, space, fc, t, s.best_x);
+    const double ver = kind == VM_SPACE_EDGES ? verified_objective(m, space, fc, t, s.best_x)
+                                              : s.best_objective;
     char first[48] = "never";
     if (pr.first_hit_t >= 0)
         snprintf(first, sizeof first, "%.1f s (%ld evals)", pr.first_hit_t, pr.first_hit_n);
-    printf("| %-22s | %-8s | %8.4f | %8.4f | %5ld (%ld full path, %ld branch jumps, %ld "
-           "failed) | %6.1f s | %s |\n",
-           label, alg, s.best_objective, ver, s.n_evals, pr.verified, pr.jumps, s.n_failed,
-           s.wall, first);
+    printf("| %-22s | %-8s | %-10s | %8.4f | %8.4f | %5ld (%ld full path, %ld branch jumps, "
+           "%ld failed) | %6.1f s | %s |\n",
+           label, vm_space_kind_name(kind), alg, s.best_objective, ver, s.n_evals, pr.verified,
+           pr.jumps, s.n_failed, s.wall, first);
     fflush(stdout);
     vm_search_summary_free(&s);
     vm_space_destroy(space);
@@ -261,6 +289,7 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
 int main(int argc, char **argv)
 {
     int do_timing = 0, do_recovery = 0, do_reach = 0, threads = 2, midline = 37, half = 16;
+    int with_masks = 0, two_targets = 0, reach_times = 2;
     double seconds = -1;
     const char *algs = "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP";
     for (int a = 1; a < argc; a++) {
@@ -276,12 +305,27 @@ int main(int argc, char **argv)
             threads = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--algorithms") && a + 1 < argc)
             algs = argv[++a];
+        else if (!strcmp(argv[a], "--masks"))
+            with_masks = 1;
+        else if (!strcmp(argv[a], "--fork-b"))
+            two_targets = 1;
+        else if (!strcmp(argv[a], "--reach-t10"))
+            reach_times = 1;
+        else if (!strcmp(argv[a], "--csv") && a + 1 < argc) {
+            csv_out = fopen(argv[++a], "w");
+            if (!csv_out) {
+                fprintf(stderr, "bench_gradient: cannot write %s\n", argv[a]);
+                return 1;
+            }
+            fprintf(csv_out, "target,space,algorithm,start,eval,elapsed,objective,verified\n");
+        }
         else if (!strcmp(argv[a], "--mesh") && a + 2 < argc) {
             midline = atoi(argv[++a]);
             half = atoi(argv[++a]);
         } else {
-            fprintf(stderr, "usage: bench_gradient [--timing] [--recovery] [--reach] "
-                            "[--seconds S] [--threads T] [--algorithms A,B] [--mesh M H]\n");
+            fprintf(stderr, "usage: bench_gradient [--timing] [--recovery [--masks] [--fork-b]] "
+                            "[--reach [--reach-t10]] [--seconds S] [--threads T] "
+                            "[--algorithms A,B] [--mesh M H] [--csv FILE]\n");
             return 2;
         }
     }
@@ -311,24 +355,51 @@ int main(int argc, char **argv)
         printf("\nRecovery of the diagonal layout's K at t = 10 (%dx%d), edges space, start "
                "0 = uniform network, continuation (verify_every 10), %g s limit, %d thread%s\n",
                midline, half, seconds > 0 ? seconds : 120, threads, threads > 1 ? "s" : "");
-        printf("| target | algorithm | best | full path | evaluations | wall | first "
-               "verified <= 5 %% |\n|---|---|---|---|---|---|---|\n");
-        char list[256];
-        snprintf(list, sizeof list, "%s", algs);
-        for (char *save = NULL, *a = strtok_r(list, ",", &save); a; a = strtok_r(NULL, ",", &save))
-            search_row(m, &fc, t, "diagonal veins t=10", a, seconds > 0 ? seconds : 120,
-                       threads, 1);
+        printf("| target | space | algorithm | best | full path | evaluations | wall | first "
+               "verified <= 5 %% |\n|---|---|---|---|---|---|---|---|\n");
+        vm_design_params fb;
+        vm_design_params_default(&fb);
+        fb.family = VM_FAMILY_FORK;
+        fb.spine = 1;
+        fb.n_rows = 0;
+        for (int k = 0; k <= m->half_rows; k += 4)
+            fb.rows[fb.n_rows++] = k; /* fork_b: rows every 4th */
+        vm_design *dfb = NULL;
+        if (vm_design_build(m, &fb, &dfb, &err) != VM_OK)
+            die("fork_b", &err);
+        vm_target *tfb = target_of(m, &fc, dfb, 10);
+        const vm_target *targets[2] = {t, tfb};
+        const char *labels[2] = {"diagonal veins t=10", "fork_b t=10"};
+        for (int k = 0; k < 2; k++) {
+            if (with_masks) {
+                search_row(m, &fc, targets[k], labels[k], "GN_CRS2_LM",
+                           seconds > 0 ? seconds : 120, threads, 2 * threads, VM_SPACE_FAMILY);
+                search_row(m, &fc, targets[k], labels[k], "GN_CRS2_LM",
+                           seconds > 0 ? seconds : 120, threads, 2 * threads,
+                           VM_SPACE_SEGMENTS);
+            }
+            char list[256];
+            snprintf(list, sizeof list, "%s", algs);
+            for (char *save = NULL, *a = strtok_r(list, ",", &save); a;
+                 a = strtok_r(NULL, ",", &save))
+                search_row(m, &fc, targets[k], labels[k], a, seconds > 0 ? seconds : 120,
+                           threads, 1, VM_SPACE_EDGES);
+            if (!two_targets)
+                break;
+        }
+        vm_target_destroy(tfb);
+        vm_design_destroy(dfb);
     }
     if (do_reach) {
         printf("\nPresets: best error of an edges-space search (LD_MMA, continuation, %g s per "
                "row, %d thread%s, %dx%d)\n",
                seconds > 0 ? seconds : 60, threads, threads > 1 ? "s" : "", midline, half);
-        printf("| target | algorithm | best | full path | evaluations | wall | first "
-               "verified <= 5 %% |\n|---|---|---|---|---|---|---|\n");
+        printf("| target | space | algorithm | best | full path | evaluations | wall | first "
+               "verified <= 5 %% |\n|---|---|---|---|---|---|---|---|\n");
         const vm_target_preset presets[3] = {VM_PRESET_BOWL, VM_PRESET_SADDLE,
                                              VM_PRESET_ALTERNATING};
         const double amps[5] = {1e-4, 3e-4, 1e-3, 3e-3, 1e-2}, times[2] = {10, 25};
-        for (int ti = 0; ti < 2; ti++)
+        for (int ti = 0; ti < reach_times; ti++)
             for (int pi = 0; pi < 3; pi++)
                 for (int ai = 0; ai < 5; ai++) {
                     vm_target *pt = NULL;
@@ -339,7 +410,7 @@ int main(int argc, char **argv)
                     snprintf(label, sizeof label, "%s %.0e t=%g",
                              vm_target_preset_name(presets[pi]), amps[ai], times[ti]);
                     search_row(m, &fc, pt, label, "LD_MMA", seconds > 0 ? seconds : 60,
-                               threads, threads);
+                               threads, 1, VM_SPACE_EDGES);
                     vm_target_destroy(pt);
                 }
     }
@@ -347,5 +418,7 @@ int main(int argc, char **argv)
     vm_design_destroy(d);
     free(mask);
     vm_mesh_destroy(m);
+    if (csv_out)
+        fclose(csv_out);
     return 0;
 }
