@@ -1,4 +1,4 @@
-# Library sources by layer (see ARCHITECTURE in the README): model, io, pipeline.
+# Library sources by layer (README, "Layout of the source"): model, io, pipeline.
 model_sources = files(
   'model/status.c',
   'model/version.c',
@@ -31,6 +31,7 @@ io_sources = files(
 pipeline_sources = files(
   'pipeline/run.c',
   'pipeline/sweep.c',
+  'pipeline/describe.c',
   'pipeline/inverse_space.c',
   'pipeline/inverse_target.c',
   'pipeline/inverse_eval.c',
@@ -53,13 +54,14 @@ cli_sources = files(
   'cli/cmd_bench_flow.c',
   'cli/cmd_design.c',
   'cli/cmd_xdmf.c',
+  'cli/command_line.c',
 )
 
 # Built once, as position-independent objects (b_staticpic) with hidden visibility: the
 # CLI, the tests, the fuzz targets and the benchmarks link this archive (they reach internal
 # functions too); the installed libraries are made from the same objects.
 libveinmorph = static_library('veinmorph_internal',
-  model_sources + io_sources + pipeline_sources,
+  model_sources + io_sources + pipeline_sources + [git_h],
   include_directories : [inc, build_inc],
   dependencies : deps,
   gnu_symbol_visibility : 'hidden',

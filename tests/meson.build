@@ -66,3 +66,21 @@ test('install', find_program('bash'),
 # bit; refusals; progress lines (needs /usr/bin/python3 with h5py).
 test('cli_sweep', find_program('bash'), args : [files('test_cli_sweep.sh'), veinmorph_exe],
   suite : 'cli', timeout : 300)
+
+# The XDMF index opened by ParaView's own readers (pvpython, headless): time steps, points,
+# triangles, arrays and values against the HDF5 file, for a run, a flow-only run and a sweep.
+# Skips (exit 77) only when pvpython is missing; CI installs paraview (.ci/packages).
+test('paraview', find_program('bash'),
+  args : [files('test_paraview.sh'), veinmorph_exe, meson.project_source_root()],
+  suite : 'cli', timeout : 300)
+
+# The documents hold together: every relative markdown link and anchor resolves, every
+# "docs/model.md §N" names a section, and no file cites a document the repository does not
+# hold. The self-test runs the same checks on a tree with known faults.
+docs_python = find_program('/usr/bin/python3', required : false)
+if docs_python.found()
+  test('docs', docs_python, args : [files('check_docs.py'), meson.project_source_root()],
+    suite : 'docs')
+  test('docs_self_test', docs_python, args : [files('check_docs.py'), '--self-test'],
+    suite : 'docs')
+endif

@@ -48,13 +48,17 @@ EOT
 printf '[sweep]\nbase = base.ini\n[vary]\ndesign.ratio = 10 100 1000 3000\nmechanics.seed = 1 2\n' >sw.ini
 
 # same A B [KEPT...]: every dataset and attribute of A equals B's (bytes; NaN equals NaN),
-# wall times excepted; the cases named KEPT have in B the wall times they had in A.
+# wall times and provenance excepted; the cases named KEPT have in B the wall times they had
+# in A.
 cat >same.py <<'EOT'
 import sys, h5py, numpy as np
 a, b = h5py.File(sys.argv[1], 'r'), h5py.File(sys.argv[2], 'r')
 kept = sys.argv[3:]
 def wall(name):
-    return name.startswith('wall_') or name == 'sweep_summary'
+    # wall times, and the provenance of the invocation that wrote the file (its time,
+    # host and command line: the resumed file keeps the first invocation's)
+    return name.startswith('wall_') or name in ('sweep_summary', 'created', 'host',
+                                                 'command_line')
 def same(x, y):
     x, y = np.asarray(x), np.asarray(y)
     return x.shape == y.shape and x.dtype == y.dtype and x.tobytes() == y.tobytes()

@@ -1,4 +1,4 @@
-/* The sheet's shape (MODEL.md §4): the spring-and-hinge energy, its derivatives, and the
+/* The sheet's shape (docs/model.md §4): the spring-and-hinge energy, its derivatives, and the
  * minimisers that find the least-energy shape for the rest lengths the stored fluid sets.
  *
  * Units: lengths in the lattice unit rho0 (the flat mesh has unit edges, scaled by rho0),
@@ -218,7 +218,7 @@ VM_API void vm_shape_adjoint_get_report(const vm_shape *s, vm_shape_adjoint_repo
 VM_API void vm_rest_lengths_vjp(const vm_mesh *mesh, double m, const double *dJ_drest,
                                 double *dJ_dw);
 
-/* Effective thickness h = 2 sqrt(2 kappa / eps) (MODEL.md §4). */
+/* Effective thickness h = 2 sqrt(2 kappa / eps) (docs/model.md §4). */
 VM_API double vm_shape_thickness(double eps, double kappa);
 
 #endif
