@@ -463,6 +463,7 @@ typedef struct vm_inverse_hooks {
     void (*stage)(void *user, const char *message);
     void *user;
     volatile sig_atomic_t *stop;
+    const char *command_line;  /* stored in the file's provenance (may be NULL) */
 } vm_inverse_hooks;
 
 typedef struct vm_inverse_summary {

@@ -89,9 +89,12 @@ int vm_cli_parse(const char *cmd, const char *what, unsigned allow, int argc, ch
 void vm_cli_options_free(vm_cli_options *o);
 
 /* "veinmorph COMMAND ARG ..." with each argument quoted for a POSIX shell where it needs
- * it, so the string can be pasted back: the command_line attribute of result files.
- * Returns a malloc'd string (the caller frees it), NULL when out of memory. */
-char *vm_cli_command_line(const char *command, int argc, char **argv);
+ * it, so the string can be pasted back: the command_line attribute of result files. main
+ * remembers its argv (argv[1] on) before a command's getopt_long reorders it;
+ * vm_cli_command_line returns a malloc'd copy (the caller frees it), NULL when out of
+ * memory. */
+void vm_cli_remember_command_line(int argc, char **argv);
+char *vm_cli_command_line(void);
 
 int vm_cli_info(int argc, char **argv);
 

@@ -125,10 +125,21 @@ int vm_cli_design(int argc, char **argv)
                    .best = 1e300,
                    .total = (double)cfg->search.n_starts * cfg->search.max_evals,
                    .max_time = cfg->search.max_time};
-    vm_inverse_hooks hooks = {
-        .trial = on_trial, .stage = on_stage, .user = &pr, .stop = stop_requested};
+    char *command_line = vm_cli_command_line();
+    if (!command_line) {
+        vm_inverse_config_destroy(cfg);
+        vm_error_set(&err, VM_ERR_NOMEM, "out of memory");
+        code = vm_cli_fail(&err);
+        goto done;
+    }
+    vm_inverse_hooks hooks = {.trial = on_trial,
+                              .stage = on_stage,
+                              .user = &pr,
+                              .stop = stop_requested,
+                              .command_line = command_line};
     vm_inverse_summary sum;
     const vm_status st = vm_inverse_run(cfg, out, threads, resume, &hooks, &sum, &err);
+    free(command_line);
     if (st < 0) {
         code = vm_cli_fail(&err);
     } else {

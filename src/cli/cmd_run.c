@@ -96,7 +96,7 @@ int vm_cli_run(int argc, char **argv)
     volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
 
     progress_state ps = {.quiet = quiet, .tty = isatty(STDERR_FILENO)};
-    char *command_line = vm_cli_command_line("run", argc, argv);
+    char *command_line = vm_cli_command_line();
     if (!command_line) {
         vm_scene_destroy(scene);
         vm_error_set(&err, VM_ERR_NOMEM, "out of memory");

@@ -122,7 +122,7 @@ int vm_cli_sweep(int argc, char **argv)
     /* Index only the cases that wrote output times: an interrupted sweep gave one warning
      * line per case that never started. */
     sweep_view view = {.quiet = quiet, .has_output = calloc((size_t)sw->n_cases, 1)};
-    char *command_line = vm_cli_command_line("sweep", argc, argv);
+    char *command_line = vm_cli_command_line();
     if (!command_line) {
         free(view.has_output);
         vm_error_set(&err, VM_ERR_NOMEM, "out of memory");

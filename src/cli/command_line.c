@@ -16,18 +16,21 @@ static int needs_quotes(const char *s)
     return 0;
 }
 
-char *vm_cli_command_line(const char *command, int argc, char **argv)
+/* The line as main received it, before any command's getopt_long permuted its argv. */
+static char *remembered;
+
+static char *join(int argc, char **argv)
 {
     /* Worst case: every character a quote, each written as '\'' (4 bytes), plus the pair of
      * quotes and a space per argument. */
-    size_t size = strlen("veinmorph ") + strlen(command) + 1;
+    size_t size = strlen("veinmorph") + 1;
     for (int a = 0; a < argc; a++)
         size += 4 * strlen(argv[a]) + 3;
     char *out = malloc(size);
     if (!out)
         return NULL;
     char *p = out;
-    p += sprintf(p, "veinmorph %s", command);
+    p += sprintf(p, "veinmorph");
     for (int a = 0; a < argc; a++) {
         *p++ = ' ';
         if (!needs_quotes(argv[a])) {
@@ -47,4 +50,15 @@ char *vm_cli_command_line(const char *command, int argc, char **argv)
     }
     *p = '\0';
     return out;
+}
+
+void vm_cli_remember_command_line(int argc, char **argv)
+{
+    free(remembered);
+    remembered = join(argc, argv);
+}
+
+char *vm_cli_command_line(void)
+{
+    return remembered ? strdup(remembered) : join(0, NULL);
 }

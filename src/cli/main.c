@@ -126,6 +126,7 @@ int main(int argc, char **argv)
     }
     if (strcmp(argv[1], "--version") == 0 || strcmp(argv[1], "-V") == 0)
         return vm_cli_version();
+    vm_cli_remember_command_line(argc - 1, argv + 1);
     /* Each command parses its argv as a program would, argv[0] being its name. */
     for (size_t c = 0; c < sizeof commands / sizeof commands[0]; c++)
         if (strcmp(argv[1], commands[c].name) == 0)

@@ -77,6 +77,58 @@ static const described datasets[] = {
                                 "the positions along their least principal axis"},
     {"summary/converged_fraction", "1", "fraction of the shape solves that converged"},
     {"summary/wall_time", "s", "wall-clock seconds of the case"},
+    /* a design search (veinmorph design): docs/inverse.md#outputs */
+    {"target/time", TIME, "target times"},
+    {"target/weight", "1", "weight of each target time in the objective"},
+    {"target/gaussian_curvature", CURV, "target Gaussian curvature K* of each node at each "
+                                        "target time; 0 on boundary nodes"},
+    {"search/lower", "unit of each parameter", "lower bound of each search parameter"},
+    {"search/upper", "unit of each parameter", "upper bound of each search parameter"},
+    {"trials/start", "1", "start index of the trial"},
+    {"trials/eval", "1", "evaluation index within its start (0-based); written last, so its "
+                         "length counts the complete rows"},
+    {"trials/params", "unit of each parameter", "the trial's parameters, in the order of "
+                                                 "/search param_names"},
+    {"trials/mask", "1", "major edges of the trial's layout (edges space: above the middle of "
+                         "the bounds)"},
+    {"trials/cost", "1/sqrt(resistance)", "vein cost sum_e 1/sqrt(R_e) of the layout"},
+    {"trials/n_major", "1", "major edges of the layout"},
+    {"trials/objective", "1", "sum over target times of weight x relative L2 error of K "
+                              "(+inf: the evaluation failed)"},
+    {"trials/error", "1", "relative L2 error ||K - K*|| / ||K*|| over interior nodes, per "
+                          "target time"},
+    {"trials/slope", CURV, "slope of K = slope w + intercept per target time"},
+    {"trials/intercept", CURV, "intercept of K = slope w + intercept per target time"},
+    {"trials/r", "1", "Pearson r of K on w per target time"},
+    {"trials/converged", "1", "1 when every shape solve of the evaluation converged"},
+    {"trials/cached", "1", "1 when the result came from the mask cache"},
+    {"trials/wall", "s", "wall-clock seconds of the evaluation (0 for a cache hit)"},
+    {"trials/elapsed", "s", "seconds since the search began"},
+    {"trials/gradient", "1 / unit of each parameter", "gradient of the objective with "
+                                                       "respect to the parameters (NaN: none "
+                                                       "computed)"},
+    {"trials/gradient_norm", "1 / unit of each parameter", "2-norm of the gradient over the "
+                                                            "free parameters"},
+    {"trials/verified", "1", "1 when K came from the full path from t = 0, as veinmorph run"},
+    {"trials/branch_jump", "1", "1 when the continuation state and the full path disagreed"},
+    {"best/params", "unit of each parameter", "parameters of the best layout found"},
+    {"best/major", "1", "major edges of the best layout"},
+    {"best/resistance", "resistance (unit of Rc and Rp)", "resistance of each edge in the "
+                                                           "best layout"},
+    {"best/error", "1", "relative L2 error of the best layout per target time"},
+    {"best/slope", CURV, "regression slope of the best layout per target time"},
+    {"best/intercept", CURV, "regression intercept of the best layout per target time"},
+    {"best/r", "1", "Pearson r of the best layout per target time"},
+    {"best_two_level/major", "1", "major edges of the two-level layout (levels = two)"},
+    {"best_two_level/resistance", "resistance (unit of Rc and Rp)",
+     "resistance of each edge in the two-level layout"},
+    {"best_two_level/error", "1", "full-path relative L2 error of the two-level layout per "
+                                  "target time"},
+    {"best_two_level/stage_objective", "1", "best penalised objective of each continuation "
+                                            "stage"},
+    {"best_two_level/stage_penalty", "1", "penalty weight of each continuation stage"},
+    {"forward/target_error", "1", "relative L2 error of the forward run of the best layout "
+                                  "per target time"},
 };
 
 /* 1 when every group on path (and the object itself) exists under loc. */

@@ -610,7 +610,9 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
         if ((st = vm_h5_create(out_path, &file, err)) != VM_OK ||
             (st = write_header(file, c, mesh, target, space, err)) != VM_OK ||
             (st = vm_trial_log_open(file, file, D, mesh->n_edges, target->n_times, 0, &log,
-                                    err)) != VM_OK)
+                                    err)) != VM_OK ||
+            (st = vm_h5_provenance(file, hooks ? hooks->command_line : NULL, err)) != VM_OK ||
+            (st = vm_run_describe(file, err)) != VM_OK)
             goto done;
         H5Fflush(file, H5F_SCOPE_GLOBAL);
     }
@@ -674,7 +676,8 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
         if (st != VM_OK)
             goto done;
     }
-    st = vm_h5_attr_int(file, "complete", search_st == VM_OK, err);
+    if ((st = vm_run_describe(file, err)) == VM_OK)
+        st = vm_h5_attr_int(file, "complete", search_st == VM_OK, err);
 done:
     if (st == VM_OK && search_st == VM_WARN_STOPPED)
         st = VM_WARN_STOPPED;
