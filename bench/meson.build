@@ -22,3 +22,8 @@ bench_selfcheck_exe = executable('bench_selfcheck', 'bench_selfcheck.c',
   link_with : libveinmorph,
   dependencies : deps)
 benchmark('selfcheck', bench_selfcheck_exe, timeout : 1800)
+bench_gradient_exe = executable('bench_gradient', 'bench_gradient.c',
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph,
+  dependencies : deps)
+benchmark('gradient', bench_gradient_exe, args : ['--timing'], timeout : 1800)

@@ -33,10 +33,20 @@ static const char design_help[] =
     "\n"
     "Inverse-design file sections: [scene] file; [target] source = preset|file|csv,\n"
     "preset = bowl|saddle|alternating, amplitude, periods, file, dataset, times, weights;\n"
-    "[search] space = family|segments, family = fork|leaf|loop, segments, connect =\n"
-    "path|none, algorithm (GN_CRS2_LM, GN_ISRES, GN_DIRECT_L, LN_SBPLX, LN_BOBYQA,\n"
-    "LN_COBYLA, ...), max_evals (per start), max_time (s), starts, seed, cache,\n"
-    "xtol_rel, initial_step, warm_every; [bounds] PARAM = LO HI; [output] file, forward.\n"
+    "[search] space = family|segments|edges, family = fork|leaf|loop, segments,\n"
+    "connect = path|none, algorithm (GN_CRS2_LM, GN_ISRES, GN_DIRECT_L, LN_SBPLX,\n"
+    "LN_BOBYQA, LN_COBYLA, ...; with space = edges also the gradient algorithms LD_MMA,\n"
+    "LD_CCSAQ, LD_SLSQP, LD_LBFGS), max_evals (per start), max_time (s), starts, seed,\n"
+    "cache, xtol_rel, initial_step, warm_every, continuation (true: each evaluation\n"
+    "starts from the last one's shapes), verify_every (continuation: one evaluation in N\n"
+    "follows the full path), perturbation (edges: noise of starts after the first),\n"
+    "start = uniform|scene (edges: begin at the scene's own design), levels =\n"
+    "continuous|two (edges: also a two-level layout at the design's ratio, by a\n"
+    "penalised continuation, written as OUT_best_two_level.ini);\n"
+    "[bounds] PARAM = LO HI (edges: log_g = LO HI for every edge); [output] file, forward.\n"
+    "The edges space has one parameter per mesh edge, the log of its conductance, with the\n"
+    "vein cost held exactly; its best layout is written as per-edge resistances\n"
+    "(OUT_best_resistance.txt, named by OUT_best.ini). See docs/inverse.md.\n"
     "\n"
     "Exit status: 0 success, 1 failed, 2 bad usage or input (a missing file too), 130\n"
     "(SIGINT) or 143 (SIGTERM) stopped: the trials and the best layout so far are kept.\n";
@@ -57,11 +67,15 @@ static void on_trial(void *user, const vm_trial *t, long n_done)
     p->last = t->elapsed;
     /* The time left assumes every start uses all its evaluations: an upper estimate, as a
      * start may converge sooner. */
-    char clock[96];
+    char clock[96], extra[64] = "";
     vm_cli_eta(clock, sizeof clock, t->elapsed, (double)n_done, p->total, p->max_time);
-    fprintf(stderr, "%strial %ld/%.0f (start %d, eval %d): objective %.4g, best %.4g  %s%s",
+    if (t->grad)
+        snprintf(extra, sizeof extra, ", |grad| %.3g%s%s", t->res->grad_norm,
+                 t->res->verified ? ", full path" : "",
+                 t->res->branch_jump ? " (branch changed)" : "");
+    fprintf(stderr, "%strial %ld/%.0f (start %d, eval %d): objective %.4g, best %.4g%s  %s%s",
             p->tty ? "\r" : "", n_done, p->total, t->start, t->eval, t->res->objective, p->best,
-            clock, p->tty ? "   " : "\n");
+            extra, clock, p->tty ? "   " : "\n");
 }
 
 static void on_stage(void *user, const char *msg)
@@ -111,10 +125,21 @@ int vm_cli_design(int argc, char **argv)
                    .best = 1e300,
                    .total = (double)cfg->search.n_starts * cfg->search.max_evals,
                    .max_time = cfg->search.max_time};
-    vm_inverse_hooks hooks = {
-        .trial = on_trial, .stage = on_stage, .user = &pr, .stop = stop_requested};
+    char *command_line = vm_cli_command_line();
+    if (!command_line) {
+        vm_inverse_config_destroy(cfg);
+        vm_error_set(&err, VM_ERR_NOMEM, "out of memory");
+        code = vm_cli_fail(&err);
+        goto done;
+    }
+    vm_inverse_hooks hooks = {.trial = on_trial,
+                              .stage = on_stage,
+                              .user = &pr,
+                              .stop = stop_requested,
+                              .command_line = command_line};
     vm_inverse_summary sum;
     const vm_status st = vm_inverse_run(cfg, out, threads, resume, &hooks, &sum, &err);
+    free(command_line);
     if (st < 0) {
         code = vm_cli_fail(&err);
     } else {
@@ -132,6 +157,12 @@ int vm_cli_design(int argc, char **argv)
                         "intercept %.4g, r %.4f\n",
                         cfg->times[j], s->best.error[j], sum.forward_error[j], s->best.slope[j],
                         s->best.intercept[j], s->best.r[j]);
+            if (sum.two_level_design_file[0])
+                fprintf(stderr,
+                        "two levels: %d major edges, objective %.4g (full path; the plain "
+                        "threshold of the continuous layout: %.4g), %s\n",
+                        sum.two_level_major, sum.two_level_objective, sum.threshold_objective,
+                        sum.two_level_design_file);
             fprintf(stderr, "wrote %s, %s, %s\n", out, sum.design_file, sum.scene_file);
         }
         if (st == VM_WARN_STOPPED)

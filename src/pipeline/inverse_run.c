@@ -35,7 +35,7 @@ static void stage(const vm_inverse_hooks *h, const char *msg)
         h->stage(h->user, msg);
 }
 
-static vm_status forward_config_from_scene(const vm_scene *sc, int warm_every,
+static vm_status forward_config_from_scene(const vm_scene *sc, const vm_inverse_config *c,
                                            vm_forward_config *fc, vm_error *err)
 {
     memset(fc, 0, sizeof *fc);
@@ -43,7 +43,9 @@ static vm_status forward_config_from_scene(const vm_scene *sc, int warm_every,
     if (st == VM_OK)
         st = vm_run_shape_params(sc, &fc->shape, err);
     fc->output_every = sc->flow.output_every;
-    fc->warm_every = warm_every;
+    fc->warm_every = c->warm_every;
+    fc->continuation = c->continuation;
+    fc->verify_every = c->verify_every;
     return st;
 }
 
@@ -79,17 +81,47 @@ static void sibling(const char *out_path, const char *suffix, char *buf, size_t 
     snprintf(buf, n, "%.*s%s", (int)stem, out_path, suffix);
 }
 
-/* The best layout as a design file: explicit major edges by lattice coordinates, lines kept
- * under the scene reader's limit by indented continuations. */
-static vm_status write_design_file(const char *path, const vm_mesh *mesh, const vm_design *d,
-                                   const vm_inverse_config *c, double objective, vm_error *err)
+/* The per-edge resistances of a continuous layout, one per line in mesh edge order, to 17
+ * digits so that a run reads back exactly these numbers. */
+static vm_status write_resistance_file(const char *path, const vm_design *d, vm_error *err)
 {
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot create the resistance file", path);
+    fprintf(f, "# one resistance per mesh edge, in mesh edge order (%d edges)\n", d->n_edges);
+    for (int e = 0; e < d->n_edges; e++)
+        fprintf(f, "%.17g\n", d->resistance[e]);
+    if (fclose(f) != 0)
+        return vm_error_set(err, VM_ERR_IO, "%s: cannot write (disk full?)", path);
+    return VM_OK;
+}
+
+/* The best layout as a design file: explicit major edges by lattice coordinates, lines kept
+ * under the scene reader's limit by indented continuations; for a continuous layout
+ * (resistance_file given) a file of per-edge resistances beside it. */
+static vm_status write_design_file(const char *path, const vm_mesh *mesh, const vm_design *d,
+                                   const vm_inverse_config *c, double objective,
+                                   const char *resistance_file, vm_error *err)
+{
+    if (resistance_file) {
+        vm_status st = write_resistance_file(resistance_file, d, err);
+        if (st != VM_OK)
+            return st;
+    }
     FILE *f = fopen(path, "w");
     if (!f)
         return vm_error_set(err, VM_ERR_IO, "%s: cannot create the design file", path);
     fprintf(f, "# Found by 'veinmorph design %s' (objective %.6g: sum of relative L2 errors of\n"
                "# the Gaussian curvature against the target). Cost sum 1/sqrt(R) = %.10g.\n",
             c->path, objective, d->cost);
+    if (resistance_file) {
+        const char *slash = strrchr(resistance_file, '/');
+        fprintf(f, "[design]\nfamily = explicit\nR0 = %.17g\nresistance_file = %s\n", d->R0,
+                slash ? slash + 1 : resistance_file);
+        if (fclose(f) != 0)
+            return vm_error_set(err, VM_ERR_IO, "%s: cannot write (disk full?)", path);
+        return VM_OK;
+    }
     fprintf(f, "[design]\nfamily = explicit\nR0 = %.17g\nratio = %.17g\nmajor =", d->R0,
             d->ratio);
     int col = 7, first = 1;
@@ -179,12 +211,23 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
     if (st != VM_OK || (st = vm_h5_group(file, "search", &g, err)) != VM_OK)
         return st;
     const vm_space_params *sp = vm_space_get_params(space);
+    const int D = vm_space_dim(space);
+    /* The edges space has one parameter per edge: its names follow one pattern. */
     char names[VM_SPACE_MAX_DIM * 24] = "";
     size_t len = 0;
-    for (int j = 0; j < vm_space_dim(space); j++)
-        len += (size_t)snprintf(names + len, sizeof names - len, "%s%s", j ? " " : "",
-                                vm_space_param_name(space, j));
-    double lo[VM_SPACE_MAX_DIM], hi[VM_SPACE_MAX_DIM];
+    if (sp->kind == VM_SPACE_EDGES)
+        snprintf(names, sizeof names, "log_g_0 .. log_g_%d", D - 1);
+    else
+        for (int j = 0; j < D; j++)
+            len += (size_t)snprintf(names + len, sizeof names - len, "%s%s", j ? " " : "",
+                                    vm_space_param_name(space, j));
+    double *lo = malloc(sizeof(double) * (size_t)D), *hi = malloc(sizeof(double) * (size_t)D);
+    if (!lo || !hi) {
+        free(lo);
+        free(hi);
+        H5Gclose(g);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
     vm_space_bounds(space, lo, hi);
     if ((st = vm_h5_attr_string(g, "space", vm_space_kind_name(sp->kind), err)) == VM_OK &&
         (st = vm_h5_attr_string(g, "family", vm_family_name(sp->family), err)) == VM_OK &&
@@ -196,9 +239,16 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
         (st = vm_h5_attr_double(g, "max_time", c->search.max_time, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "seed", (long long)c->search.seed, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "warm_every", c->warm_every, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "continuation", c->continuation, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "verify_every", c->verify_every, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "perturbation", c->search.perturbation, err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "start", c->start_from_scene ? "scene" : "uniform", err)) ==
+            VM_OK &&
         (st = vm_h5_attr_string(g, "param_names", names, err)) == VM_OK &&
-        (st = write_rows(g, "lower", vm_space_dim(space), 0, lo, err)) == VM_OK)
-        st = write_rows(g, "upper", vm_space_dim(space), 0, hi, err);
+        (st = write_rows(g, "lower", D, 0, lo, err)) == VM_OK)
+        st = write_rows(g, "upper", D, 0, hi, err);
+    free(lo);
+    free(hi);
     H5Gclose(g);
     return st;
 }
@@ -292,12 +342,171 @@ done:
     return st;
 }
 
+/* The full-path objective of a two-level layout (major-edge mask) at the space's ratio. */
+static vm_status score_mask(const vm_mesh *mesh, const vm_space *space, const vm_target *t,
+                            const vm_forward_config *fc, const unsigned char *mask,
+                            vm_design **out, vm_eval_result *res, vm_error *err)
+{
+    vm_forward_config full = *fc;
+    full.continuation = 0;
+    const vm_forward_model model = vm_forward_real(&full);
+    const size_t NT = (size_t)mesh->n_nodes * (size_t)t->n_times;
+    double *K = malloc(sizeof(double) * NT), *w = malloc(sizeof(double) * NT);
+    void *work = NULL;
+    vm_status st = K && w ? VM_OK : vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    const vm_space_params *sp = vm_space_get_params(space);
+    if (st == VM_OK)
+        st = vm_design_from_mask(mesh, mask, sp->R0, sp->ratio, out, err);
+    if (st == VM_OK)
+        st = model.create(model.config, mesh, t, &work, err);
+    vm_forward_out fo = {.K = K, .w = w};
+    if (st == VM_OK && (st = model.eval(work, *out, &fo, err)) >= 0) {
+        vm_objective_from_fields(t, K, w, res);
+        res->converged = fo.converged;
+        st = VM_OK;
+    }
+    model.destroy(work);
+    free(K);
+    free(w);
+    return st;
+}
+
+/* levels = two: the penalised continuation from the best continuous layout, the threshold,
+ * and the scores of both two-level layouts (see vm_inverse_run in inverse.h). */
+static vm_status two_level(const vm_inverse_config *c, const vm_mesh *mesh,
+                           const vm_space *space, const vm_target *target,
+                           const vm_forward_model *model, const vm_search_params *sp0,
+                           const vm_forward_config *fc, const double *x_best, hid_t file,
+                           const char *out_path, const vm_inverse_hooks *hooks,
+                           vm_inverse_summary *sum, vm_error *err)
+{
+    const int D = vm_space_dim(space), E = mesh->n_edges;
+    double *x = malloc(sizeof(double) * (size_t)D);
+    unsigned char *mask = malloc((size_t)E), *mask0 = malloc((size_t)E);
+    vm_space_work *work = NULL;
+    vm_design *two = NULL, *thr = NULL;
+    vm_status st = x && mask && mask0 ? VM_OK : vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    if (st == VM_OK)
+        st = vm_space_work_create(space, &work, err);
+    if (st != VM_OK)
+        goto done;
+    memcpy(x, x_best, sizeof(double) * (size_t)D);
+    static const double betas[3] = {0.02, 0.1, 0.5};
+    double stage_obj[3] = {NAN, NAN, NAN};
+    for (int k = 0; k < 3; k++) {
+        char msg[96];
+        snprintf(msg, sizeof msg, "two levels: continuation stage %d of 3 (penalty %g)", k + 1,
+                 betas[k]);
+        stage(hooks, msg);
+        vm_search_params sp = *sp0;
+        sp.n_starts = 1;
+        sp.n_threads = 1;
+        sp.perturbation = 0;
+        sp.start_x = x;
+        sp.penalty = betas[k];
+        vm_search_hooks h = {.stop = hooks ? hooks->stop : NULL};
+        vm_search_summary ss;
+        const vm_status sst = vm_search(space, target, model, &sp, &h, &ss, err);
+        if (sst < 0) {
+            st = sst;
+            goto done;
+        }
+        if (isfinite(ss.best_objective))
+            memcpy(x, ss.best_x, sizeof(double) * (size_t)D);
+        stage_obj[k] = ss.best_objective;
+        vm_search_summary_free(&ss);
+        if (sst == VM_WARN_STOPPED)
+            break;
+    }
+    double ratio;
+    vm_space_mask(space, work, x, mask, &ratio);
+    vm_space_mask(space, work, x_best, mask0, &ratio);
+    stage(hooks, "two levels: full-path runs of the thresholded layouts");
+    vm_eval_result r2, r0;
+    if ((st = score_mask(mesh, space, target, fc, mask, &two, &r2, err)) != VM_OK ||
+        (st = score_mask(mesh, space, target, fc, mask0, &thr, &r0, err)) != VM_OK)
+        goto done;
+    sum->two_level_objective = r2.objective;
+    sum->threshold_objective = r0.objective;
+    sum->two_level_major = two->n_major;
+    sibling(out_path, "_best_two_level.ini", sum->two_level_design_file,
+            sizeof sum->two_level_design_file);
+    if ((st = write_design_file(sum->two_level_design_file, mesh, two, c, r2.objective, NULL,
+                                err)) != VM_OK)
+        goto done;
+    hid_t g;
+    if (H5Lexists(file, "best_two_level", H5P_DEFAULT) > 0)
+        H5Ldelete(file, "best_two_level", H5P_DEFAULT);
+    if ((st = vm_h5_group(file, "best_two_level", &g, err)) != VM_OK)
+        goto done;
+    const hsize_t e1[1] = {(hsize_t)E};
+    if ((st = vm_h5_write(g, "major", H5T_NATIVE_UINT8, 1, e1, two->major, err)) == VM_OK &&
+        (st = vm_h5_write(g, "resistance", H5T_NATIVE_DOUBLE, 1, e1, two->resistance, err)) ==
+            VM_OK &&
+        (st = write_rows(g, "error", target->n_times, 0, r2.error, err)) == VM_OK &&
+        (st = write_rows(g, "stage_objective", 3, 0, stage_obj, err)) == VM_OK &&
+        (st = write_rows(g, "stage_penalty", 3, 0, betas, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "objective", r2.objective, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "threshold_objective", r0.objective, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "threshold_n_major", thr->n_major, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_major", two->n_major, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "ratio", two->ratio, err)) == VM_OK)
+        st = vm_h5_attr_string(g, "design_file", sum->two_level_design_file, err);
+    H5Gclose(g);
+done:
+    vm_design_destroy(two);
+    vm_design_destroy(thr);
+    vm_space_work_destroy(work);
+    free(x);
+    free(mask);
+    free(mask0);
+    return st;
+}
+
+/* [search] start = scene: the scene's own design as the first point of the edges space,
+ * x_e = -ln R_e about the middle of its range (the map is blind to a common constant), so a
+ * two-level design at the space's ratio lands on a corner of the default box; values beyond
+ * the bounds are clamped by the map. */
+static vm_status scene_start(const vm_inverse_config *c, const vm_scene *scene,
+                             const vm_mesh *mesh, const vm_space *space, double **out,
+                             vm_error *err)
+{
+    if (vm_space_get_params(space)->kind != VM_SPACE_EDGES)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "%s: [search] start = scene needs space = edges (the mask spaces "
+                            "draw their start points in their bounds)",
+                            c->path);
+    vm_design *d = NULL;
+    vm_status st = vm_design_build(mesh, &scene->design, &d, err);
+    if (st != VM_OK) {
+        vm_error_prefix(err, "%s: [search] start = scene: ", c->path);
+        return st;
+    }
+    double *x = malloc(sizeof(double) * (size_t)mesh->n_edges);
+    if (!x) {
+        vm_design_destroy(d);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
+    double lo = INFINITY, hi = -INFINITY;
+    for (int e = 0; e < mesh->n_edges; e++) {
+        x[e] = -log(d->resistance[e]);
+        lo = fmin(lo, x[e]);
+        hi = fmax(hi, x[e]);
+    }
+    for (int e = 0; e < mesh->n_edges; e++)
+        x[e] -= 0.5 * (lo + hi);
+    vm_design_destroy(d);
+    *out = x;
+    return VM_OK;
+}
+
 vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
                          int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
                          vm_error *err)
 {
     memset(sum, 0, sizeof *sum);
     sum->forward_objective = NAN;
+    sum->two_level_objective = sum->threshold_objective = NAN;
     for (int j = 0; j < VM_TARGET_MAX_TIMES; j++)
         sum->forward_error[j] = NAN;
     vm_scene *scene = NULL, *best_scene = NULL;
@@ -310,6 +519,7 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
     vm_replay replay;
     memset(&replay, 0, sizeof replay);
     vm_run_state *run = NULL;
+    double *start_x = NULL;
     hid_t file = H5I_INVALID_HID;
     vm_status search_st = VM_OK;
 
@@ -359,13 +569,24 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
             goto done;
         }
     vm_forward_config fc;
-    if ((st = forward_config_from_scene(scene, c->warm_every, &fc, err)) != VM_OK)
+    if ((st = forward_config_from_scene(scene, c, &fc, err)) != VM_OK)
         goto done;
     const vm_forward_model model = vm_forward_real(&fc);
     vm_search_params sp = c->search;
     sp.n_threads = n_threads;
-    if ((st = vm_search_params_check(&sp, err)) != VM_OK)
+    if ((st = vm_search_params_check(&sp, err)) != VM_OK ||
+        (st = vm_search_check(space, &model, &sp, err)) != VM_OK)
         goto done;
+    if (c->start_from_scene && (st = scene_start(c, scene, mesh, space, &start_x, err)) != VM_OK)
+        goto done;
+    if (c->two_levels && (spp.kind != VM_SPACE_EDGES || !(spp.ratio > 1))) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s: [search] levels = two needs space = edges and a ratio > 1 (the "
+                          "forward scene's design.ratio = %g)",
+                          c->path, spp.ratio);
+        goto done;
+    }
+    sp.start_x = start_x;
 
     /* The output file: new, or the log of the search to resume. */
     vm_h5_quiet();
@@ -389,7 +610,9 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
         if ((st = vm_h5_create(out_path, &file, err)) != VM_OK ||
             (st = write_header(file, c, mesh, target, space, err)) != VM_OK ||
             (st = vm_trial_log_open(file, file, D, mesh->n_edges, target->n_times, 0, &log,
-                                    err)) != VM_OK)
+                                    err)) != VM_OK ||
+            (st = vm_h5_provenance(file, hooks ? hooks->command_line : NULL, err)) != VM_OK ||
+            (st = vm_run_describe(file, err)) != VM_OK)
             goto done;
         H5Fflush(file, H5F_SCOPE_GLOBAL);
     }
@@ -418,13 +641,20 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
         goto done;
     sibling(out_path, "_best.ini", sum->design_file, sizeof sum->design_file);
     sibling(out_path, "_best_scene.ini", sum->scene_file, sizeof sum->scene_file);
+    char resistance_file[1024];
+    sibling(out_path, "_best_resistance.txt", resistance_file, sizeof resistance_file);
     if ((st = write_design_file(sum->design_file, mesh, best, c, sum->search.best_objective,
+                                vm_space_differentiable(space) ? resistance_file : NULL,
                                 err)) != VM_OK ||
         (st = write_scene_file(sum->scene_file, sum->design_file, scene, err)) != VM_OK ||
         (st = write_best(file, &sum->search, space, best, target, sum->design_file, err)) !=
             VM_OK)
         goto done;
     H5Fflush(file, H5F_SCOPE_GLOBAL);
+    if (c->two_levels && search_st == VM_OK &&
+        (st = two_level(c, mesh, space, target, &model, &sp, &fc, sum->search.best_x, file,
+                        out_path, hooks, sum, err)) != VM_OK)
+        goto done;
 
     /* A forward run of it, exactly as `veinmorph run BEST_SCENE` does it. */
     if (c->forward) {
@@ -446,7 +676,8 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
         if (st != VM_OK)
             goto done;
     }
-    st = vm_h5_attr_int(file, "complete", search_st == VM_OK, err);
+    if ((st = vm_run_describe(file, err)) == VM_OK)
+        st = vm_h5_attr_int(file, "complete", search_st == VM_OK, err);
 done:
     if (st == VM_OK && search_st == VM_WARN_STOPPED)
         st = VM_WARN_STOPPED;
@@ -456,6 +687,8 @@ done:
     vm_replay_free(&replay);
     if (file >= 0 && H5Fclose(file) < 0 && st >= 0)
         st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
+    vm_search_summary_free(&sum->search); /* best_x: the parameters are in the file */
+    free(start_x);
     vm_design_destroy(best);
     vm_space_work_destroy(work);
     vm_space_destroy(space);
