@@ -268,7 +268,12 @@ e = np.linalg.norm((K - Kt)[interior]) / np.linalg.norm(Kt[interior])
 fo = float(d['/forward'].attrs['objective'])
 assert abs(e - fo) <= 1e-9 * fo, 'rerun error %.12g, /forward %.12g' % (e, fo)
 assert np.array_equal(r['/design/resistance'][:], R), 'the rerun read other resistances'
-print('first %.4g, best %.4g, rerun %.4g' % (first, best, e))
+# Self-intersections are counted per trial; the best one's count is the rerun's at t = 10.
+sx = t['self_intersections'][:]
+assert np.all(sx[ok] >= 0), 'a successful trial without a self-intersection count'
+b_row = int(np.argmin(np.where(ok, t['objective'][:], np.inf)))
+assert sx[b_row] == r['/shape/self_intersections'][row[0]], 'count %d, rerun %d' % (sx[b_row], r['/shape/self_intersections'][row[0]])
+print('first %.4g, best %.4g, rerun %.4g, %d crossings' % (first, best, e, sx[b_row]))
 EOF
 ); then ok; echo "(f) $msg"; else bad "(f) $msg"; fi
 fi

@@ -218,6 +218,9 @@ typedef struct vm_forward_out {
     int verified;  /* 1 when K comes from the full path from t = 0, as `veinmorph run` */
     int branch_jump; /* 1 when a continuation state and the full path disagreed here (the
                         full path's K is the one returned) */
+    int self_intersections; /* edge-triangle crossings of the shapes at the target times,
+                               summed (0: no shape passes through itself); -1 when not
+                               counted */
 } vm_forward_out;
 
 /* A forward model: create builds one thread's workspace for a mesh and target times, eval
@@ -267,6 +270,7 @@ typedef struct vm_eval_result {
                                                NaN when no gradient was computed */
     int verified;                           /* 1 when K came from the full path */
     int branch_jump;                        /* see vm_forward_out */
+    int self_intersections;                 /* see vm_forward_out */
 } vm_eval_result;
 
 /* Objective and regression summaries from K and w (n_times x n_nodes). */

@@ -120,6 +120,9 @@ static const described datasets[] = {
                                                             "free parameters"},
     {"trials/verified", "1", "1 when K came from the full path from t = 0, as veinmorph run"},
     {"trials/branch_jump", "1", "1 when the continuation state and the full path disagreed"},
+    {"trials/self_intersections", "1", "edge-triangle crossings of the shapes at the target "
+                                       "times, summed: > 0 is a sheet passing through itself "
+                                       "(-1: not counted)"},
     {"best/params", "unit of each parameter", "parameters of the best layout found"},
     {"best/major", "1", "major edges of the best layout"},
     {"best/resistance", "resistance (unit of Rc and Rp)", "resistance of each edge in the "

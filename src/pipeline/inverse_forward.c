@@ -7,6 +7,7 @@
 
 #include "veinmorph/analysis.h"
 #include "veinmorph/inverse_forward.h"
+#include "veinmorph/selfcheck.h"
 
 typedef struct real_work {
     const vm_forward_config *cfg;
@@ -14,6 +15,7 @@ typedef struct real_work {
     const vm_target *target;
     vm_surface surf;
     vm_shape *shape;
+    vm_selfcheck *check; /* self-intersections of the shapes at the target times */
     int n_steps;       /* solve times in `steps` */
     double *steps;     /* output times at which shapes are solved, increasing */
     int *target_of;    /* n_steps: index of the target time solved there, or -1 */
@@ -33,6 +35,7 @@ static void real_destroy(void *p)
     if (!r)
         return;
     vm_shape_destroy(r->shape);
+    vm_selfcheck_destroy(r->check);
     vm_flow_destroy(r->flow);
     free(r->steps);
     free(r->target_of);
@@ -113,6 +116,8 @@ static vm_status real_create(const void *config, const vm_mesh *mesh, const vm_t
             r->target_of[r->n_steps++] = j++;
         }
     }
+    if ((st = vm_selfcheck_create(mesh, &r->check, err)) != VM_OK)
+        goto fail;
     /* Checks the shape parameters now, so a bad scene fails before the search starts. */
     if ((st = vm_shape_create(mesh, &cfg->shape, &r->shape, err)) != VM_OK)
         goto fail;
@@ -129,6 +134,22 @@ static void keep_state(real_work *r, int j)
     const size_t N = (size_t)r->mesh->n_nodes, E = (size_t)r->mesh->n_edges;
     memcpy(r->xs + (size_t)j * 3 * N, vm_shape_positions(r->shape), sizeof(double) * 3 * N);
     memcpy(r->rest + (size_t)j * E, vm_shape_rest(r->shape), sizeof(double) * E);
+}
+
+/* Crossings of every target time's kept shape into out->self_intersections. */
+static vm_status count_crossings(real_work *r, vm_forward_out *out, vm_error *err)
+{
+    const size_t N = (size_t)r->mesh->n_nodes;
+    out->self_intersections = 0;
+    for (int j = 0; j < r->target->n_times; j++) {
+        vm_selfcheck_report rep;
+        const vm_status st =
+            vm_selfcheck_eval(r->check, r->xs + (size_t)j * 3 * N, NULL, &rep, err);
+        if (st != VM_OK)
+            return st;
+        out->self_intersections += rep.crossings;
+    }
+    return VM_OK;
 }
 
 /* The full path from the seeded flat sheet, as `veinmorph run` follows it. */
@@ -221,6 +242,7 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
     const int N = r->mesh->n_nodes;
     out->verified = 0;
     out->branch_jump = 0;
+    out->self_intersections = -1;
     vm_status st = new_flow(r, d, err);
     if (st != VM_OK)
         return st;
@@ -239,7 +261,7 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
         if (cst == VM_OK && !verify) {
             out->converged = 1;
             r->since_verify++;
-            return VM_OK;
+            return count_crossings(r, out, err);
         }
         /* A verification (or a continuation solve that failed): the full path decides. */
         if ((st = new_flow(r, d, err)) != VM_OK || (st = full_path(r, out, err)) != VM_OK)
@@ -250,10 +272,12 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
                 if (fabs(vm_target_relative_error(t, j, r->Kc + (size_t)j * N) -
                          vm_target_relative_error(t, j, out->K + (size_t)j * N)) > 1e-6)
                     out->branch_jump = 1;
-        return VM_OK;
+        return count_crossings(r, out, err);
     }
-    if ((st = full_path(r, out, err)) == VM_OK)
+    if ((st = full_path(r, out, err)) == VM_OK) {
         out->verified = 1;
+        st = count_crossings(r, out, err);
+    }
     return st;
 }
 

@@ -10,7 +10,7 @@
 enum {
     COL_START, COL_PARAMS, COL_MASK, COL_COST, COL_NMAJOR, COL_OBJECTIVE, COL_ERROR, COL_SLOPE,
     COL_INTERCEPT, COL_R, COL_CONVERGED, COL_CACHED, COL_WALL, COL_ELAPSED, COL_GRAD,
-    COL_GRADNORM, COL_VERIFIED, COL_BRANCH,
+    COL_GRADNORM, COL_VERIFIED, COL_BRANCH, COL_SELFX,
     COL_EVAL, /* last: its length counts the complete rows */
     N_COLS
 };
@@ -18,7 +18,7 @@ enum {
 static const char *const col_names[N_COLS] = {
     "start", "params", "mask",  "cost",   "n_major", "objective", "error", "slope",
     "intercept", "r",  "converged", "cached", "wall", "elapsed", "gradient", "gradient_norm",
-    "verified", "branch_jump", "eval"};
+    "verified", "branch_jump", "self_intersections", "eval"};
 
 struct vm_trial_log {
     hid_t group, file;
@@ -33,6 +33,7 @@ static hid_t col_type(int c)
     case COL_START:
     case COL_EVAL:
     case COL_NMAJOR:
+    case COL_SELFX:
         return H5T_NATIVE_INT32;
     case COL_MASK:
     case COL_CONVERGED:
@@ -180,7 +181,8 @@ fail:
 vm_status vm_trial_log_append(vm_trial_log *L, const vm_trial *tr, vm_error *err)
 {
     const vm_eval_result *r = tr->res;
-    const int32_t start = tr->start, eval = tr->eval, n_major = r->n_major;
+    const int32_t start = tr->start, eval = tr->eval, n_major = r->n_major,
+                  selfx = r->self_intersections;
     const unsigned char conv = (unsigned char)r->converged, cached = (unsigned char)r->cached;
     const unsigned char verified = (unsigned char)r->verified,
                         branch = (unsigned char)r->branch_jump;
@@ -194,7 +196,7 @@ vm_status vm_trial_log_append(vm_trial_log *L, const vm_trial *tr, vm_error *err
     }
     const void *row[N_COLS] = {
         [COL_GRAD] = tr->grad ? tr->grad : L->nan_row, [COL_GRADNORM] = &r->grad_norm,
-        [COL_VERIFIED] = &verified,   [COL_BRANCH] = &branch,
+        [COL_VERIFIED] = &verified,   [COL_BRANCH] = &branch,     [COL_SELFX] = &selfx,
         [COL_START] = &start,         [COL_PARAMS] = tr->x,       [COL_MASK] = tr->mask,
         [COL_COST] = &r->cost,        [COL_NMAJOR] = &n_major,    [COL_OBJECTIVE] = &r->objective,
         [COL_ERROR] = r->error,       [COL_SLOPE] = r->slope,     [COL_INTERCEPT] = r->intercept,
@@ -263,7 +265,7 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
     const hid_t g = L->group;
     void *start = NULL, *eval = NULL, *x = NULL, *cost = NULL, *nmaj = NULL, *obj = NULL,
          *e = NULL, *sl = NULL, *ic = NULL, *r = NULL, *conv = NULL, *wall = NULL,
-         *grad = NULL, *gnorm = NULL, *ver = NULL, *br = NULL;
+         *grad = NULL, *gnorm = NULL, *ver = NULL, *br = NULL, *sx = NULL;
     if ((st = read_col(g, "start", H5T_NATIVE_INT, n, 0, sizeof(int), &start, err)) ||
         (st = read_col(g, "eval", H5T_NATIVE_INT, n, 0, sizeof(int), &eval, err)) ||
         (st = read_col(g, "params", H5T_NATIVE_DOUBLE, n, (size_t)dim, sizeof(double), &x,
@@ -282,7 +284,8 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
         (st = read_col(g, "gradient_norm", H5T_NATIVE_DOUBLE, n, 0, sizeof(double), &gnorm,
                        err)) ||
         (st = read_col(g, "verified", H5T_NATIVE_UCHAR, n, 0, 1, &ver, err)) ||
-        (st = read_col(g, "branch_jump", H5T_NATIVE_UCHAR, n, 0, 1, &br, err)))
+        (st = read_col(g, "branch_jump", H5T_NATIVE_UCHAR, n, 0, 1, &br, err)) ||
+        (st = read_col(g, "self_intersections", H5T_NATIVE_INT, n, 0, sizeof(int), &sx, err)))
         goto done;
     vm_eval_result *res = calloc(n ? n : 1, sizeof *res);
     if (!res) {
@@ -299,6 +302,7 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
         q->grad_norm = ((double *)gnorm)[j];
         q->verified = ((unsigned char *)ver)[j];
         q->branch_jump = ((unsigned char *)br)[j];
+        q->self_intersections = ((int *)sx)[j];
         for (size_t t = 0; t < VM_TARGET_MAX_TIMES; t++) {
             const int in = t < T;
             q->error[t] = in ? ((double *)e)[j * T + t] : NAN;
@@ -331,6 +335,7 @@ done:
     free(gnorm);
     free(ver);
     free(br);
+    free(sx);
     vm_trial_log_close(L);
     return st;
 }

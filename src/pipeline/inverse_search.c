@@ -382,6 +382,7 @@ static void evaluate(thread_state *ts, vm_eval_result *res, int want_grad)
     const double t0 = vm_clock_seconds();
     memset(res, 0, sizeof *res);
     res->grad_norm = NAN;
+    res->self_intersections = -1;
     vm_design *d = NULL;
     vm_error e;
     vm_error_clear(&e);
@@ -396,6 +397,7 @@ static void evaluate(thread_state *ts, vm_eval_result *res, int want_grad)
             res->converged = fo.converged;
             res->verified = fo.verified;
             res->branch_jump = fo.branch_jump;
+            res->self_intersections = fo.self_intersections;
         }
         if (st >= 0 && sh->params->penalty > 0 && isfinite(res->objective))
             res->objective += sh->params->penalty * penalty(sh, ts->x_full, NULL);
