@@ -271,7 +271,8 @@ assert np.array_equal(r['/design/resistance'][:], R), 'the rerun read other resi
 # Self-intersections are counted per trial; the best one's count is the rerun's at t = 10.
 sx = t['self_intersections'][:]
 assert np.all(sx[ok] >= 0), 'a successful trial without a self-intersection count'
-b_row = int(np.argmin(np.where(ok, t['objective'][:], np.inf)))
+b_row = int(np.argmin(np.where(ok & (v == 1), t['objective'][:], np.inf)))
+assert abs(t['objective'][b_row] - best) <= 1e-12 * best, 'the best is the best verified trial'
 assert sx[b_row] == r['/shape/self_intersections'][row[0]], 'count %d, rerun %d' % (sx[b_row], r['/shape/self_intersections'][row[0]])
 print('first %.4g, best %.4g, rerun %.4g, %d crossings' % (first, best, e, sx[b_row]))
 EOF

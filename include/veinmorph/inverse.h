@@ -364,7 +364,10 @@ typedef struct vm_search_summary {
     int nlopt_result[64];  /* per start (first 64) */
 } vm_search_summary;
 
-/* Runs the multistart search on `space` against `target` with `model`. Start s begins at a
+/* Runs the multistart search on `space` against `target` with `model`. A start's best is its
+ * best verified evaluation (vm_forward_out.verified: K from the full path); when the
+ * algorithm ends on a continuation evaluation, its answer is evaluated once more on the full
+ * path (logged as a trial). Start s begins at a
  * point drawn from (seed, s) alone, uniform in the bounds, so results do not depend on the
  * thread count. A forward evaluation that fails counts as +inf (and n_failed) rather than
  * stopping the search. Returns VM_OK, VM_WARN_STOPPED when stopped early (the summary

@@ -143,6 +143,8 @@ static vm_status mock_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
     }
     out->converged = 1;
     out->n_solves = 0;
+    out->verified = 1; /* exact: no continuation */
+    out->branch_jump = 0;
     out->self_intersections = -1; /* the mock has no shapes */
     return VM_OK;
 }

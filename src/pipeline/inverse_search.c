@@ -273,6 +273,7 @@ typedef struct thread_state {
     int replay_ok;
     double *x_full;               /* dim */
     double best_obj, *best_x;     /* dim */
+    int last_verified;            /* the last evaluation followed the full path */
     vm_eval_result best_res;
     long n_evals, n_forward, n_hits, n_replayed, n_failed;
     double forward_wall;
@@ -479,7 +480,11 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
         for (unsigned j = 0; j < n; j++)
             grad[j] = ts->grad_full[sh->free_index[j]];
     ts->n_evals++;
-    if (res.objective < ts->best_obj) {
+    /* The best of a start is the best verified evaluation (K from the full path, as a run of
+     * the layout gives it): a continuation evaluation guides the algorithm but is never the
+     * answer. */
+    ts->last_verified = res.verified;
+    if (res.verified && res.objective < ts->best_obj) {
         ts->best_obj = res.objective;
         memcpy(ts->best_x, ts->x_full, sizeof(double) * (size_t)sh->dim);
         ts->best_res = res;
@@ -564,6 +569,15 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
      * nlopt_set_maxtime, so that all starts stop together. */
     double f = 0.0;
     *nlopt_code = (int)nlopt_optimize(ts->opt, xf, &f);
+    /* The algorithm's answer, when its last evaluation was a continuation one, once more on
+     * the full path (a reset forgets the continuation state), so it can be the start's best. */
+    if (!ts->last_verified && sh->model->reset && !ts->stopped && !sh->abort_all) {
+        sh->model->reset(ts->model_work);
+        double *g = sh->gradient ? malloc(sizeof(double) * n) : NULL;
+        if (!sh->gradient || g)
+            objective(n, xf, g, ts);
+        free(g);
+    }
     nlopt_destroy(ts->opt);
     ts->opt = NULL;
 done:
