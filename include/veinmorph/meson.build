@@ -9,6 +9,7 @@ public_headers = files(
   'mesh.h',
   'run.h',
   'scene.h',
+  'selfcheck.h',
   'shape.h',
   'spice.h',
   'status.h',

@@ -41,7 +41,9 @@ typedef struct vm_sweep_hooks {
  * that fails at run time is recorded in /summary (status, message) and the others go on;
  * the sweep then returns that failure and the file's `complete` stays 0. A case that
  * finishes gets attribute `sweep_summary` on its group (n_outputs, n_shapes, n_converged,
- * tau, peak_r, peak_r_time, peak_slope, peak_intercept, max_abs_K, max_extent, wall_total)
+ * tau, peak_r, peak_r_time, peak_slope, peak_intercept, max_abs_K, max_extent,
+ * n_self_intersecting, self_intersection_t_first, self_intersection_t_last, min_gap,
+ * wall_total)
  * and the file is flushed, for vm_sweep_resume. */
 VM_API vm_status vm_sweep_run(const vm_sweep *sweep, const char *const *overrides,
                               int n_overrides, const char *out_path, int threads,

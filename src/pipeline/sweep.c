@@ -24,13 +24,15 @@ typedef struct case_result {
 
 /* What /summary needs of a case, kept on its group as attribute `sweep_summary` once the
  * case has finished, so that --resume can rebuild /summary after the sweep was killed. */
-#define SWEEP_SUMMARY_N 11
+#define SWEEP_SUMMARY_N 15
 static void summary_pack(const vm_run_summary *s, double v[SWEEP_SUMMARY_N])
 {
+    /* wall_total last: a resumed case's figures equal an uninterrupted one's but for it. */
     const double x[SWEEP_SUMMARY_N] = {
         s->n_outputs,   s->n_shapes,       s->n_converged, s->tau,       s->peak_r,
         s->peak_r_time, s->peak_slope,     s->peak_intercept, s->max_abs_K, s->max_extent,
-        s->wall_total};
+        s->n_self_intersecting, s->self_intersection_t_first, s->self_intersection_t_last,
+        s->min_gap,     s->wall_total};
     memcpy(v, x, sizeof x);
 }
 
@@ -48,7 +50,11 @@ static void summary_unpack(const double v[SWEEP_SUMMARY_N], vm_run_summary *s)
     s->peak_intercept = v[7];
     s->max_abs_K = v[8];
     s->max_extent = v[9];
-    s->wall_total = v[10];
+    s->n_self_intersecting = (int)v[10];
+    s->self_intersection_t_first = v[11];
+    s->self_intersection_t_last = v[12];
+    s->min_gap = v[13];
+    s->wall_total = v[14];
 }
 
 /* Inside the HDF5 critical section. */
