@@ -814,9 +814,31 @@ static void test_config(void)
               c->scene_file);
     }
     vm_inverse_config_destroy(c);
+    /* The edges space's keys; its default algorithm is LD_MMA, a given one wins. */
+    c = NULL;
+    CHECK(load_text("[search]\nspace = edges\ncontinuation = true\nverify_every = 4\n"
+                    "perturbation = 0.3\nstart = scene\nlevels = two\n",
+                    &c, &err) == VM_OK,
+          "%s", err.message);
+    if (c)
+        CHECK(c->space.kind == VM_SPACE_EDGES && !strcmp(c->search.algorithm, "LD_MMA") &&
+                  c->continuation == 1 && c->verify_every == 4 &&
+                  c->search.perturbation == 0.3 && c->start_from_scene && c->two_levels,
+              "edges keys (algorithm %s)", c->search.algorithm);
+    vm_inverse_config_destroy(c);
+    c = NULL;
+    CHECK(load_text("[search]\nspace = edges\nalgorithm = LD_LBFGS\n", &c, &err) == VM_OK &&
+              c && !strcmp(c->search.algorithm, "LD_LBFGS"),
+          "a given algorithm wins: %s", c ? c->search.algorithm : err.message);
+    vm_inverse_config_destroy(c);
     struct {
         const char *text, *needle;
     } bad[] = {
+        {"[search]\ncontinuation = maybe\n", "expected true or false"},
+        {"[search]\nverify_every = 0\n", "verify_every >= 1"},
+        {"[search]\nperturbation = 2\n", "[0, 1]"},
+        {"[search]\nstart = middle\n", "unknown start"},
+        {"[search]\nlevels = 3\n", "unknown levels"},
         {"[search]\nalgorithm = LN_FOO\n", ":2: [search] algorithm = LN_FOO"},
         {"[search]\nalgorithm = LN_FOO\n", "LN_SBPLX"},
         {"[bounds]\nlength = 5 3\n", "empty range"},

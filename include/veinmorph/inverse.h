@@ -412,7 +412,8 @@ typedef struct vm_inverse_bound {
  *             periods = 1.5, file = PATH, dataset = /shape/gaussian_curvature,
  *             times = 25 (list), weights = 1 (list, one per time; default all 1)
  *   [search]  space = family|segments|edges, family = fork|leaf|loop, segments = 4,
- *             connect = path|none, algorithm = LN_SBPLX, max_evals = 200 (per start),
+ *             connect = path|none, algorithm = LN_SBPLX (LD_MMA for the edges space),
+ *             max_evals = 200 (per start),
  *             max_time = 0 (seconds, whole search; 0 = none), starts = 4, seed = 1,
  *             cache = 4096, xtol_rel = 1e-4, initial_step = 0.25,
  *             warm_every = 1 (shape solves every warm_every output times on the way to the

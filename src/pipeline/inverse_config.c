@@ -33,6 +33,7 @@ typedef struct reader {
     char seen[64][48];   /* section.key given in this file, to refuse duplicates */
     int n_seen;
     int from_set;
+    int algorithm_given; /* [search] algorithm was set (else the space's default) */
 } reader;
 
 static int in_list(const char *const *list, const char *s)
@@ -276,6 +277,7 @@ static vm_status entry(reader *r, const char *section, const char *key, const ch
             return bad(r, VM_ERR_INVALID, section, key, value,
                        "unknown value (allowed: path, none)");
     } else if (!strcmp(key, "algorithm")) {
+        r->algorithm_given = 1;
         if (strlen(value) >= sizeof sp->algorithm)
             return bad(r, VM_ERR_INVALID, section, key, value, "name too long");
         snprintf(sp->algorithm, sizeof sp->algorithm, "%s", value);
@@ -423,6 +425,10 @@ vm_status vm_inverse_config_load(const char *path, const char *const *overrides,
         if ((st = entry(&r, section, key, eq + 1)) != VM_OK)
             goto fail;
     }
+    /* The edges space is searched with gradients by default: LD_MMA reached the lowest
+     * full-path error of the four gradient algorithms in docs/inverse.md's measurements. */
+    if (c->space.kind == VM_SPACE_EDGES && !r.algorithm_given)
+        snprintf(c->search.algorithm, sizeof c->search.algorithm, "LD_MMA");
     /* Cross-key rules. */
     if (c->n_weights && c->n_weights != c->n_times) {
         st = vm_error_set(err, VM_ERR_INVALID,
