@@ -60,7 +60,8 @@ typedef struct progress {
 static void on_trial(void *user, const vm_trial *t, long n_done)
 {
     progress *p = user;
-    if (t->res->objective < p->best)
+    /* As the search counts it: only a verified (full-path) evaluation can be the best. */
+    if (t->res->verified && t->res->objective < p->best)
         p->best = t->res->objective;
     if (p->quiet || (!p->tty && t->elapsed - p->last < 5.0))
         return;
