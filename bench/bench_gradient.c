@@ -11,7 +11,8 @@
  *                 objective, verified) for analysis/plot_error_time.py;
  *   --reach       the best error a short search reaches for the presets (bowl, saddle,
  *                 alternating) at five amplitudes 1e-4 .. 1e-2, at t = 10 and 25
- *                 (--seconds S per row, default 60).
+ *                 (--seconds S per row, default 60; --reach-t10: t = 10 only);
+ *   --from-fork-c the edges searches start at fork_c's layout instead of the uniform one.
  * usage: bench_gradient [--timing] [--recovery] [--reach] [--seconds S] [--threads T]
  *                       [--algorithms A,B,...] [--mesh M H]  (no mode: --timing) */
 #include <math.h>
@@ -230,6 +231,7 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
 
 /* One search from the uniform network; prints a table row. */
 static FILE *csv_out;
+static const double *start_x; /* edges rows: the first start (NULL: the uniform network) */
 
 /* One search; prints a table row. kind: the edges space (continuation on, start 0 the
  * uniform network) or a mask space (fork family or 4 segments, full paths, uniform random
@@ -261,6 +263,8 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
     p.max_time = seconds;
     p.n_threads = threads;
     p.xtol_rel = 0;
+    if (kind == VM_SPACE_EDGES)
+        p.start_x = start_x;
     progress pr = {.first_hit_t = -1,
                    .csv = csv_out,
                    .label = label,
@@ -289,7 +293,7 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
 int main(int argc, char **argv)
 {
     int do_timing = 0, do_recovery = 0, do_reach = 0, threads = 2, midline = 37, half = 16;
-    int with_masks = 0, two_targets = 0, reach_times = 2;
+    int with_masks = 0, two_targets = 0, reach_times = 2, from_fork_c = 0;
     double seconds = -1;
     const char *algs = "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP";
     for (int a = 1; a < argc; a++) {
@@ -311,6 +315,8 @@ int main(int argc, char **argv)
             two_targets = 1;
         else if (!strcmp(argv[a], "--reach-t10"))
             reach_times = 1;
+        else if (!strcmp(argv[a], "--from-fork-c"))
+            from_fork_c = 1;
         else if (!strcmp(argv[a], "--csv") && a + 1 < argc) {
             csv_out = fopen(argv[++a], "w");
             if (!csv_out) {
@@ -324,7 +330,7 @@ int main(int argc, char **argv)
             half = atoi(argv[++a]);
         } else {
             fprintf(stderr, "usage: bench_gradient [--timing] [--recovery [--masks] [--fork-b]] "
-                            "[--reach [--reach-t10]] [--seconds S] [--threads T] "
+                            "[--reach [--reach-t10]] [--from-fork-c] [--seconds S] [--threads T] "
                             "[--algorithms A,B] [--mesh M H] [--csv FILE]\n");
             return 2;
         }
@@ -349,6 +355,27 @@ int main(int argc, char **argv)
     if (vm_design_from_mask(m, mask, 0.2, 1000, &d, &err) != VM_OK)
         die("design", &err);
     vm_target *t = target_of(m, &fc, d, 10);
+    /* --from-fork-c: the edges searches start at fork_c's layout (spine, rows 0 +-8 +-16) on
+     * the corners of the box, a sheet that buckles, instead of the near-flat uniform one. */
+    double *x_fork = NULL;
+    if (from_fork_c) {
+        vm_design_params fp;
+        vm_design_params_default(&fp);
+        fp.family = VM_FAMILY_FORK;
+        fp.spine = 1;
+        fp.n_rows = 0;
+        for (int k = 0; k <= m->half_rows; k += 8)
+            fp.rows[fp.n_rows++] = k;
+        vm_design *dfc = NULL;
+        if (vm_design_build(m, &fp, &dfc, &err) != VM_OK)
+            die("fork_c", &err);
+        const double half = 0.5 * log(1000.0);
+        x_fork = malloc(sizeof(double) * (size_t)m->n_edges);
+        for (int e = 0; e < m->n_edges; e++)
+            x_fork[e] = dfc->major[e] ? half : -half;
+        vm_design_destroy(dfc);
+        start_x = x_fork;
+    }
     if (do_timing)
         timing(m, &fc, t, mask);
     if (do_recovery) {
@@ -392,8 +419,9 @@ int main(int argc, char **argv)
     }
     if (do_reach) {
         printf("\nPresets: best error of an edges-space search (LD_MMA, continuation, %g s per "
-               "row, %d thread%s, %dx%d)\n",
-               seconds > 0 ? seconds : 60, threads, threads > 1 ? "s" : "", midline, half);
+               "row, %dx%d, start: %s)\n",
+               seconds > 0 ? seconds : 60, midline, half,
+               from_fork_c ? "fork_c's layout" : "the uniform network");
         printf("| target | space | algorithm | best | full path | evaluations | wall | first "
                "verified <= 5 %% |\n|---|---|---|---|---|---|---|---|\n");
         const vm_target_preset presets[3] = {VM_PRESET_BOWL, VM_PRESET_SADDLE,
@@ -416,6 +444,7 @@ int main(int argc, char **argv)
     }
     vm_target_destroy(t);
     vm_design_destroy(d);
+    free(x_fork);
     free(mask);
     vm_mesh_destroy(m);
     if (csv_out)
