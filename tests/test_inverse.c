@@ -678,6 +678,24 @@ static vm_status log_trial(void *user, const vm_trial *tr, vm_error *err)
     return vm_trial_log_append(user, tr, err);
 }
 
+/* The child's hook: log the trial, then tell the parent through a pipe (one byte per trial),
+ * so the parent kills it after a known number of trials, not after a time that a loaded
+ * machine may not honour. */
+typedef struct piped_log {
+    vm_trial_log *log;
+    int fd;
+} piped_log;
+
+static vm_status log_trial_piped(void *user, const vm_trial *tr, vm_error *err)
+{
+    piped_log *pl = user;
+    const vm_status st = vm_trial_log_append(pl->log, tr, err);
+    const char one = 1;
+    if (st == VM_OK && write(pl->fd, &one, 1) != 1)
+        return vm_error_set(err, VM_ERR_IO, "pipe to the test");
+    return st;
+}
+
 static void kill_search_params(vm_search_params *p)
 {
     vm_search_params_default(p);
@@ -710,8 +728,11 @@ static void test_kill_resume(const vm_mesh *m)
     CHECK(vm_search(space, target, &slow, &p, &hr, &sref, &err) == VM_OK, "%s", err.message);
 
     fflush(NULL);
+    int fds[2];
+    CHECK(pipe(fds) == 0, "pipe");
     const pid_t child = fork();
     if (child == 0) {
+        close(fds[0]);
         vm_h5_quiet();
         hid_t file;
         if (vm_h5_create(path, &file, NULL) != VM_OK)
@@ -719,14 +740,25 @@ static void test_kill_resume(const vm_mesh *m)
         vm_trial_log *L = NULL;
         if (vm_trial_log_open(file, file, D, m->n_edges, 1, 0, &L, NULL) != VM_OK)
             _exit(4);
-        vm_search_hooks h = {.trial = log_trial, .user = L};
+        piped_log pl = {L, fds[1]};
+        vm_search_hooks h = {.trial = log_trial_piped, .user = &pl};
         vm_search_summary s;
         vm_search(space, target, &slow, &p, &h, &s, NULL);
         _exit(5); /* finishing before the kill makes the test fail below */
     }
-    const struct timespec wait = {0, 250000000};
-    nanosleep(&wait, NULL);
+    close(fds[1]);
+    /* Kill it in the middle: after 40 logged trials (of 240), whatever the machine's load. */
+    int got = 0;
+    char buf[64];
+    while (got < 40) {
+        const ssize_t r = read(fds[0], buf, sizeof buf < (size_t)(40 - got) ? sizeof buf
+                                                                             : (size_t)(40 - got));
+        if (r <= 0)
+            break;
+        got += (int)r;
+    }
     kill(child, SIGKILL);
+    close(fds[0]);
     int status = 0;
     waitpid(child, &status, 0);
     CHECK(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL, "child was not killed (status %d)",
@@ -740,7 +772,8 @@ static void test_kill_resume(const vm_mesh *m)
         goto out;
     vm_replay rp;
     CHECK(vm_trial_log_read(file, D, 1, &rp, &err) == VM_OK, "%s", err.message);
-    CHECK(rp.n > 10 && rp.n < ref.n, "killed log holds %d of %d trials", rp.n, ref.n);
+    CHECK(rp.n >= 40 && rp.n < ref.n, "killed log holds %d of %d trials (40 were flushed)", rp.n,
+          ref.n);
     qsort(ref.t, (size_t)ref.n, sizeof(logged), cmp_logged);
     int agree = 1;
     for (int j = 0; j < rp.n; j++) {
