@@ -30,6 +30,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 FRONT_VIEW = (28.0, -62.0)
 SIDE_VIEW = (6.0, 0.0)
 W_CMAP = "viridis"
+K_CMAP = "RdBu_r"
 
 
 def canonical_shape(run, j):
@@ -93,23 +94,73 @@ def w_norm(run, idx, wlim):
     return mcolors.Normalize(0.0, 1.0), ext
 
 
+def k_norm(run, idx, klim=None, percentile=99.0):
+    """K on a diverging map centred on 0 with symmetric limits: -m .. m, m a percentile of
+    |K| over interior nodes at the drawn times (vr.k_limit) or klim."""
+    m, clipped = vr.k_limit(run, idx, klim, percentile)
+    return mcolors.Normalize(-m, m), "both" if clipped else "neither"
+
+
+def nice_length(span, fraction=0.3):
+    """A round length (1, 2 or 5 times a power of ten) no longer than fraction * span."""
+    target = max(fraction * span, 1e-300)
+    p = 10.0 ** np.floor(np.log10(target))
+    return max(m * p for m in (1.0, 2.0, 5.0) if m * p <= target * (1 + 1e-12))
+
+
+SCALE_COLOUR = "black"
+
+
+def draw_scale_bar(ax, limits, rho0, fontsize):
+    """A bar along the sheet's middle axis (y, the horizontal of the side view) at the
+    bottom of the shared box, labelled in multiples of rho0."""
+    (x0, x1), (y0, y1), (z0, z1) = limits
+    L = nice_length((y1 - y0) / rho0) * rho0
+    ya, yb = y0 + 0.05 * (y1 - y0), y0 + 0.05 * (y1 - y0) + L
+    x, z = x1, z0
+    ax.plot([x, x], [ya, yb], [z, z], color=SCALE_COLOUR, lw=2.5, solid_capstyle="butt",
+            zorder=20)
+    ax.text(x, 0.5 * (ya + yb), z - 0.04 * (y1 - y0), r"%g $\rho_0$" % (L / rho0),
+            ha="center", va="top", fontsize=fontsize, color=SCALE_COLOUR, zorder=20)
+    return L / rho0
+
+
+COLOR_FIELDS = ("w", "K")
+
+
 def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=SIDE_VIEW,
-                shade=True, panel=2.6):
+                shade=True, panel=2.6, color="w", klim=None, kpercentile=99.0, scale_bar=True):
+    """color "w": faces coloured by relative fluid w (0 .. 1 or wlim, viridis); "K": by
+    Gaussian curvature K on a diverging map centred on 0 with symmetric limits (klim, or
+    the kpercentile-th percentile of |K| over interior nodes at the drawn times)."""
+    if color not in COLOR_FIELDS:
+        raise vr.ResultError("--color must be w or K, not %r" % color)
     idx = [run.time_index(t, "shape/positions") for t in times]
+    if color == "K":
+        run._series("shape/gaussian_curvature")
+        idx = [run.time_index(t, "shape/gaussian_curvature") for t in times]
     shapes = [canonical_shape(run, j) for j in idx]
     limits = shared_limits(shapes)
-    norm, extend = w_norm(run, idx, wlim)
+    if color == "w":
+        norm, extend = w_norm(run, idx, wlim)
+        cmap, field, label = W_CMAP, run.relative_fluid, "relative fluid content w"
+    else:
+        norm, extend = k_norm(run, idx, klim, kpercentile)
+        cmap, field, label = K_CMAP, run.curvature, "Gaussian curvature K"
     n = len(idx)
     aspect = (limits[0][1] - limits[0][0]) / (limits[1][1] - limits[1][0])
-    # The side view of a long sheet is low: give its row less height than the front row.
-    # Margins in inches, so the colour bar and its label fit whatever the panel count.
-    figw, figh = panel * n + 1.3, panel * 1.55 / max(1.0, aspect / 1.3) + 0.8
+    # The side view of a long sheet is low: its row gets less height than the front row,
+    # but enough that the profile and the scale bar read.
+    figw = panel * n + 1.6
+    sz = vr.text_sizes(figw)
+    top = 0.2 + 2.6 * sz["title"] / 72.0
+    figh = panel * 1.8 / max(1.0, aspect / 1.3) + top + 0.1
     fig = plt.figure(figsize=(figw, figh))
-    right = 1 - 1.1 / figw
-    gs = fig.add_gridspec(2, n, height_ratios=[1, 0.6], left=0.25 / figw, right=right,
-                          top=1 - 0.65 / figh, bottom=0.03, wspace=0.02, hspace=0.0)
+    right = 1 - 1.45 / figw
+    gs = fig.add_gridspec(2, n, height_ratios=[1, 0.8], left=0.3 / figw, right=right,
+                          top=1 - top / figh, bottom=0.02, wspace=0.02, hspace=0.0)
     for c, (j, p) in enumerate(zip(idx, shapes)):
-        w = run.relative_fluid(j)
+        v = field(j)
         n_self = run.self_intersections(j)
         marked = None
         if n_self:
@@ -118,22 +169,29 @@ def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=S
                   "found); %d triangles marked %s" % (run.times[j], n_self, found, marked.sum(),
                                                       CROSSING_COLOUR), file=sys.stderr)
         # Seen along its long axis the box's projection is narrow: zoom the side view more.
-        for r, (view, zoom) in enumerate(((front, 1.3), (side, 1.8))):
+        for r, (view, zoom) in enumerate(((front, 1.3), (side, 2.0))):
             ax = fig.add_subplot(gs[r, c], projection="3d")
-            draw_shape(ax, run, p, w, norm, W_CMAP, limits, view, shade, zoom, marked)
+            draw_shape(ax, run, p, v, norm, cmap, limits, view, shade, zoom, marked)
+            if r == 1 and scale_bar:
+                draw_scale_bar(ax, limits, run.rho0, sz["tick"])
             if r == 0:
                 conv = run.converged(j)
                 ax.set_title("t = %g%s%s" % (run.times[j], "" if conv in (None, True)
                                              else " (not converged)",
                                              "\nSELF-INTERSECTING" if n_self else ""),
-                             fontsize=10, pad=0, color=CROSSING_COLOUR if n_self else "black")
-    fig.text(0.05 / figw, 0.62, "front", rotation=90, fontsize=9, va="center")
-    fig.text(0.05 / figw, 0.18, "side", rotation=90, fontsize=9, va="center")
-    cax = fig.add_axes([right + 0.2 / figw, 0.18, 0.14 / figw, 0.62])
-    sm = plt.cm.ScalarMappable(norm=norm, cmap=W_CMAP)
+                             fontsize=sz["title"], pad=0,
+                             color=CROSSING_COLOUR if n_self else "black")
+    fig.text(0.06 / figw, 0.65, "front", rotation=90, fontsize=sz["label"], va="center")
+    fig.text(0.06 / figw, 0.2, "side", rotation=90, fontsize=sz["label"], va="center")
+    cax = fig.add_axes([right + 0.2 / figw, 0.15, 0.16 / figw, 0.6])
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     cb = fig.colorbar(sm, cax=cax, extend=extend)
-    cb.set_label("relative fluid content w")
-    fig.suptitle("%s: shapes, %s" % (run.name, vr.tau_text(run)), fontsize=11)
+    if color == "K":
+        cb.formatter.set_powerlimits((-2, 3))
+        cb.update_ticks()
+    vr.style_colorbar(cb, sz, label)
+    fig.suptitle("%s: shapes coloured by %s, %s" % (run.name, color, vr.tau_text(run)),
+                 fontsize=sz["title"] * 1.1)
     out = vr.save(fig, prefix, dpi)
     plt.close(fig)
     return out
@@ -148,12 +206,27 @@ def main(argv=None):
     ap.add_argument("--side", type=float, nargs=2, default=SIDE_VIEW, metavar=("ELEV", "AZIM"),
                     help="side view angles in degrees (default %g %g)" % SIDE_VIEW)
     ap.add_argument("--no-shade", action="store_true", help="flat colours, no lighting")
+    ap.add_argument("--color", default="w", metavar="w|K",
+                    help="colour the faces by relative fluid w (default) or by Gaussian "
+                    "curvature K (diverging map centred on 0, symmetric limits)")
+    ap.add_argument("--klim", type=float, help="with --color K: the range is -KLIM .. KLIM "
+                    "(default: a percentile of |K| over interior nodes at the drawn times)")
+    ap.add_argument("--kpercentile", type=float, default=99.0,
+                    help="with --color K: percentile of |K| for the default range (default 99)")
+    ap.add_argument("--no-scale-bar", action="store_true",
+                    help="leave out the scale bar (in units of rho0) under the side views")
     a = ap.parse_args(argv)
+    if a.color not in COLOR_FIELDS:
+        vr.fail("--color must be w or K, not %r" % a.color)
+    if a.klim is not None and not a.klim > 0:
+        vr.fail("--klim must be > 0, not %g" % a.klim)
     try:
         run = vr.open_run(a.result, a.case)
         run.warn_if_partial()
         times = a.times or run.default_times("shape/positions")
-        for p in plot_shapes(run, times, a.prefix, a.dpi, a.wlim, a.front, a.side, not a.no_shade):
+        for p in plot_shapes(run, times, a.prefix, a.dpi, a.wlim, a.front, a.side, not a.no_shade,
+                             color=a.color, klim=a.klim, kpercentile=a.kpercentile,
+                             scale_bar=not a.no_scale_bar):
             print(p)
     except vr.ResultError as e:
         vr.fail(str(e))

@@ -101,6 +101,16 @@ class Run:
         self.flow_attrs = dict((k, _attr(g["flow"], k)) for k in g["flow"].attrs) \
             if "flow" in g else {}
         self.tau = self.flow_attrs.get("tau")
+        # Lengths of /shape/positions are in the unit rho0 is given in; the scene's rho0
+        # (root attribute mechanics.rho0, default 1) turns them into multiples of rho0.
+        rho0 = _attr(g, "mechanics.rho0", None)
+        if rho0 is None and group:
+            rho0 = _attr(f, "mechanics.rho0", None)
+        try:
+            rho0 = float(rho0)
+        except (TypeError, ValueError):
+            rho0 = 1.0
+        self.rho0 = rho0 if np.isfinite(rho0) and rho0 > 0 else 1.0
 
     # -- what is there ------------------------------------------------------------------
     def has(self, name):
@@ -329,6 +339,18 @@ def crossing_faces(pos, edges, faces, tol=1e-12):
     return marked, count
 
 
+def k_limit(run, idx, klim=None, percentile=99.0):
+    """Colour limit of K (the range is -limit .. limit) and whether some values lie
+    beyond it.  The default is a high percentile of |K| over interior nodes at outputs
+    idx, not the maximum: angle deficits spike at a few nodes (vein junctions, creases)
+    and would wash out the rest of the map."""
+    absK = np.concatenate([np.abs(run.curvature(j)[run.interior]) for j in idx])
+    m = klim if klim else float(np.percentile(absK, percentile)) if absK.size else 0.0
+    if not m > 0:
+        m = float(absK.max()) if absK.size and absK.max() > 0 else 1.0
+    return m, bool(absK.size and absK.max() > m)
+
+
 def fit_line(w, K):
     """Least-squares K = slope w + intercept and Pearson r (NaN when either is constant)."""
     w = np.asarray(w, float)
@@ -399,6 +421,23 @@ def w_extend(values, lo=0.0, hi=1.0):
     above = any(float(np.max(v)) > hi + 1e-9 for v in values)
     return {(False, False): "neither", (True, False): "min", (False, True): "max",
             (True, True): "both"}[(below, above)]
+
+
+def text_sizes(fig_width):
+    """Font sizes in points for a figure fig_width inches wide, so that text stays
+    readable when the saved figure is viewed whole (shrunk to a page or a screen): at
+    least 1/80 of the figure's width for the smallest text (tick labels), never below 9
+    pt.  Returns dict(tick, label, title)."""
+    tick = max(9.0, fig_width * 72.0 / 80.0 * 1.05)
+    return dict(tick=tick, label=tick * 1.1, title=tick * 1.25)
+
+
+def style_colorbar(cb, sizes, label):
+    """Colour bar label and tick labels at the figure's text sizes."""
+    cb.set_label(label, fontsize=sizes["label"])
+    cb.ax.tick_params(labelsize=sizes["tick"])
+    cb.ax.yaxis.get_offset_text().set_fontsize(sizes["tick"])
+    cb.ax.xaxis.get_offset_text().set_fontsize(sizes["tick"])
 
 
 def tau_text(run):
