@@ -14,6 +14,7 @@ nodes, so every stored number is consistent with the others, as in a real run.
   make_synthetic_result.py OUT.h5 --sweep --cases fork_a leaf_b
   make_synthetic_result.py OUT.h5 --fold-through 10 11   shapes at t = 10, 11 pass through
                                                           themselves
+  make_synthetic_result.py OUT.h5 --flow-only            no /shape, no /regression
 
 The bowls, saddles and ripples are graphs z = f(x, y) and cannot cross themselves:
 /shape/self_intersections is 0 there. With --fold-through, the shape at those times is
@@ -207,7 +208,7 @@ def fold_through(flat_pos, lattice, j=2, s=0.5):
     return pos
 
 
-def write_case(g, mesh, name, t_end, reg_window, seed, fold_times=()):
+def write_case(g, mesh, name, t_end, reg_window, seed, fold_times=(), flow_only=False):
     rng = np.random.default_rng(seed)
     fam = name.split("_")[0]
     N = len(mesh["xy"])
@@ -277,6 +278,17 @@ def write_case(g, mesh, name, t_end, reg_window, seed, fold_times=()):
     fl.attrs["dt"] = 0.01
     fl.attrs["initial"] = "empty"
 
+    g.attrs["complete"] = np.int64(1)
+    g.attrs["version"] = "synthetic"
+    g.attrs["h"] = 2 * np.sqrt(2 * 0.093636)
+    g.attrs["design.file"] = "designs/%s.ini" % name
+    g.attrs["flow.t_end"] = float(t_end)
+    g.attrs["mechanics.rho0"] = 1.0
+    if flow_only:
+        # [mechanics] enabled = false: no /shape and no /regression.
+        g.attrs["mechanics.enabled"] = "false"
+        return dict(tau=tau, peak_r=np.nan, peak_r_time=np.nan)
+
     sh = g.create_group("shape")
     T = len(times)
     sh.create_dataset("positions", data=pos, dtype="<f8")
@@ -301,11 +313,6 @@ def write_case(g, mesh, name, t_end, reg_window, seed, fold_times=()):
     rg.create_dataset("intercept", data=fits[:, 1], dtype="<f8")
     rg.create_dataset("r", data=fits[:, 2], dtype="<f8")
 
-    g.attrs["complete"] = np.int64(1)
-    g.attrs["version"] = "synthetic"
-    g.attrs["h"] = 2 * np.sqrt(2 * 0.093636)
-    g.attrs["design.file"] = "designs/%s.ini" % name
-    g.attrs["flow.t_end"] = float(t_end)
     ok = np.isfinite(fits[:, 2])
     jp = int(np.argmax(np.where(ok, fits[:, 2], -np.inf)))
     return dict(tau=tau, peak_r=fits[jp, 2], peak_r_time=times[win][jp])
@@ -322,6 +329,9 @@ def main(argv=None):
     ap.add_argument("--half-rows", type=int, default=16, help="H (default 16)")
     ap.add_argument("--fold-through", type=float, nargs="+", default=(), metavar="T",
                     help="output times whose shape passes through itself (see above)")
+    ap.add_argument("--flow-only", action="store_true",
+                    help="a flow-only result ([mechanics] enabled = false): no /shape, no "
+                    "/regression")
     a = ap.parse_args(argv)
     cases = a.cases or (ALL_CASES if a.sweep else ["fork_c"])
     for c in cases:
@@ -333,12 +343,13 @@ def main(argv=None):
     window = (1.0, min(50.0, a.t_end))
     with h5py.File(a.out, "w") as f:
         if not a.sweep:
-            write_case(f, mesh, cases[0], a.t_end, window, seed=1, fold_times=a.fold_through)
+            write_case(f, mesh, cases[0], a.t_end, window, seed=1, fold_times=a.fold_through,
+                       flow_only=a.flow_only)
         else:
             rows = []
             for n, c in enumerate(cases):
                 s = write_case(f.create_group(c), mesh, c, a.t_end, window, seed=1 + n,
-                               fold_times=a.fold_through)
+                               fold_times=a.fold_through, flow_only=a.flow_only)
                 rows.append((c.encode(), c.split("_")[0].encode(), s["tau"], s["peak_r"],
                              s["peak_r_time"], 1))
             dt = np.dtype([("case", "S32"), ("family", "S16"), ("tau", "<f8"), ("peak_r", "<f8"),

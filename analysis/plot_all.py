@@ -83,7 +83,13 @@ def main(argv=None):
     for run in runs:
         run.warn_if_partial()
         if not run.has("shape/positions"):
-            failures.append("%s: no /shape/positions (flow-only run?)" % run.name)
+            # A flow-only run: the w maps are all there is to draw.
+            if run.has("flow/relative_fluid") and not run.has("shape"):
+                attempt("maps_" + run.name, plot_maps.plot_maps, run,
+                        a.times or run.default_times("flow/relative_fluid"),
+                        out("maps_" + run.name), a.dpi)
+            else:
+                failures.append("%s: no /shape/positions" % run.name)
             continue
         times = a.times or run.default_times("shape/positions")
         attempt("shapes_" + run.name, plot_shapes.plot_shapes, run, times,

@@ -4,9 +4,11 @@ Gaussian curvature K (bottom row) at chosen times, interpolated linearly over th
 triangles (tripcolor, gouraud shading).  K uses a diverging map centred at 0 with limits
 symmetric about it (the 99th percentile of |K| over interior nodes at the drawn times, or
 --klim; arrows on the colour bar when some values lie beyond);
-one colour bar per row, shared by its panels.  The source node is marked.
+one colour bar per row, shared by its panels, or with --per-time-limits a range and a
+colour bar per K panel.  The source node is marked.  A flow-only result (no /shape) gets
+the w row alone.
 
-  plot_maps.py RESULT.h5 OUT_PREFIX [--case loop_c] [--times 5 10 25 50]
+  plot_maps.py RESULT.h5 OUT_PREFIX [--case loop_c] [--times 5 10 25 50] [--per-time-limits]
 writes OUT_PREFIX.png and OUT_PREFIX.pdf.
 """
 import os
@@ -19,20 +21,13 @@ vr.use_agg()
 import numpy as np  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import matplotlib.tri as mtri  # noqa: E402
+import matplotlib.ticker as mticker  # noqa: E402
 
 W_CMAP = "viridis"
 K_CMAP = "RdBu_r"
 
 
-def k_limit(run, idx, klim=None, percentile=99.0):
-    """Colour limit of K and whether some values lie beyond it.  The default is a high
-    percentile of |K| over interior nodes, not the maximum: angle deficits spike at a few
-    nodes (vein junctions, creases) and would wash out the rest of the map."""
-    absK = np.concatenate([np.abs(run.curvature(j)[run.interior]) for j in idx])
-    m = klim if klim else float(np.percentile(absK, percentile)) if absK.size else 0.0
-    if not m > 0:
-        m = float(absK.max()) if absK.size and absK.max() > 0 else 1.0
-    return m, bool(absK.size and absK.max() > m)
+k_limit = vr.k_limit
 
 
 def draw_map(ax, tri, values, run, cmap, vmin, vmax):
@@ -44,33 +39,68 @@ def draw_map(ax, tri, values, run, cmap, vmin, vmax):
     return pc
 
 
-def plot_maps(run, times, prefix, dpi=120, klim=None, percentile=99.0, panel=2.6):
-    idx = [run.time_index(t, "shape/gaussian_curvature") for t in times]
+def plot_maps(run, times, prefix, dpi=120, klim=None, percentile=99.0, panel=2.6,
+              per_time=False):
+    """w (top row) and K (bottom row) at the given times; a flow-only result (no
+    /shape/gaussian_curvature) gets the w row alone.  With per_time, each K panel has its
+    own symmetric limits (the percentile over that time's interior nodes) and its own
+    colour bar, so that the small K of late or early times is visible; otherwise one
+    range and one colour bar serve the whole row."""
+    has_k = run.has("shape/gaussian_curvature")
+    idx = [run.time_index(t, "shape/gaussian_curvature" if has_k else "flow/relative_fluid")
+           for t in times]
     tri = mtri.Triangulation(run.xy[:, 0], run.xy[:, 1], run.faces)
-    kmax, clipped = k_limit(run, idx, klim, percentile)
     n = len(idx)
+    rows = 2 if has_k else 1
     ext = np.ptp(run.xy, axis=0)
     h = panel * ext[1] / ext[0]
-    fig, axes = plt.subplots(2, n, figsize=(panel * n + 1.2, 2 * h + 0.9), squeeze=False,
-                             gridspec_kw=dict(left=0.06, right=0.88, top=0.86, bottom=0.03,
-                                              wspace=0.05, hspace=0.12))
+    figw = panel * n + 1.6
+    sz = vr.text_sizes(figw)
+    top_in = 0.25 + 2.6 * sz["title"] / 72.0
+    # Per-time colour bars sit under their K panels: room for the bar and its ticks.
+    bottom_in = 0.1 + (0.25 + 3.2 * sz["tick"] / 72.0 if has_k and per_time else 0.0)
+    gap_in = 0.15 + 1.6 * sz["title"] / 72.0
+    figh = rows * h + (rows - 1) * gap_in + top_in + bottom_in
+    fig, axes = plt.subplots(rows, n, figsize=(figw, figh), squeeze=False,
+                             gridspec_kw=dict(left=0.45 / figw, right=1 - 1.35 / figw,
+                                              top=1 - top_in / figh, bottom=bottom_in / figh,
+                                              wspace=0.05, hspace=gap_in / h))
+    if has_k:
+        kmax, clipped = k_limit(run, idx, klim, percentile)
     for c, j in enumerate(idx):
         pw = draw_map(axes[0, c], tri, run.relative_fluid(j), run, W_CMAP, 0.0, 1.0)
+        axes[0, c].set_title("t = %g" % run.times[j], fontsize=sz["title"])
+        if not has_k:
+            continue
+        if per_time:
+            kmax, clipped = k_limit(run, [j], klim, percentile)
         pk = draw_map(axes[1, c], tri, run.curvature(j), run, K_CMAP, -kmax, kmax)
-        axes[0, c].set_title("t = %g" % run.times[j], fontsize=10)
-    for r, label in enumerate(("w", "K")):
-        axes[r, 0].text(-0.08, 0.5, label, transform=axes[r, 0].transAxes, fontsize=12,
-                        ha="right", va="center")
+        if per_time:
+            cb = fig.colorbar(pk, ax=axes[1, c], orientation="horizontal", fraction=0.08,
+                              pad=0.04, aspect=12, extend="both" if clipped else "neither")
+            cb.formatter.set_powerlimits((-2, 2))
+            cb.locator = mticker.MaxNLocator(3, symmetric=True)
+            cb.update_ticks()
+            vr.style_colorbar(cb, sz, "")
+    for r, label in enumerate(("w", "K")[:rows]):
+        axes[r, 0].text(-0.04, 0.5, label, transform=axes[r, 0].transAxes,
+                        fontsize=sz["title"] * 1.1, ha="right", va="center")
     cb = fig.colorbar(pw, ax=list(axes[0]), fraction=0.03, pad=0.02,
                       extend=vr.w_extend([run.relative_fluid(j) for j in idx]))
-    cb.set_label("relative fluid content w", fontsize=9)
-    cb = fig.colorbar(pk, ax=list(axes[1]), fraction=0.03, pad=0.02, extend="both" if clipped
-                      else "neither")
-    cb.set_label("Gaussian curvature K", fontsize=9)
-    cb.formatter.set_powerlimits((-2, 3))
-    cb.update_ticks()
-    fig.suptitle("%s: fluid and curvature on the flat sheet, %s" % (run.name, vr.tau_text(run)),
-                 fontsize=11)
+    vr.style_colorbar(cb, sz, "relative fluid content w")
+    if has_k and not per_time:
+        cb = fig.colorbar(pk, ax=list(axes[1]), fraction=0.03, pad=0.02, extend="both" if clipped
+                          else "neither")
+        cb.formatter.set_powerlimits((-2, 3))
+        cb.update_ticks()
+        vr.style_colorbar(cb, sz, "Gaussian curvature K")
+    elif has_k:
+        box = axes[1, -1].get_position()
+        fig.text(1 - 0.75 / figw, box.y0 + 0.5 * box.height, "Gaussian curvature K\n(range per time)",
+                 fontsize=sz["label"], rotation=90, ha="center", va="center")
+    what = "fluid and curvature" if has_k else "fluid (flow-only result: no shapes)"
+    fig.suptitle("%s: %s on the flat sheet, %s" % (run.name, what, vr.tau_text(run)),
+                 fontsize=sz["title"] * 1.1)
     out = vr.save(fig, prefix, dpi)
     plt.close(fig)
     return out
@@ -82,12 +112,24 @@ def main(argv=None):
                     "(default: a percentile of |K| over interior nodes at the drawn times)")
     ap.add_argument("--kpercentile", type=float, default=99.0,
                     help="percentile of |K| for the default K range (default 99; 100 = max)")
+    ap.add_argument("--per-time-limits", action="store_true",
+                    help="each K panel gets its own symmetric range (the percentile over that "
+                    "time) and its own colour bar, so small K at early or late times shows")
     a = ap.parse_args(argv)
+    if a.klim is not None and a.per_time_limits:
+        vr.fail("--klim and --per-time-limits exclude each other (one range, or one per time)")
+    if a.klim is not None and not a.klim > 0:
+        vr.fail("--klim must be > 0, not %g" % a.klim)
+    if not 0 < a.kpercentile <= 100:
+        vr.fail("--kpercentile must lie in (0, 100], not %g" % a.kpercentile)
     try:
         run = vr.open_run(a.result, a.case)
         run.warn_if_partial()
-        times = a.times or run.default_times("shape/gaussian_curvature")
-        for p in plot_maps(run, times, a.prefix, a.dpi, a.klim, a.kpercentile):
+        times = a.times or run.default_times("shape/gaussian_curvature"
+                                             if run.has("shape/gaussian_curvature")
+                                             else "flow/relative_fluid")
+        for p in plot_maps(run, times, a.prefix, a.dpi, a.klim, a.kpercentile,
+                           per_time=a.per_time_limits):
             print(p)
     except vr.ResultError as e:
         vr.fail(str(e))

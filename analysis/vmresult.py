@@ -426,9 +426,9 @@ def w_extend(values, lo=0.0, hi=1.0):
 def text_sizes(fig_width):
     """Font sizes in points for a figure fig_width inches wide, so that text stays
     readable when the saved figure is viewed whole (shrunk to a page or a screen): at
-    least 1/80 of the figure's width for the smallest text (tick labels), never below 9
+    least 1/80 of the figure's width for the smallest text (tick labels), never below 10
     pt.  Returns dict(tick, label, title)."""
-    tick = max(9.0, fig_width * 72.0 / 80.0 * 1.05)
+    tick = max(10.0, fig_width * 72.0 / 80.0 * 1.05)
     return dict(tick=tick, label=tick * 1.1, title=tick * 1.25)
 
 
