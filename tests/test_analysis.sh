@@ -3,7 +3,10 @@
 # small sweep file with the result layout, run every script on them, and check that each
 # PNG exists and is not trivial (> 10 kB), that plot_correlation's own fit of the plotted
 # points matches the stored /regression (and that a tampered fit is caught), that --help
-# works, and that a bad case name fails with a message. Skips (exit 77) when
+# works, and that a bad case name fails with a message. The scientist's options: shapes
+# coloured by K (diverging, symmetric), the scale bar in rho0, per-time K limits (against
+# percentiles computed here), a flow-only file's w maps, text of at least 1/80 of the
+# figure's width, and bad options refused in one line. Skips (exit 77) when
 # /usr/bin/python3 lacks numpy, h5py or matplotlib. Given the veinmorph program, also
 # writes the XDMF index of the synthetic files and reads it back independently
 # (analysis/check_xdmf.py) against the HDF5 data.
@@ -83,6 +86,152 @@ n0=$(red_pixels "$work/shapes.png")
     bad "red crossing markers: $nf red pixels on the folded figure, $n0 on the plain one"
 run "$py" "$an/plot_maps.py" "$work/sweep.h5" "$work/maps" --case loop_c --times 5 25
 png "$work/maps.png"
+
+# Pixel counts in a PNG: "red" (r above g and b by 0.3: RdBu's positive half; viridis,
+# the shading and the black text have none), "blue" (b above r by 0.3 and g by 0.15),
+# "dark" (all three below 0.1: the scale bar and text), within the fraction box
+# x0 x1 y0 y1 of the image (y from the top).
+pixels() {
+    "$py" - "$@" <<'EOF2'
+import sys
+import matplotlib.image as mpimg
+f, kind = sys.argv[1], sys.argv[2]
+x0, x1, y0, y1 = (float(v) for v in sys.argv[3:7])
+im = mpimg.imread(f)[..., :3]
+H, W = im.shape[:2]
+im = im[int(y0 * H):int(y1 * H), int(x0 * W):int(x1 * W)]
+r, g, b = im[..., 0], im[..., 1], im[..., 2]
+m = {"red": (r > g + 0.3) & (r > b + 0.3), "blue": (b > r + 0.3) & (b > g + 0.15),
+     "dark": (r < 0.1) & (g < 0.1) & (b < 0.1)}[kind]
+print(int(m.sum()))
+EOF2
+}
+# One line on stderr and a non-zero exit for a refused option.
+refused() {
+    local want=$1
+    shift
+    "$@" >"$work/out" 2>"$work/err"
+    local rc=$?
+    if [ $rc -ne 0 ] && [ "$(wc -l <"$work/err")" -eq 1 ] && grep -q -- "$want" "$work/err"; then
+        ok
+    else
+        bad "refused option: $* (exit $rc, wanted one line with '$want')"; cat "$work/err" >&2
+    fi
+}
+
+# plot_shapes --color K: faces on a diverging map (red and blue on the panels, left of the
+# colour bar); the w figure has no red there.  A bad --color is refused in one line.
+run "$py" "$an/plot_shapes.py" "$work/run.h5" "$work/shapesK" --times 5 20 --color K
+png "$work/shapesK.png"
+kr=$(pixels "$work/shapesK.png" red 0 0.78 0.15 1)
+kb=$(pixels "$work/shapesK.png" blue 0 0.78 0.15 1)
+wr=$(pixels "$work/shapes.png" red 0 0.78 0.15 1)
+[ "${kr:-0}" -gt 200 ] && [ "${kb:-0}" -gt 50 ] && [ "${wr:-1}" -eq 0 ] && ok ||
+    bad "--color K: $kr red and $kb blue pixels on the K panels, $wr red on the w panels"
+refused "--color must be w or K" "$py" "$an/plot_shapes.py" "$work/run.h5" "$work/x" --color z
+refused "--klim must be > 0" "$py" "$an/plot_shapes.py" "$work/run.h5" "$work/x" --color K --klim -1
+# The scale bar (in rho0) under the side views: dark pixels in the lower third that
+# --no-scale-bar removes (a bar ~4 px thick and ~60 px long per panel, and its label).
+run "$py" "$an/plot_shapes.py" "$work/run.h5" "$work/shapes_nobar" --times 5 20 --no-scale-bar
+d1=$(pixels "$work/shapes.png" dark 0 0.78 0.7 1)
+d0=$(pixels "$work/shapes_nobar.png" dark 0 0.78 0.7 1)
+[ $((${d1:-0} - ${d0:-0})) -gt 300 ] && ok ||
+    bad "scale bar: $d1 dark pixels in the side row with it, $d0 without"
+
+# Known answers for the K colour limits, computed here from the file: one range over the
+# drawn times (the 99th percentile of |K| over interior nodes), or with --per-time-limits
+# that time's own, each symmetric about 0.  The same figures' text must be at least 1/80
+# of the figure's width (tick labels included), at 4 panels where 10 pt is too small.
+"$py" - "$an" "$work/sweep.h5" "$work/cap" <<'EOF2' >"$work/log" 2>&1 && ok || { bad "K limits or text sizes"; cat "$work/log" >&2; }
+import sys
+import numpy as np
+import h5py
+sys.path.insert(0, sys.argv[1])
+import vmresult as vr
+figs = []
+save0 = vr.save
+def save(fig, prefix, dpi=120, formats=None):
+    figs.append((fig, dpi))
+    return save0(fig, prefix, dpi, ["png"])
+vr.save = save
+import plot_maps
+import plot_shapes
+with h5py.File(sys.argv[2], "r") as f:
+    t = list(f["loop_c/flow/time"][...])
+    K = f["loop_c/shape/gaussian_curvature"][...]
+    inner = f["loop_c/mesh/boundary"][...] == 0
+want_one = lambda js: np.percentile(np.abs(np.concatenate([K[j][inner] for j in js])), 99)
+js = [t.index(1.0), t.index(12.0)]
+run = vr.open_run(sys.argv[2], "loop_c")
+bad = []
+for per_time in (False, True):
+    plot_maps.plot_maps(run, [1, 12], sys.argv[3], per_time=per_time)
+    fig = figs[-1][0]
+    maps = [ax for ax in fig.axes if ax.collections and ax.collections[0].get_cmap().name == "RdBu_r"]
+    if len(maps) != 2:
+        bad.append("%d K panels" % len(maps))
+        continue
+    for ax, j in zip(maps, js):
+        lo, hi = ax.collections[0].get_clim()
+        want = want_one([j] if per_time else js)
+        if not (abs(lo + hi) <= 1e-12 * hi and abs(hi - want) <= 1e-12 * want):
+            bad.append("per_time=%s t=%g: clim %g %g, want -%g %g" % (per_time, t[j], lo, hi, want, want))
+if want_one(js[:1]) > 0.5 * want_one(js):
+    bad.append("the test needs t = 1 to have much smaller K than t = 12")
+for fn, kw in ((plot_maps.plot_maps, {}), (plot_maps.plot_maps, dict(per_time=True)),
+               (plot_shapes.plot_shapes, {}), (plot_shapes.plot_shapes, dict(color="K"))):
+    fn(run, [1, 8, 16, 24], sys.argv[3], **kw)
+    fig, dpi = figs[-1]
+    width_px = fig.get_figwidth() * dpi
+    # The text drawn: figure texts, each axes' texts and title, and for axes that show
+    # their axis the labels, offset texts and the tick labels within the view.
+    drawn = list(fig.texts) + [fig._suptitle]
+    for ax in fig.axes:
+        drawn += list(ax.texts) + [ax.title]
+        if ax.axison:
+            for axis in (ax.xaxis, ax.yaxis):
+                drawn += [axis.label, axis.get_offset_text()]
+                drawn += [tk.label1 for tk in axis._update_ticks()]
+                drawn += [tk.label2 for tk in axis._update_ticks()]
+    for tx in drawn:
+        if tx is None or not tx.get_visible() or not tx.get_text().strip():
+            continue
+        px = tx.get_fontsize() * dpi / 72.0
+        if px < width_px / 80.0:
+            bad.append("%s %s: %r is %.1f px high in a %.0f px wide figure"
+                       % (fn.__name__, kw, tx.get_text(), px, width_px))
+print("\n".join(bad))
+sys.exit(1 if bad else 0)
+EOF2
+# ... and in the picture: at t = 1 (K far below t = 12's) the K panel is near white on the
+# shared range and coloured on its own (bottom-left quarter, above any colour bar).
+run "$py" "$an/plot_maps.py" "$work/sweep.h5" "$work/maps_shared" --case loop_c --times 1 12
+run "$py" "$an/plot_maps.py" "$work/sweep.h5" "$work/maps_pertime" --case loop_c --times 1 12 --per-time-limits
+cs=$(( $(pixels "$work/maps_shared.png" red 0.05 0.4 0.55 0.8) + $(pixels "$work/maps_shared.png" blue 0.05 0.4 0.55 0.8) ))
+cp=$(( $(pixels "$work/maps_pertime.png" red 0.05 0.4 0.5 0.75) + $(pixels "$work/maps_pertime.png" blue 0.05 0.4 0.5 0.75) ))
+echo "per-time-limits: t = 1 K panel, $cp saturated pixels on its own range, $cs on one range"
+[ "$cp" -gt $((3 * cs + 100)) ] && ok ||
+    bad "--per-time-limits: $cp saturated pixels on the t = 1 K panel, $cs with one range"
+refused "exclude each other" "$py" "$an/plot_maps.py" "$work/sweep.h5" "$work/x" --case loop_c \
+    --klim 0.1 --per-time-limits
+
+# A flow-only result (no /shape): plot_maps draws the w row alone (no diverging colours,
+# about half the height of the two-row figure); plot_shapes refuses it in one line;
+# plot_all draws its design and its maps and succeeds.
+run "$py" "$an/make_synthetic_result.py" --t-end 30 "$work/flow.h5" --flow-only
+run "$py" "$an/plot_maps.py" "$work/flow.h5" "$work/maps_flow" --times 5 25
+png "$work/maps_flow.png"
+"$py" - "$work/maps_flow.png" "$work/maps.png" <<'EOF2' && ok || bad "flow-only map: not one row of w"
+import sys
+import matplotlib.image as mpimg
+a, b = mpimg.imread(sys.argv[1])[..., :3], mpimg.imread(sys.argv[2])[..., :3]
+red = ((a[..., 0] > a[..., 1] + 0.3) & (a[..., 0] > a[..., 2] + 0.3)).sum()
+sys.exit(0 if red == 0 and a.shape[1] == b.shape[1] and a.shape[0] < 0.65 * b.shape[0] else 1)
+EOF2
+refused "no /shape/positions" "$py" "$an/plot_shapes.py" "$work/flow.h5" "$work/x"
+run "$py" "$an/plot_all.py" "$work/flow.h5" --out "$work/flow_figs" --png-only --times 5 25
+n=$(ls "$work/flow_figs"/*.png 2>/dev/null | wc -l)
+[ "$n" -eq 2 ] && [ -f "$work/flow_figs/maps_flow.png" ] && ok || bad "plot_all on a flow-only file wrote $n PNGs"
 run "$py" "$an/plot_regression.py" "$work/sweep.h5" "$work/reg_fork" --family fork
 png "$work/reg_fork.png"
 run "$py" "$an/plot_regression.py" "$work/sweep.h5" "$work/reg_all" --all-families
