@@ -220,6 +220,8 @@ def main(argv=None):
         vr.fail("--color must be w or K, not %r" % a.color)
     if a.klim is not None and not a.klim > 0:
         vr.fail("--klim must be > 0, not %g" % a.klim)
+    if not 0 < a.kpercentile <= 100:
+        vr.fail("--kpercentile must lie in (0, 100], not %g" % a.kpercentile)
     try:
         run = vr.open_run(a.result, a.case)
         run.warn_if_partial()

@@ -212,6 +212,8 @@ cp=$(( $(pixels "$work/maps_pertime.png" red 0.05 0.4 0.5 0.75) + $(pixels "$wor
 echo "per-time-limits: t = 1 K panel, $cp saturated pixels on its own range, $cs on one range"
 [ "$cp" -gt $((3 * cs + 100)) ] && ok ||
     bad "--per-time-limits: $cp saturated pixels on the t = 1 K panel, $cs with one range"
+refused "--kpercentile must lie in" "$py" "$an/plot_maps.py" "$work/sweep.h5" "$work/x" --case loop_c \
+    --kpercentile 0
 refused "exclude each other" "$py" "$an/plot_maps.py" "$work/sweep.h5" "$work/x" --case loop_c \
     --klim 0.1 --per-time-limits
 
