@@ -26,12 +26,44 @@ if not cholmod_dep.found()
   cholmod_dep = declare_dependency(dependencies : cholmod_lib, include_directories : cholmod_inc)
 endif
 
-deps = [m_dep, gsl_dep, hdf5_dep, inih_dep, nlopt_dep, omp_dep, cholmod_dep]
+# The BLAS under CHOLMOD's supernodal factorisation (73 % of a run's time with the reference
+# BLAS). Debian's OpenBLAS openmp build is linked by its full path, ahead of libcholmod's own
+# libblas.so.3 in the search order, so CHOLMOD's dgemm_/dsyrk_/dtrsm_/dpotrf_ bind to it
+# whatever the libblas.so.3 alternative says; its directory need not be on the loader's path,
+# hence the rpath. The library keeps it to one thread per call (src/model/serial.h), so results do
+# not depend on OMP_NUM_THREADS or OPENBLAS_NUM_THREADS. Only the runtime package
+# (libopenblas0-openmp) is needed. 'system' keeps whatever libblas.so.3 points to.
+fs = import('fs')
+blas_dep = declare_dependency()
+blas_name = 'system libblas.so.3'
+if get_option('blas') != 'system'
+  multiarch = run_command(cc.cmd_array() + ['-print-multiarch'], check : false).stdout().strip()
+  openblas_dir = '/usr/lib' / multiarch / 'openblas-openmp'
+  openblas_so = openblas_dir / 'libopenblas.so.0'
+  gslcblas_so = run_command(cc.cmd_array() + ['-print-file-name=libgslcblas.so.0'],
+                            check : false).stdout().strip()
+  if multiarch != '' and fs.is_file(openblas_so) and fs.is_file(gslcblas_so)
+    # GSL's cblas_* calls stay on GSL's own CBLAS (libgslcblas, named first), as before:
+    # OpenBLAS exports cblas_* too, and would otherwise take them over, outside the serial
+    # wrapper (seen: gsl_eigen_symmv's rotations threaded on the main thread only, a -j 1
+    # sweep's max_extent 1 ulp away from -j 2's).
+    blas_dep = declare_dependency(link_args : ['-Wl,--push-state,--no-as-needed', gslcblas_so,
+                                               openblas_so, '-Wl,--pop-state',
+                                               '-Wl,-rpath,' + openblas_dir])
+    blas_name = 'OpenBLAS (openmp build, one thread per call): ' + openblas_so
+  elif get_option('blas') == 'openblas-openmp'
+    error('-Dblas=openblas-openmp: ' + openblas_so + ' not found (apt-get install libopenblas0-openmp)')
+  endif
+endif
+message('BLAS under CHOLMOD: ' + blas_name)
+
+deps = [m_dep, gsl_dep, hdf5_dep, inih_dep, nlopt_dep, omp_dep, cholmod_dep, blas_dep]
 
 inc = include_directories('include', 'src')
 
 conf = configuration_data()
 conf.set_quoted('VM_VERSION_STRING', meson.project_version())
+conf.set_quoted('VM_BLAS_LINKED', blas_name)
 configure_file(output : 'vm_config.h', configuration : conf)
 build_inc = include_directories('.')
 

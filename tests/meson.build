@@ -36,6 +36,12 @@ test('cli_errors', find_program('bash'), args : [files('test_cli_errors.sh'), ve
 test('cli_design', find_program('bash'), args : [files('test_cli_design.sh'), veinmorph_exe],
   suite : 'cli', timeout : 300)
 
+# Results must not depend on OMP_NUM_THREADS / OPENBLAS_NUM_THREADS or on -j, and a run must
+# not hang with an OpenMP BLAS (needs /usr/bin/python3 with h5py).
+test('blas_threads', find_program('bash'),
+  args : [files('test_blas_threads.sh'), veinmorph_exe, meson.project_source_root()],
+  suite : 'cli', timeout : 900)
+
 # valgrind memcheck of a small run (not with the sanitizers, which valgrind cannot host).
 valgrind_prog = find_program('valgrind', required : false)
 if valgrind_prog.found() and get_option('b_sanitize') == 'none'

@@ -95,6 +95,9 @@ typedef struct whole_stats {
     double tau;
 } whole_stats;
 
+/* --per-time: whole_run prints each output time's solver counts. */
+static int per_time;
+
 static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_stats *out,
                      double *K_all, double *E_all)
 {
@@ -146,6 +149,11 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         out->reused += r.n_reused;
         out->cg += r.cg_iterations;
         out->factor_seconds += r.factor_seconds;
+        if (per_time)
+            printf("    t %3d: iterations %3d  factorisations %3d  PCG steps %3d (%4d CG its)  "
+                   "max shift %.3g  predictor %d  E %.15g\n",
+                   t, r.iterations, r.n_factorizations, r.n_reused, r.cg_iterations,
+                   r.max_shift, r.extrapolated, r.energy);
         if (E_all)
             E_all[t] = r.energy;
         t0 = vm_clock_seconds();
@@ -227,10 +235,11 @@ static void usage(void)
     printf("usage: veinmorph bench shape [--midline M] [--half-rows H] [--times T] "
            "[--repeats R] [--big-times TB] [--only whole|variants|accuracy|big] [--no-lbfgs] "
            "[--factor supernodal|simplicial|auto] [--reuse 0|1|2] [--extrapolate 0|1] "
-           "[--quick]\n"
+           "[--per-time] [--quick]\n"
            "  Prints solver figures for the sheet's shape on the fork_c flow (see the source "
            "for what each part measures). Defaults: 37 x 16 mesh, T = 100, R = 3, TB = 10;\n"
-           "  --factor, --reuse, --extrapolate change the base Newton parameters.\n");
+           "  --factor, --reuse, --extrapolate change the base Newton parameters; --per-time "
+           "prints each output time's counts in the whole runs.\n");
 }
 
 /* Runs whole_run R times; *st gets the last run's counts with the median wall times, and
@@ -293,6 +302,8 @@ int vm_cli_bench_shape(int argc, char **argv)
             def.reuse_factor = atoi(argv[++a]);
         else if (strcmp(argv[a], "--extrapolate") == 0 && a + 1 < argc)
             def.extrapolate = atoi(argv[++a]);
+        else if (strcmp(argv[a], "--per-time") == 0)
+            per_time = 1;
         else if (strcmp(argv[a], "--no-lbfgs") == 0)
             lbfgs = 0;
         else if (strcmp(argv[a], "--quick") == 0)

@@ -6,6 +6,8 @@
 #include <stdio.h>
 #include <string.h>
 
+#include <dlfcn.h>
+
 #include "cli/cli.h"
 #include "vm_config.h"
 
@@ -96,6 +98,24 @@ static const command commands[] = {
     {"xdmf", vm_cli_xdmf},
 };
 
+/* Which BLAS CHOLMOD calls: the one the build linked (meson option blas) and, as loaded now,
+ * OpenBLAS's own configuration string when its symbols are in the process (LD_LIBRARY_PATH
+ * or the libblas.so.3 alternative can change it). Rounding, and so the last bits of every
+ * shape, depends on it. */
+static void print_blas(void)
+{
+    printf("BLAS linked: %s\n", VM_BLAS_LINKED);
+    void *self = dlopen(NULL, RTLD_LAZY);
+    const char *(*config)(void) = NULL;
+    if (self) {
+        void *sym = dlsym(self, "openblas_get_config");
+        memcpy(&config, &sym, sizeof config); /* object to function pointer, POSIX style */
+    }
+    printf("BLAS: %s\n", config ? config() : "not OpenBLAS (reference or other libblas.so.3)");
+    if (self)
+        dlclose(self);
+}
+
 int main(int argc, char **argv)
 {
     /* HDF5 1.10.8 segfaults in its exit-time cleanup (H5F__close_cb) when an H5Fclose has
@@ -114,6 +134,7 @@ int main(int argc, char **argv)
     }
     if (strcmp(argv[1], "--version") == 0) {
         printf("veinmorph %s\n", VM_VERSION_STRING);
+        print_blas();
         return VM_EXIT_OK;
     }
     for (size_t c = 0; c < sizeof commands / sizeof commands[0]; c++)

@@ -2,6 +2,7 @@
  * factorisations, the initial condition and the derived outputs (P, W, w). The time
  * steppers live in flow_integrators.c. */
 #include "flow_internal.h"
+#include "serial.h"
 
 #include <gsl/gsl_errno.h>
 #include <math.h>
@@ -171,8 +172,10 @@ vm_status vm_flow_solve(vm_flow *f, cholmod_factor *factor, const double *x, dou
 {
     memcpy(f->rhs->x, x, sizeof(double) * (size_t)f->n);
     /* solve2 reuses sol, ywork and ework once allocated: no allocation after the first. */
+    const vm_serial one = vm_serial_enter(); /* see serial.h */
     int ok = cholmod_solve2(CHOLMOD_A, factor, f->rhs, NULL, &f->sol, NULL, &f->ywork,
                             &f->ework, &f->cm);
+    vm_serial_leave(one);
     if (!ok || f->cm.status != CHOLMOD_OK)
         return vm_error_set(err, VM_ERR_SOLVER, "flow: CHOLMOD solve failed (status %d)",
                             f->cm.status);
@@ -202,7 +205,9 @@ vm_status vm_flow_factor(vm_flow *f, double alpha, cholmod_factor **out, vm_erro
     cholmod_factor *fac = cholmod_copy_factor(f->fsym, &f->cm);
     if (!fac)
         return vm_error_set(err, VM_ERR_NOMEM, "flow: CHOLMOD could not copy the analysis");
+    const vm_serial one = vm_serial_enter();
     int ok = cholmod_factorize(f->kmat, fac, &f->cm);
+    vm_serial_leave(one);
     if (!ok || f->cm.status != CHOLMOD_OK) {
         const int st = f->cm.status;
         cholmod_free_factor(&fac, &f->cm);

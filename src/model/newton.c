@@ -29,11 +29,11 @@
  * |g| |dx| / mu. In PCG the preconditioner is projected the same way (P M^{-1} P), so CG
  * works on the complement and never sees the rotations' off-equilibrium curvature. */
 #include "clock.h"
+#include "serial.h"
 #include "shape_internal.h"
 
 #include <float.h>
 #include <math.h>
-#include <omp.h>
 #include <string.h>
 #include <stdlib.h>
 
@@ -74,20 +74,32 @@
 #define PCG_MU_MAX_REL 1e-2
 #define MAX_BACKTRACKS 40
 
-/* cholmod_factorize_p with CHOLMOD's own OpenMP loops kept serial. SuiteSparse 5's
- * supernodal factorisation opens `parallel for num_threads(CHOLMOD_OMP_NUM_THREADS = 4)`
- * regions per supernode (copying and clearing small blocks): on this mesh that is ~300
- * thread wake-ups per factorisation, which cost more than the work (measured: 42 ms per
- * factorisation pinned to one core against 8.7 ms serial). The clause overrides
- * OMP_NUM_THREADS, so the limit used is max-active-levels, an ICV of the calling thread's
- * data environment (OpenMP 5.0): set to 0 for the call and restored after, it affects no
- * other thread. The loops only move values, so the factor is the same either way. */
+/* cholmod_factorize_p with CHOLMOD's own OpenMP loops, and the BLAS under it, kept serial
+ * (serial.h). SuiteSparse 5's supernodal factorisation opens `parallel for num_threads(
+ * CHOLMOD_OMP_NUM_THREADS = 4)` regions per supernode (copying and clearing small blocks):
+ * on this mesh that is ~300 thread wake-ups per factorisation, which cost more than the work
+ * (measured: 42 ms per factorisation pinned to one core against 8.7 ms serial). The loops
+ * only move values, so the factor is the same either way. An OpenMP BLAS in place of the
+ * reference BLAS (OpenBLAS's openmp build) would otherwise split its work for
+ * omp_get_max_threads() threads and, under max-active-levels 0, wait for the missing ones
+ * forever (seen with OpenBLAS 0.3.21 and two threads: over 10 minutes at 100 % of one core);
+ * with one thread its results are the same under any OMP_NUM_THREADS or
+ * OPENBLAS_NUM_THREADS, in a lone run and in a sweep's threads. */
 static int factorize(cholmod_sparse *A, double beta[2], cholmod_factor *L, cholmod_common *cc)
 {
-    const int levels = omp_get_max_active_levels();
-    omp_set_max_active_levels(0);
+    const vm_serial one = vm_serial_enter();
     const int ok = cholmod_factorize_p(A, beta, NULL, 0, L, cc);
-    omp_set_max_active_levels(levels);
+    vm_serial_leave(one);
+    return ok;
+}
+
+/* cholmod_solve2 into s->X from s->B with the held factor, serial like factorize. */
+static int solve_held(vm_shape *s)
+{
+    const vm_serial one = vm_serial_enter();
+    const int ok =
+        cholmod_solve2(CHOLMOD_A, s->L, s->B, NULL, &s->X, NULL, &s->Y, &s->Ew, &s->cc);
+    vm_serial_leave(one);
     return ok;
 }
 
@@ -251,7 +263,7 @@ static double solve_step(vm_shape *s, vm_error *err, vm_status *st)
     double *b = s->B->x;
     for (int i = 0; i < s->n; i++)
         b[i] = -s->g[i];
-    if (!cholmod_solve2(CHOLMOD_A, s->L, s->B, NULL, &s->X, NULL, &s->Y, &s->Ew, &s->cc) ||
+    if (!solve_held(s) ||
         s->cc.status < 0) {
         *st = cholmod_failure(s, "solve", err);
         return NAN;
@@ -339,7 +351,7 @@ static void adapt_shift(vm_shape *s, const double *p, double gp, double alpha, d
 static vm_status precondition(vm_shape *s, const double *r, double *z, vm_error *err)
 {
     memcpy(s->B->x, r, sizeof(double) * (size_t)s->n);
-    if (!cholmod_solve2(CHOLMOD_A, s->L, s->B, NULL, &s->X, NULL, &s->Y, &s->Ew, &s->cc) ||
+    if (!solve_held(s) ||
         s->cc.status < 0)
         return cholmod_failure(s, "solve", err);
     memcpy(z, s->X->x, sizeof(double) * (size_t)s->n);
