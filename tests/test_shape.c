@@ -1,7 +1,7 @@
 /* Shape minimisers: known minima (a spring chain, a rhombus of two triangles, uniform
  * growth), Newton from an indefinite buckled start (monotone energy, gtol reached), Newton
  * and L-BFGS agreeing, bit-identical results for one seed (serial and from two OpenMP
- * threads), Newton steps free of rigid motion, honest non-convergence, a conformal growth field of constant curvature, and bad
+ * threads), Newton steps free of rigid motion, the L-BFGS pre-phase, honest non-convergence, a conformal growth field of constant curvature, and bad
  * or extreme input. */
 #include "veinmorph/analysis.h"
 #include "veinmorph/shape.h"
@@ -618,6 +618,81 @@ static void test_names(void)
           "unknown name accepted: %s", err.message);
 }
 
+/* The L-BFGS pre-phase of a Newton solve (params.pre_gtol): from the indefinite buckling
+ * start it runs (pre_evals > 0), hands Newton a start that needs fewer factorisations, and
+ * the solve ends at the same minimum as Newton alone, converged to gtol; off (0) it does not
+ * run; a start already near stationary skips it; a bad value is refused. */
+static void test_pre_phase(const vm_mesh *m)
+{
+    double *w = malloc(sizeof(double) * m->n_nodes);
+    source_field(m, 5.0, w);
+    vm_shape_report r[2];
+    double *x[2] = {NULL, NULL};
+    vm_error err;
+    for (int k = 0; k < 2; k++) {
+        vm_shape_params p = vm_shape_params_default();
+        if (k == 1)
+            p.pre_gtol = 0;
+        vm_shape *s = NULL;
+        CHECK(vm_shape_create(m, &p, &s, &err) == VM_OK, "%s", err.message);
+        if (!s)
+            break;
+        vm_shape_set_fluid(s, w, NULL);
+        const vm_status st = vm_shape_relax(s, &r[k], &err);
+        CHECK(st == VM_OK && r[k].converged && r[k].grad_inf <= p.gtol,
+              "pre-phase %s: status %d, |g| %g", k ? "off" : "on", st, r[k].grad_inf);
+        x[k] = malloc(sizeof(double) * 3 * m->n_nodes);
+        memcpy(x[k], vm_shape_positions(s), sizeof(double) * 3 * m->n_nodes);
+        if (k == 0) {
+            /* The same fluid again from the converged shape: |g| <= gtol, no pre-phase. */
+            CHECK(vm_shape_relax(s, &r[1], &err) == VM_OK && r[1].pre_evals == 0 &&
+                      r[1].iterations == 0,
+                  "converged start: %d pre-phase evaluations, %d iterations", r[1].pre_evals,
+                  r[1].iterations);
+        }
+        vm_shape_destroy(s);
+    }
+    CHECK(r[0].pre_evals > 0, "pre-phase did not run from the buckling start");
+    CHECK(r[1].pre_evals == 0, "pre_gtol = 0 still ran %d evaluations", r[1].pre_evals);
+    printf("pre-phase: %d evaluations, %d factorisations, %d iterations; Newton alone %d "
+           "factorisations, %d iterations\n",
+           r[0].pre_evals, r[0].n_factorizations, r[0].iterations, r[1].n_factorizations,
+           r[1].iterations);
+    CHECK(r[0].n_factorizations < r[1].n_factorizations,
+          "pre-phase: %d factorisations, Newton alone %d", r[0].n_factorizations,
+          r[1].n_factorizations);
+    /* Same minimum: energies to rounding-level agreement, and K of the two shapes. */
+    CHECK(fabs(r[0].energy - r[1].energy) <= 1e-10 * r[1].energy, "energies %.15g vs %.15g",
+          r[0].energy, r[1].energy);
+    if (x[0] && x[1]) {
+        const vm_surface surf = vm_surface_from_mesh(m);
+        double *K0 = malloc(sizeof(double) * m->n_nodes), *K1 = malloc(sizeof(double) * m->n_nodes);
+        vm_gaussian_curvature(&surf, x[0], K0, NULL, NULL);
+        vm_gaussian_curvature(&surf, x[1], K1, NULL, NULL);
+        double dK = 0, Kmax = 0;
+        for (int v = 0; v < m->n_nodes; v++) {
+            dK = fmax(dK, fabs(K0[v] - K1[v]));
+            Kmax = fmax(Kmax, fabs(K1[v]));
+        }
+        /* Two solves to gtol 1e-8 along different paths agree in K to ~1e-5 of its scale
+         * (README, accuracy against gtol); another buckled state differs by O(max |K|). */
+        CHECK(Kmax > 1e-4 && dK <= 1e-4 * Kmax, "K differs by %g (max |K| %g)", dK, Kmax);
+        free(K0);
+        free(K1);
+    }
+    vm_shape_params bad = vm_shape_params_default();
+    vm_shape *s = NULL;
+    bad.pre_gtol = -1;
+    CHECK(vm_shape_create(m, &bad, &s, &err) == VM_ERR_INVALID && !s &&
+              strstr(err.message, "pre_gtol"),
+          "pre_gtol = -1 accepted");
+    bad.pre_gtol = NAN;
+    CHECK(vm_shape_create(m, &bad, &s, &err) == VM_ERR_INVALID && !s, "pre_gtol = NaN accepted");
+    free(x[0]);
+    free(x[1]);
+    free(w);
+}
+
 int main(void)
 {
     vm_mesh *m = NULL;
@@ -626,6 +701,7 @@ int main(void)
     test_chain();
     test_rhombus();
     test_buckling_newton(m);
+    test_pre_phase(m);
     test_newton_vs_lbfgs(m);
     test_extrapolation(m);
     test_rigid_projection(m);

@@ -102,6 +102,11 @@ typedef struct vm_shape_params {
                             3 x_k - 3 x_{k-1} + x_{k-2}, whichever of these and the current
                             shape has the least energy under the new rest lengths; for
                             equally spaced output times. 1 by default */
+    double pre_gtol;     /* Newton: a solve whose start is far from stationary (|g|_inf >
+                            100 pre_gtol) first runs L-BFGS down to |g|_inf <= pre_gtol, then
+                            Newton to gtol: the buckling of the first output times otherwise
+                            costs many shifted factorisations (fork_c t = 0..100: 190 instead
+                            of 241). 1e-3 by default; 0 turns it off */
 } vm_shape_params;
 
 /* The paper's values and the defaults above. */
@@ -121,6 +126,8 @@ typedef struct vm_shape_report {
     int nlopt_result;       /* last NLopt result code (L-BFGS), 0 otherwise */
     int extrapolated;       /* 1 (linear) or 2 (quadratic) when the solve started from an
                                extrapolated shape, 0 otherwise */
+    int pre_evals;          /* energy evaluations of the L-BFGS pre-phase (params.pre_gtol),
+                               not counted in iterations */
 } vm_shape_report;
 
 typedef struct vm_shape vm_shape;

@@ -88,7 +88,7 @@ static vm_status bench_fluid(const vm_mesh *m, double t, double *w, vm_error *er
  * curvature and regression at each, the time-constant fit at the end. */
 typedef struct whole_stats {
     double seconds, flow_seconds, shape_seconds, analysis_seconds, factor_seconds;
-    int factorizations, iterations, reused, cg, not_converged;
+    int factorizations, iterations, reused, cg, not_converged, pre_evals;
     double it_median, it_max;
     double time_median, time_max; /* wall seconds per output time t >= 1: flow + shape +
                                      analysis */
@@ -148,12 +148,13 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         out->factorizations += r.n_factorizations;
         out->reused += r.n_reused;
         out->cg += r.cg_iterations;
+        out->pre_evals += r.pre_evals;
         out->factor_seconds += r.factor_seconds;
         if (per_time)
             printf("    t %3d: iterations %3d  factorisations %3d  PCG steps %3d (%4d CG its)  "
-                   "max shift %.3g  predictor %d  E %.15g\n",
+                   "max shift %.3g  predictor %d  L-BFGS pre-phase %3d evals  E %.15g\n",
                    t, r.iterations, r.n_factorizations, r.n_reused, r.cg_iterations,
-                   r.max_shift, r.extrapolated, r.energy);
+                   r.max_shift, r.extrapolated, r.pre_evals, r.energy);
         if (E_all)
             E_all[t] = r.energy;
         t0 = vm_clock_seconds();
@@ -197,11 +198,11 @@ static void print_whole(const char *label, const whole_stats *st, double spread)
 {
     printf("  %-8s total %7.3f s (spread %.3f s)  flow %.3f  shapes %.3f  analysis %.3f  "
            "iterations %d, per time median %.0f max %.0f  factorisations %d (%.2f ms each)  "
-           "PCG steps %d (%d CG its)  unconverged %d  tau %.3f\n",
+           "PCG steps %d (%d CG its)  L-BFGS pre-phase %d evals  unconverged %d  tau %.3f\n",
            label, st->seconds, spread, st->flow_seconds, st->shape_seconds, st->analysis_seconds,
            st->iterations, st->it_median, st->it_max, st->factorizations,
            st->factorizations ? 1e3 * st->factor_seconds / st->factorizations : 0.0, st->reused,
-           st->cg, st->not_converged, st->tau);
+           st->cg, st->pre_evals, st->not_converged, st->tau);
     fflush(stdout);
 }
 
@@ -235,10 +236,11 @@ static void usage(void)
     printf("usage: veinmorph bench shape [--midline M] [--half-rows H] [--times T] "
            "[--repeats R] [--big-times TB] [--only whole|variants|accuracy|big] [--no-lbfgs] "
            "[--factor supernodal|simplicial|auto] [--reuse 0|1|2] [--extrapolate 0|1] "
-           "[--per-time] [--quick]\n"
+           "[--pre-gtol G] [--per-time] [--quick]\n"
            "  Prints solver figures for the sheet's shape on the fork_c flow (see the source "
            "for what each part measures). Defaults: 37 x 16 mesh, T = 100, R = 3, TB = 10;\n"
-           "  --factor, --reuse, --extrapolate change the base Newton parameters; --per-time "
+           "  --factor, --reuse, --extrapolate, --pre-gtol change the base Newton parameters; "
+           "--per-time "
            "prints each output time's counts in the whole runs.\n");
 }
 
@@ -302,6 +304,8 @@ int vm_cli_bench_shape(int argc, char **argv)
             def.reuse_factor = atoi(argv[++a]);
         else if (strcmp(argv[a], "--extrapolate") == 0 && a + 1 < argc)
             def.extrapolate = atoi(argv[++a]);
+        else if (strcmp(argv[a], "--pre-gtol") == 0 && a + 1 < argc)
+            def.pre_gtol = atof(argv[++a]);
         else if (strcmp(argv[a], "--per-time") == 0)
             per_time = 1;
         else if (strcmp(argv[a], "--no-lbfgs") == 0)

@@ -39,6 +39,7 @@ vm_shape_params vm_shape_params_default(void)
     p.factor = VM_FACTOR_SUPERNODAL;
     p.reuse_factor = 2;
     p.extrapolate = 1;
+    p.pre_gtol = 1e-3;
     return p;
 }
 
@@ -92,6 +93,10 @@ static vm_status check_params(const vm_shape_params *p, vm_error *err)
         return vm_error_set(err, VM_ERR_INVALID,
                             "max_iter = %d, max_eval = %d: both must be >= 1", p->max_iter,
                             p->max_eval);
+    if (!(p->pre_gtol >= 0) || !isfinite(p->pre_gtol))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "pre_gtol = %g must be finite and >= 0 (0: no L-BFGS pre-phase)",
+                            p->pre_gtol);
     if (!(p->perturbation >= 0) || !isfinite(p->perturbation))
         return vm_error_set(err, VM_ERR_INVALID,
                             "mechanics.perturbation = %g must be finite and >= 0",
@@ -356,9 +361,57 @@ void vm_shape_get_report(const vm_shape *s, vm_shape_report *rep)
         *rep = s->rep;
 }
 
+/* The L-BFGS pre-phase of a Newton solve starts when |g|_inf exceeds this many pre_gtol. */
+#define PRE_TRIGGER 100.0
+/* Its evaluation budget: each costs ~1 % of a factorisation. */
+#define PRE_MAX_EVALS 2000
+
+/* L-BFGS from a start far from stationary down to |g|_inf <= pre_gtol, then Newton goes on
+ * from there. Far from a minimum (the flat sheet at the first output times, or the shape of
+ * one output time under the much longer rest lengths of the next while the fluid fills
+ * fast) H is indefinite and each Newton step pays one or more failed factorisations to find
+ * its shift; L-BFGS's evaluations cost ~1 % of one. Measured on fork_c t = 0..100: t = 2
+ * takes 27 Newton iterations and 15 factorisations after 214 L-BFGS evaluations instead of
+ * 46 and 39; the whole run 190 factorisations instead of 241, every energy the same to
+ * 14 digits. At t = 1 it does not help (L-BFGS reaches the same flat saddle that Newton
+ * crawls away from). A pre-phase that stalls or runs out of evaluations leaves its best
+ * point to Newton. */
+static vm_status pre_phase(vm_shape *s, vm_error *err)
+{
+    if (s->p.minimizer != VM_MIN_NEWTON || !(s->p.pre_gtol > s->p.gtol) ||
+        !(s->ginf > PRE_TRIGGER * s->p.pre_gtol))
+        return VM_OK;
+    vm_status st = VM_OK;
+    if (!s->opt && (st = vm_lbfgs_init(s, err)) != VM_OK)
+        return st;
+    const double gtol = s->p.gtol;
+    const int max_eval = s->p.max_eval, iterations = s->rep.iterations;
+    s->p.gtol = s->p.pre_gtol;
+    s->p.max_eval = PRE_MAX_EVALS;
+    vm_lbfgs_begin(s);
+    while (st == VM_OK && s->ginf > s->p.gtol)
+        st = vm_lbfgs_iterate(s, err);
+    s->p.gtol = gtol;
+    s->p.max_eval = max_eval;
+    s->rep.pre_evals = s->evals;
+    s->rep.iterations = iterations;
+    s->rep.nlopt_result = 0;
+    if (st == VM_WARN_STOPPED)
+        st = VM_OK; /* stalled or out of evaluations: Newton goes on from the best point */
+    if (st != VM_OK) {
+        vm_error_prefix(err, "in the L-BFGS pre-phase: ");
+        return st;
+    }
+    vm_newton_begin(s); /* the positions moved */
+    fill_report(s);
+    return VM_OK;
+}
+
 vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
 {
     vm_status st = vm_shape_start(s, err);
+    if (st == VM_OK)
+        st = pre_phase(s, err);
     if (st != VM_OK)
         return st;
     while (vm_shape_test(s) != VM_OK) {
