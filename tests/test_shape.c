@@ -1,10 +1,12 @@
 /* Shape minimisers: known minima (a spring chain, a rhombus of two triangles, uniform
  * growth), Newton from an indefinite buckled start (monotone energy, gtol reached), Newton
  * and L-BFGS agreeing, bit-identical results for one seed (serial and from two OpenMP
- * threads), Newton steps free of rigid motion, the L-BFGS pre-phase, honest non-convergence, a conformal growth field of constant curvature, and bad
+ * threads), Newton steps free of rigid motion, the L-BFGS pre-phase, one symbolic analysis
+ * per mesh, honest non-convergence, a conformal growth field of constant curvature, and bad
  * or extreme input. */
 #include "veinmorph/analysis.h"
 #include "veinmorph/shape.h"
+#include "model/shape_internal.h"
 #include "vmtest.h"
 
 #include <omp.h>
@@ -693,6 +695,51 @@ static void test_pre_phase(const vm_mesh *m)
     free(w);
 }
 
+/* One symbolic analysis per Hessian pattern and factorisation kind in the process: a second
+ * workspace on an identical (separately built) mesh copies it, a different mesh or kind is
+ * analysed; the copy gives the same bits as the analysed original. */
+static void test_shared_analysis(void)
+{
+    vm_mesh *a = NULL, *b = NULL, *c = NULL;
+    vm_mesh_create(13, 5, &a, NULL); /* sizes no other test here uses */
+    vm_mesh_create(13, 5, &b, NULL);
+    vm_mesh_create(13, 6, &c, NULL);
+    vm_shape_params p = vm_shape_params_default();
+    vm_shape *s1 = NULL, *s2 = NULL, *s3 = NULL, *s4 = NULL;
+    vm_error err;
+    const int n0 = vm_newton_analyses();
+    CHECK(vm_shape_create(a, &p, &s1, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_newton_analyses() == n0 + 1, "first workspace: %d analyses", vm_newton_analyses() - n0);
+    CHECK(vm_shape_create(b, &p, &s2, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_newton_analyses() == n0 + 1, "identical mesh analysed again");
+    CHECK(vm_shape_create(c, &p, &s3, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_newton_analyses() == n0 + 2, "a different mesh was not analysed");
+    p.factor = VM_FACTOR_SIMPLICIAL;
+    CHECK(vm_shape_create(a, &p, &s4, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_newton_analyses() == n0 + 3, "another factorisation kind was not analysed");
+    if (s1 && s2) {
+        double *w = malloc(sizeof(double) * a->n_nodes);
+        source_field(a, 4.0, w);
+        vm_shape_report r1, r2;
+        vm_shape_set_fluid(s1, w, NULL);
+        vm_shape_set_fluid(s2, w, NULL);
+        CHECK(vm_shape_relax(s1, &r1, &err) == VM_OK && r1.converged, "%s", err.message);
+        CHECK(vm_shape_relax(s2, &r2, &err) == VM_OK && r2.converged, "%s", err.message);
+        CHECK(r1.n_factorizations > 0 &&
+                  memcmp(vm_shape_positions(s1), vm_shape_positions(s2),
+                         sizeof(double) * 3 * a->n_nodes) == 0,
+              "the copied analysis gives other bits");
+        free(w);
+    }
+    vm_shape_destroy(s1);
+    vm_shape_destroy(s2);
+    vm_shape_destroy(s3);
+    vm_shape_destroy(s4);
+    vm_mesh_destroy(a);
+    vm_mesh_destroy(b);
+    vm_mesh_destroy(c);
+}
+
 int main(void)
 {
     vm_mesh *m = NULL;
@@ -702,6 +749,7 @@ int main(void)
     test_rhombus();
     test_buckling_newton(m);
     test_pre_phase(m);
+    test_shared_analysis();
     test_newton_vs_lbfgs(m);
     test_extrapolation(m);
     test_rigid_projection(m);

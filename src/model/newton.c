@@ -17,7 +17,7 @@
  * Newton step, used only while the shift is small (near a minimum) and accepted only if it
  * needs at most one halving; otherwise the current Hessian is factored. reuse_factor = 1
  * takes the plain chord step instead, kept if it cuts the gradient by REUSE_CONTRACTION.
- * The symbolic analysis is done once per workspace.
+ * The symbolic analysis is done once per mesh and factorisation kind in the process.
  *
  * Rigid motions. The energy is invariant under the six rigid motions, so every step is
  * projected onto the complement of the infinitesimal rigid motions at x (an orthonormal
@@ -111,6 +111,66 @@ static vm_status cholmod_failure(vm_shape *s, const char *what, vm_error *err)
                         "CHOLMOD %s failed (Common->status = %d)", what, s->cc.status);
 }
 
+/* Symbolic analyses shared by every workspace of the process. The analysis depends only on
+ * the Hessian's pattern (the mesh) and the factorisation kind, and is the same on every call
+ * (METIS reseeds), so a sweep's cases, an inverse design's starts and each time a run
+ * rebuilds its workspace can copy one instead of redoing it: measured 150 ms for the paper's
+ * mesh and 4.3 s for 27,519 nodes under load, 25 or more numeric factorisations' worth,
+ * against 0.02-0.3 ms for the copy. The first ANALYSIS_CACHE patterns are kept, read-only,
+ * for the life of the process (a few MB: no values); later ones are analysed per workspace
+ * as before. Every access is inside the critical section that already serialises
+ * cholmod_analyze. */
+#define ANALYSIS_CACHE 8
+typedef struct cached_analysis {
+    int n, nnz, supernodal;
+    int *colp, *rowi; /* the pattern analysed */
+    cholmod_factor *L; /* symbolic factor, never modified */
+} cached_analysis;
+static cached_analysis analysis_cache[ANALYSIS_CACHE];
+static int analysis_cached, analyses_done;
+
+int vm_newton_analyses(void)
+{
+    int n;
+#pragma omp critical(vm_cholmod_analyze)
+    n = analyses_done;
+    return n;
+}
+
+/* cholmod_analyze(A), or a copy of an earlier identical one. Call inside
+ * critical(vm_cholmod_analyze). */
+static cholmod_factor *shared_analysis(cholmod_sparse *A, cholmod_common *cc)
+{
+    const int n = (int)A->ncol, *colp = A->p, *rowi = A->i, nnz = colp[n];
+    for (int k = 0; k < analysis_cached; k++) {
+        const cached_analysis *c = &analysis_cache[k];
+        if (c->n == n && c->nnz == nnz && c->supernodal == cc->supernodal &&
+            memcmp(c->colp, colp, sizeof(int) * (size_t)(n + 1)) == 0 &&
+            memcmp(c->rowi, rowi, sizeof(int) * (size_t)nnz) == 0)
+            return cholmod_copy_factor(c->L, cc);
+    }
+    cholmod_factor *L = cholmod_analyze(A, cc);
+    analyses_done++;
+    if (!L || cc->status < 0 || analysis_cached == ANALYSIS_CACHE)
+        return L;
+    /* Keep a copy; when memory is short, just do not keep it. */
+    cached_analysis c = {n, nnz, cc->supernodal, malloc(sizeof(int) * (size_t)(n + 1)),
+                         malloc(sizeof(int) * (size_t)(nnz > 0 ? nnz : 1)), NULL};
+    const int status = cc->status;
+    if (c.colp && c.rowi)
+        c.L = cholmod_copy_factor(L, cc);
+    cc->status = status;
+    if (!c.L) {
+        free(c.colp);
+        free(c.rowi);
+        return L;
+    }
+    memcpy(c.colp, colp, sizeof(int) * (size_t)(n + 1));
+    memcpy(c.rowi, rowi, sizeof(int) * (size_t)nnz);
+    analysis_cache[analysis_cached++] = c;
+    return L;
+}
+
 vm_status vm_newton_init(vm_shape *s, vm_error *err)
 {
     vm_status st = vm_hessian_create(s->mesh, &s->H, err);
@@ -131,7 +191,7 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err)
     /* One ordering, the same on every run. NESDIS (CHOLMOD's nested dissection on METIS
      * partitions) fills L with 290k entries and 4.1e7 flops on the paper's mesh against
      * AMD's 315k and 5.1e7: the fork_c run t = 0..100 takes 3.8 s against 4.1 s (METIS
-     * alone 4.0 s); its 7 ms analysis is done once per workspace. */
+     * alone 4.0 s); its analysis is done once per Hessian pattern (shared_analysis). */
     s->cc.nmethods = 1;
     s->cc.method[0].ordering = CHOLMOD_NESDIS;
     s->cc.postorder = 1;
@@ -142,7 +202,7 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err)
      * the same scene run alone by 1e-15 at t = 0, 1e-2 by t = 500). One at a time; METIS
      * reseeds on every call, so each ordering is then the same as in a lone run. */
 #pragma omp critical(vm_cholmod_analyze)
-    s->L = cholmod_analyze(A, &s->cc);
+    s->L = shared_analysis(A, &s->cc);
     if (!s->L || s->cc.status < 0)
         return cholmod_failure(s, "analyze", err);
     s->have_factor = 0;

@@ -60,6 +60,9 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err);
 void vm_newton_free(vm_shape *s);
 void vm_newton_begin(vm_shape *s);
 vm_status vm_newton_iterate(vm_shape *s, vm_error *err);
+/* How many symbolic analyses (cholmod_analyze) the process has done: workspaces on a mesh
+ * already analysed copy that analysis instead (for tests). */
+int vm_newton_analyses(void);
 
 vm_status vm_lbfgs_init(vm_shape *s, vm_error *err);
 void vm_lbfgs_free(vm_shape *s);
