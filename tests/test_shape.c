@@ -620,10 +620,11 @@ static void test_names(void)
           "unknown name accepted: %s", err.message);
 }
 
-/* The L-BFGS pre-phase of a Newton solve (params.pre_gtol): from the indefinite buckling
- * start it runs (pre_evals > 0), hands Newton a start that needs fewer factorisations, and
- * the solve ends at the same minimum as Newton alone, converged to gtol; off (0) it does not
- * run; a start already near stationary skips it; a bad value is refused. */
+/* The L-BFGS pre-phase of a Newton solve (params.pre_gtol): from the indefinite, perturbed
+ * (not flat) start it runs (pre_evals > 0), hands Newton a start that needs fewer
+ * factorisations, and the solve ends at the same minimum as Newton alone, converged to
+ * gtol; off (0) it does not run; a start already near stationary skips it, and so does a
+ * flat one (the t = 0 shape of a run), bit for bit; a bad value is refused. */
 static void test_pre_phase(const vm_mesh *m)
 {
     double *w = malloc(sizeof(double) * m->n_nodes);
@@ -682,6 +683,33 @@ static void test_pre_phase(const vm_mesh *m)
         free(K0);
         free(K1);
     }
+    /* As in a run: t = 0 (no fluid) relaxes the seeded sheet flat, then the fluid of t = 1.
+     * From that flat start Newton alone runs (the first buckling picks the branch): the
+     * same bits as with the pre-phase off. */
+    double *xf[2] = {NULL, NULL};
+    for (int k = 0; k < 2; k++) {
+        vm_shape_params p = vm_shape_params_default();
+        p.pre_gtol = k ? 0 : p.pre_gtol;
+        vm_shape *s = NULL;
+        CHECK(vm_shape_create(m, &p, &s, &err) == VM_OK, "%s", err.message);
+        if (!s)
+            break;
+        vm_shape_report r0, r1;
+        CHECK(vm_shape_relax(s, &r0, &err) == VM_OK && r0.converged &&
+                  r0.energy_bend < 1e-12,
+              "t = 0 did not relax flat (bend %g)", r0.energy_bend);
+        vm_shape_set_fluid(s, w, NULL);
+        CHECK(vm_shape_relax(s, &r1, &err) == VM_OK && r1.converged, "%s", err.message);
+        CHECK(r1.pre_evals == 0, "flat start: %d pre-phase evaluations", r1.pre_evals);
+        xf[k] = malloc(sizeof(double) * 3 * m->n_nodes);
+        memcpy(xf[k], vm_shape_positions(s), sizeof(double) * 3 * m->n_nodes);
+        vm_shape_destroy(s);
+    }
+    CHECK(xf[0] && xf[1] && memcmp(xf[0], xf[1], sizeof(double) * 3 * m->n_nodes) == 0,
+          "flat start: the pre-phase setting changed the first buckling");
+    free(xf[0]);
+    free(xf[1]);
+
     vm_shape_params bad = vm_shape_params_default();
     vm_shape *s = NULL;
     bad.pre_gtol = -1;

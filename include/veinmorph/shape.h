@@ -103,10 +103,12 @@ typedef struct vm_shape_params {
                             shape has the least energy under the new rest lengths; for
                             equally spaced output times. 1 by default */
     double pre_gtol;     /* Newton: a solve whose start is far from stationary (|g|_inf >
-                            100 pre_gtol) first runs L-BFGS down to |g|_inf <= pre_gtol, then
-                            Newton to gtol: the buckling of the first output times otherwise
-                            costs many shifted factorisations (fork_c t = 0..100: 190 instead
-                            of 241). 1e-3 by default; 0 turns it off */
+                            100 pre_gtol) and not flat first runs L-BFGS down to |g|_inf <=
+                            pre_gtol, then Newton to gtol: the buckling of the first output
+                            times otherwise costs many shifted factorisations (fork_c
+                            t = 0..100: 197 instead of 241). From a flat start (the first
+                            buckling, where the branch is chosen) Newton alone runs, as
+                            before. 1e-3 by default; 0 turns it off */
 } vm_shape_params;
 
 /* The paper's values and the defaults above. */

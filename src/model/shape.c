@@ -363,23 +363,28 @@ void vm_shape_get_report(const vm_shape *s, vm_shape_report *rep)
 
 /* The L-BFGS pre-phase of a Newton solve starts when |g|_inf exceeds this many pre_gtol. */
 #define PRE_TRIGGER 100.0
+/* A start whose bending energy is below this fraction of its energy is flat. */
+#define PRE_FLAT 1e-6
 /* Its evaluation budget: each costs ~1 % of a factorisation. */
 #define PRE_MAX_EVALS 2000
 
 /* L-BFGS from a start far from stationary down to |g|_inf <= pre_gtol, then Newton goes on
- * from there. Far from a minimum (the flat sheet at the first output times, or the shape of
- * one output time under the much longer rest lengths of the next while the fluid fills
- * fast) H is indefinite and each Newton step pays one or more failed factorisations to find
- * its shift; L-BFGS's evaluations cost ~1 % of one. Measured on fork_c t = 0..100: t = 2
- * takes 27 Newton iterations and 15 factorisations after 214 L-BFGS evaluations instead of
- * 46 and 39; the whole run 190 factorisations instead of 241, every energy the same to
- * 14 digits. At t = 1 it does not help (L-BFGS reaches the same flat saddle that Newton
- * crawls away from). A pre-phase that stalls or runs out of evaluations leaves its best
- * point to Newton. */
+ * from there. Far from a minimum (the shape of one output time under the much longer rest
+ * lengths of the next while the fluid fills fast) H is indefinite and each Newton step pays
+ * one or more failed factorisations to find its shift; L-BFGS's evaluations cost ~1 % of
+ * one. Measured on fork_c t = 0..100: t = 2 takes 28 Newton iterations and 16
+ * factorisations after L-BFGS instead of 46 and 39; the whole run 197 factorisations
+ * instead of 241, every energy the same to 14 digits. A pre-phase that stalls or runs out
+ * of evaluations leaves its best point to Newton. */
 static vm_status pre_phase(vm_shape *s, vm_error *err)
 {
+    /* Not from a flat start: the first buckling is where the sheet picks its branch from
+     * the seeded perturbation, and L-BFGS amplifies that perturbation differently from
+     * Newton's shifted steps (measured: with it fork_b's shape at t = 1 and loop_a's at
+     * t = 1..2 were other buckled states, 1.8e-5 and 6.9e-3 away in energy, before
+     * rejoining the old path); there the old Newton path is kept. */
     if (s->p.minimizer != VM_MIN_NEWTON || !(s->p.pre_gtol > s->p.gtol) ||
-        !(s->ginf > PRE_TRIGGER * s->p.pre_gtol))
+        !(s->ginf > PRE_TRIGGER * s->p.pre_gtol) || !(s->e.bend > PRE_FLAT * s->e.total))
         return VM_OK;
     vm_status st = VM_OK;
     if (!s->opt && (st = vm_lbfgs_init(s, err)) != VM_OK)
