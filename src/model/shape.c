@@ -365,17 +365,18 @@ void vm_shape_get_report(const vm_shape *s, vm_shape_report *rep)
 #define PRE_TRIGGER 100.0
 /* A start whose bending energy is below this fraction of its energy is flat. */
 #define PRE_FLAT 1e-6
-/* Its evaluation budget: each costs ~1 % of a factorisation. */
+/* Its evaluation budget: each costs a few per cent of a factorisation. */
 #define PRE_MAX_EVALS 2000
 
 /* L-BFGS from a start far from stationary down to |g|_inf <= pre_gtol, then Newton goes on
  * from there. Far from a minimum (the shape of one output time under the much longer rest
  * lengths of the next while the fluid fills fast) H is indefinite and each Newton step pays
- * one or more failed factorisations to find its shift; L-BFGS's evaluations cost ~1 % of
- * one. Measured on fork_c t = 0..100: t = 2 takes 28 Newton iterations and 16
- * factorisations after L-BFGS instead of 46 and 39; the whole run 197 factorisations
- * instead of 241, every energy the same to 14 digits. A pre-phase that stalls or runs out
- * of evaluations leaves its best point to Newton. */
+ * one or more failed factorisations to find its shift; an L-BFGS evaluation (energy and
+ * gradient, 0.41 ms on the paper's mesh under load) costs a few per cent of one. Measured
+ * on fork_c t = 0..100: t = 2 takes 28 Newton iterations and 16 factorisations after
+ * L-BFGS instead of 46 and 39; the whole run 197 factorisations instead of 241, every
+ * energy the same to 14 digits. A pre-phase that stalls or runs out of evaluations leaves
+ * its best point to Newton. */
 static vm_status pre_phase(vm_shape *s, vm_error *err)
 {
     /* Not from a flat start: the first buckling is where the sheet picks its branch from
