@@ -52,7 +52,8 @@ if get_option('blas') != 'system'
                                                '-Wl,-rpath,' + openblas_dir])
     blas_name = 'OpenBLAS (openmp build, one thread per call): ' + openblas_so
   elif get_option('blas') == 'openblas-openmp'
-    error('-Dblas=openblas-openmp: ' + openblas_so + ' not found (apt-get install libopenblas0-openmp)')
+    error('-Dblas=openblas-openmp: ' + openblas_so +
+          ' not found (apt-get install libopenblas0-openmp)')
   endif
 endif
 message('BLAS under CHOLMOD: ' + blas_name)

@@ -81,7 +81,13 @@ if sweep j2t.h5 2 OMP_NUM_THREADS=2 OPENBLAS_NUM_THREADS=2; then ok; else
     bad "sweep -j 2 with 2 BLAS threads: $(cat err.txt)"
 fi
 if [ -f j1.h5 ] && [ -f j2.h5 ] && [ -f j2t.h5 ]; then
-    cases=$(/usr/bin/python3 -c "import h5py,sys; print(' '.join(k for k in h5py.File(sys.argv[1]) if isinstance(h5py.File(sys.argv[1])[k], h5py.Group) and 'shape' in h5py.File(sys.argv[1])[k]))" j1.h5)
+    # The sweep's case groups that hold shapes.
+    cases=$(/usr/bin/python3 - j1.h5 <<'PY'
+import sys, h5py
+f = h5py.File(sys.argv[1], "r")
+print(" ".join(k for k in f if isinstance(f[k], h5py.Group) and "shape" in f[k]))
+PY
+)
     n=0
     for c in $cases; do
         n=$((n + 1))
@@ -98,7 +104,9 @@ for other in sys.argv[2:]:
     s = h5py.File(other, "r")["summary"]
     for k in ref:
         a, b = ref[k][...], s[k][...]
-        if k != "wall_time" and a.dtype.kind == "f" and not np.array_equal(a.view(np.uint64), b.view(np.uint64)):
+        if k == "wall_time" or a.dtype.kind != "f":
+            continue
+        if not np.array_equal(a.view(np.uint64), b.view(np.uint64)):
             print(f"/summary/{k} differs: {sys.argv[1]} vs {other}")
             sys.exit(1)
 PY

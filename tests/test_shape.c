@@ -669,7 +669,8 @@ static void test_pre_phase(const vm_mesh *m)
           r[0].energy, r[1].energy);
     if (x[0] && x[1]) {
         const vm_surface surf = vm_surface_from_mesh(m);
-        double *K0 = malloc(sizeof(double) * m->n_nodes), *K1 = malloc(sizeof(double) * m->n_nodes);
+        double *K0 = malloc(sizeof(double) * m->n_nodes);
+        double *K1 = malloc(sizeof(double) * m->n_nodes);
         vm_gaussian_curvature(&surf, x[0], K0, NULL, NULL);
         vm_gaussian_curvature(&surf, x[1], K1, NULL, NULL);
         double dK = 0, Kmax = 0;
@@ -717,7 +718,8 @@ static void test_pre_phase(const vm_mesh *m)
               strstr(err.message, "pre_gtol"),
           "pre_gtol = -1 accepted");
     bad.pre_gtol = NAN;
-    CHECK(vm_shape_create(m, &bad, &s, &err) == VM_ERR_INVALID && !s, "pre_gtol = NaN accepted");
+    CHECK(vm_shape_create(m, &bad, &s, &err) == VM_ERR_INVALID && !s,
+          "pre_gtol = NaN accepted");
     free(x[0]);
     free(x[1]);
     free(w);
@@ -737,7 +739,8 @@ static void test_shared_analysis(void)
     vm_error err;
     const int n0 = vm_newton_analyses();
     CHECK(vm_shape_create(a, &p, &s1, &err) == VM_OK, "%s", err.message);
-    CHECK(vm_newton_analyses() == n0 + 1, "first workspace: %d analyses", vm_newton_analyses() - n0);
+    CHECK(vm_newton_analyses() == n0 + 1, "first workspace: %d analyses",
+          vm_newton_analyses() - n0);
     CHECK(vm_shape_create(b, &p, &s2, &err) == VM_OK, "%s", err.message);
     CHECK(vm_newton_analyses() == n0 + 1, "identical mesh analysed again");
     CHECK(vm_shape_create(c, &p, &s3, &err) == VM_OK, "%s", err.message);

@@ -136,7 +136,8 @@ typedef struct vm_shape vm_shape;
 
 /* Builds a workspace for `mesh` (which must outlive it): checks the parameters, builds the
  * Hessian pattern and runs cholmod_analyze once (or copies the analysis of an identical
- * pattern made earlier in the process: one per mesh for a whole sweep or search). Positions start flat (mesh xy scaled by
+ * pattern made earlier in the process: one per mesh for a whole sweep or search). Positions
+ * start flat (mesh xy scaled by
  * rho0, z = 0) plus the seeded perturbation, rest lengths at rho0 (w = 0). */
 VM_API vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params,
                                  vm_shape **out, vm_error *err);
