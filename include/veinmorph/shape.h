@@ -102,6 +102,13 @@ typedef struct vm_shape_params {
                             3 x_k - 3 x_{k-1} + x_{k-2}, whichever of these and the current
                             shape has the least energy under the new rest lengths; for
                             equally spaced output times. 1 by default */
+    double pre_gtol;     /* Newton: a solve whose start is far from stationary (|g|_inf >
+                            100 pre_gtol) and not flat first runs L-BFGS down to |g|_inf <=
+                            pre_gtol, then Newton to gtol: the buckling of the first output
+                            times otherwise costs many shifted factorisations (fork_c
+                            t = 0..100: 197 instead of 241). From a flat start (the first
+                            buckling, where the branch is chosen) Newton alone runs, as
+                            before. 1e-3 by default; 0 turns it off */
 } vm_shape_params;
 
 /* The paper's values and the defaults above. */
@@ -121,12 +128,16 @@ typedef struct vm_shape_report {
     int nlopt_result;       /* last NLopt result code (L-BFGS), 0 otherwise */
     int extrapolated;       /* 1 (linear) or 2 (quadratic) when the solve started from an
                                extrapolated shape, 0 otherwise */
+    int pre_evals;          /* energy evaluations of the L-BFGS pre-phase (params.pre_gtol),
+                               not counted in iterations */
 } vm_shape_report;
 
 typedef struct vm_shape vm_shape;
 
 /* Builds a workspace for `mesh` (which must outlive it): checks the parameters, builds the
- * Hessian pattern and runs cholmod_analyze once. Positions start flat (mesh xy scaled by
+ * Hessian pattern and runs cholmod_analyze once (or copies the analysis of an identical
+ * pattern made earlier in the process: one per mesh for a whole sweep or search). Positions
+ * start flat (mesh xy scaled by
  * rho0, z = 0) plus the seeded perturbation, rest lengths at rho0 (w = 0). */
 VM_API vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params,
                                  vm_shape **out, vm_error *err);

@@ -96,12 +96,15 @@ static vm_status bench_fluid(const vm_mesh *m, double t, double *w, vm_error *er
  * curvature and regression at each, the time-constant fit at the end. */
 typedef struct whole_stats {
     double seconds, flow_seconds, shape_seconds, analysis_seconds, factor_seconds;
-    int factorizations, iterations, reused, cg, not_converged;
+    int factorizations, iterations, reused, cg, not_converged, pre_evals;
     double it_median, it_max;
     double time_median, time_max; /* wall seconds per output time t >= 1: flow + shape +
                                      analysis */
     double tau;
 } whole_stats;
+
+/* --per-time: whole_run prints each output time's solver counts. */
+static int per_time;
 
 static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_stats *out,
                      double *K_all, double *E_all)
@@ -153,7 +156,13 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         out->factorizations += r.n_factorizations;
         out->reused += r.n_reused;
         out->cg += r.cg_iterations;
+        out->pre_evals += r.pre_evals;
         out->factor_seconds += r.factor_seconds;
+        if (per_time)
+            printf("    t %3d: iterations %3d  factorisations %3d  PCG steps %3d (%4d CG its)  "
+                   "max shift %.3g  predictor %d  L-BFGS pre-phase %3d evals  E %.15g\n",
+                   t, r.iterations, r.n_factorizations, r.n_reused, r.cg_iterations,
+                   r.max_shift, r.extrapolated, r.pre_evals, r.energy);
         if (E_all)
             E_all[t] = r.energy;
         t0 = vm_clock_seconds();
@@ -197,11 +206,11 @@ static void print_whole(const char *label, const whole_stats *st, double spread)
 {
     printf("  %-8s total %7.3f s (spread %.3f s)  flow %.3f  shapes %.3f  analysis %.3f  "
            "iterations %d, per time median %.0f max %.0f  factorisations %d (%.2f ms each)  "
-           "PCG steps %d (%d CG its)  unconverged %d  tau %.3f\n",
+           "PCG steps %d (%d CG its)  L-BFGS pre-phase %d evals  unconverged %d  tau %.3f\n",
            label, st->seconds, spread, st->flow_seconds, st->shape_seconds, st->analysis_seconds,
            st->iterations, st->it_median, st->it_max, st->factorizations,
            st->factorizations ? 1e3 * st->factor_seconds / st->factorizations : 0.0, st->reused,
-           st->cg, st->not_converged, st->tau);
+           st->cg, st->pre_evals, st->not_converged, st->tau);
     fflush(stdout);
 }
 
@@ -346,10 +355,12 @@ static void usage(void)
            "[--repeats R] [--big-times TB] [--only whole|variants|accuracy|big|adjoint] "
            "[--no-lbfgs] "
            "[--factor supernodal|simplicial|auto] [--reuse 0|1|2] [--extrapolate 0|1] "
-           "[--quick]\n"
+           "[--pre-gtol G] [--per-time] [--quick]\n"
            "  Prints solver figures for the sheet's shape on the fork_c flow (see the source "
            "for what each part measures). Defaults: 37 x 16 mesh, T = 100, R = 3, TB = 10;\n"
-           "  --factor, --reuse, --extrapolate change the base Newton parameters.\n");
+           "  --factor, --reuse, --extrapolate, --pre-gtol change the base Newton parameters; "
+           "--per-time "
+           "prints each output time's counts in the whole runs.\n");
 }
 
 /* Runs whole_run R times; *st gets the last run's counts with the median wall times, and
@@ -391,7 +402,7 @@ int vm_cli_bench_shape(int argc, char **argv)
     const char *only = NULL;
     vm_shape_params def = vm_shape_params_default();
     enum { O_MIDLINE = 256, O_HALF, O_TIMES, O_REPEATS, O_BIG, O_ONLY, O_FACTOR, O_REUSE,
-           O_EXTRA, O_NO_LBFGS, O_QUICK };
+           O_EXTRA, O_NO_LBFGS, O_QUICK, O_PRE_GTOL, O_PER_TIME };
     static const struct option longopts[] = {
         {"help", no_argument, NULL, 'h'},
         {"version", no_argument, NULL, 'V'},
@@ -406,6 +417,8 @@ int vm_cli_bench_shape(int argc, char **argv)
         {"extrapolate", required_argument, NULL, O_EXTRA},
         {"no-lbfgs", no_argument, NULL, O_NO_LBFGS},
         {"quick", no_argument, NULL, O_QUICK},
+        {"pre-gtol", required_argument, NULL, O_PRE_GTOL},
+        {"per-time", no_argument, NULL, O_PER_TIME},
         {NULL, 0, NULL, 0},
     };
     const char *cmd = "bench shape";
@@ -448,6 +461,17 @@ int vm_cli_bench_shape(int argc, char **argv)
             break;
         case O_NO_LBFGS: lbfgs = 0; break;
         case O_QUICK: quick = 1; break;
+        case O_PER_TIME: per_time = 1; break;
+        case O_PRE_GTOL: {
+            char *end = NULL;
+            const double v = strtod(optarg, &end);
+            if (!end || *end || end == optarg || !(v >= 0) || !isfinite(v))
+                code = vm_cli_usage(cmd, "--pre-gtol %s: expected a number >= 0 (0: no "
+                                    "L-BFGS pre-phase)", optarg);
+            else
+                def.pre_gtol = v;
+            break;
+        }
         default: return VM_EXIT_USAGE;
         }
     }

@@ -64,6 +64,9 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err);
 void vm_newton_free(vm_shape *s);
 void vm_newton_begin(vm_shape *s);
 vm_status vm_newton_iterate(vm_shape *s, vm_error *err);
+/* How many symbolic analyses (cholmod_analyze) the process has done: workspaces on a mesh
+ * already analysed copy that analysis instead (for tests). */
+int vm_newton_analyses(void);
 
 /* cholmod_factorize_p of A + beta[0] I into L, with CHOLMOD's OpenMP loops kept serial (the
  * Newton solver's own factorisation call); returns cholmod_factorize_p's result. */
