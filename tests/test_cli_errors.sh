@@ -183,7 +183,8 @@ want_rc=2 expect_fail "design: missing inverse file" "nothere.ini" design nother
 want_rc=2 expect_fail "info: missing result file" "nothere.h5" info nothere.h5
 want_rc=2 expect_fail "xdmf: missing result file" "nothere.h5" xdmf nothere.h5
 want_rc=2 expect_fail "export-spice: missing scene" "nothere.ini" export-spice nothere.ini -o n.cir
-# -V and --version, alone and after every command: one line naming the version.
+# -V and --version, alone and after every command: the same lines, the version first
+# (then the BLAS linked and loaded).
 want=$("$vm" --version)
 for cmd in "" run sweep design info xdmf export-spice bench "bench flow" "bench shape"; do
     for flag in -V --version; do
@@ -309,10 +310,10 @@ d = json.load(sys.stdin)
 assert d["complete"] is False and d["attributes"]["complete"] == 0
 '; then ok; else bad "info --json of an interrupted run"; fi
 # A second signal ends the process at once (killed by the signal, not a clean exit).
-# An output time that takes seconds (a 2791-node sheet), so the second signal comes while
-# the run is still finishing the time it was in.
+# An output time that takes seconds (a 6895-node sheet: 2791 nodes became too fast with
+# OpenBLAS), so the second signal comes while the run is still finishing the time it was in.
 rm -f out.h5 run.err
-"$vm" run slow.ini -o out.h5 --set mesh.midline=61 --set mesh.half_rows=30 2>run.err &
+"$vm" run slow.ini -o out.h5 --set mesh.midline=101 --set mesh.half_rows=43 2>run.err &
 pid=$!
 wait_for_progress $pid
 kill -s INT $pid

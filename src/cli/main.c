@@ -5,10 +5,8 @@
 #include <stdio.h>
 #include <string.h>
 
-#include <dlfcn.h>
 
 #include "cli/cli.h"
-#include "vm_config.h"
 
 static const char main_help[] =
     "usage: veinmorph COMMAND [ARGS...]\n"
@@ -111,23 +109,6 @@ static const command commands[] = {
     {"xdmf", vm_cli_xdmf},
 };
 
-/* Which BLAS CHOLMOD calls: the one the build linked (meson option blas) and, as loaded now,
- * OpenBLAS's own configuration string when its symbols are in the process (LD_LIBRARY_PATH
- * or the libblas.so.3 alternative can change it). Rounding, and so the last bits of every
- * shape, depends on it. */
-static void print_blas(void)
-{
-    printf("BLAS linked: %s\n", VM_BLAS_LINKED);
-    void *self = dlopen(NULL, RTLD_LAZY);
-    const char *(*config)(void) = NULL;
-    if (self) {
-        void *sym = dlsym(self, "openblas_get_config");
-        memcpy(&config, &sym, sizeof config); /* object to function pointer, POSIX style */
-    }
-    printf("BLAS: %s\n", config ? config() : "not OpenBLAS (reference or other libblas.so.3)");
-    if (self)
-        dlclose(self);
-}
 
 int main(int argc, char **argv)
 {
@@ -146,9 +127,7 @@ int main(int argc, char **argv)
         return VM_EXIT_OK;
     }
     if (strcmp(argv[1], "--version") == 0 || strcmp(argv[1], "-V") == 0) {
-        vm_cli_version();
-        print_blas();
-        return VM_EXIT_OK;
+        return vm_cli_version();
     }
     vm_cli_remember_command_line(argc - 1, argv + 1);
     /* Each command parses its argv as a program would, argv[0] being its name. */

@@ -3,6 +3,7 @@
  * `design` have in common, parsed in one place so that the three spell and check them the
  * same way. Linked by the bench programs too, so it depends on nothing else of the CLI. */
 #include <errno.h>
+#include <dlfcn.h>
 #include <getopt.h>
 #include <math.h>
 #include <stdarg.h>
@@ -12,6 +13,7 @@
 
 #include "cli/cli.h"
 #include "veinmorph/version.h"
+#include "vm_config.h"
 #include "vm_git.h"
 
 int vm_cli_usage(const char *cmd, const char *fmt, ...)
@@ -25,12 +27,31 @@ int vm_cli_usage(const char *cmd, const char *fmt, ...)
     return VM_EXIT_USAGE;
 }
 
+/* Which BLAS CHOLMOD calls: the one the build linked (meson option blas) and, as loaded now,
+ * OpenBLAS's own configuration string when its symbols are in the process (LD_LIBRARY_PATH
+ * or the libblas.so.3 alternative can change it). Rounding, and so the last bits of every
+ * shape, depends on it. */
+static void print_blas(void)
+{
+    printf("BLAS linked: %s\n", VM_BLAS_LINKED);
+    void *self = dlopen(NULL, RTLD_LAZY);
+    const char *(*config)(void) = NULL;
+    if (self) {
+        void *sym = dlsym(self, "openblas_get_config");
+        memcpy(&config, &sym, sizeof config); /* object to function pointer, POSIX style */
+    }
+    printf("BLAS: %s\n", config ? config() : "not OpenBLAS (reference or other libblas.so.3)");
+    if (self)
+        dlclose(self);
+}
+
 int vm_cli_version(void)
 {
     if (strcmp(VM_GIT_COMMIT, "unknown") != 0)
         printf("veinmorph %s (git %s)\n", vm_version(), VM_GIT_COMMIT);
     else
         printf("veinmorph %s\n", vm_version());
+    print_blas();
     return VM_EXIT_OK;
 }
 
