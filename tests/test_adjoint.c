@@ -493,8 +493,8 @@ static void hessian_spectrum(const vm_mesh *m, const vm_shape *s, const vm_shape
     vm_hessian_destroy(H);
 }
 
-/* Stable and unstable equilibria, told apart by the dense spectrum. Newton with the default
- * parameters, following w = 0.3 t exp(-d / 5) for t = 1..4 on the 11 x 4 sheet, converges
+/* Stable and unstable equilibria, told apart by the dense spectrum. Newton alone (no L-BFGS
+ * pre-phase), following w = 0.3 t exp(-d / 5) for t = 1..4 on the 11 x 4 sheet, converges
  * at t = 4 to a nearly flat saddle (the sheet has not buckled yet, the flat state has lost
  * stability: one eigenvalue ~ -8e-4 besides the six rigid zeros); the adjoint must refuse it
  * (and accept t = 1..3, whose Hessians are positive semidefinite). The cold solve at
@@ -511,6 +511,7 @@ static void test_adjoint_stability(void)
     random_weights(m, &seed, c);
     const vm_surface surf = vm_surface_from_mesh(m);
     vm_shape_params p = vm_shape_params_default();
+    p.pre_gtol = 0; /* Newton alone: the L-BFGS pre-phase would leave the saddle (the point) */
     vm_shape *s = NULL;
     vm_error err;
     vm_shape_create(m, &p, &s, NULL);

@@ -162,7 +162,7 @@ kill -INT "$pid"
 wait "$pid"
 rc=$?
 if [ "$rc" -ne 130 ]; then
-    bad "(b) exit status $rc after SIGINT (want 130: stopped on SIGINT, trials kept)"
+    bad "(b) exit status $rc after SIGINT (want 130: stopped on SIGINT, trials kept): $(tail -3 seg.err)"
 elif [ "$(complete_of seg.h5)" != 0 ]; then
     bad "(b) seg.h5: complete = $(complete_of seg.h5), want 0"
 elif ! grep -q '^stopped' seg.err; then
@@ -310,6 +310,12 @@ print('two levels: %d major edges, error %.4g (threshold %.4g)' % (major.sum(), 
 EOF
 ); then ok; echo "(f) $msg"; else bad "(f) $msg"; fi
 fi
+
+# A best layout with no major edge (one segment of length 0) is the uniform network of the
+# same cost; its design file must still read back (an empty explicit edge list does not).
+printf '[scene]\nfile = tiny.ini\n[target]\nsource = file\nfile = target.h5\ntimes = 6\n[search]\nspace = segments\nsegments = 1\nstarts = 1\nmax_evals = 1\n[bounds]\nlength_1 = 0 0\n' >nomajor.ini
+if "$vm" design nomajor.ini -o nomajor.h5 -q 2>nomajor.err && grep -q '^family = uniform$' nomajor_best.ini &&
+    [ "$(complete_of nomajor.h5)" = 1 ]; then ok; else bad "(a) no major edge: $(cat nomajor.err)"; fi
 
 # ---- (d) bad input ----
 # expect_fail NAME NEEDLE design-args...: non-zero exit below 128, one stderr line holding

@@ -122,6 +122,14 @@ static vm_status write_design_file(const char *path, const vm_mesh *mesh, const 
             return vm_error_set(err, VM_ERR_IO, "%s: cannot write (disk full?)", path);
         return VM_OK;
     }
+    if (d->n_major == 0) {
+        /* No major edge: the uniform network of the same cost (every edge at R0), which an
+         * explicit design cannot say with an empty edge list. */
+        fprintf(f, "[design]\nfamily = uniform\nR = %.17g\n", d->resistance[0]);
+        if (fclose(f) != 0)
+            return vm_error_set(err, VM_ERR_IO, "%s: cannot write (disk full?)", path);
+        return VM_OK;
+    }
     fprintf(f, "[design]\nfamily = explicit\nR0 = %.17g\nratio = %.17g\nmajor =", d->R0,
             d->ratio);
     int col = 7, first = 1;
