@@ -53,7 +53,10 @@ VM_API vm_status vm_sweep_run(const vm_sweep *sweep, const char *const *override
  * left in `out_path` (stopped, killed, or with failed cases): a case whose group says
  * complete = 1 and holds its `sweep_summary` attribute (written, and flushed to disk, when
  * the case finished) is kept as it is; every other case is run again from its start in a
- * fresh group, so its data are those of an uninterrupted sweep. Refuses (VM_ERR_INVALID) a
+ * fresh group, so its data are those of an uninterrupted sweep. The earlier file is not
+ * edited (a killed writer may leave links HDF5 cannot remove): it is moved to
+ * OUT.h5.resume-old, its finished cases are copied into a new OUT.h5, and it is removed once
+ * they are on disk (put back on a failure before that). Refuses (VM_ERR_INVALID) a
  * file that is not a sweep, has another number of cases, a case this sweep does not make,
  * or other `overrides` (the root attribute `overrides`). A missing file starts the sweep. */
 VM_API vm_status vm_sweep_resume(const vm_sweep *sweep, const char *const *overrides,

@@ -146,13 +146,14 @@ static int read_string_attr(hid_t loc, const char *name, char *buf, size_t size)
     return ok;
 }
 
-/* Opens the file of an earlier invocation of the same sweep for --resume and checks that it
- * is one: kind "sweep", the same number of cases, the same --set strings, and no group that
- * is not one of this sweep's cases or /summary. */
-static vm_status open_for_resume(const vm_sweep *sw, const char *path, const char *overrides,
-                                 hid_t *file, vm_error *err)
+/* Opens the file of an earlier invocation of the same sweep for --resume (open_path, read
+ * only; messages name it `path`) and checks that it is one: kind "sweep", the same number
+ * of cases, the same --set strings, and no group that is not one of this sweep's cases or
+ * /summary. */
+static vm_status open_for_resume(const vm_sweep *sw, const char *open_path, const char *path,
+                                 const char *overrides, hid_t *file, vm_error *err)
 {
-    *file = H5Fopen(path, H5F_ACC_RDWR, H5P_DEFAULT);
+    *file = H5Fopen(open_path, H5F_ACC_RDONLY, H5P_DEFAULT);
     if (*file < 0)
         return vm_error_set(err, VM_ERR_IO,
                             "%s: cannot open the sweep to resume (not an HDF5 file, or damaged)",
@@ -280,7 +281,9 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
     vm_scene **scenes = calloc((size_t)(n > 0 ? n : 1), sizeof *scenes);
     case_result *res = calloc((size_t)(n > 0 ? n : 1), sizeof *res);
     hid_t *groups = malloc(sizeof(hid_t) * (size_t)(n > 0 ? n : 1));
-    hid_t file = H5I_INVALID_HID;
+    hid_t file = H5I_INVALID_HID, old = H5I_INVALID_HID;
+    char old_path[4096];
+    int moved = 0; /* out_path's earlier file sits at old_path */
     vm_status st = VM_OK;
     char *joined = join_overrides(overrides, n_overrides);
     if (!scenes || !res || !groups || !joined) {
@@ -300,25 +303,32 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
     if (resume && access(out_path, F_OK) != 0)
         resume = 0;
     if (resume) {
-        if ((st = open_for_resume(sw, out_path, joined, &file, err)) != VM_OK ||
-            (st = vm_h5_attr_int(file, "complete", 0, err)) != VM_OK)
-            goto done;
-        /* /summary is rebuilt at the end; a case that did not finish is run again from
-         * its start, in a fresh group. */
-        if (H5Lexists(file, "summary", H5P_DEFAULT) > 0 && H5Ldelete(file, "summary", H5P_DEFAULT) < 0) {
-            st = vm_error_set(err, VM_ERR_IO, "%s: cannot replace /summary", out_path);
+        /* The killed file is not edited in place: a case cut off mid-write may hold links
+         * HDF5 cannot remove. It is moved aside, checked, and its finished cases are copied
+         * into a new file at out_path; /summary is rebuilt at the end, and every other case
+         * runs again from its start. The old file goes once the copies are on disk; on a
+         * failure before that it is put back. */
+        snprintf(old_path, sizeof old_path, "%s.resume-old", out_path);
+        if (rename(out_path, old_path) != 0) {
+            st = vm_error_set(err, VM_ERR_IO, "%s: cannot move it aside to resume", out_path);
             goto done;
         }
+        moved = 1;
+        if ((st = open_for_resume(sw, old_path, out_path, joined, &old, err)) != VM_OK)
+            goto done;
+        if ((st = vm_h5_create(out_path, &file, err)) != VM_OK)
+            goto done;
         for (int c = 0; c < n; c++) {
             const char *name = sw->cases[c].name;
-            if (H5Lexists(file, name, H5P_DEFAULT) <= 0)
+            if (H5Lexists(old, name, H5P_DEFAULT) <= 0)
                 continue;
-            hid_t g = H5Gopen2(file, name, H5P_DEFAULT);
+            hid_t g = H5Gopen2(old, name, H5P_DEFAULT);
             res[c].resumed = g >= 0 && read_finished_case(g, &res[c].sum);
             if (g >= 0)
                 H5Gclose(g);
-            if (!res[c].resumed && H5Ldelete(file, name, H5P_DEFAULT) < 0) {
-                st = vm_error_set(err, VM_ERR_IO, "%s: cannot remove unfinished case %s",
+            if (res[c].resumed &&
+                H5Ocopy(old, name, file, name, H5P_DEFAULT, H5P_DEFAULT) < 0) {
+                st = vm_error_set(err, VM_ERR_IO, "%s: cannot copy finished case %s",
                                   out_path, name);
                 goto done;
             }
@@ -326,6 +336,8 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
     } else {
         if ((st = vm_h5_create(out_path, &file, err)) != VM_OK)
             goto done;
+    }
+    {
         if ((st = vm_h5_attr_int(file, "complete", 0, err)) != VM_OK ||
             (st = vm_h5_attr_string(file, "version", VM_VERSION_STRING, err)) != VM_OK ||
             (st = vm_h5_attr_string(file, "kind", "sweep", err)) != VM_OK ||
@@ -334,6 +346,16 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
             (st = vm_h5_attr_string(file, "overrides", joined, err)) != VM_OK ||
             (st = vm_h5_provenance(file, hooks ? hooks->command_line : NULL, err)) != VM_OK)
             goto done;
+    }
+    if (moved) {
+        if (H5Fflush(file, H5F_SCOPE_GLOBAL) < 0) {
+            st = vm_error_set(err, VM_ERR_IO, "%s: cannot write the finished cases", out_path);
+            goto done;
+        }
+        H5Fclose(old);
+        old = H5I_INVALID_HID;
+        unlink(old_path);
+        moved = 0;
     }
     for (int c = 0; c < n; c++)
         if (!res[c].resumed &&
@@ -417,6 +439,10 @@ done:
             H5Gclose(groups[c]);
     if (file >= 0 && H5Fclose(file) < 0 && st == VM_OK)
         st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
+    if (old >= 0)
+        H5Fclose(old);
+    if (moved) /* failed before the finished cases were copied: the earlier file back */
+        rename(old_path, out_path);
     for (int c = 0; scenes && c < n; c++)
         vm_scene_destroy(scenes[c]);
     free(joined);
