@@ -188,6 +188,11 @@ VM_API void vm_space_mask(const vm_space *space, vm_space_work *work, const doub
  * space the per-edge resistances of vm_space_resistance (major: as vm_space_mask marks). */
 VM_API vm_status vm_space_design(const vm_space *space, vm_space_work *work, const double *x,
                                  vm_design **out, vm_error *err);
+/* The same for a mask and ratio that vm_space_mask already made of x (the search has them
+ * for its cache and log), so the mapping is not done twice. */
+VM_API vm_status vm_space_design_masked(const vm_space *space, const double *x,
+                                        const unsigned char *mask, double ratio,
+                                        vm_design **out, vm_error *err);
 
 /* 1 when the space maps parameters to resistances differentiably (edges), 0 for the mask
  * spaces, whose map is piecewise constant. */

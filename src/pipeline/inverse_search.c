@@ -387,7 +387,7 @@ static void evaluate(thread_state *ts, vm_eval_result *res, int want_grad)
     vm_design *d = NULL;
     vm_error e;
     vm_error_clear(&e);
-    vm_status st = vm_space_design(sh->space, ts->space_work, ts->x_full, &d, &e);
+    vm_status st = vm_space_design_masked(sh->space, ts->x_full, ts->mask, ratio, &d, &e);
     if (st == VM_OK) {
         res->cost = d->cost;
         res->n_major = d->n_major;

@@ -624,6 +624,31 @@ void vm_space_mask(const vm_space *s, vm_space_work *w, const double *x_in, unsi
     *ratio = s->ratio_index >= 0 ? x[s->ratio_index] : s->p.ratio;
 }
 
+vm_status vm_space_design_masked(const vm_space *s, const double *x, const unsigned char *mask,
+                                 double ratio, vm_design **out, vm_error *err)
+{
+    if (s->p.kind != VM_SPACE_EDGES)
+        return vm_design_from_mask(s->mesh, mask, s->p.R0, ratio, out, err);
+    double *R = malloc(sizeof(double) * (size_t)s->mesh->n_edges);
+    if (!R)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    vm_space_resistance(s, x, R);
+    vm_design_params dp;
+    vm_design_params_default(&dp);
+    dp.family = VM_FAMILY_EXPLICIT;
+    dp.R0 = s->p.R0;
+    dp.ratio = s->p.ratio;
+    dp.edge_resistance = R;
+    const vm_status st = vm_design_build(s->mesh, &dp, out, err);
+    if (st == VM_OK) {
+        (*out)->n_major = 0;
+        for (int e = 0; e < s->mesh->n_edges; e++)
+            (*out)->n_major += (*out)->major[e] = mask[e];
+    }
+    free(R);
+    return st;
+}
+
 vm_status vm_space_design(const vm_space *s, vm_space_work *w, const double *x, vm_design **out,
                           vm_error *err)
 {
@@ -632,30 +657,7 @@ vm_status vm_space_design(const vm_space *s, vm_space_work *w, const double *x, 
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
     double ratio;
     vm_space_mask(s, w, x, mask, &ratio);
-    vm_status st;
-    if (s->p.kind == VM_SPACE_EDGES) {
-        double *R = malloc(sizeof(double) * (size_t)s->mesh->n_edges);
-        if (!R) {
-            free(mask);
-            return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-        }
-        vm_space_resistance(s, x, R);
-        vm_design_params dp;
-        vm_design_params_default(&dp);
-        dp.family = VM_FAMILY_EXPLICIT;
-        dp.R0 = s->p.R0;
-        dp.ratio = s->p.ratio;
-        dp.edge_resistance = R;
-        st = vm_design_build(s->mesh, &dp, out, err);
-        if (st == VM_OK) {
-            (*out)->n_major = 0;
-            for (int e = 0; e < s->mesh->n_edges; e++)
-                (*out)->n_major += (*out)->major[e] = mask[e];
-        }
-        free(R);
-    } else {
-        st = vm_design_from_mask(s->mesh, mask, s->p.R0, ratio, out, err);
-    }
+    const vm_status st = vm_space_design_masked(s, x, mask, ratio, out, err);
     free(mask);
     return st;
 }
