@@ -33,14 +33,19 @@ pipeline_sources = files(
   'pipeline/run.c',
   'pipeline/sweep.c',
   'pipeline/describe.c',
-  'pipeline/inverse_space.c',
-  'pipeline/inverse_target.c',
-  'pipeline/inverse_eval.c',
-  'pipeline/inverse_search.c',
-  'pipeline/inverse_log.c',
-  'pipeline/inverse_config.c',
-  'pipeline/inverse_forward.c',
-  'pipeline/inverse_run.c',
+)
+
+# The inverse design: targets, search spaces, the objective, the NLopt driver, the trial
+# log, inverse-design files and the whole run (include/veinmorph/inverse*.h).
+inverse_sources = files(
+  'inverse/space.c',
+  'inverse/target.c',
+  'inverse/eval.c',
+  'inverse/search.c',
+  'inverse/log.c',
+  'inverse/config.c',
+  'inverse/forward.c',
+  'inverse/run.c',
 )
 
 cli_sources = files(
@@ -62,7 +67,7 @@ cli_sources = files(
 # CLI, the tests, the fuzz targets and the benchmarks link this archive (they reach internal
 # functions too); the installed libraries are made from the same objects.
 libveinmorph = static_library('veinmorph_internal',
-  model_sources + io_sources + pipeline_sources + [git_h],
+  model_sources + io_sources + pipeline_sources + inverse_sources + [git_h],
   include_directories : [inc, build_inc],
   dependencies : deps,
   gnu_symbol_visibility : 'hidden',

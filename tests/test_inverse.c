@@ -12,7 +12,7 @@
 #include <unistd.h>
 
 #include "io/h5.h"
-#include "pipeline/inverse_internal.h"
+#include "inverse/internal.h"
 
 #include "veinmorph/design.h"
 #include "veinmorph/inverse.h"

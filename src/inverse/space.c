@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "veinmorph/inverse.h"
+#include "veinmorph/inverse_space.h"
 
 #define SQRT3_2 0.86602540378443864676
 #define VM_PI 3.14159265358979323846

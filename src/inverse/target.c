@@ -7,7 +7,7 @@
 #include <string.h>
 
 #include "io/field.h"
-#include "veinmorph/inverse.h"
+#include "veinmorph/inverse_target.h"
 
 #define VM_PI 3.14159265358979323846
 

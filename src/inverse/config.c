@@ -9,7 +9,7 @@
 #include <string.h>
 
 #include "io/ini_source.h"
-#include "veinmorph/inverse.h"
+#include "veinmorph/inverse_run.h"
 
 static const char *const sections[] = {"scene", "target", "search", "bounds", "output", NULL};
 static const char *const scene_sections[] = {"mesh", "design", "flow", "mechanics", "analysis",

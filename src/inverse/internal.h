@@ -1,11 +1,11 @@
 /* Internal pieces of the inverse design shared by its source files: the HDF5 trial log and
  * the inverse-design file reader. */
-#ifndef VM_PIPELINE_INVERSE_INTERNAL_H
-#define VM_PIPELINE_INVERSE_INTERNAL_H
+#ifndef VM_INVERSE_INTERNAL_H
+#define VM_INVERSE_INTERNAL_H
 
 #include <hdf5.h>
 
-#include "veinmorph/inverse.h"
+#include "veinmorph/inverse_run.h"
 
 /* ---------- trial log ---------- */
 

@@ -12,7 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "veinmorph/inverse.h"
+#include "veinmorph/inverse_search.h"
 #include "model/clock.h"
 
 /* What NLopt sees for a failed forward solve: finite, so that every algorithm copes, and far

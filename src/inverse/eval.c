@@ -5,7 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "veinmorph/inverse.h"
+#include "veinmorph/inverse_search.h"
 
 /* Least squares K = slope w + intercept over the interior nodes, with Pearson r. A field
  * with no spread in w (or K) gives r = NaN and, for w, slope = NaN. */

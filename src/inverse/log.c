@@ -5,7 +5,7 @@
 #include <string.h>
 
 #include "io/h5.h"
-#include "pipeline/inverse_internal.h"
+#include "inverse/internal.h"
 
 enum {
     COL_START, COL_PARAMS, COL_MASK, COL_COST, COL_NMAJOR, COL_OBJECTIVE, COL_ERROR, COL_SLOPE,

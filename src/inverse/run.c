@@ -9,7 +9,7 @@
 #include <time.h>
 
 #include "io/h5.h"
-#include "pipeline/inverse_internal.h"
+#include "inverse/internal.h"
 #include "pipeline/run_internal.h"
 #include "veinmorph/inverse_forward.h"
 #include "veinmorph/scene.h"
