@@ -292,6 +292,7 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
 
 int main(int argc, char **argv)
 {
+    vm_init();
     int do_timing = 0, do_recovery = 0, do_reach = 0, threads = 2, midline = 37, half = 16;
     int with_masks = 0, two_targets = 0, reach_times = 2, from_fork_c = 0;
     double seconds = -1;

@@ -249,6 +249,7 @@ static void recovery_default(const vm_forward_model *model, double letter_second
 
 int main(int argc, char **argv)
 {
+    vm_init();
     int quick = 0, default_mesh = 0;
     double letter_seconds = 600, preset_seconds = 300;
     for (int a = 1; a < argc; a++) {

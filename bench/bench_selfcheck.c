@@ -42,6 +42,7 @@ static double median(double *v, int n)
 
 int main(int argc, char **argv)
 {
+    vm_init();
     const int T = argc > 1 ? atoi(argv[1]) : 30, R = argc > 2 ? atoi(argv[2]) : 21;
     if (T < 1 || R < 1) {
         fprintf(stderr, "usage: bench_selfcheck [T >= 1 [R >= 1]]\n");

@@ -10,6 +10,7 @@
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
+    vm_init(); /* once; later calls return at once */
     if (size < 2)
         return 0;
     const int h5 = data[0] & 1;

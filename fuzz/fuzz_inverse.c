@@ -50,6 +50,7 @@ static void check_target(const vm_inverse_config *cfg, const vm_scene *sc)
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
+    vm_init(); /* once; later calls return at once */
     vm_fuzz_part parts[VM_FUZZ_MAX_PARTS];
     const int n = vm_fuzz_split(data, size, parts);
     static const char *const names[] = {"inverse.ini", "scene.ini", "target.csv", "target.h5"};

@@ -91,6 +91,7 @@ static void build_small(const vm_scene *s)
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
+    vm_init(); /* once; later calls return at once */
     vm_fuzz_part parts[VM_FUZZ_MAX_PARTS];
     const int n = vm_fuzz_split(data, size, parts);
     static const char *const names[] = {"scene.ini", "design.ini", "res.csv", "field.csv"};

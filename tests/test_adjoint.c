@@ -649,6 +649,7 @@ static void test_adjoint_default(int T)
 
 int main(void)
 {
+    vm_init();
     test_curvature_vjp();
     test_adjoint_small();
     test_adjoint_stability();

@@ -384,6 +384,7 @@ static void test_rigid_and_mirror(void)
 
 int main(void)
 {
+    vm_init();
     test_icosphere();
     test_lattice_surfaces();
     test_regression();

@@ -187,6 +187,7 @@ static void test_refusals(void)
 
 int main(void)
 {
+    vm_init();
     vm_mesh *m = NULL;
     vm_error err;
     if (vm_mesh_create(37, 16, &m, &err) != VM_OK) {

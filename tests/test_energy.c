@@ -326,6 +326,7 @@ static void check_fold(void)
 
 int main(void)
 {
+    vm_init();
     vm_mesh *m = NULL;
     vm_error err;
     CHECK(vm_mesh_create(7, 3, &m, &err) == VM_OK, "%s", err.message);

@@ -190,6 +190,7 @@ static void refused_row(const char *name, const char *const *sets, int n, vm_sta
 
 int main(void)
 {
+    vm_init();
     H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
     snprintf(tmpdir, sizeof tmpdir, "%s/vm-extremes-XXXXXX", getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp");
     if (!mkdtemp(tmpdir))

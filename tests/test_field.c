@@ -231,6 +231,7 @@ static void test_h5(void)
 
 int main(void)
 {
+    vm_init();
     H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
     snprintf(tmpdir, sizeof tmpdir, "%s/vm-field-XXXXXX", getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp");
     if (!mkdtemp(tmpdir))

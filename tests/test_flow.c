@@ -568,8 +568,40 @@ static void test_fit(void)
     CHECK(fit.residual < 1e-4 && fit.residual > 5e-5, "residual %g", fit.residual);
 }
 
+/* Before vm_init the functions that call GSL refuse to run (GSL's default handler would abort
+ * the process on an error); afterwards they work. Must run first. */
+static void test_init(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(5, 2, &m, NULL);
+    const int n_edges = m ? m->n_edges : 0;
+    double *R = malloc(sizeof(double) * (size_t)(n_edges > 0 ? n_edges : 1));
+    for (int e = 0; e < n_edges; e++)
+        R[e] = 0.2;
+    const vm_flow_params p = vm_flow_params_default();
+    vm_flow *f = NULL;
+    vm_error err;
+    vm_error_clear(&err);
+    vm_status st = vm_flow_create(m, R, &p, &f, &err);
+    CHECK(st == VM_ERR_INVALID && !f && strstr(err.message, "vm_init()"),
+          "before vm_init: status %d, '%s'", (int)st, err.message);
+    const double t[4] = {1, 2, 3, 4}, y[4] = {0.1, 0.2, 0.25, 0.27};
+    vm_tau_fit fit;
+    st = vm_fit_tau(t, y, 4, &fit, &err);
+    CHECK(st == VM_ERR_INVALID && strstr(err.message, "vm_fit_tau"), "vm_fit_tau before vm_init: %d",
+          (int)st);
+    vm_init();
+    vm_init(); /* a second call changes nothing */
+    st = vm_flow_create(m, R, &p, &f, &err);
+    CHECK(st == VM_OK && f, "after vm_init: status %d, '%s'", (int)st, err.message);
+    vm_flow_destroy(f);
+    free(R);
+    vm_mesh_destroy(m);
+}
+
 int main(void)
 {
+    test_init();
     test_names();
     test_fit();
     test_single_rc();

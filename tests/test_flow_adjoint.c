@@ -691,6 +691,7 @@ static void test_bad_input(void)
 
 int main(void)
 {
+    vm_init();
     test_bad_input();
     test_invariants();
     test_scaling_identity();

@@ -1174,6 +1174,7 @@ static void test_edges_space(const vm_mesh *m)
 
 int main(void)
 {
+    vm_init();
     vm_mesh *m = NULL;
     if (vm_mesh_create(37, 16, &m, NULL) != VM_OK)
         return 1;

@@ -42,6 +42,7 @@ static double find(const rec *r, int s, int e)
 
 int main(void)
 {
+    vm_init();
     vm_mesh *m = NULL;
     vm_error err;
     if (vm_mesh_create(11, 4, &m, &err) != VM_OK)

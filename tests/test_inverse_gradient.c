@@ -280,6 +280,7 @@ out:
 
 int main(void)
 {
+    vm_init();
     if (!getenv("VM_GRAD_ONLY_BIG"))
         test_mesh(11, 4, 8, 3, 1.0, 0.4);
     if (!getenv("VM_TEST_LIGHT"))

@@ -66,6 +66,7 @@ static void check_geometry(const vm_mesh *m)
 
 int main(void)
 {
+    vm_init();
     vm_mesh *m = NULL;
     vm_error err;
     CHECK(vm_mesh_create(37, 16, &m, &err) == VM_OK, "%s", err.message);

@@ -267,6 +267,7 @@ static void test_flow_only_and_prescribed(void)
 
 int main(void)
 {
+    vm_init();
     snprintf(vm_test_dir, sizeof vm_test_dir, "/tmp/vm_test_run_XXXXXX");
     if (!mkdtemp(vm_test_dir)) {
         perror("mkdtemp");

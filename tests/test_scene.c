@@ -877,6 +877,7 @@ static void test_print_keys(void)
 
 int main(void)
 {
+    vm_init();
     snprintf(tmpdir, sizeof tmpdir, "/tmp/vm_test_scene_XXXXXX");
     if (!mkdtemp(tmpdir)) {
         perror("mkdtemp");

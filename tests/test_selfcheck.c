@@ -620,6 +620,7 @@ static void test_fork_c(void)
 
 int main(void)
 {
+    vm_init();
     snprintf(vm_test_dir, sizeof vm_test_dir, "/tmp/vm_test_selfcheck_XXXXXX");
     if (!mkdtemp(vm_test_dir))
         return 1;

@@ -773,6 +773,7 @@ static void test_shared_analysis(void)
 
 int main(void)
 {
+    vm_init();
     vm_mesh *m = NULL;
     vm_mesh_create(15, 7, &m, NULL);
     test_names();

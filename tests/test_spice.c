@@ -50,6 +50,7 @@ static int run_ngspice(const char *dir, const char *net, const vm_mesh *m, const
 
 int main(void)
 {
+    vm_init();
     vm_mesh *m;
     vm_error err;
     vm_mesh_create(5, 2, &m, NULL);

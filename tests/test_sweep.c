@@ -40,6 +40,7 @@ static void check_same(hid_t a, hid_t b, const char *name)
 
 int main(void)
 {
+    vm_init();
     snprintf(vm_test_dir, sizeof vm_test_dir, "/tmp/vm_test_sweep_XXXXXX");
     if (!mkdtemp(vm_test_dir))
         return 1;

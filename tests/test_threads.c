@@ -33,6 +33,7 @@ static long read_positions(const char *file, const char *cs, double **out)
 
 int main(void)
 {
+    vm_init();
     const char *src = getenv("VM_SOURCE_DIR");
     CHECK(src != NULL, "VM_SOURCE_DIR is not set (run through meson test)");
     if (!src)

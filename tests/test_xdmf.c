@@ -551,6 +551,7 @@ static void test_files(const vm_mesh *m, vm_xdmf_form form)
 
 int main(void)
 {
+    vm_init();
     vm_h5_quiet();
     snprintf(tmpdir, sizeof tmpdir, "/tmp/vm_test_xdmf_XXXXXX");
     if (!mkdtemp(tmpdir)) {

@@ -63,4 +63,18 @@ VM_API vm_status vm_error_set(vm_error *err, vm_status status, const char *fmt, 
 /* Prepends context ("while reading x.ini: ") to an existing message. Accepts NULL. */
 VM_API void vm_error_prefix(vm_error *err, const char *fmt, ...) VM_PRINTF(2, 3);
 
+/* Sets the one piece of process-wide state the library needs and never sets on its own:
+ * GSL's error handler off (gsl_set_error_handler_off; GSL's default handler aborts the
+ * process, and the library checks the status of every GSL call instead). Call it once at
+ * the start of the program, before other threads run; calling it again does nothing. A
+ * program with a GSL handler of its own may install that handler after vm_init, provided it
+ * returns (the library then still sees and reports the status).
+ *
+ * Until vm_init has run, the functions that call GSL (vm_flow_create, vm_shape_create,
+ * vm_fit_tau, vm_regression_fit, and everything built on them) fail with VM_ERR_INVALID
+ * instead of risking an abort. HDF5 needs no call: the library turns HDF5's automatic
+ * error printing off only for the length of its own calls, on the calling thread, and puts
+ * the caller's setting back. The `veinmorph` command calls vm_init first thing. */
+VM_API void vm_init(void);
+
 #endif

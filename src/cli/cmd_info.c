@@ -265,7 +265,6 @@ int vm_cli_info(int argc, char **argv)
     }
     if (argc - optind != 1)
         return vm_cli_usage("info", "expects exactly one result file (see --help)");
-    vm_h5_quiet();
     const char *path = argv[optind];
     hid_t file = H5Fopen(path, H5F_ACC_RDONLY, H5P_DEFAULT);
     if (file < 0) {

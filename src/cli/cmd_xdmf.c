@@ -135,7 +135,6 @@ int vm_cli_xdmf(int argc, char **argv)
     }
     if (!h5)
         return vm_cli_usage("xdmf", "name a result file (see veinmorph xdmf --help)");
-    vm_h5_quiet();
     char path[4096];
     if (cs) {
         if (!out)

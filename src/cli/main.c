@@ -7,6 +7,7 @@
 
 
 #include "cli/cli.h"
+#include "io/h5.h"
 
 static const char main_help[] =
     "usage: veinmorph COMMAND [ARGS...]\n"
@@ -117,6 +118,10 @@ int main(int argc, char **argv)
      * error, then the process crashed. Every file is closed explicitly, so the cleanup has
      * nothing to do; this must precede any other HDF5 call. */
     H5dont_atexit();
+    /* The process-wide settings the library leaves to its caller (veinmorph/status.h), and
+     * HDF5's error printing off for good: every failure becomes one vm_error line. */
+    vm_init();
+    vm_h5_quiet();
     if (argc < 2) {
         fputs(main_help, stderr);
         return VM_EXIT_USAGE;

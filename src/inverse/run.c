@@ -508,9 +508,24 @@ static vm_status scene_start(const vm_inverse_config *c, const vm_scene *scene,
     return VM_OK;
 }
 
+static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
+                             int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
+                             vm_error *err);
+
 vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
                          int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
                          vm_error *err)
+{
+    vm_h5_quiet_state quiet;
+    vm_h5_quiet_begin(&quiet);
+    const vm_status st = inverse_run(c, out_path, n_threads, resume, hooks, sum, err);
+    vm_h5_quiet_end(&quiet);
+    return st;
+}
+
+static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
+                             int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
+                             vm_error *err)
 {
     memset(sum, 0, sizeof *sum);
     sum->forward_objective = NAN;
@@ -597,7 +612,6 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
     sp.start_x = start_x;
 
     /* The output file: new, or the log of the search to resume. */
-    vm_h5_quiet();
     const int D = vm_space_dim(space);
     if (resume) {
         file = H5Fopen(out_path, H5F_ACC_RDWR, H5P_DEFAULT);

@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "io/field.h"
+#include "io/h5.h"
 #include "veinmorph/inverse_target.h"
 
 #define VM_PI 3.14159265358979323846
@@ -263,16 +264,20 @@ vm_status vm_target_read_h5(const vm_mesh *mesh, const char *file, const char *d
     vm_status st = check_times(n_times, times, weights, err);
     if (st != VM_OK)
         return st;
-    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+    vm_h5_quiet_state quiet;
+    vm_h5_quiet_begin(&quiet);
     hid_t fid = H5Fopen(file, H5F_ACC_RDONLY, H5P_DEFAULT);
-    if (fid < 0)
+    if (fid < 0) {
+        vm_h5_quiet_end(&quiet);
         return vm_error_set(err, VM_ERR_IO, "%s: not a readable HDF5 file", file);
+    }
     double *ft = NULL, *values = NULL, *K = NULL;
     int n_ft = 0, n_rows = 0;
     st = check_lattice(fid, file, mesh, err);
     if (st == VM_OK)
         st = read_vector(fid, file, "/flow/time", &ft, &n_ft, err);
     H5Fclose(fid);
+    vm_h5_quiet_end(&quiet);
     if (st != VM_OK)
         goto done;
     st = vm_field_read(file, dataset, mesh->n_nodes, &values, &n_rows, err);

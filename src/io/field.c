@@ -113,9 +113,6 @@ static vm_status read_h5(const char *file, const char *dataset, int n_nodes, dou
     double *v = NULL;
     hid_t space = H5I_INVALID_HID, dset = H5I_INVALID_HID, type = H5I_INVALID_HID;
     hsize_t n_read = 0;
-    /* HDF5 prints its error stack by default: a corrupt file gave eleven lines on stderr
-     * before our one. */
-    vm_h5_quiet();
     /* The OS says why a file cannot be opened; HDF5 only that it failed. */
     FILE *probe = fopen(file, "rb");
     if (!probe)
@@ -184,6 +181,11 @@ vm_status vm_field_read(const char *file, const char *dataset, int n_nodes, doub
 {
     *values = NULL;
     *n_rows = 0;
-    return dataset ? read_h5(file, dataset, n_nodes, values, n_rows, err)
-                   : read_csv(file, n_nodes, values, n_rows, err);
+    if (!dataset)
+        return read_csv(file, n_nodes, values, n_rows, err);
+    vm_h5_quiet_state quiet;
+    vm_h5_quiet_begin(&quiet);
+    const vm_status st = read_h5(file, dataset, n_nodes, values, n_rows, err);
+    vm_h5_quiet_end(&quiet);
+    return st;
 }

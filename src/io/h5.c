@@ -14,6 +14,18 @@ void vm_h5_quiet(void)
     H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
 }
 
+void vm_h5_quiet_begin(vm_h5_quiet_state *saved)
+{
+    saved->saved = H5Eget_auto2(H5E_DEFAULT, &saved->func, &saved->data) >= 0;
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+}
+
+void vm_h5_quiet_end(const vm_h5_quiet_state *saved)
+{
+    if (saved->saved)
+        H5Eset_auto2(H5E_DEFAULT, saved->func, saved->data);
+}
+
 /* The file type that stores a native memory type, fixed little-endian so files are alike
  * on every machine. */
 static hid_t file_type(hid_t mem)

@@ -9,7 +9,21 @@
 
 #include "veinmorph/status.h"
 
-/* Silences HDF5's own error-stack printing; call once before any other HDF5 call. */
+/* HDF5 prints its error stack on stderr by default (a corrupt file gave eleven lines before
+ * our one). A library call that uses HDF5 turns that printing off on its own thread for as
+ * long as it runs and puts the caller's setting back on the way out, so the process-wide
+ * (in a thread-safe HDF5: per-thread) state is as the caller left it. */
+typedef struct vm_h5_quiet_state {
+    H5E_auto2_t func;
+    void *data;
+    int saved; /* 0 when H5Eget_auto2 failed: nothing to put back */
+} vm_h5_quiet_state;
+
+void vm_h5_quiet_begin(vm_h5_quiet_state *saved);
+void vm_h5_quiet_end(const vm_h5_quiet_state *saved);
+
+/* Turns the printing off for good on the calling thread: for programs (the command line at
+ * its start, tests), never called by the library. */
 void vm_h5_quiet(void);
 
 /* Creates (truncating) a result file; the caller closes it with H5Fclose. */

@@ -5,6 +5,7 @@
 #define _XOPEN_SOURCE 700
 
 #include "veinmorph/xdmf.h"
+#include "io/h5.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -397,8 +398,21 @@ static vm_status dataset_rows(hid_t loc, const char *name, int want_rank, hsize_
     return st;
 }
 
+static vm_status write_result(const char *xmf_path, const char *h5_path, const char *group,
+                              vm_xdmf_form form, int *n_times_out, vm_error *err);
+
 vm_status vm_xdmf_write_result(const char *xmf_path, const char *h5_path, const char *group,
                                vm_xdmf_form form, int *n_times_out, vm_error *err)
+{
+    vm_h5_quiet_state quiet;
+    vm_h5_quiet_begin(&quiet);
+    const vm_status st = write_result(xmf_path, h5_path, group, form, n_times_out, err);
+    vm_h5_quiet_end(&quiet);
+    return st;
+}
+
+static vm_status write_result(const char *xmf_path, const char *h5_path, const char *group,
+                              vm_xdmf_form form, int *n_times_out, vm_error *err)
 {
     if (n_times_out)
         *n_times_out = 0;

@@ -1,6 +1,7 @@
 /* Angle-deficit Gaussian curvature on a triangle mesh, and the regression of curvature on
  * fluid content (docs/model.md §5). */
 #include "veinmorph/analysis.h"
+#include "model/init.h"
 
 #include <gsl/gsl_errno.h>
 #include <gsl/gsl_fit.h>
@@ -66,7 +67,9 @@ vm_status vm_regression_fit(const double *w, const double *K, const unsigned cha
 {
     if (!w || !K || !out || n < 0)
         return vm_error_set(err, VM_ERR_INVALID, "vm_regression_fit: NULL argument");
-    gsl_set_error_handler_off();
+    const vm_status init = vm_require_init("vm_regression_fit", err);
+    if (init != VM_OK)
+        return init;
     double *buf = work ? work : malloc(sizeof(double) * 2 * (size_t)(n > 0 ? n : 1));
     if (!buf)
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory for the regression");

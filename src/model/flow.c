@@ -3,8 +3,8 @@
  * steppers live in flow_integrators.c. */
 #include "flow_internal.h"
 #include "serial.h"
+#include "model/init.h"
 
-#include <gsl/gsl_errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -296,8 +296,9 @@ static vm_status update_outputs(vm_flow *f, vm_error *err)
 vm_status vm_flow_create(const vm_mesh *mesh, const double *resistance,
                          const vm_flow_params *params, vm_flow **out, vm_error *err)
 {
-    gsl_set_error_handler_off();
-    vm_status s;
+    vm_status s = vm_require_init("vm_flow_create", err);
+    if (s != VM_OK)
+        return s;
     vm_flow *f = NULL;
     if (!out)
         return vm_error_set(err, VM_ERR_INVALID, "flow: out is NULL");

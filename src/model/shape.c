@@ -1,8 +1,8 @@
 /* The shape workspace: parameters, positions, rest lengths, the seeded start and the
  * set/iterate/test driver that dispatches to a minimiser (newton.c, lbfgs.c). */
 #include "shape_internal.h"
+#include "model/init.h"
 
-#include <gsl/gsl_errno.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -174,7 +174,8 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
     vm_status st = check_params(&p, err);
     if (st != VM_OK)
         return st;
-    gsl_set_error_handler_off();
+    if ((st = vm_require_init("vm_shape_create", err)) != VM_OK)
+        return st;
 
     vm_shape *s = calloc(1, sizeof *s);
     if (!s)
@@ -296,7 +297,6 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
 {
     if (!s)
         return vm_error_set(err, VM_ERR_INVALID, "vm_shape_start: NULL workspace");
-    gsl_set_error_handler_off();
     memset(&s->rep, 0, sizeof s->rep);
     vm_status st = vm_shape_eval_current(s, err);
     /* Predictors along the solution path, linear 2 x_k - x_{k-1} and, with three shapes,

@@ -1,7 +1,10 @@
 /* Status strings and the error record. */
 #include "veinmorph/status.h"
+#include "model/init.h"
 
+#include <gsl/gsl_errno.h>
 #include <stdarg.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -50,4 +53,25 @@ void vm_error_prefix(vm_error *err, const char *fmt, ...)
     char joined[sizeof head + sizeof err->message];
     snprintf(joined, sizeof joined, "%s%s", head, err->message);
     snprintf(err->message, sizeof err->message, "%.*s", (int)(sizeof err->message - 1), joined);
+}
+
+/* 0 until vm_init has run; read by every library function that calls GSL. */
+static atomic_int vm_init_done;
+
+void vm_init(void)
+{
+    if (atomic_load(&vm_init_done))
+        return;
+    gsl_set_error_handler_off();
+    atomic_store(&vm_init_done, 1);
+}
+
+vm_status vm_require_init(const char *who, vm_error *err)
+{
+    if (atomic_load(&vm_init_done))
+        return VM_OK;
+    return vm_error_set(err, VM_ERR_INVALID,
+                        "%s: call vm_init() once at the start of the program (GSL's default "
+                        "error handler would abort the process)",
+                        who);
 }

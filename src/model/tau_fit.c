@@ -4,6 +4,7 @@
  * with the linear least-squares (a, B) at each k gives a start inside the basin; GSL's
  * trust-region solver (gsl_multifit_nlinear) then refines (a, B, k) jointly. */
 #include "veinmorph/flow.h"
+#include "model/init.h"
 
 #include <gsl/gsl_errno.h>
 #include <gsl/gsl_multifit_nlinear.h>
@@ -68,7 +69,9 @@ static double linear_ab(const double *t, const double *y, int n, double k, doubl
 
 vm_status vm_fit_tau(const double *t, const double *y, int n, vm_tau_fit *out, vm_error *err)
 {
-    gsl_set_error_handler_off();
+    const vm_status init = vm_require_init("vm_fit_tau", err);
+    if (init != VM_OK)
+        return init;
     if (!t || !y || !out || n < 4)
         return vm_error_set(err, VM_ERR_INVALID, "tau fit: needs at least 4 points (got %d)", n);
     for (int i = 0; i < n; i++)

@@ -718,11 +718,14 @@ vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks
         summary->self_intersection_t_first = summary->self_intersection_t_last = NAN;
         summary->min_gap = INFINITY;
     }
-    vm_h5_quiet(); /* before prepare, which may read an HDF5 fluid field */
+    vm_h5_quiet_state quiet;
+    vm_h5_quiet_begin(&quiet);
     vm_run_state *s = NULL;
     vm_status st = vm_run_prepare(scene, &s, err);
-    if (st != VM_OK)
+    if (st != VM_OK) {
+        vm_h5_quiet_end(&quiet);
         return st;
+    }
     hid_t file;
     st = vm_h5_create(out_path, &file, err);
     if (st == VM_OK) {
@@ -733,5 +736,6 @@ vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks
             st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
     }
     vm_run_state_destroy(s);
+    vm_h5_quiet_end(&quiet);
     return st;
 }

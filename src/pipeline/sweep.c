@@ -298,7 +298,6 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
         if (st != VM_OK)
             goto done;
     }
-    vm_h5_quiet();
     /* Resuming a sweep whose file was never made is starting it. */
     if (resume && access(out_path, F_OK) != 0)
         resume = 0;
@@ -456,12 +455,20 @@ vm_status vm_sweep_run(const vm_sweep *sw, const char *const *overrides, int n_o
                        const char *out_path, int threads, const vm_sweep_hooks *hooks,
                        vm_error *err)
 {
-    return sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 0, err);
+    vm_h5_quiet_state quiet;
+    vm_h5_quiet_begin(&quiet);
+    const vm_status st = sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 0, err);
+    vm_h5_quiet_end(&quiet);
+    return st;
 }
 
 vm_status vm_sweep_resume(const vm_sweep *sw, const char *const *overrides, int n_overrides,
                           const char *out_path, int threads, const vm_sweep_hooks *hooks,
                           vm_error *err)
 {
-    return sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 1, err);
+    vm_h5_quiet_state quiet;
+    vm_h5_quiet_begin(&quiet);
+    const vm_status st = sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 1, err);
+    vm_h5_quiet_end(&quiet);
+    return st;
 }

@@ -13,6 +13,7 @@
 
 int main(void)
 {
+    vm_init();
     vm_error err;
     vm_error_clear(&err);
     vm_mesh *mesh = NULL;
