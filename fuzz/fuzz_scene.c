@@ -20,18 +20,19 @@ static void check_scene(const vm_scene *s)
     if (s->mesh.midline < 2 || s->mesh.half_rows < 0 || s->mesh.half_rows >= s->mesh.midline)
         vm_fuzz_fail("mesh %d x %d out of range", s->mesh.midline, s->mesh.half_rows);
     const vm_scene_flow *f = &s->flow;
-    const double pos[] = {f->C, f->Rc, f->Rp, f->Pp, f->dt, f->t_end, f->output_every,
-                          s->mechanics.eps, s->mechanics.rho0, s->mechanics.gtol, s->design.R0};
+    const double pos[] = {f->params.C, f->params.Rc, f->params.Rp, f->params.Pp, f->params.dt, f->t_end, f->params.output_every,
+                          s->mechanics.params.eps, s->mechanics.params.rho0, s->mechanics.params.gtol, s->design.R0};
     for (size_t j = 0; j < sizeof pos / sizeof pos[0]; j++)
         if (!(pos[j] > 0 && isfinite(pos[j])))
             vm_fuzz_fail("positive parameter %zu is %g", j, pos[j]);
-    if (f->n_outputs < 2 || f->dt > f->output_every || f->output_every > f->t_end)
-        vm_fuzz_fail("times: dt %g, output_every %g, t_end %g, %d outputs", f->dt,
-                     f->output_every, f->t_end, f->n_outputs);
-    if (!f->integrator || !f->initial || !s->mechanics.minimizer || !s->mechanics.on_failure)
-        vm_fuzz_fail("a name is NULL");
-    if (!(s->mechanics.kappa >= 0 && isfinite(s->mechanics.m) && s->design.ratio >= 1))
-        vm_fuzz_fail("kappa %g, m %g, ratio %g", s->mechanics.kappa, s->mechanics.m,
+    if (f->n_outputs < 2 || f->params.dt > f->params.output_every || f->params.output_every > f->t_end)
+        vm_fuzz_fail("times: dt %g, output_every %g, t_end %g, %d outputs", f->params.dt,
+                     f->params.output_every, f->t_end, f->n_outputs);
+    if (!vm_integrator_name(f->params.integrator) || !vm_initial_name(f->params.initial) ||
+        !vm_minimizer_name(s->mechanics.params.minimizer) || !s->mechanics.on_failure)
+        vm_fuzz_fail("a name is unset");
+    if (!(s->mechanics.params.kappa >= 0 && isfinite(s->mechanics.params.m) && s->design.ratio >= 1))
+        vm_fuzz_fail("kappa %g, m %g, ratio %g", s->mechanics.params.kappa, s->mechanics.params.m,
                      s->design.ratio);
     if (s->analysis.regression_t_min > s->analysis.regression_t_max)
         vm_fuzz_fail("regression window reversed");

@@ -1,6 +1,7 @@
 # Library sources by layer (README, "Layout of the source"): model, io, pipeline.
 model_sources = files(
   'model/status.c',
+  'model/params.c',
   'model/version.c',
   'model/clock.c',
   'model/mesh.c',
@@ -24,6 +25,7 @@ io_sources = files(
   'io/h5.c',
   'io/field.c',
   'io/ini_source.c',
+  'io/ini_value.c',
   'io/scene.c',
   'io/sweep.c',
   'io/xdmf.c',

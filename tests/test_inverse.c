@@ -884,6 +884,12 @@ static void test_config(void)
         {"[search]\nspeed = 3\n", "unknown key"},
         {"[flow]\ndt = 1\n", "unknown section [flow]"},
         {"[search]\nstarts = 2\nstarts = 3\n", "twice"},
+        /* Numbers follow the scene files' rules: hexadecimal is refused (strtod reads
+         * 0x1p-4 as 0.0625, and this reader once took it). */
+        {"[target]\namplitude = 0x1p-4\n", ":2: [target] amplitude = 0x1p-4"},
+        {"[target]\ntimes = 10 0x19\n", ":2: [target] times = 10 0x19"},
+        {"[search]\nperturbation = 0X0.8\n", ":2: [search] perturbation = 0X0.8"},
+        {"[search]\nmax_evals = 0x10\n", ":2: [search] max_evals = 0x10"},
     };
     for (size_t j = 0; j < sizeof bad / sizeof bad[0]; j++) {
         c = NULL;

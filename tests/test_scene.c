@@ -115,23 +115,31 @@ static void test_defaults(void)
               !s->design.major_edges && !s->design.edge_resistance,
           "design lists not empty");
     CHECK(s->design_file == NULL && s->resistance_file == NULL, "design files set");
-    CHECK(s->flow.C == 2 && s->flow.Rc == 1 && s->flow.Rp == 0.001 && s->flow.Pp == 1,
-          "C %g Rc %g Rp %g Pp %g", s->flow.C, s->flow.Rc, s->flow.Rp, s->flow.Pp);
-    CHECK(strcmp(s->flow.integrator, vm_scene_integrator_names()[0]) == 0 &&
-              strcmp(s->flow.integrator, "auto") == 0,
-          "integrator %s", s->flow.integrator);
-    CHECK(s->flow.dt == 0.01 && s->flow.t_end == 100 && s->flow.output_every == 1,
-          "dt %g t_end %g every %g", s->flow.dt, s->flow.t_end, s->flow.output_every);
+    CHECK(s->flow.params.C == 2 && s->flow.params.Rc == 1 && s->flow.params.Rp == 0.001 && s->flow.params.Pp == 1,
+          "C %g Rc %g Rp %g Pp %g", s->flow.params.C, s->flow.params.Rc, s->flow.params.Rp, s->flow.params.Pp);
+    /* "auto", the default name, is the flow library's default integrator. */
+    CHECK(strcmp(vm_scene_integrator_names()[0], "auto") == 0 &&
+              s->flow.params.integrator == vm_flow_params_default().integrator &&
+              strcmp(param(s, "flow", "integrator", NULL, NULL), "auto") == 0,
+          "integrator %d", (int)s->flow.params.integrator);
+    CHECK(s->flow.params.dt == 0.01 && s->flow.t_end == 100 && s->flow.params.output_every == 1,
+          "dt %g t_end %g every %g", s->flow.params.dt, s->flow.t_end, s->flow.params.output_every);
     CHECK(s->flow.n_outputs == 101, "n_outputs %d", s->flow.n_outputs);
-    CHECK(strcmp(s->flow.initial, "empty") == 0, "initial %s", s->flow.initial);
+    CHECK(s->flow.params.initial == VM_INITIAL_EMPTY, "initial %d", (int)s->flow.params.initial);
     const vm_scene_mechanics *m = &s->mechanics;
-    CHECK(m->enabled == 1 && m->eps == 1 && m->kappa == 0.093636 && m->rho0 == 1 && m->m == 1,
-          "mechanics %d %g %g %g %g", m->enabled, m->eps, m->kappa, m->rho0, m->m);
-    CHECK_NEAR(m->kappa, 0.306 * 0.306, 1e-15);
-    CHECK(strcmp(m->minimizer, "newton") == 0 && m->gtol == 1e-8 && m->max_iter == 200 &&
-              m->seed == 1 && m->perturbation == 1e-3,
-          "minimizer %s gtol %g max_iter %d seed %d perturbation %g", m->minimizer, m->gtol,
-          m->max_iter, m->seed, m->perturbation);
+    const vm_shape_params *mp = &m->params;
+    CHECK(m->enabled == 1 && mp->eps == 1 && mp->kappa == 0.093636 && mp->rho0 == 1 && mp->m == 1,
+          "mechanics %d %g %g %g %g", m->enabled, mp->eps, mp->kappa, mp->rho0, mp->m);
+    CHECK_NEAR(mp->kappa, 0.306 * 0.306, 1e-15);
+    CHECK(mp->minimizer == VM_MIN_NEWTON && mp->gtol == 1e-8 && mp->max_iter == 200 &&
+              mp->seed == 1 && mp->perturbation == 1e-3,
+          "minimizer %d gtol %g max_iter %d seed %llu perturbation %g", (int)mp->minimizer, mp->gtol,
+          mp->max_iter, mp->seed, mp->perturbation);
+    /* The fields no key sets are the shape library's defaults. */
+    const vm_shape_params lib = vm_shape_params_default();
+    CHECK(mp->max_eval == lib.max_eval && mp->factor == lib.factor && mp->pre_gtol == lib.pre_gtol &&
+              mp->reuse_factor == lib.reuse_factor && mp->extrapolate == lib.extrapolate,
+          "unset shape fields differ from vm_shape_params_default");
     CHECK(!m->fluid_field_file && !m->fluid_field_dataset && strcmp(m->on_failure, "continue") == 0,
           "fluid field or on_failure");
     CHECK(s->analysis.curvature && s->analysis.regression && s->analysis.tau_fit &&
@@ -290,15 +298,16 @@ static void test_every_key_by_set(void)
                   s->design.spine == 0 && s->design.n_rows == 3 && s->design.rows[0] == 0 &&
                   s->design.rows[1] == 2 && s->design.rows[2] == 4,
               "design");
-        CHECK(s->flow.C == 3 && s->flow.Rc == 0.5 && s->flow.Rp == 0.2 && s->flow.Pp == 2 &&
-                  strcmp(s->flow.integrator, "bdf2") == 0 && s->flow.dt == 0.005 &&
-                  strcmp(s->flow.initial, "zero_pressure") == 0 && s->flow.t_end == 500 &&
-                  s->flow.output_every == 2.5 && s->flow.n_outputs == 201,
+        CHECK(s->flow.params.C == 3 && s->flow.params.Rc == 0.5 && s->flow.params.Rp == 0.2 && s->flow.params.Pp == 2 &&
+                  s->flow.params.integrator == VM_INTEGRATOR_BDF2 && s->flow.params.dt == 0.005 &&
+                  s->flow.params.initial == VM_INITIAL_ZERO_PRESSURE && s->flow.t_end == 500 &&
+                  s->flow.params.output_every == 2.5 && s->flow.n_outputs == 201,
               "flow (n_outputs %d)", s->flow.n_outputs);
         const vm_scene_mechanics *m = &s->mechanics;
-        CHECK(m->enabled && m->eps == 2 && m->kappa == 0.5 && m->rho0 == 1.5 && m->m == -0.5 &&
-                  strcmp(m->minimizer, "lbfgs") == 0 && m->gtol == 1e-6 && m->max_iter == 50 &&
-                  m->seed == 42 && m->perturbation == 0.01 && strcmp(m->on_failure, "stop") == 0,
+        const vm_shape_params *mp = &m->params;
+        CHECK(m->enabled && mp->eps == 2 && mp->kappa == 0.5 && mp->rho0 == 1.5 && mp->m == -0.5 &&
+                  mp->minimizer == VM_MIN_LBFGS && mp->gtol == 1e-6 && mp->max_iter == 50 &&
+                  mp->seed == 42 && mp->perturbation == 0.01 && strcmp(m->on_failure, "stop") == 0,
               "mechanics");
         CHECK(m->fluid_field_file && strcmp(m->fluid_field_file, h5) == 0 && m->fluid_field_dataset &&
                   strcmp(m->fluid_field_dataset, "/flow/relative_fluid") == 0,
@@ -343,7 +352,7 @@ static void test_every_key_by_set(void)
     }
     /* A repeated --set: the last wins. */
     s = load_ok(NULL, (const char *const[]){"flow.C=3", "flow.C = 4 "}, 2, __LINE__);
-    CHECK(s && s->flow.C == 4, "last --set wins: C %g", s ? s->flow.C : -1);
+    CHECK(s && s->flow.params.C == 4, "last --set wins: C %g", s ? s->flow.params.C : -1);
     vm_scene_destroy(s);
 }
 
@@ -481,8 +490,8 @@ static void test_values_accepted(void)
     vm_scene *s = load_ok(path, NULL, 0, __LINE__);
     if (!s)
         return;
-    CHECK(s->mechanics.kappa == 0 && !signbit(s->mechanics.kappa), "kappa %g", s->mechanics.kappa);
-    CHECK(s->mechanics.perturbation == 0 && !s->mechanics.enabled, "perturbation, enabled");
+    CHECK(s->mechanics.params.kappa == 0 && !signbit(s->mechanics.params.kappa), "kappa %g", s->mechanics.params.kappa);
+    CHECK(s->mechanics.params.perturbation == 0 && !s->mechanics.enabled, "perturbation, enabled");
     CHECK(s->design.n_rows == 5 && s->design.rows[4] == 8 && s->design.spine == 1, "rows %d",
           s->design.n_rows);
     CHECK(s->flow.n_outputs == 4, "0.3 / 0.1: n_outputs %d", s->flow.n_outputs);
@@ -513,7 +522,7 @@ static void test_file_forms(void)
                  0, i, 0, i + 1);
     strcat(text, "\n[flow]\nC = 3\n");
     s = load_ok(put("long_list.ini", text), NULL, 0, __LINE__);
-    CHECK(s && s->design.n_major_edges == 36 && s->design.major_edges[35].i1 == 36 && s->flow.C == 3,
+    CHECK(s && s->design.n_major_edges == 36 && s->design.major_edges[35].i1 == 36 && s->flow.params.C == 3,
           "continued edge list: %d edges", s ? s->design.n_major_edges : -1);
     if (s) {
         vm_mesh *mesh = NULL;
@@ -775,7 +784,7 @@ static void test_sweep(void)
         vm_error err;
         const char *const cli[] = {"flow.Rc=3"};
         CHECK(vm_sweep_case_load(sw, 1, cli, 1, &s, &err) == VM_OK, "%s", err.message);
-        CHECK(s && s->flow.C == 5 && s->flow.Rc == 3, "case b with the command line's --set");
+        CHECK(s && s->flow.params.C == 5 && s->flow.params.Rc == 3, "case b with the command line's --set");
         vm_scene_destroy(s);
         vm_sweep_destroy(sw);
     }
@@ -798,7 +807,7 @@ static void test_sweep(void)
         vm_error err;
         const char *const cli[] = {"flow.Rp=0.5", "mechanics.enabled=false"};
         CHECK(vm_sweep_case_load(sw, 4, cli, 2, &s, &err) == VM_OK, "%s", err.message);
-        CHECK(s && s->flow.Rp == 0.2 && s->design.ratio == 100 && !s->mechanics.enabled && s->flow.C == 2,
+        CHECK(s && s->flow.params.Rp == 0.2 && s->design.ratio == 100 && !s->mechanics.enabled && s->flow.params.C == 2,
               "case 4 values");
         vm_scene_destroy(s);
         /* A case error names the case. */

@@ -33,10 +33,9 @@ typedef enum vm_integrator {
 /* Scene name of an integrator ("euler", "backward_euler", "crank_nicolson", "bdf2",
  * "exact", "chebyshev"); NULL for an unknown value. */
 VM_API const char *vm_integrator_name(vm_integrator integrator);
-/* Parses a scene name; VM_ERR_INVALID for an unknown one (the caller names the key;
- * VM_INTEGRATOR_NAMES lists the allowed values for its message). */
+/* Parses a scene name; VM_ERR_INVALID for an unknown one and for "auto" (the caller names
+ * the key; vm_scene_integrator_names lists the allowed values). */
 VM_API vm_status vm_integrator_from_name(const char *name, vm_integrator *integrator);
-#define VM_INTEGRATOR_NAMES "euler, backward_euler, crank_nicolson, bdf2, exact, chebyshev"
 
 typedef enum vm_initial {
     VM_INITIAL_EMPTY,        /* V(0) = 0: empty capacitors (docs/model.md §2 default) */
@@ -46,13 +45,12 @@ typedef enum vm_initial {
 /* "empty", "zero_pressure"; NULL for an unknown value. */
 VM_API const char *vm_initial_name(vm_initial initial);
 VM_API vm_status vm_initial_from_name(const char *name, vm_initial *initial);
-#define VM_INITIAL_NAMES "empty, zero_pressure"
 
 typedef struct vm_flow_params {
     double C;             /* capacitance of every node, > 0 */
     double Rc;            /* resistance node -> its capacitor, > 0 */
     double Rp;            /* source resistance, > 0 */
-    double Pp;            /* source pressure, finite and nonzero (w = W / (C Pp)) */
+    double Pp;            /* source pressure, > 0 (w = W / (C Pp)) */
     vm_integrator integrator;
     double dt;            /* time step of the fixed-step integrators, > 0 */
     vm_initial initial;
@@ -60,10 +58,14 @@ typedef struct vm_flow_params {
                              so that a result file can report it) */
 } vm_flow_params;
 
-/* C = 2, Rc = 1, Rp = 0.001, Pp = 1, chebyshev, dt = 0.01, empty, output_every = 1. */
+/* C = 2, Rc = 1, Rp = 0.001, Pp = 1, chebyshev, dt = 0.01, empty, output_every = 1: the
+ * defaults of the flow library's parameter table (src/model/flow.c), which a scene's [flow]
+ * section reads too. */
 VM_API vm_flow_params vm_flow_params_default(void);
 
-/* Checks every parameter; the message names the value and the allowed range. Does not
+/* Checks every parameter against the same table (finite, the ranges above, a known
+ * integrator and initial state); the message names the key, the value and the allowed
+ * range ("flow.C = -1: the capacitance per node must be finite and > 0"). Does not
  * check the explicit Euler stability bound (that needs the network: see vm_flow_create). */
 VM_API vm_status vm_flow_params_check(const vm_flow_params *params, vm_error *err);
 

@@ -43,6 +43,8 @@
 #include <stdio.h>
 
 #include "veinmorph/design.h"
+#include "veinmorph/flow.h"
+#include "veinmorph/shape.h"
 #include "veinmorph/status.h"
 
 /* The longest line a scene or design file may hold (libinih's limit minus the newline). */
@@ -67,26 +69,22 @@ typedef struct vm_scene_mesh {
 } vm_scene_mesh;
 
 typedef struct vm_scene_flow {
-    double C, Rc, Rp, Pp;   /* capacitance, capacitor resistance, source resistance and
-                               pressure (docs/model.md §2); all > 0 */
-    const char *integrator; /* "auto" (the flow library's default), "euler", "backward_euler",
-                               "crank_nicolson", "bdf2", "exact", "chebyshev"; static storage */
-    double dt;              /* time step, > 0, divides output_every */
-    const char *initial;    /* "empty" (V(0) = 0) or "zero_pressure" (the paper's P(0) = 0) */
+    /* The [flow] keys the flow library owns, as vm_flow_create takes them: C, Rc, Rp, Pp
+     * (docs/model.md §2; all > 0), integrator (`auto` gives the library's default), dt (> 0,
+     * divides output_every), initial, output_every (> 0, divides t_end). Their defaults,
+     * ranges and names are the flow library's (vm_flow_params_default). */
+    vm_flow_params params;
     double t_end;           /* last output time, > 0 */
-    double output_every;    /* time between outputs, > 0, divides t_end */
     int n_outputs;          /* round(t_end / output_every) + 1: outputs at t = j*output_every */
 } vm_scene_flow;
 
 typedef struct vm_scene_mechanics {
     int enabled;             /* 0: flow only, no shapes */
-    double eps, kappa;       /* stretching stiffness > 0, bending stiffness >= 0 */
-    double rho0, m;          /* rest length rho = rho0 + (m/2)(w_j + w_k); rho0 > 0 */
-    const char *minimizer;   /* "newton" or "lbfgs"; static storage */
-    double gtol;             /* gradient-norm tolerance, > 0 */
-    int max_iter;            /* per output time, >= 1 */
-    int seed;                /* of the initial out-of-plane perturbation, >= 0 */
-    double perturbation;     /* its amplitude, >= 0 */
+    /* The [mechanics] keys the shape library owns, as vm_shape_create takes them: eps > 0,
+     * kappa >= 0, rho0 > 0, m (rest length rho = rho0 + (m/2)(w_j + w_k)), minimizer, gtol > 0,
+     * max_iter >= 1 (per output time), seed >= 0 and perturbation >= 0 of the initial
+     * out-of-plane perturbation; the fields no key sets are vm_shape_params_default's. */
+    vm_shape_params params;
     /* Prescribed relative fluid instead of a flow network: NULL when not given. */
     char *fluid_field_file;    /* resolved path of the .h5 or .csv file (it exists) */
     char *fluid_field_dataset; /* HDF5 dataset path ("/flow/relative_fluid"); NULL for CSV */

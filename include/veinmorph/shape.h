@@ -111,7 +111,10 @@ typedef struct vm_shape_params {
                             before. 1e-3 by default; 0 turns it off */
 } vm_shape_params;
 
-/* The paper's values and the defaults above. */
+/* The paper's values and the defaults above. eps, kappa, rho0, m, minimizer, gtol, seed and
+ * perturbation come from the shape library's parameter table (src/model/shape.c), which a
+ * scene's [mechanics] section reads too; that table's max_iter, a scene's default, is 200,
+ * and a direct caller gets 500. vm_shape_create checks the table's ranges. */
 VM_API vm_shape_params vm_shape_params_default(void);
 
 /* What one solve did. */

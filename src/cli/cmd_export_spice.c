@@ -6,7 +6,6 @@
 #include <string.h>
 
 #include "cli/cli.h"
-#include "pipeline/run_internal.h"
 #include "veinmorph/design.h"
 #include "veinmorph/mesh.h"
 #include "veinmorph/scene.h"
@@ -78,7 +77,6 @@ int vm_cli_export_spice(int argc, char **argv)
     vm_scene *sc = NULL;
     vm_mesh *mesh = NULL;
     vm_design *design = NULL;
-    vm_flow_params fp;
     vm_status st = vm_scene_load(scene_path, sets, n_set, &sc, &err);
     const int load_failed = st != VM_OK;
     if (st == VM_OK && sc->mechanics.fluid_field_file)
@@ -90,10 +88,8 @@ int vm_cli_export_spice(int argc, char **argv)
     if (st == VM_OK)
         st = vm_design_build(mesh, &sc->design, &design, &err);
     if (st == VM_OK)
-        st = vm_run_flow_params(sc, &fp, &err);
-    if (st == VM_OK)
-        st = vm_spice_write_file(out, mesh, design->resistance, &fp, sc->flow.t_end,
-                                 sc->flow.output_every, &err);
+        st = vm_spice_write_file(out, mesh, design->resistance, &sc->flow.params, sc->flow.t_end,
+                                 sc->flow.params.output_every, &err);
     vm_design_destroy(design);
     vm_mesh_destroy(mesh);
     vm_scene_destroy(sc);

@@ -1,19 +1,17 @@
 /* Inverse-design files (INI, through libinih with the scene reader's line-exact source):
  * the forward scene, the target, the search and its bounds, the output. Every value is
  * checked where it is read, so an error names the file, line and key. */
-#include <errno.h>
 #include <ini.h>
-#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "io/ini_source.h"
+#include "io/ini_value.h"
+#include "io/scene_internal.h"
 #include "veinmorph/inverse_run.h"
 
 static const char *const sections[] = {"scene", "target", "search", "bounds", "output", NULL};
-static const char *const scene_sections[] = {"mesh", "design", "flow", "mechanics", "analysis",
-                                             NULL};
 
 /* Keys per section ("" ends a list); [bounds] takes any parameter name. */
 static const char *const keys_scene[] = {"file", ""};
@@ -63,65 +61,31 @@ static vm_status bad(reader *r, vm_status st, const char *section, const char *k
     return st;
 }
 
+/* Values follow the scene files' rules (io/ini_value.h): hexadecimal, nan, inf and numbers
+ * beyond double are refused. */
 static int parse_real(const char *v, double *out)
 {
-    char *end;
-    errno = 0;
-    const double x = strtod(v, &end);
-    while (*end == ' ' || *end == '\t')
-        end++;
-    if (end == v || *end || errno == ERANGE || !isfinite(x))
+    return vm_ini_real(v, out, NULL, 0) == VM_OK;
+}
+
+static int parse_int(const char *v, int lo, int hi, int *out)
+{
+    int x;
+    if (vm_ini_int(v, strlen(v), &x, NULL, 0) != VM_OK || x < lo || x > hi)
         return 0;
     *out = x;
     return 1;
 }
 
-static int parse_int(const char *v, long lo, long hi, int *out)
-{
-    char *end;
-    errno = 0;
-    const long x = strtol(v, &end, 10);
-    while (*end == ' ' || *end == '\t')
-        end++;
-    if (end == v || *end || errno == ERANGE || x < lo || x > hi)
-        return 0;
-    *out = (int)x;
-    return 1;
-}
-
 static int parse_bool(const char *v, int *out)
 {
-    if (!strcmp(v, "true") || !strcmp(v, "yes") || !strcmp(v, "on") || !strcmp(v, "1")) {
-        *out = 1;
-        return 1;
-    }
-    if (!strcmp(v, "false") || !strcmp(v, "no") || !strcmp(v, "off") || !strcmp(v, "0")) {
-        *out = 0;
-        return 1;
-    }
-    return 0;
+    return vm_ini_bool(v, out, NULL, 0) == VM_OK;
 }
 
 /* Space- or comma-separated reals; returns the count or -1 on a bad item or too many. */
 static int parse_reals(const char *v, double *out, int max)
 {
-    int n = 0;
-    const char *p = v;
-    for (;;) {
-        while (*p == ' ' || *p == '\t' || *p == ',')
-            p++;
-        if (!*p)
-            return n;
-        char *end;
-        errno = 0;
-        const double x = strtod(p, &end);
-        if (end == p || errno == ERANGE || !isfinite(x) || n == max)
-            return -1;
-        if (*end && *end != ' ' && *end != '\t' && *end != ',')
-            return -1;
-        out[n++] = x;
-        p = end;
-    }
+    return vm_ini_reals(v, out, max, NULL, 0);
 }
 
 static vm_status set_path(reader *r, char **dst, const char *value)
@@ -415,14 +379,23 @@ vm_status vm_inverse_config_load(const char *path, const char *const *overrides,
         char section[64], key[64];
         snprintf(section, sizeof section, "%.*s", (int)(dot - arg), arg);
         snprintf(key, sizeof key, "%.*s", (int)(eq - dot - 1), dot + 1);
-        if (in_list(scene_sections, section)) {
+        if (vm_scene_is_section(section)) {
             if (!(c->scene_overrides[c->n_scene_overrides++] = strdup(arg))) {
                 st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
                 goto fail;
             }
             continue;
         }
-        if ((st = entry(&r, section, key, eq + 1)) != VM_OK)
+        /* White space around the value goes, as in a file and as scene --set does. */
+        char value[4096];
+        const char *v = eq + 1;
+        while (*v == ' ' || *v == '\t')
+            v++;
+        size_t nv = strlen(v);
+        while (nv > 0 && (v[nv - 1] == ' ' || v[nv - 1] == '\t'))
+            nv--;
+        snprintf(value, sizeof value, "%.*s", (int)nv, v);
+        if ((st = entry(&r, section, key, value)) != VM_OK)
             goto fail;
     }
     /* The edges space is searched with gradients by default: LD_MMA reached the lowest

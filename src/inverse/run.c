@@ -39,14 +39,13 @@ static vm_status forward_config_from_scene(const vm_scene *sc, const vm_inverse_
                                            vm_forward_config *fc, vm_error *err)
 {
     memset(fc, 0, sizeof *fc);
-    vm_status st = vm_run_flow_params(sc, &fc->flow, err);
-    if (st == VM_OK)
-        st = vm_run_shape_params(sc, &fc->shape, err);
-    fc->output_every = sc->flow.output_every;
+    fc->flow = sc->flow.params;
+    fc->shape = sc->mechanics.params;
+    fc->output_every = sc->flow.params.output_every;
     fc->warm_every = c->warm_every;
     fc->continuation = c->continuation;
     fc->verify_every = c->verify_every;
-    return st;
+    return vm_flow_params_check(&fc->flow, err);
 }
 
 static vm_status build_target(const vm_inverse_config *c, const vm_mesh *mesh, vm_target **t,
@@ -561,13 +560,13 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
         (st = build_target(c, mesh, &target, err)) != VM_OK)
         goto done;
     for (int j = 0; j < target->n_times; j++) {
-        const double q = target->times[j] / scene->flow.output_every;
+        const double q = target->times[j] / scene->flow.params.output_every;
         if (fabs(q - round(q)) > 1e-9 * fmax(1.0, q) ||
             target->times[j] > scene->flow.t_end * (1 + 1e-12)) {
             st = vm_error_set(err, VM_ERR_INVALID,
                               "%s: [target] times: t = %g must be an output time of the scene "
                               "(a multiple of flow.output_every = %g, at most flow.t_end = %g)",
-                              c->path, target->times[j], scene->flow.output_every,
+                              c->path, target->times[j], scene->flow.params.output_every,
                               scene->flow.t_end);
             goto done;
         }

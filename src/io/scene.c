@@ -7,12 +7,15 @@
 #include "veinmorph/scene.h"
 #include "ini_source.h"
 #include "scene_internal.h"
+#include "io/ini_value.h"
+#include "model/params.h"
 
 #include <ctype.h>
 #include <errno.h>
 #include <ini.h>
 #include <limits.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdlib.h>
@@ -21,26 +24,13 @@
 
 /* ---------------------------------------------------------------- name lists */
 
-/* The flow integrators, in one place. "auto" leaves the choice to the flow library (its
- * fastest accurate default); change INTEGRATOR_DEFAULT to make another name the default. */
-#define INTEGRATOR_DEFAULT "auto"
-static const char *const integrator_names[] = {
-    "auto", "euler", "backward_euler", "crank_nicolson", "bdf2", "exact", "chebyshev", NULL,
-};
-static const char *const initial_names[] = {"empty", "zero_pressure", NULL};
-static const char *const minimizer_names[] = {"newton", "lbfgs", NULL};
+/* The integrator, initial-state and minimiser names are the flow and shape libraries' (their
+ * parameter tables), the boolean words the INI layer's, the families design.c's. */
 static const char *const on_failure_names[] = {"continue", "stop", NULL};
-static const char *const bool_true[] = {"true", "yes", "on", "1", NULL};
-static const char *const bool_false[] = {"false", "no", "off", "0", NULL};
 /* In bit order of vm_store_field. */
 static const char *const store_names[] = {
     "pressure", "fluid", "relative_fluid", "positions", "gaussian_curvature", NULL,
 };
-
-const char *const *vm_scene_integrator_names(void)
-{
-    return integrator_names;
-}
 
 const char *vm_store_field_name(vm_store_field field)
 {
@@ -67,6 +57,12 @@ enum {
     F_LO_OPEN = 1 << 1,
     F_FAMILY = 1 << 2, /* names are the design families (design.c owns that list) */
     F_NO_FIELD = 1 << 3,
+    F_ENUM = 1 << 4,   /* a module's enum, stored as int (mod: its row) */
+    F_SEED = 1 << 5,   /* an integer stored as unsigned long long */
+    /* A module's parameter: everything but section, key and the offset of the module's
+     * params struct in vm_scene comes from the row of the module's table (model/params.h),
+     * filled in by registry_init. */
+    F_MODULE = 1 << 6,
 };
 
 typedef struct key_def {
@@ -82,8 +78,10 @@ typedef struct key_def {
 
 #define OFF(field) offsetof(vm_scene, field)
 #define NONE 0, F_NO_FIELD
+#define FLOW(key) {"flow", key, .flags = F_MODULE, .offset = OFF(flow.params)}
+#define SHAPE(key) {"mechanics", key, .flags = F_MODULE, .offset = OFF(mechanics.params)}
 
-static const key_def keys[] = {
+static key_def keys[] = {
     {"mesh", "midline", T_INT, "37", 2, F_LO, NULL, OFF(mesh.midline),
      "nodes on the midline row (M)"},
     {"mesh", "half_rows", T_INT, "16", 0, F_LO, NULL, OFF(mesh.half_rows),
@@ -109,43 +107,28 @@ static const key_def keys[] = {
     {"design", "resistance_file", T_PATH, NULL, NONE, NULL, 0,
      "explicit, instead of major: CSV, one resistance per mesh edge in mesh edge order"},
 
-    {"flow", "C", T_REAL, "2", 0, F_LO | F_LO_OPEN, NULL, OFF(flow.C), "capacitance per node"},
-    {"flow", "Rc", T_REAL, "1", 0, F_LO | F_LO_OPEN, NULL, OFF(flow.Rc),
-     "resistance from a node to its capacitor"},
-    {"flow", "Rp", T_REAL, "0.001", 0, F_LO | F_LO_OPEN, NULL, OFF(flow.Rp),
-     "resistance from the pressure source to the source node"},
-    {"flow", "Pp", T_REAL, "1", 0, F_LO | F_LO_OPEN, NULL, OFF(flow.Pp), "source pressure"},
-    {"flow", "integrator", T_NAME, INTEGRATOR_DEFAULT, 0, 0, integrator_names, OFF(flow.integrator),
-     "time integrator (auto: the flow library's default)"},
-    {"flow", "dt", T_REAL, "0.01", 0, F_LO | F_LO_OPEN, NULL, OFF(flow.dt),
-     "time step; must divide output_every"},
-    {"flow", "initial", T_NAME, "empty", 0, 0, initial_names, OFF(flow.initial),
-     "empty: V(0) = 0; zero_pressure: the paper's P(0) = 0"},
+    FLOW("C"),
+    FLOW("Rc"),
+    FLOW("Rp"),
+    FLOW("Pp"),
+    FLOW("integrator"),
+    FLOW("dt"),
+    FLOW("initial"),
     {"flow", "t_end", T_REAL, "100", 0, F_LO | F_LO_OPEN, NULL, OFF(flow.t_end),
      "last output time"},
-    {"flow", "output_every", T_REAL, "1", 0, F_LO | F_LO_OPEN, NULL, OFF(flow.output_every),
-     "time between outputs; must divide t_end"},
+    FLOW("output_every"),
 
     {"mechanics", "enabled", T_BOOL, "true", 0, 0, NULL, OFF(mechanics.enabled),
      "compute shapes (false: flow only)"},
-    {"mechanics", "eps", T_REAL, "1", 0, F_LO | F_LO_OPEN, NULL, OFF(mechanics.eps),
-     "stretching stiffness"},
-    {"mechanics", "kappa", T_REAL, "0.093636", 0, F_LO, NULL, OFF(mechanics.kappa),
-     "bending stiffness"},
-    {"mechanics", "rho0", T_REAL, "1", 0, F_LO | F_LO_OPEN, NULL, OFF(mechanics.rho0),
-     "rest length without fluid"},
-    {"mechanics", "m", T_REAL, "1", 0, 0, NULL, OFF(mechanics.m),
-     "rest-length growth per unit relative fluid"},
-    {"mechanics", "minimizer", T_NAME, "newton", 0, 0, minimizer_names, OFF(mechanics.minimizer),
-     "energy minimiser"},
-    {"mechanics", "gtol", T_REAL, "1e-8", 0, F_LO | F_LO_OPEN, NULL, OFF(mechanics.gtol),
-     "gradient-norm tolerance"},
-    {"mechanics", "max_iter", T_INT, "200", 1, F_LO, NULL, OFF(mechanics.max_iter),
-     "iterations per output time"},
-    {"mechanics", "seed", T_INT, "1", 0, F_LO, NULL, OFF(mechanics.seed),
-     "seed of the initial out-of-plane perturbation"},
-    {"mechanics", "perturbation", T_REAL, "1e-3", 0, F_LO, NULL, OFF(mechanics.perturbation),
-     "amplitude of the initial out-of-plane perturbation"},
+    SHAPE("eps"),
+    SHAPE("kappa"),
+    SHAPE("rho0"),
+    SHAPE("m"),
+    SHAPE("minimizer"),
+    SHAPE("gtol"),
+    SHAPE("max_iter"),
+    SHAPE("seed"),
+    SHAPE("perturbation"),
     {"mechanics", "fluid_field", T_FIELD, NULL, NONE, NULL, 0,
      "prescribed relative fluid per node (no flow network then)"},
     {"mechanics", "on_failure", T_NAME, "continue", 0, 0, on_failure_names, OFF(mechanics.on_failure),
@@ -173,12 +156,60 @@ static const char *const section_names[] = {
     "mesh", "design", "flow", "mechanics", "analysis", "output", NULL,
 };
 
+static int find_key(const char *section, const char *key);
+static int known_section(const char *section);
+
+/* The table row of each F_MODULE key (NULL for the scene's own keys). */
+static const vm_param_def *module_row[sizeof keys / sizeof keys[0]];
+
+/* Fills the module parameters' rows from their tables, once. */
+static void registry_fill(void)
+{
+    for (int k = 0; k < N_KEYS; k++) {
+        key_def *d = keys + k;
+        if (!(d->flags & F_MODULE))
+            continue;
+        /* [flow] is the flow library's, [mechanics] the shape library's; every FLOW/SHAPE
+         * key is in its table (test_scene checks each against the registry's listing). */
+        const vm_param_def *m = strcmp(d->section, "flow") == 0
+                                    ? vm_param_find(vm_flow_param_defs, vm_flow_n_param_defs, d->key)
+                                    : vm_param_find(vm_shape_param_defs, vm_shape_n_param_defs, d->key);
+        module_row[k] = m;
+        d->type = m->kind == VM_PARAM_REAL ? T_REAL : m->kind == VM_PARAM_ENUM ? T_NAME : T_INT;
+        d->def = m->def_text;
+        d->lo = m->lo;
+        d->flags = F_MODULE | (m->flags & VM_PARAM_LO ? F_LO : 0u) | (m->flags & VM_PARAM_LO_OPEN ? F_LO_OPEN : 0u) |
+                   (m->kind == VM_PARAM_ENUM ? F_ENUM : 0u) | (m->kind == VM_PARAM_SEED ? F_SEED : 0u);
+        d->names = m->names;
+        d->offset += m->offset;
+        d->help = m->help;
+    }
+}
+
+static pthread_once_t registry_once = PTHREAD_ONCE_INIT;
+
+static void registry_init(void)
+{
+    pthread_once(&registry_once, registry_fill);
+}
+
+const char *const *vm_scene_integrator_names(void)
+{
+    registry_init();
+    return keys[find_key("flow", "integrator")].names;
+}
+
 static int find_key(const char *section, const char *key)
 {
     for (int k = 0; k < N_KEYS; k++)
         if (strcmp(keys[k].section, section) == 0 && strcmp(keys[k].key, key) == 0)
             return k;
     return -1;
+}
+
+int vm_scene_is_section(const char *section)
+{
+    return known_section(section);
 }
 
 static int known_section(const char *section)
@@ -193,7 +224,7 @@ static int known_section(const char *section)
 static const char *key_name_at(const key_def *k, int i)
 {
     if (k->type == T_BOOL)
-        return i < 4 ? bool_true[i] : i < 8 ? bool_false[i - 4] : NULL;
+        return i < 4 ? vm_ini_bool_true[i] : i < 8 ? vm_ini_bool_false[i - 4] : NULL;
     if (k->flags & F_FAMILY)
         return vm_family_name((vm_family)i);
     return k->names ? k->names[i] : NULL;
@@ -273,67 +304,7 @@ static char *dup_s(const char *s)
     return dup_n(s, strlen(s));
 }
 
-/* Splits `text` at spaces/tabs (and commas when `commas`): token t of n is [*b, *e). */
-static const char *next_token(const char *p, int commas, const char **end)
-{
-    while (*p && (isspace((unsigned char)*p) || (commas && *p == ',')))
-        p++;
-    if (!*p)
-        return NULL;
-    const char *q = p;
-    while (*q && !isspace((unsigned char)*q) && !(commas && *q == ','))
-        q++;
-    *end = q;
-    return p;
-}
-
 /* ---------------------------------------------------------------- value parsing */
-
-/* Each parser fills `why` with what is wrong (no location) and returns VM_ERR_INVALID. */
-
-static vm_status parse_real(const char *s, double *v, char *why, size_t n)
-{
-    if (!*s)
-        return snprintf(why, n, "empty value"), VM_ERR_INVALID;
-    for (const char *p = s; *p; p++)
-        if (*p == 'x' || *p == 'X')
-            return snprintf(why, n, "hexadecimal numbers are not accepted"), VM_ERR_INVALID;
-    char *end;
-    errno = 0;
-    const double x = strtod(s, &end);
-    if (end == s)
-        return snprintf(why, n, "not a number"), VM_ERR_INVALID;
-    if (*end)
-        return snprintf(why, n, "unexpected '%s' after the number", end), VM_ERR_INVALID;
-    if (errno == ERANGE)
-        return snprintf(why, n, "beyond the range of double (magnitudes %g .. %g)", 2.2250738585072014e-308,
-                        1.7976931348623157e308),
-               VM_ERR_INVALID;
-    if (!isfinite(x))
-        return snprintf(why, n, "not a finite number"), VM_ERR_INVALID;
-    *v = x == 0.0 ? 0.0 : x; /* -0 reads as 0 */
-    return VM_OK;
-}
-
-static vm_status parse_int_n(const char *s, size_t len, int *v, char *why, size_t n)
-{
-    char tmp[64];
-    if (len == 0)
-        return snprintf(why, n, "empty value"), VM_ERR_INVALID;
-    if (len >= sizeof tmp)
-        return snprintf(why, n, "out of the range of int (%d .. %d)", INT_MIN, INT_MAX), VM_ERR_INVALID;
-    memcpy(tmp, s, len);
-    tmp[len] = '\0';
-    char *end;
-    errno = 0;
-    const long x = strtol(tmp, &end, 10);
-    if (end == tmp || *end)
-        return snprintf(why, n, "'%s' is not an integer", tmp), VM_ERR_INVALID;
-    if (errno == ERANGE || x < INT_MIN || x > INT_MAX)
-        return snprintf(why, n, "out of the range of int (%d .. %d)", INT_MIN, INT_MAX), VM_ERR_INVALID;
-    *v = (int)x;
-    return VM_OK;
-}
 
 static vm_status check_lo(const key_def *k, double x, char *why, size_t n)
 {
@@ -372,15 +343,6 @@ static vm_status parse_edge(const char *b, const char *e, vm_lattice_edge *out)
     return VM_OK;
 }
 
-static int count_tokens(const char *s, int commas)
-{
-    int n = 0;
-    const char *e;
-    for (const char *b = next_token(s, commas, &e); b; b = next_token(e, commas, &e))
-        n++;
-    return n;
-}
-
 /* Checks `s` as a value of key k, alone (cross-key rules come later). */
 static vm_status check_value(const key_def *k, const char *s, char *why, size_t n)
 {
@@ -390,13 +352,13 @@ static vm_status check_value(const key_def *k, const char *s, char *why, size_t 
     switch (k->type) {
     case T_REAL: {
         double x;
-        if (parse_real(s, &x, why, n) != VM_OK)
+        if (vm_ini_real(s, &x, why, n) != VM_OK)
             return VM_ERR_INVALID;
         return check_lo(k, x, why, n);
     }
     case T_INT: {
         int x;
-        if (parse_int_n(s, strlen(s), &x, why, n) != VM_OK)
+        if (vm_ini_int(s, strlen(s), &x, why, n) != VM_OK)
             return VM_ERR_INVALID;
         return check_lo(k, x, why, n);
     }
@@ -411,11 +373,11 @@ static vm_status check_value(const key_def *k, const char *s, char *why, size_t 
     case T_INT_LIST: {
         const char *b, *e;
         int seen[VM_DESIGN_MAX_ROWS], count = 0;
-        for (b = next_token(s, 1, &e); b; b = next_token(e, 1, &e)) {
+        for (b = vm_ini_token(s, 1, &e); b; b = vm_ini_token(e, 1, &e)) {
             int x;
             if (count == VM_DESIGN_MAX_ROWS)
                 return snprintf(why, n, "more than %d entries", VM_DESIGN_MAX_ROWS), VM_ERR_INVALID;
-            if (parse_int_n(b, (size_t)(e - b), &x, why, n) != VM_OK)
+            if (vm_ini_int(b, (size_t)(e - b), &x, why, n) != VM_OK)
                 return VM_ERR_INVALID;
             if (check_lo(k, x, why, n) != VM_OK)
                 return snprintf(why, n, "entry %d is below %g", x, k->lo), VM_ERR_INVALID;
@@ -429,7 +391,7 @@ static vm_status check_value(const key_def *k, const char *s, char *why, size_t 
     case T_EDGES: {
         const char *b, *e;
         int j = 0;
-        for (b = next_token(s, 0, &e); b; b = next_token(e, 0, &e)) {
+        for (b = vm_ini_token(s, 0, &e); b; b = vm_ini_token(e, 0, &e)) {
             vm_lattice_edge le;
             j++;
             if (parse_edge(b, e, &le) != VM_OK)
@@ -442,8 +404,8 @@ static vm_status check_value(const key_def *k, const char *s, char *why, size_t 
     case T_NAME_LIST: {
         const char *b, *e;
         unsigned mask = 0;
-        const int nt = count_tokens(s, 1);
-        for (b = next_token(s, 1, &e); b; b = next_token(e, 1, &e)) {
+        const int nt = vm_ini_count_tokens(s, 1);
+        for (b = vm_ini_token(s, 1, &e); b; b = vm_ini_token(e, 1, &e)) {
             const size_t len = (size_t)(e - b);
             if ((len == 3 && strncmp(b, "all", 3) == 0) || (len == 4 && strncmp(b, "none", 4) == 0)) {
                 if (nt > 1)
@@ -486,6 +448,7 @@ static vm_status check_value(const key_def *k, const char *s, char *why, size_t 
 
 int vm_scene_key_is_path(const char *section, const char *key)
 {
+    registry_init();
     const int k = find_key(section, key);
     return k >= 0 && keys[k].type == T_PATH;
 }
@@ -493,6 +456,7 @@ int vm_scene_key_is_path(const char *section, const char *key)
 vm_status vm_scene_check_entry(const char *section, const char *key, const char *value,
                                char *why, size_t n)
 {
+    registry_init();
     const int k = find_key(section, key);
     if (k < 0) {
         strbuf b = {why, 0, n};
@@ -888,11 +852,11 @@ static vm_status load_resistances(scene_full *sf, int k, const char *path, long 
         snprintf(row, sizeof row, "%.*s", (int)(q - p), buf + p);
         const char *b, *e;
         if (row[strspn(row, " \t\r")] != '#')
-            for (b = next_token(row, 1, &e); b && st == VM_OK; b = next_token(e, 1, &e)) {
+            for (b = vm_ini_token(row, 1, &e); b && st == VM_OK; b = vm_ini_token(e, 1, &e)) {
                 char num[128], why[256];
                 double x;
                 snprintf(num, sizeof num, "%.*s", (int)(e - b), b);
-                if (parse_real(num, &x, why, sizeof why) != VM_OK || !(x > 0)) {
+                if (vm_ini_real(num, &x, why, sizeof why) != VM_OK || !(x > 0)) {
                     st = vm_error_set(err, VM_ERR_INVALID, "%s:%d: resistance %ld '%s': %s (allowed: real > 0)",
                                       path, line, count + 1, num, x > 0 ? why : "must be > 0");
                     break;
@@ -936,17 +900,22 @@ static vm_status finish(scene_full *sf, vm_error *err)
         char *field = (char *)sc + d->offset;
         switch (d->type) {
         case T_REAL:
-            if (parse_real(text, (double *)(void *)field, why, sizeof why) != VM_OK)
+            if (vm_ini_real(text, (double *)(void *)field, why, sizeof why) != VM_OK)
                 return fail_value(sf, k, sf->origin[k], why, err);
             break;
-        case T_INT:
-            if (parse_int_n(text, strlen(text), (int *)(void *)field, why, sizeof why) != VM_OK)
+        case T_INT: {
+            int v;
+            if (vm_ini_int(text, strlen(text), &v, why, sizeof why) != VM_OK)
                 return fail_value(sf, k, sf->origin[k], why, err);
+            if (d->flags & F_SEED)
+                *(unsigned long long *)(void *)field = (unsigned long long)v;
+            else
+                *(int *)(void *)field = v;
             break;
+        }
         case T_BOOL: {
             int v = 0;
-            for (int i = 0; bool_true[i]; i++)
-                v |= strcmp(text, bool_true[i]) == 0;
+            vm_ini_bool(text, &v, NULL, 0); /* checked when read */
             *(int *)(void *)field = v;
             break;
         }
@@ -954,6 +923,11 @@ static vm_status finish(scene_full *sf, vm_error *err)
             if (d->flags & F_FAMILY) {
                 if (vm_family_from_name(text, &sc->design.family) != VM_OK)
                     return fail_value(sf, k, sf->origin[k], "unknown name", err);
+            } else if (d->flags & F_ENUM) {
+                const int v = vm_param_enum_value(module_row[k], text);
+                if (v < 0)
+                    return fail_value(sf, k, sf->origin[k], "unknown name", err);
+                *(int *)(void *)field = v;
             } else {
                 for (int i = 0; d->names[i]; i++)
                     if (strcmp(text, d->names[i]) == 0)
@@ -1024,9 +998,9 @@ static vm_status finish(scene_full *sf, vm_error *err)
     if (winner(sf, k_rows) >= 0) {
         const char *b, *e;
         p->n_rows = 0;
-        for (b = next_token(value_of(sf, k_rows), 1, &e); b; b = next_token(e, 1, &e)) {
+        for (b = vm_ini_token(value_of(sf, k_rows), 1, &e); b; b = vm_ini_token(e, 1, &e)) {
             int x = 0;
-            parse_int_n(b, (size_t)(e - b), &x, why, sizeof why);
+            vm_ini_int(b, (size_t)(e - b), &x, why, sizeof why);
             if (x > sc->mesh.half_rows)
                 return fail_at(sf, k_rows, winner(sf, k_rows), VM_ERR_INVALID, err,
                                "row %d is not on the mesh (allowed: 0 .. half_rows = %d)", x,
@@ -1038,12 +1012,12 @@ static vm_status finish(scene_full *sf, vm_error *err)
     const int k_major = KEY("design", "major");
     if (winner(sf, k_major) >= 0) {
         const char *text = value_of(sf, k_major), *b, *e;
-        const int n = count_tokens(text, 0);
+        const int n = vm_ini_count_tokens(text, 0);
         sf->major = malloc(sizeof(vm_lattice_edge) * (size_t)(n > 0 ? n : 1));
         if (!sf->major)
             return vm_error_set(err, VM_ERR_NOMEM, "out of memory for %d edges", n);
         int j = 0;
-        for (b = next_token(text, 0, &e); b; b = next_token(e, 0, &e), j++) {
+        for (b = vm_ini_token(text, 0, &e); b; b = vm_ini_token(e, 0, &e), j++) {
             vm_lattice_edge *le = sf->major + j;
             parse_edge(b, e, le);
             const char *bad = !on_mesh(&sc->mesh, le->k0, le->i0) ? "first end is not on the mesh"
@@ -1083,31 +1057,31 @@ static vm_status finish(scene_full *sf, vm_error *err)
     vm_scene_flow *fl = &sc->flow;
     const int k_dt = KEY("flow", "dt"), k_oe = KEY("flow", "output_every"), k_te = KEY("flow", "t_end");
     double q;
-    if (fl->output_every > fl->t_end)
+    if (fl->params.output_every > fl->t_end)
         return fail_at(sf, sf->origin[k_oe] >= 0 ? k_oe : k_te, sf->origin[sf->origin[k_oe] >= 0 ? k_oe : k_te],
                        VM_ERR_INVALID, err, "output_every = %g must be <= t_end = %g",
-                       fl->output_every, fl->t_end);
-    if (!divides(fl->output_every, fl->t_end, &q))
+                       fl->params.output_every, fl->t_end);
+    if (!divides(fl->params.output_every, fl->t_end, &q))
         return fail_at(sf, sf->origin[k_te] >= 0 ? k_te : k_oe, sf->origin[sf->origin[k_te] >= 0 ? k_te : k_oe],
                        VM_ERR_INVALID, err,
                        "t_end = %g is not a whole number of output_every = %g (ratio %.9g; "
                        "allowed: an integer within 1e-9 relative)",
-                       fl->t_end, fl->output_every, q);
+                       fl->t_end, fl->params.output_every, q);
     if (q + 1 > INT_MAX)
         return fail_at(sf, k_oe, sf->origin[k_oe], VM_ERR_INVALID, err,
                        "t_end / output_every = %g outputs is more than %d; raise output_every", q,
                        INT_MAX - 1);
     fl->n_outputs = (int)nearbyint(q) + 1;
-    if (fl->dt > fl->output_every)
+    if (fl->params.dt > fl->params.output_every)
         return fail_at(sf, sf->origin[k_dt] >= 0 ? k_dt : k_oe, sf->origin[sf->origin[k_dt] >= 0 ? k_dt : k_oe],
-                       VM_ERR_INVALID, err, "dt = %g must be <= output_every = %g", fl->dt,
-                       fl->output_every);
-    if (!divides(fl->dt, fl->output_every, &q))
+                       VM_ERR_INVALID, err, "dt = %g must be <= output_every = %g", fl->params.dt,
+                       fl->params.output_every);
+    if (!divides(fl->params.dt, fl->params.output_every, &q))
         return fail_at(sf, sf->origin[k_dt] >= 0 ? k_dt : k_oe, sf->origin[sf->origin[k_dt] >= 0 ? k_dt : k_oe],
                        VM_ERR_INVALID, err,
                        "output_every = %g is not a whole number of steps dt = %g (ratio %.9g; "
                        "allowed: an integer within 1e-9 relative)",
-                       fl->output_every, fl->dt, q);
+                       fl->params.output_every, fl->params.dt, q);
 
     /* Mechanics: the prescribed field. */
     vm_scene_mechanics *me = &sc->mechanics;
@@ -1143,7 +1117,7 @@ static vm_status finish(scene_full *sf, vm_error *err)
     {
         const char *text = value_of(sf, KEY("output", "store")), *b, *e;
         sc->output.store = 0;
-        for (b = next_token(text, 1, &e); b; b = next_token(e, 1, &e)) {
+        for (b = vm_ini_token(text, 1, &e); b; b = vm_ini_token(e, 1, &e)) {
             if ((size_t)(e - b) == 3 && strncmp(b, "all", 3) == 0)
                 sc->output.store = VM_STORE_ALL;
             for (int i = 0; store_names[i]; i++)
@@ -1212,7 +1186,11 @@ vm_status vm_scene_load(const char *path, const char *const *overrides, int n_ov
     if (!sf)
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory for a scene");
     vm_status st = VM_OK;
+    registry_init();
     vm_design_params_default(&sf->pub.design);
+    /* The module fields no key sets keep the libraries' defaults. */
+    sf->pub.flow.params = vm_flow_params_default();
+    sf->pub.mechanics.params = vm_shape_params_default();
     /* Keys without a default keep these values; the registry has the rest. */
     sf->pub.design.n_rows = 0;
     if (path) {
@@ -1310,6 +1288,7 @@ static void spec_text(const key_def *d, char *out, size_t cap)
 
 void vm_scene_print_keys(FILE *stream)
 {
+    registry_init();
     const char *section = "";
     for (int k = 0; k < N_KEYS; k++) {
         const key_def *d = keys + k;

@@ -12,6 +12,9 @@
 vm_status vm_scene_check_entry(const char *section, const char *key, const char *value,
                                char *why, size_t n);
 
+/* 1 when `section` is a scene section ([mesh], [design], [flow], ...). */
+int vm_scene_is_section(const char *section);
+
 /* 1 when section.key holds a path (resolved against the file that names it). */
 int vm_scene_key_is_path(const char *section, const char *key);
 

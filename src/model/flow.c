@@ -4,102 +4,96 @@
 #include "flow_internal.h"
 #include "serial.h"
 #include "model/init.h"
+#include "model/params.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
-static const char *const integrator_names[VM_INTEGRATOR_COUNT] = {
-    "euler", "backward_euler", "crank_nicolson", "bdf2", "exact", "chebyshev",
+/* The integrators by scene name: "auto" (the default below), then by enum value. */
+static const char *const integrator_names[] = {
+    "auto", "euler", "backward_euler", "crank_nicolson", "bdf2", "exact", "chebyshev", NULL,
 };
+static const char *const initial_names[] = {"empty", "zero_pressure", NULL};
+
+#define FP(field) offsetof(vm_flow_params, field)
+#define GT0 0, VM_PARAM_LO | VM_PARAM_LO_OPEN, NULL
+
+/* Every parameter a scene sets, with its default and range (docs/model.md §2); the scene's
+ * [flow] section reads this table (output_every also fixes the scene's output times). */
+const vm_param_def vm_flow_param_defs[] = {
+    {"C", VM_PARAM_REAL, FP(C), VM_PARAM_DEF(2), GT0, "capacitance per node"},
+    {"Rc", VM_PARAM_REAL, FP(Rc), VM_PARAM_DEF(1), GT0, "resistance from a node to its capacitor"},
+    {"Rp", VM_PARAM_REAL, FP(Rp), VM_PARAM_DEF(0.001), GT0,
+     "resistance from the pressure source to the source node"},
+    {"Pp", VM_PARAM_REAL, FP(Pp), VM_PARAM_DEF(1), GT0, "source pressure"},
+    {"integrator", VM_PARAM_ENUM, FP(integrator), VM_INTEGRATOR_CHEBYSHEV, "auto", 0, VM_PARAM_AUTO,
+     integrator_names, "time integrator (auto: the flow library's default)"},
+    {"dt", VM_PARAM_REAL, FP(dt), VM_PARAM_DEF(0.01), GT0, "time step; must divide output_every"},
+    {"initial", VM_PARAM_ENUM, FP(initial), VM_INITIAL_EMPTY, "empty", 0, 0, initial_names,
+     "empty: V(0) = 0; zero_pressure: the paper's P(0) = 0"},
+    {"output_every", VM_PARAM_REAL, FP(output_every), VM_PARAM_DEF(1), GT0,
+     "time between outputs; must divide t_end"},
+};
+const int vm_flow_n_param_defs = (int)(sizeof vm_flow_param_defs / sizeof vm_flow_param_defs[0]);
+
+_Static_assert(sizeof(vm_integrator) == sizeof(int) && sizeof(vm_initial) == sizeof(int),
+               "the table stores enums as int");
+
+static const vm_param_def *integrator_def(void)
+{
+    return vm_param_find(vm_flow_param_defs, vm_flow_n_param_defs, "integrator");
+}
+
+static const vm_param_def *initial_def(void)
+{
+    return vm_param_find(vm_flow_param_defs, vm_flow_n_param_defs, "initial");
+}
 
 const char *vm_integrator_name(vm_integrator integrator)
 {
-    if ((int)integrator < 0 || (int)integrator >= VM_INTEGRATOR_COUNT)
-        return NULL;
-    return integrator_names[integrator];
+    return vm_param_enum_name(integrator_def(), (int)integrator);
 }
 
 vm_status vm_integrator_from_name(const char *name, vm_integrator *integrator)
 {
-    if (!name || !integrator)
+    if (!name || !integrator || strcmp(name, "auto") == 0)
         return VM_ERR_INVALID;
-    for (int k = 0; k < VM_INTEGRATOR_COUNT; k++)
-        if (strcmp(name, integrator_names[k]) == 0) {
-            *integrator = (vm_integrator)k;
-            return VM_OK;
-        }
-    return VM_ERR_INVALID;
+    const int v = vm_param_enum_value(integrator_def(), name);
+    if (v < 0)
+        return VM_ERR_INVALID;
+    *integrator = (vm_integrator)v;
+    return VM_OK;
 }
 
 const char *vm_initial_name(vm_initial initial)
 {
-    switch (initial) {
-    case VM_INITIAL_EMPTY:
-        return "empty";
-    case VM_INITIAL_ZERO_PRESSURE:
-        return "zero_pressure";
-    }
-    return NULL;
+    return vm_param_enum_name(initial_def(), (int)initial);
 }
 
 vm_status vm_initial_from_name(const char *name, vm_initial *initial)
 {
     if (!name || !initial)
         return VM_ERR_INVALID;
-    if (strcmp(name, "empty") == 0)
-        *initial = VM_INITIAL_EMPTY;
-    else if (strcmp(name, "zero_pressure") == 0)
-        *initial = VM_INITIAL_ZERO_PRESSURE;
-    else
+    const int v = vm_param_enum_value(initial_def(), name);
+    if (v < 0)
         return VM_ERR_INVALID;
+    *initial = (vm_initial)v;
     return VM_OK;
 }
 
 vm_flow_params vm_flow_params_default(void)
 {
     vm_flow_params p;
-    p.C = 2.0;
-    p.Rc = 1.0;
-    p.Rp = 0.001;
-    p.Pp = 1.0;
-    p.integrator = VM_INTEGRATOR_CHEBYSHEV;
-    p.dt = 0.01;
-    p.initial = VM_INITIAL_EMPTY;
-    p.output_every = 1.0;
+    memset(&p, 0, sizeof p);
+    vm_params_set_defaults(vm_flow_param_defs, vm_flow_n_param_defs, &p);
     return p;
-}
-
-static vm_status check_positive(double x, const char *name, vm_error *err)
-{
-    if (!(isfinite(x) && x > 0))
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "flow parameter %s = %g: must be positive and finite", name, x);
-    return VM_OK;
 }
 
 vm_status vm_flow_params_check(const vm_flow_params *p, vm_error *err)
 {
-    if (!p)
-        return vm_error_set(err, VM_ERR_INVALID, "flow parameters: NULL");
-    vm_status s;
-    if ((s = check_positive(p->C, "C", err)) || (s = check_positive(p->Rc, "Rc", err)) ||
-        (s = check_positive(p->Rp, "Rp", err)) || (s = check_positive(p->dt, "dt", err)) ||
-        (s = check_positive(p->output_every, "output_every", err)))
-        return s;
-    if (!isfinite(p->Pp) || p->Pp == 0.0)
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "flow parameter Pp = %g: must be finite and nonzero (w = W / (C Pp) "
-                            "is undefined for Pp = 0; results in w do not depend on Pp, so "
-                            "use Pp = 1)",
-                            p->Pp);
-    if (!vm_integrator_name(p->integrator))
-        return vm_error_set(err, VM_ERR_INVALID, "flow integrator %d: unknown; allowed: %s",
-                            (int)p->integrator, VM_INTEGRATOR_NAMES);
-    if (!vm_initial_name(p->initial))
-        return vm_error_set(err, VM_ERR_INVALID, "flow initial %d: unknown; allowed: %s",
-                            (int)p->initial, VM_INITIAL_NAMES);
-    return VM_OK;
+    return vm_params_check(vm_flow_param_defs, vm_flow_n_param_defs, "flow", p, err);
 }
 
 static vm_status check_network(const vm_mesh *mesh, const double *resistance, vm_error *err)

@@ -2,8 +2,10 @@
  * set/iterate/test driver that dispatches to a minimiser (newton.c, lbfgs.c). */
 #include "shape_internal.h"
 #include "model/init.h"
+#include "model/params.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -22,20 +24,43 @@ double vm_inf_norm(const double *a, int n)
 
 double vm_shape_thickness(double eps, double kappa) { return 2.0 * sqrt(2.0 * kappa / eps); }
 
+static const char *const minimizer_names[] = {"newton", "lbfgs", NULL};
+
+#define SP(field) offsetof(vm_shape_params, field)
+#define GT0 0, VM_PARAM_LO | VM_PARAM_LO_OPEN, NULL
+#define GE(lo) lo, VM_PARAM_LO, NULL
+
+/* Every parameter a scene sets (its [mechanics] section), with the paper's values as
+ * defaults (docs/model.md §3) and the ranges vm_shape_create checks. */
+const vm_param_def vm_shape_param_defs[] = {
+    {"eps", VM_PARAM_REAL, SP(eps), VM_PARAM_DEF(1), GT0, "stretching stiffness"},
+    {"kappa", VM_PARAM_REAL, SP(kappa), VM_PARAM_DEF(0.093636), GE(0), "bending stiffness"},
+    {"rho0", VM_PARAM_REAL, SP(rho0), VM_PARAM_DEF(1), GT0, "rest length without fluid"},
+    {"m", VM_PARAM_REAL, SP(m), VM_PARAM_DEF(1), 0, 0, NULL,
+     "rest-length growth per unit relative fluid"},
+    {"minimizer", VM_PARAM_ENUM, SP(minimizer), VM_MIN_NEWTON, "newton", 0, 0, minimizer_names,
+     "energy minimiser"},
+    {"gtol", VM_PARAM_REAL, SP(gtol), VM_PARAM_DEF(1e-8), GT0, "gradient-norm tolerance"},
+    {"max_iter", VM_PARAM_INT, SP(max_iter), VM_PARAM_DEF(200), GE(1), "iterations per output time"},
+    {"seed", VM_PARAM_SEED, SP(seed), VM_PARAM_DEF(1), GE(0),
+     "seed of the initial out-of-plane perturbation"},
+    {"perturbation", VM_PARAM_REAL, SP(perturbation), VM_PARAM_DEF(1e-3), GE(0),
+     "amplitude of the initial out-of-plane perturbation"},
+};
+const int vm_shape_n_param_defs = (int)(sizeof vm_shape_param_defs / sizeof vm_shape_param_defs[0]);
+
+_Static_assert(sizeof(vm_minimizer) == sizeof(int), "the table stores enums as int");
+
 vm_shape_params vm_shape_params_default(void)
 {
     vm_shape_params p;
     memset(&p, 0, sizeof p);
-    p.eps = 1.0;
-    p.kappa = 0.093636;
-    p.rho0 = 1.0;
-    p.m = 1.0;
-    p.minimizer = VM_MIN_NEWTON;
-    p.gtol = 1e-8;
+    vm_params_set_defaults(vm_shape_param_defs, vm_shape_n_param_defs, &p);
+    /* A program that calls the library directly gets more Newton iterations per solve than
+     * a scene's max_iter (the table's 200): the tests and benchmarks drive single hard
+     * solves. */
     p.max_iter = 500;
     p.max_eval = 200000;
-    p.seed = 1;
-    p.perturbation = 1e-3;
     p.factor = VM_FACTOR_SUPERNODAL;
     p.reuse_factor = 2;
     p.extrapolate = 1;
@@ -43,28 +68,22 @@ vm_shape_params vm_shape_params_default(void)
     return p;
 }
 
+static const vm_param_def *minimizer_def(void)
+{
+    return vm_param_find(vm_shape_param_defs, vm_shape_n_param_defs, "minimizer");
+}
+
 const char *vm_minimizer_name(vm_minimizer m)
 {
-    switch (m) {
-    case VM_MIN_NEWTON:
-        return "newton";
-    case VM_MIN_LBFGS:
-        return "lbfgs";
-    }
-    return NULL;
+    return vm_param_enum_name(minimizer_def(), (int)m);
 }
 
 vm_status vm_minimizer_from_name(const char *name, vm_minimizer *out, vm_error *err)
 {
-    if (name && out) {
-        if (strcmp(name, "newton") == 0) {
-            *out = VM_MIN_NEWTON;
-            return VM_OK;
-        }
-        if (strcmp(name, "lbfgs") == 0) {
-            *out = VM_MIN_LBFGS;
-            return VM_OK;
-        }
+    const int v = vm_param_enum_value(minimizer_def(), name);
+    if (v >= 0 && out) {
+        *out = (vm_minimizer)v;
+        return VM_OK;
     }
     return vm_error_set(err, VM_ERR_INVALID, "minimizer '%s' is unknown (allowed: newton, lbfgs)",
                         name ? name : "(null)");
@@ -72,38 +91,15 @@ vm_status vm_minimizer_from_name(const char *name, vm_minimizer *out, vm_error *
 
 static vm_status check_params(const vm_shape_params *p, vm_error *err)
 {
-    if (!(p->eps > 0) || !isfinite(p->eps))
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "mechanics.eps = %g: the stretching modulus must be finite and > 0",
-                            p->eps);
-    if (!(p->kappa >= 0) || !isfinite(p->kappa))
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "mechanics.kappa = %g: the bending modulus must be finite and >= 0",
-                            p->kappa);
-    if (!(p->rho0 > 0) || !isfinite(p->rho0))
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "mechanics.rho0 = %g: the rest length must be finite and > 0",
-                            p->rho0);
-    if (!isfinite(p->m))
-        return vm_error_set(err, VM_ERR_INVALID, "mechanics.m = %g must be finite", p->m);
-    if (!(p->gtol > 0) || !isfinite(p->gtol))
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "mechanics.gtol = %g: the gradient tolerance must be > 0", p->gtol);
-    if (p->max_iter < 1 || p->max_eval < 1)
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "max_iter = %d, max_eval = %d: both must be >= 1", p->max_iter,
-                            p->max_eval);
+    vm_status st = vm_params_check(vm_shape_param_defs, vm_shape_n_param_defs, "mechanics", p, err);
+    if (st != VM_OK)
+        return st;
+    if (p->max_eval < 1)
+        return vm_error_set(err, VM_ERR_INVALID, "max_eval = %d must be >= 1", p->max_eval);
     if (!(p->pre_gtol >= 0) || !isfinite(p->pre_gtol))
         return vm_error_set(err, VM_ERR_INVALID,
                             "pre_gtol = %g must be finite and >= 0 (0: no L-BFGS pre-phase)",
                             p->pre_gtol);
-    if (!(p->perturbation >= 0) || !isfinite(p->perturbation))
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "mechanics.perturbation = %g must be finite and >= 0",
-                            p->perturbation);
-    if (!vm_minimizer_name(p->minimizer))
-        return vm_error_set(err, VM_ERR_INVALID, "minimizer %d is unknown (newton, lbfgs)",
-                            (int)p->minimizer);
     if (p->factor != VM_FACTOR_SIMPLICIAL && p->factor != VM_FACTOR_SUPERNODAL &&
         p->factor != VM_FACTOR_AUTO)
         return vm_error_set(err, VM_ERR_INVALID, "factor kind %d is unknown", (int)p->factor);

@@ -49,39 +49,6 @@ void vm_run_state_destroy(vm_run_state *s)
     free(s);
 }
 
-vm_status vm_run_flow_params(const vm_scene *sc, vm_flow_params *fp, vm_error *err)
-{
-    *fp = vm_flow_params_default();
-    fp->C = sc->flow.C;
-    fp->Rc = sc->flow.Rc;
-    fp->Rp = sc->flow.Rp;
-    fp->Pp = sc->flow.Pp;
-    fp->dt = sc->flow.dt;
-    fp->output_every = sc->flow.output_every;
-    if (strcmp(sc->flow.integrator, "auto") != 0 &&
-        vm_integrator_from_name(sc->flow.integrator, &fp->integrator) != VM_OK)
-        return vm_error_set(err, VM_ERR_INVALID, "flow.integrator = %s is not known (allowed: %s)",
-                            sc->flow.integrator, VM_INTEGRATOR_NAMES);
-    if (vm_initial_from_name(sc->flow.initial, &fp->initial) != VM_OK)
-        return vm_error_set(err, VM_ERR_INVALID, "flow.initial = %s is not known (allowed: %s)",
-                            sc->flow.initial, VM_INITIAL_NAMES);
-    return vm_flow_params_check(fp, err);
-}
-
-vm_status vm_run_shape_params(const vm_scene *sc, vm_shape_params *sp, vm_error *err)
-{
-    *sp = vm_shape_params_default();
-    sp->eps = sc->mechanics.eps;
-    sp->kappa = sc->mechanics.kappa;
-    sp->rho0 = sc->mechanics.rho0;
-    sp->m = sc->mechanics.m;
-    sp->gtol = sc->mechanics.gtol;
-    sp->max_iter = sc->mechanics.max_iter;
-    sp->seed = (unsigned long long)sc->mechanics.seed;
-    sp->perturbation = sc->mechanics.perturbation;
-    return vm_minimizer_from_name(sc->mechanics.minimizer, &sp->minimizer, err);
-}
-
 vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
 {
     *out = NULL;
@@ -93,7 +60,7 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
     if (st != VM_OK)
         goto fail;
     const int N = s->mesh->n_nodes;
-    s->dt_out = sc->flow.output_every;
+    s->dt_out = sc->flow.params.output_every;
     s->stop_on_failure = strcmp(sc->mechanics.on_failure, "stop") == 0;
 
     if (sc->mechanics.fluid_field_file) {
@@ -108,9 +75,8 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
         st = vm_design_build(s->mesh, &sc->design, &s->design, err);
         if (st != VM_OK)
             goto fail;
-        st = vm_run_flow_params(sc, &s->flow_params, err);
-        if (st == VM_OK)
-            st = vm_flow_create(s->mesh, s->design->resistance, &s->flow_params, &s->flow, err);
+        s->flow_params = sc->flow.params;
+        st = vm_flow_create(s->mesh, s->design->resistance, &s->flow_params, &s->flow, err);
         if (st != VM_OK)
             goto fail;
         s->n_outputs = sc->flow.n_outputs;
@@ -125,9 +91,8 @@ vm_status vm_run_prepare(const vm_scene *sc, vm_run_state **out, vm_error *err)
         goto fail;
     }
     if (sc->mechanics.enabled) {
-        st = vm_run_shape_params(sc, &s->shape_params, err);
-        if (st == VM_OK)
-            st = vm_shape_create(s->mesh, &s->shape_params, &s->shape, err);
+        s->shape_params = sc->mechanics.params;
+        st = vm_shape_create(s->mesh, &s->shape_params, &s->shape, err);
         if (st == VM_OK)
             st = vm_selfcheck_create(s->mesh, &s->selfcheck, err);
         if (st != VM_OK)
@@ -467,7 +432,7 @@ static vm_status write_head(const vm_run_state *s, hid_t loc, run_files *f, vm_e
                                 vm_integrator_name(s->flow_params.integrator), err)) != VM_OK ||
         (st = vm_h5_attr_double(f->g_flow, "dt", s->flow_params.dt, err)) != VM_OK)
         return st;
-    return vm_h5_attr_string(f->g_flow, "initial", sc->flow.initial, err);
+    return vm_h5_attr_string(f->g_flow, "initial", vm_initial_name(sc->flow.params.initial), err);
 }
 
 /* Summary attributes written after the last output time. Inside the HDF5 critical section. */

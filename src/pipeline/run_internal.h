@@ -27,12 +27,6 @@ void vm_run_state_destroy(vm_run_state *state);
 /* Writes the /mesh group (docs/file-format.md) under loc (the caller holds the HDF5 lock). */
 vm_status vm_run_write_mesh(const vm_mesh *mesh, hid_t loc, vm_error *err);
 
-/* The flow parameters a scene asks for ("auto" resolves to the library default), checked. */
-vm_status vm_run_flow_params(const vm_scene *scene, vm_flow_params *params, vm_error *err);
-
-/* The shape-solver parameters a scene asks for ([mechanics]), the minimiser name checked. */
-vm_status vm_run_shape_params(const vm_scene *scene, vm_shape_params *params, vm_error *err);
-
 /* Writes units and description attributes on every dataset of a run or a sweep's /summary
  * found under loc (docs/file-format.md); datasets that are absent are skipped. May be
  * called again (it replaces). The table is in describe.c. */
