@@ -27,6 +27,8 @@ io_sources = files(
   'io/ini_source.c',
   'io/ini_value.c',
   'io/scene.c',
+  'io/scene_keys.c',
+  'io/scene_read.c',
   'io/sweep.c',
   'io/xdmf.c',
 )

@@ -1,744 +1,17 @@
-/* Scene and design files: the key registry, reading INI files through libinih with our own
- * line counting, checking every value, and filling the plain vm_scene struct.
- *
- * Values are collected per key at three levels (design file, scene file, --set), each level
- * checked on its own as it is read so errors come in line order; the winner of every key is
- * then converted and the cross-key rules applied, each error naming the entry that broke it. */
-#include "veinmorph/scene.h"
-#include "ini_source.h"
-#include "scene_internal.h"
+/* Scene files: assembling the vm_scene from the values read (scene_read.c) and the registry
+ * (scene_keys.c). The winner of every key is converted, then the cross-key rules are
+ * applied section by section, each error naming the entry that broke it; last, the list of
+ * parameters "as given and as defaulted" that result files store. */
+#include "io/scene_registry.h"
 #include "io/ini_value.h"
-#include "model/params.h"
+#include "ini_source.h"
 
-#include <ctype.h>
 #include <errno.h>
-#include <ini.h>
 #include <limits.h>
 #include <math.h>
-#include <pthread.h>
-#include <stdarg.h>
-#include <stddef.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <strings.h>
-
-/* ---------------------------------------------------------------- name lists */
-
-/* The integrator, initial-state and minimiser names are the flow and shape libraries' (their
- * parameter tables), the boolean words the INI layer's, the families design.c's. */
-static const char *const on_failure_names[] = {"continue", "stop", NULL};
-/* In bit order of vm_store_field. */
-static const char *const store_names[] = {
-    "pressure", "fluid", "relative_fluid", "positions", "gaussian_curvature", NULL,
-};
-
-const char *vm_store_field_name(vm_store_field field)
-{
-    for (int b = 0; store_names[b]; b++)
-        if ((unsigned)field == 1u << b)
-            return store_names[b];
-    return NULL;
-}
-
-/* ---------------------------------------------------------------- the registry */
-
-typedef enum key_type {
-    T_REAL, T_INT, T_BOOL, T_NAME, T_PATH, T_INT_LIST, T_EDGES, T_NAME_LIST, T_FIELD,
-} key_type;
-
-static const char *const type_names[] = {
-    [T_REAL] = "real",       [T_INT] = "integer",    [T_BOOL] = "boolean",
-    [T_NAME] = "name",       [T_PATH] = "path",      [T_INT_LIST] = "integers",
-    [T_EDGES] = "edges",     [T_NAME_LIST] = "names", [T_FIELD] = "field",
-};
-
-enum {
-    F_LO = 1 << 0,     /* value >= lo (or > lo with F_LO_OPEN) */
-    F_LO_OPEN = 1 << 1,
-    F_FAMILY = 1 << 2, /* names are the design families (design.c owns that list) */
-    F_NO_FIELD = 1 << 3,
-    F_ENUM = 1 << 4,   /* a module's enum, stored as int (mod: its row) */
-    F_SEED = 1 << 5,   /* an integer stored as unsigned long long */
-    /* A module's parameter: everything but section, key and the offset of the module's
-     * params struct in vm_scene comes from the row of the module's table (model/params.h),
-     * filled in by registry_init. */
-    F_MODULE = 1 << 6,
-};
-
-typedef struct key_def {
-    const char *section, *key;
-    key_type type;
-    const char *def;  /* default as text; NULL: unset unless the help says otherwise */
-    double lo;
-    unsigned flags;
-    const char *const *names;
-    size_t offset;    /* of the value in vm_scene, for the scalar types */
-    const char *help;
-} key_def;
-
-#define OFF(field) offsetof(vm_scene, field)
-#define NONE 0, F_NO_FIELD
-#define FLOW(key) {"flow", key, .flags = F_MODULE, .offset = OFF(flow.params)}
-#define SHAPE(key) {"mechanics", key, .flags = F_MODULE, .offset = OFF(mechanics.params)}
-
-static key_def keys[] = {
-    {"mesh", "midline", T_INT, "37", 2, F_LO, NULL, OFF(mesh.midline),
-     "nodes on the midline row (M)"},
-    {"mesh", "half_rows", T_INT, "16", 0, F_LO, NULL, OFF(mesh.half_rows),
-     "rows above and below the midline (H), < midline"},
-
-    {"design", "file", T_PATH, NULL, NONE, NULL, 0,
-     "design INI file ([design] keys); keys in this section override it"},
-    {"design", "family", T_NAME, "uniform", 0, F_FAMILY, NULL, 0, "design family"},
-    {"design", "R0", T_REAL, "0.2", 0, F_LO | F_LO_OPEN, NULL, OFF(design.R0),
-     "reference uniform resistance that fixes the vein cost (uniform: R sets it)"},
-    {"design", "ratio", T_REAL, "1000", 1, F_LO, NULL, OFF(design.ratio),
-     "R_min / R_maj of a two-level design"},
-    {"design", "R", T_REAL, NULL, 0, F_LO | F_LO_OPEN, NULL, OFF(design.R),
-     "uniform only: resistance of every edge (default: R0)"},
-    {"design", "spine", T_BOOL, "true", 0, 0, NULL, OFF(design.spine),
-     "fork only: the left boundary (k, 0) is a major spine"},
-    {"design", "rows", T_INT_LIST, NULL, 0, F_LO, NULL, 0,
-     "fork, loop (required for loop): |k| of major rows, each names rows +k and -k"},
-    {"design", "spacing", T_INT, NULL, 1, F_LO, NULL, OFF(design.spacing),
-     "leaf, loop (required): column spacing s of the secondary veins"},
-    {"design", "major", T_EDGES, NULL, NONE, NULL, 0,
-     "explicit: major edges k,i-k,i separated by spaces"},
-    {"design", "resistance_file", T_PATH, NULL, NONE, NULL, 0,
-     "explicit, instead of major: CSV, one resistance per mesh edge in mesh edge order"},
-
-    FLOW("C"),
-    FLOW("Rc"),
-    FLOW("Rp"),
-    FLOW("Pp"),
-    FLOW("integrator"),
-    FLOW("dt"),
-    FLOW("initial"),
-    {"flow", "t_end", T_REAL, "100", 0, F_LO | F_LO_OPEN, NULL, OFF(flow.t_end),
-     "last output time"},
-    FLOW("output_every"),
-
-    {"mechanics", "enabled", T_BOOL, "true", 0, 0, NULL, OFF(mechanics.enabled),
-     "compute shapes (false: flow only)"},
-    SHAPE("eps"),
-    SHAPE("kappa"),
-    SHAPE("rho0"),
-    SHAPE("m"),
-    SHAPE("minimizer"),
-    SHAPE("gtol"),
-    SHAPE("max_iter"),
-    SHAPE("seed"),
-    SHAPE("perturbation"),
-    {"mechanics", "fluid_field", T_FIELD, NULL, NONE, NULL, 0,
-     "prescribed relative fluid per node (no flow network then)"},
-    {"mechanics", "on_failure", T_NAME, "continue", 0, 0, on_failure_names, OFF(mechanics.on_failure),
-     "when a shape solve does not converge"},
-
-    {"analysis", "curvature", T_BOOL, "true", 0, 0, NULL, OFF(analysis.curvature),
-     "Gaussian curvature per node"},
-    {"analysis", "regression", T_BOOL, "true", 0, 0, NULL, OFF(analysis.regression),
-     "fit K = slope w + intercept per output time"},
-    {"analysis", "regression_t_min", T_REAL, "1", 0, F_LO, NULL, OFF(analysis.regression_t_min),
-     "first output time of the regression window"},
-    {"analysis", "regression_t_max", T_REAL, "50", 0, F_LO, NULL, OFF(analysis.regression_t_max),
-     "last output time of the regression window"},
-    {"analysis", "tau_fit", T_BOOL, "true", 0, 0, NULL, OFF(analysis.tau_fit),
-     "fit mean w to a - B exp(-t/tau)"},
-
-    {"output", "file", T_PATH, NULL, NONE, NULL, 0, "result file (-o on the command line wins)"},
-    {"output", "store", T_NAME_LIST, "all", 0, 0, store_names, 0,
-     "per-time fields to keep"},
-};
-
-#define N_KEYS ((int)(sizeof keys / sizeof keys[0]))
-
-static const char *const section_names[] = {
-    "mesh", "design", "flow", "mechanics", "analysis", "output", NULL,
-};
-
-static int find_key(const char *section, const char *key);
-static int known_section(const char *section);
-
-/* The table row of each F_MODULE key (NULL for the scene's own keys). */
-static const vm_param_def *module_row[sizeof keys / sizeof keys[0]];
-
-/* Fills the module parameters' rows from their tables, once. */
-static void registry_fill(void)
-{
-    for (int k = 0; k < N_KEYS; k++) {
-        key_def *d = keys + k;
-        if (!(d->flags & F_MODULE))
-            continue;
-        /* [flow] is the flow library's, [mechanics] the shape library's; every FLOW/SHAPE
-         * key is in its table (test_scene checks each against the registry's listing). */
-        const vm_param_def *m = strcmp(d->section, "flow") == 0
-                                    ? vm_param_find(vm_flow_param_defs, vm_flow_n_param_defs, d->key)
-                                    : vm_param_find(vm_shape_param_defs, vm_shape_n_param_defs, d->key);
-        module_row[k] = m;
-        d->type = m->kind == VM_PARAM_REAL ? T_REAL : m->kind == VM_PARAM_ENUM ? T_NAME : T_INT;
-        d->def = m->def_text;
-        d->lo = m->lo;
-        d->flags = F_MODULE | (m->flags & VM_PARAM_LO ? F_LO : 0u) | (m->flags & VM_PARAM_LO_OPEN ? F_LO_OPEN : 0u) |
-                   (m->kind == VM_PARAM_ENUM ? F_ENUM : 0u) | (m->kind == VM_PARAM_SEED ? F_SEED : 0u);
-        d->names = m->names;
-        d->offset += m->offset;
-        d->help = m->help;
-    }
-}
-
-static pthread_once_t registry_once = PTHREAD_ONCE_INIT;
-
-static void registry_init(void)
-{
-    pthread_once(&registry_once, registry_fill);
-}
-
-const char *const *vm_scene_integrator_names(void)
-{
-    registry_init();
-    return keys[find_key("flow", "integrator")].names;
-}
-
-static int find_key(const char *section, const char *key)
-{
-    for (int k = 0; k < N_KEYS; k++)
-        if (strcmp(keys[k].section, section) == 0 && strcmp(keys[k].key, key) == 0)
-            return k;
-    return -1;
-}
-
-int vm_scene_is_section(const char *section)
-{
-    return known_section(section);
-}
-
-static int known_section(const char *section)
-{
-    for (int s = 0; section_names[s]; s++)
-        if (strcmp(section_names[s], section) == 0)
-            return 1;
-    return 0;
-}
-
-/* Name i of a name-typed key, NULL past the end. */
-static const char *key_name_at(const key_def *k, int i)
-{
-    if (k->type == T_BOOL)
-        return i < 4 ? vm_ini_bool_true[i] : i < 8 ? vm_ini_bool_false[i - 4] : NULL;
-    if (k->flags & F_FAMILY)
-        return vm_family_name((vm_family)i);
-    return k->names ? k->names[i] : NULL;
-}
-
-/* ---------------------------------------------------------------- small text helpers */
-
-typedef struct strbuf {
-    char *s;
-    size_t n, cap;
-} strbuf;
-
-static void sb_add(strbuf *b, const char *fmt, ...) VM_PRINTF(2, 3);
-
-static void sb_add(strbuf *b, const char *fmt, ...)
-{
-    /* Fixed-capacity buffer that truncates: messages are bounded by vm_error anyway. */
-    if (b->n + 1 >= b->cap)
-        return;
-    va_list ap;
-    va_start(ap, fmt);
-    const int w = vsnprintf(b->s + b->n, b->cap - b->n, fmt, ap);
-    va_end(ap);
-    if (w > 0)
-        b->n = b->n + (size_t)w < b->cap ? b->n + (size_t)w : b->cap - 1;
-}
-
-/* "> 0", ">= 2", "one of a, b, c", ... for messages and the key listing. */
-static void allowed_text(const key_def *k, char *out, size_t cap)
-{
-    strbuf b = {out, 0, cap};
-    out[0] = '\0';
-    switch (k->type) {
-    case T_REAL:
-    case T_INT:
-    case T_INT_LIST:
-        if (k->flags & F_LO)
-            sb_add(&b, "%s %s %g", k->type == T_INT_LIST ? "each" : k->type == T_INT ? "integer" : "real",
-                   k->flags & F_LO_OPEN ? ">" : ">=", k->lo);
-        else
-            sb_add(&b, "any finite real");
-        break;
-    case T_BOOL:
-        sb_add(&b, "true, false, yes, no, on, off, 1, 0");
-        break;
-    case T_NAME:
-    case T_NAME_LIST:
-        for (int i = 0; key_name_at(k, i); i++)
-            sb_add(&b, "%s%s", i ? ", " : "", key_name_at(k, i));
-        if (k->type == T_NAME_LIST)
-            sb_add(&b, "; or all, none");
-        break;
-    case T_PATH:
-        sb_add(&b, "a file path");
-        break;
-    case T_EDGES:
-        sb_add(&b, "k,i-k,i k,i-k,i ... (neighbouring lattice nodes)");
-        break;
-    case T_FIELD:
-        sb_add(&b, "FILE.csv or FILE.h5:/dataset");
-        break;
-    }
-}
-
-static char *dup_n(const char *s, size_t n)
-{
-    char *d = malloc(n + 1);
-    if (d) {
-        memcpy(d, s, n);
-        d[n] = '\0';
-    }
-    return d;
-}
-
-static char *dup_s(const char *s)
-{
-    return dup_n(s, strlen(s));
-}
-
-/* ---------------------------------------------------------------- value parsing */
-
-static vm_status check_lo(const key_def *k, double x, char *why, size_t n)
-{
-    if (!(k->flags & F_LO) || ((k->flags & F_LO_OPEN) ? x > k->lo : x >= k->lo))
-        return VM_OK;
-    snprintf(why, n, "must be %s %g", k->flags & F_LO_OPEN ? ">" : ">=", k->lo);
-    return VM_ERR_INVALID;
-}
-
-/* One edge "k,i-k,i". */
-static vm_status parse_edge(const char *b, const char *e, vm_lattice_edge *out)
-{
-    char tmp[96];
-    const size_t len = (size_t)(e - b);
-    if (len >= sizeof tmp)
-        return VM_ERR_INVALID;
-    memcpy(tmp, b, len);
-    tmp[len] = '\0';
-    long v[4];
-    const char *p = tmp;
-    const char sep[4] = {',', '-', ',', '\0'};
-    for (int j = 0; j < 4; j++) {
-        char *end;
-        errno = 0;
-        if (!(isdigit((unsigned char)*p) || ((*p == '-' || *p == '+') && isdigit((unsigned char)p[1]))))
-            return VM_ERR_INVALID;
-        v[j] = strtol(p, &end, 10);
-        if (errno == ERANGE || v[j] < INT_MIN || v[j] > INT_MAX || *end != sep[j])
-            return VM_ERR_INVALID;
-        p = end + (j < 3);
-    }
-    out->k0 = (int)v[0];
-    out->i0 = (int)v[1];
-    out->k1 = (int)v[2];
-    out->i1 = (int)v[3];
-    return VM_OK;
-}
-
-/* Checks `s` as a value of key k, alone (cross-key rules come later). */
-static vm_status check_value(const key_def *k, const char *s, char *why, size_t n)
-{
-    why[0] = '\0';
-    if (!*s)
-        return snprintf(why, n, "empty value"), VM_ERR_INVALID;
-    switch (k->type) {
-    case T_REAL: {
-        double x;
-        if (vm_ini_real(s, &x, why, n) != VM_OK)
-            return VM_ERR_INVALID;
-        return check_lo(k, x, why, n);
-    }
-    case T_INT: {
-        int x;
-        if (vm_ini_int(s, strlen(s), &x, why, n) != VM_OK)
-            return VM_ERR_INVALID;
-        return check_lo(k, x, why, n);
-    }
-    case T_BOOL:
-    case T_NAME:
-        for (int i = 0; key_name_at(k, i); i++)
-            if (strcmp(s, key_name_at(k, i)) == 0)
-                return VM_OK;
-        return snprintf(why, n, "unknown %s", k->type == T_BOOL ? "boolean" : "name"), VM_ERR_INVALID;
-    case T_PATH:
-        return VM_OK;
-    case T_INT_LIST: {
-        const char *b, *e;
-        int seen[VM_DESIGN_MAX_ROWS], count = 0;
-        for (b = vm_ini_token(s, 1, &e); b; b = vm_ini_token(e, 1, &e)) {
-            int x;
-            if (count == VM_DESIGN_MAX_ROWS)
-                return snprintf(why, n, "more than %d entries", VM_DESIGN_MAX_ROWS), VM_ERR_INVALID;
-            if (vm_ini_int(b, (size_t)(e - b), &x, why, n) != VM_OK)
-                return VM_ERR_INVALID;
-            if (check_lo(k, x, why, n) != VM_OK)
-                return snprintf(why, n, "entry %d is below %g", x, k->lo), VM_ERR_INVALID;
-            for (int j = 0; j < count; j++)
-                if (seen[j] == x)
-                    return snprintf(why, n, "%d is listed twice", x), VM_ERR_INVALID;
-            seen[count++] = x;
-        }
-        return VM_OK;
-    }
-    case T_EDGES: {
-        const char *b, *e;
-        int j = 0;
-        for (b = vm_ini_token(s, 0, &e); b; b = vm_ini_token(e, 0, &e)) {
-            vm_lattice_edge le;
-            j++;
-            if (parse_edge(b, e, &le) != VM_OK)
-                return snprintf(why, n, "edge %d '%.*s' is not k,i-k,i (e.g. 0,0-0,1)", j,
-                                (int)(e - b), b),
-                       VM_ERR_INVALID;
-        }
-        return VM_OK;
-    }
-    case T_NAME_LIST: {
-        const char *b, *e;
-        unsigned mask = 0;
-        const int nt = vm_ini_count_tokens(s, 1);
-        for (b = vm_ini_token(s, 1, &e); b; b = vm_ini_token(e, 1, &e)) {
-            const size_t len = (size_t)(e - b);
-            if ((len == 3 && strncmp(b, "all", 3) == 0) || (len == 4 && strncmp(b, "none", 4) == 0)) {
-                if (nt > 1)
-                    return snprintf(why, n, "'%.*s' must stand alone", (int)len, b), VM_ERR_INVALID;
-                continue;
-            }
-            int found = -1;
-            for (int i = 0; key_name_at(k, i); i++)
-                if (strlen(key_name_at(k, i)) == len && strncmp(b, key_name_at(k, i), len) == 0)
-                    found = i;
-            if (found < 0)
-                return snprintf(why, n, "unknown name '%.*s'", (int)len, b), VM_ERR_INVALID;
-            if (mask & (1u << found))
-                return snprintf(why, n, "'%.*s' is listed twice", (int)len, b), VM_ERR_INVALID;
-            mask |= 1u << found;
-        }
-        return VM_OK;
-    }
-    case T_FIELD: {
-        const size_t len = strlen(s);
-        if (len > 4 && strcmp(s + len - 4, ".csv") == 0)
-            return VM_OK;
-        const char *c = strstr(s, ".h5:");
-        const char *c5 = strstr(s, ".hdf5:");
-        const char *colon = c ? c + 3 : c5 ? c5 + 5 : NULL;
-        if (!colon) {
-            if ((len > 3 && strcmp(s + len - 3, ".h5") == 0) || (len > 5 && strcmp(s + len - 5, ".hdf5") == 0))
-                return snprintf(why, n, "name the dataset: FILE.h5:/dataset"), VM_ERR_INVALID;
-            return snprintf(why, n, "expected FILE.csv or FILE.h5:/dataset"), VM_ERR_INVALID;
-        }
-        if (colon[1] != '/' || colon[2] == '\0')
-            return snprintf(why, n, "the dataset after ':' must be an absolute HDF5 path such as "
-                                    "/flow/relative_fluid"),
-                   VM_ERR_INVALID;
-        return VM_OK;
-    }
-    }
-    return VM_ERR_INTERNAL;
-}
-
-int vm_scene_key_is_path(const char *section, const char *key)
-{
-    registry_init();
-    const int k = find_key(section, key);
-    return k >= 0 && keys[k].type == T_PATH;
-}
-
-vm_status vm_scene_check_entry(const char *section, const char *key, const char *value,
-                               char *why, size_t n)
-{
-    registry_init();
-    const int k = find_key(section, key);
-    if (k < 0) {
-        strbuf b = {why, 0, n};
-        why[0] = '\0';
-        if (!known_section(section)) {
-            sb_add(&b, "unknown section [%s] (allowed: ", section);
-            for (int s = 0; section_names[s]; s++)
-                sb_add(&b, "%s%s", s ? ", " : "", section_names[s]);
-        } else {
-            sb_add(&b, "unknown key %s.%s (allowed: ", section, key);
-            int first = 1;
-            for (int j = 0; j < N_KEYS; j++)
-                if (strcmp(keys[j].section, section) == 0) {
-                    sb_add(&b, "%s%s", first ? "" : ", ", keys[j].key);
-                    first = 0;
-                }
-        }
-        sb_add(&b, ")");
-        return VM_ERR_PARSE;
-    }
-    char w[384], allowed[384];
-    if (check_value(keys + k, value, w, sizeof w) == VM_OK)
-        return VM_OK;
-    allowed_text(keys + k, allowed, sizeof allowed);
-    snprintf(why, n, "%s (allowed: %s)", w, allowed);
-    return VM_ERR_INVALID;
-}
-
-/* ---------------------------------------------------------------- the loader */
-
-enum { LV_DESIGN, LV_SCENE, LV_SET, N_LEVELS };
-static const char *const level_names[] = {"design file", "scene", "--set"};
-
-typedef struct slot {
-    char *text;       /* NULL: not given at this level */
-    const char *file; /* file that gave it (owned by the scene); NULL for --set */
-    int line;
-} slot;
-
-typedef struct scene_full {
-    vm_scene pub; /* first, so a vm_scene * is a scene_full * */
-    slot slots[N_KEYS][N_LEVELS];
-    char *final_text[N_KEYS]; /* what vm_scene_param_get reports */
-    int origin[N_KEYS];       /* winning level, or -1 for the default */
-    char *design_path;        /* file names the slots point to */
-    vm_lattice_edge *major;
-    double *resistance;
-} scene_full;
-
-/* Location prefix of key k's entry at `level`: "FILE:LINE: [s] k = v" or "--set s.k=v". */
-static void where(const scene_full *sf, int k, int level, char *out, size_t n)
-{
-    const key_def *d = keys + k;
-    if (level < 0) {
-        const char *def = sf->final_text[k] ? sf->final_text[k] : d->def ? d->def : "";
-        snprintf(out, n, "%s%s[%s] %s = %s (default)", sf->pub.path ? sf->pub.path : "",
-                 sf->pub.path ? ": " : "", d->section, d->key, def);
-        return;
-    }
-    const slot *s = &sf->slots[k][level];
-    if (level == LV_SET)
-        snprintf(out, n, "--set %s.%s=%s", d->section, d->key, s->text);
-    else
-        snprintf(out, n, "%s:%d: [%s] %s = %s", s->file, s->line, d->section, d->key, s->text);
-}
-
-static vm_status fail_at(const scene_full *sf, int k, int level, vm_status st, vm_error *err,
-                         const char *fmt, ...) VM_PRINTF(6, 7);
-static vm_status fail_at(const scene_full *sf, int k, int level, vm_status st, vm_error *err,
-                         const char *fmt, ...)
-{
-    char loc[512], why[512];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(why, sizeof why, fmt, ap);
-    va_end(ap);
-    where(sf, k, level, loc, sizeof loc);
-    return vm_error_set(err, st, "%s: %s", loc, why);
-}
-
-/* A value-check failure, with the allowed values. */
-static vm_status fail_value(const scene_full *sf, int k, int level, const char *why, vm_error *err)
-{
-    char allowed[384];
-    allowed_text(keys + k, allowed, sizeof allowed);
-    return fail_at(sf, k, level, VM_ERR_INVALID, err, "%s (allowed: %s)", why, allowed);
-}
-
-/* State of one scene or design file being read. */
-typedef struct reader_ctx {
-    vm_ini_source src;
-    scene_full *sf;
-    int level;
-    int prev_key, prev_line; /* last key handled, for continuation lines */
-    int pending_list; /* list key whose value may still continue, or -1 */
-} reader_ctx;
-
-static vm_status check_slot(reader_ctx *r, int k)
-{
-    char why[384];
-    if (check_value(keys + k, r->sf->slots[k][r->level].text, why, sizeof why) != VM_OK) {
-        r->src.err_line = r->sf->slots[k][r->level].line;
-        return r->src.st = fail_value(r->sf, k, r->level, why, r->src.err);
-    }
-    return VM_OK;
-}
-
-static int ini_handler_fn(void *user, const char *section, const char *name, const char *value)
-{
-    reader_ctx *r = user;
-    scene_full *sf = r->sf;
-    if (r->src.err_line)
-        return 1;
-    /* inih passes an indented line after a key as a continuation of that key. */
-    if (r->src.indented && r->prev_key >= 0 && r->prev_line < r->src.line &&
-        strcmp(name, keys[r->prev_key].key) == 0 && strcmp(section, keys[r->prev_key].section) == 0) {
-        const int k = r->prev_key;
-        slot *s = &sf->slots[k][r->level];
-        if (keys[k].type != T_INT_LIST && keys[k].type != T_EDGES && keys[k].type != T_NAME_LIST) {
-            r->src.err_line = r->src.line;
-            r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE,
-                                 "%s:%d: indented line '%s' reads as a continuation of [%s] %s (line %d), "
-                                 "which takes one value; remove the leading white space",
-                                 r->src.file, r->src.line, value, section, name, s->line);
-            return 0;
-        }
-        const size_t a = strlen(s->text), b = strlen(value);
-        char *t = realloc(s->text, a + b + 2);
-        if (!t) {
-            r->src.err_line = r->src.line;
-            r->src.st = vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory reading %s", r->src.file);
-            return 0;
-        }
-        t[a] = ' ';
-        memcpy(t + a + 1, value, b + 1);
-        s->text = t;
-        r->prev_line = r->src.line;
-        return 1;
-    }
-    if (r->pending_list >= 0) {
-        const int k = r->pending_list;
-        r->pending_list = -1;
-        if (check_slot(r, k) != VM_OK)
-            return 1; /* reported at the list's own line, which is earlier */
-    }
-    if (!section[0]) {
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: %s = %s: key outside any section; put it "
-                                                   "under a [section] header",
-                             r->src.file, r->src.line, name, value);
-        return 0;
-    }
-    if (!known_section(section) || (r->level == LV_DESIGN && strcmp(section, "design") != 0)) {
-        char list[256];
-        strbuf b = {list, 0, sizeof list};
-        list[0] = '\0';
-        if (r->level == LV_DESIGN)
-            sb_add(&b, "design (a design file holds only [design])");
-        else
-            for (int s = 0; section_names[s]; s++)
-                sb_add(&b, "%s%s", s ? ", " : "", section_names[s]);
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown section [%s] (allowed: %s)",
-                             r->src.file, r->src.line, section, name, value, section, list);
-        return 0;
-    }
-    const int k = find_key(section, name);
-    if (k < 0 || (r->level == LV_DESIGN && strcmp(name, "file") == 0)) {
-        char list[512], hint[96] = "";
-        strbuf b = {list, 0, sizeof list};
-        list[0] = '\0';
-        for (int j = 0; j < N_KEYS; j++)
-            if (strcmp(keys[j].section, section) == 0 &&
-                !(r->level == LV_DESIGN && strcmp(keys[j].key, "file") == 0)) {
-                sb_add(&b, "%s%s", b.n ? ", " : "", keys[j].key);
-                if (strcasecmp(keys[j].key, name) == 0)
-                    snprintf(hint, sizeof hint, "; did you mean '%s'? keys are case-sensitive",
-                             keys[j].key);
-            }
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown key%s%s (allowed: %s)",
-                             r->src.file, r->src.line, section, name, value,
-                             k >= 0 ? " in a design file, which cannot name another design file" : "",
-                             hint, list);
-        return 0;
-    }
-    slot *s = &sf->slots[k][r->level];
-    if (s->text) {
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE,
-                             "%s:%d: [%s] %s = %s: key given twice in this file (first on line %d); "
-                             "keep one",
-                             r->src.file, r->src.line, section, name, value, s->line);
-        return 0;
-    }
-    s->text = dup_s(value);
-    s->file = r->src.file;
-    s->line = r->src.line;
-    if (!s->text) {
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory reading %s", r->src.file);
-        return 0;
-    }
-    r->prev_key = k;
-    r->prev_line = r->src.line;
-    if (keys[k].type == T_INT_LIST || keys[k].type == T_EDGES || keys[k].type == T_NAME_LIST)
-        r->pending_list = k;
-    else if (check_slot(r, k) != VM_OK)
-        return 0;
-    return 1;
-}
-
-static vm_status read_ini(scene_full *sf, int level, const char *file, const char *context,
-                          vm_error *err)
-{
-    reader_ctx r = {.sf = sf, .level = level, .prev_key = -1, .pending_list = -1};
-    vm_status st = vm_ini_open(&r.src, file, context, err);
-    if (st != VM_OK)
-        return st;
-    const int rc = ini_parse_stream(vm_ini_line_reader, &r.src, ini_handler_fn, &r);
-    if (!r.src.err_line && r.pending_list >= 0)
-        check_slot(&r, r.pending_list);
-    return vm_ini_close(&r.src, rc);
-}
-
-static vm_status apply_override(scene_full *sf, const char *arg, vm_error *err)
-{
-    const char *eq = strchr(arg, '=');
-    const char *dot = strchr(arg, '.');
-    if (!eq || !dot || dot > eq)
-        return vm_error_set(err, VM_ERR_PARSE, "--set %s: expected SECTION.KEY=VALUE, e.g. flow.dt=0.005",
-                            arg);
-    char section[64], key[64];
-    size_t ns = (size_t)(dot - arg), nk = (size_t)(eq - dot - 1);
-    const char *ks = dot + 1;
-    while (ns > 0 && isspace((unsigned char)*arg))
-        arg++, ns--;
-    while (ns > 0 && isspace((unsigned char)arg[ns - 1]))
-        ns--;
-    while (nk > 0 && isspace((unsigned char)ks[nk - 1]))
-        nk--;
-    snprintf(section, sizeof section, "%.*s", (int)ns, arg);
-    snprintf(key, sizeof key, "%.*s", (int)nk, ks);
-    const char *v = eq + 1;
-    while (isspace((unsigned char)*v))
-        v++;
-    size_t nv = strlen(v);
-    while (nv > 0 && isspace((unsigned char)v[nv - 1]))
-        nv--;
-    const int k = find_key(section, key);
-    if (k < 0) {
-        char list[512];
-        strbuf b = {list, 0, sizeof list};
-        list[0] = '\0';
-        for (int j = 0; j < N_KEYS; j++)
-            if (strcmp(keys[j].section, section) == 0)
-                sb_add(&b, "%s%s", b.n ? ", " : "", keys[j].key);
-        if (!known_section(section)) {
-            b.n = 0;
-            list[0] = '\0';
-            for (int s = 0; section_names[s]; s++)
-                sb_add(&b, "%s%s", s ? ", " : "", section_names[s]);
-            return vm_error_set(err, VM_ERR_PARSE, "--set %s: unknown section [%s] (allowed: %s)", arg,
-                                section, list);
-        }
-        return vm_error_set(err, VM_ERR_PARSE, "--set %s: unknown key %s.%s (allowed: %s)", arg, section,
-                            key, list);
-    }
-    slot *s = &sf->slots[k][LV_SET];
-    free(s->text); /* a repeated --set: the last one wins */
-    s->text = dup_n(v, nv);
-    s->file = NULL;
-    s->line = 0;
-    if (!s->text)
-        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-    char why[384];
-    if (check_value(keys + k, s->text, why, sizeof why) != VM_OK)
-        return fail_value(sf, k, LV_SET, why, err);
-    return VM_OK;
-}
-
-/* ---------------------------------------------------------------- finishing */
 
 static int winner(const scene_full *sf, int k)
 {
@@ -748,13 +21,13 @@ static int winner(const scene_full *sf, int k)
     return -1;
 }
 
-#define KEY(s, k) find_key(s, k)
+#define KEY(s, k) vm_scene_key_find(s, k)
 
 /* The winning text of key k, or its default (NULL when unset). */
 static const char *value_of(const scene_full *sf, int k)
 {
     const int l = winner(sf, k);
-    return l >= 0 ? sf->slots[k][l].text : keys[k].def;
+    return l >= 0 ? sf->slots[k][l].text : vm_scene_keys[k].def;
 }
 
 static int given(const scene_full *sf, const char *section, const char *key)
@@ -772,7 +45,7 @@ static vm_status resolved_path(scene_full *sf, int k, char **out, vm_error *err)
     const slot *s = &sf->slots[k][l];
     const char *text = s->text;
     char buf[4096];
-    if (keys[k].type == T_FIELD) {
+    if (vm_scene_keys[k].type == T_FIELD) {
         /* Only the file part is a path. */
         const char *c = strstr(text, ".h5:"), *c5 = strstr(text, ".hdf5:");
         const size_t n = c ? (size_t)(c + 3 - text) : c5 ? (size_t)(c5 + 5 - text) : strlen(text);
@@ -793,7 +66,7 @@ static vm_status check_readable(const scene_full *sf, int k, const char *path, v
     }
     char reason[128];
     vm_ini_strerror(errno, reason, sizeof reason);
-    return fail_at(sf, k, winner(sf, k), VM_ERR_IO, err, "cannot open %s: %s", path, reason);
+    return vm_scene_fail_at(sf, k, winner(sf, k), VM_ERR_IO, err, "cannot open %s: %s", path, reason);
 }
 
 /* Edges of the hexagonal patch (docs/model.md §1): each row's horizontal edges, and two edges
@@ -832,7 +105,7 @@ static vm_status load_resistances(scene_full *sf, int k, const char *path, long 
     char *buf;
     size_t len;
     char ctx[512];
-    where(sf, k, winner(sf, k), ctx, sizeof ctx);
+    vm_scene_where(sf, k, winner(sf, k), ctx, sizeof ctx);
     vm_status st = vm_ini_read_file(path, ctx, &buf, &len, err);
     if (st != VM_OK)
         return st;
@@ -870,7 +143,7 @@ static vm_status load_resistances(scene_full *sf, int k, const char *path, long 
     }
     free(buf);
     if (st == VM_OK && count != n_edges)
-        st = fail_at(sf, k, winner(sf, k), VM_ERR_INVALID, err,
+        st = vm_scene_fail_at(sf, k, winner(sf, k), VM_ERR_INVALID, err,
                      "%s holds %ld resistances; the mesh (midline %d, half_rows %d) has %ld edges",
                      path, count, sf->pub.mesh.midline, sf->pub.mesh.half_rows, n_edges);
     return st;
@@ -891,8 +164,8 @@ static vm_status finish(scene_full *sf, vm_error *err)
     char why[384];
 
     /* Scalars by offset, from the winning text or the default. */
-    for (int k = 0; k < N_KEYS; k++) {
-        const key_def *d = keys + k;
+    for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
+        const key_def *d = vm_scene_keys + k;
         const char *text = value_of(sf, k);
         sf->origin[k] = winner(sf, k);
         if (!text || (d->flags & F_NO_FIELD))
@@ -901,12 +174,12 @@ static vm_status finish(scene_full *sf, vm_error *err)
         switch (d->type) {
         case T_REAL:
             if (vm_ini_real(text, (double *)(void *)field, why, sizeof why) != VM_OK)
-                return fail_value(sf, k, sf->origin[k], why, err);
+                return vm_scene_fail_value(sf, k, sf->origin[k], why, err);
             break;
         case T_INT: {
             int v;
             if (vm_ini_int(text, strlen(text), &v, why, sizeof why) != VM_OK)
-                return fail_value(sf, k, sf->origin[k], why, err);
+                return vm_scene_fail_value(sf, k, sf->origin[k], why, err);
             if (d->flags & F_SEED)
                 *(unsigned long long *)(void *)field = (unsigned long long)v;
             else
@@ -922,11 +195,11 @@ static vm_status finish(scene_full *sf, vm_error *err)
         case T_NAME:
             if (d->flags & F_FAMILY) {
                 if (vm_family_from_name(text, &sc->design.family) != VM_OK)
-                    return fail_value(sf, k, sf->origin[k], "unknown name", err);
+                    return vm_scene_fail_value(sf, k, sf->origin[k], "unknown name", err);
             } else if (d->flags & F_ENUM) {
-                const int v = vm_param_enum_value(module_row[k], text);
+                const int v = vm_param_enum_value(vm_scene_key_module[k], text);
                 if (v < 0)
-                    return fail_value(sf, k, sf->origin[k], "unknown name", err);
+                    return vm_scene_fail_value(sf, k, sf->origin[k], "unknown name", err);
                 *(int *)(void *)field = v;
             } else {
                 for (int i = 0; d->names[i]; i++)
@@ -943,7 +216,7 @@ static vm_status finish(scene_full *sf, vm_error *err)
     const int k_h = KEY("mesh", "half_rows"), k_m = KEY("mesh", "midline");
     if (sc->mesh.half_rows >= sc->mesh.midline) {
         const int k = sf->origin[k_h] >= sf->origin[k_m] ? k_h : k_m;
-        return fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
+        return vm_scene_fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
                        "half_rows = %d must be < midline = %d (allowed: half_rows 0 .. %d)",
                        sc->mesh.half_rows, sc->mesh.midline, sc->mesh.midline - 1);
     }
@@ -971,21 +244,21 @@ static vm_status finish(scene_full *sf, vm_error *err)
             fams[0] = '\0';
             for (int f = 0; vm_family_name((vm_family)f); f++)
                 if (applies[a].families & (1u << f))
-                    sb_add(&b, "%s%s", b.n ? ", " : "", vm_family_name((vm_family)f));
-            return fail_at(sf, k, winner(sf, k), VM_ERR_INVALID, err,
+                    vm_scene_sb_add(&b, "%s%s", b.n ? ", " : "", vm_family_name((vm_family)f));
+            return vm_scene_fail_at(sf, k, winner(sf, k), VM_ERR_INVALID, err,
                            "%s applies only to family %s, and family is %s; remove it", applies[a].key,
                            fams, fname);
         }
     }
     const int k_fam = KEY("design", "family");
     if ((fam == VM_FAMILY_LEAF || fam == VM_FAMILY_LOOP) && !given(sf, "design", "spacing"))
-        return fail_at(sf, k_fam, sf->origin[k_fam], VM_ERR_INVALID, err,
+        return vm_scene_fail_at(sf, k_fam, sf->origin[k_fam], VM_ERR_INVALID, err,
                        "family %s needs spacing (integer >= 1)", fname);
     if (fam == VM_FAMILY_LOOP && !given(sf, "design", "rows"))
-        return fail_at(sf, k_fam, sf->origin[k_fam], VM_ERR_INVALID, err,
+        return vm_scene_fail_at(sf, k_fam, sf->origin[k_fam], VM_ERR_INVALID, err,
                        "family loop needs rows (|k| of the rows that close the loops)");
     if (fam == VM_FAMILY_EXPLICIT && given(sf, "design", "major") == given(sf, "design", "resistance_file"))
-        return fail_at(sf, k_fam, sf->origin[k_fam], VM_ERR_INVALID, err,
+        return vm_scene_fail_at(sf, k_fam, sf->origin[k_fam], VM_ERR_INVALID, err,
                        "family explicit needs exactly one of major (edge list) and resistance_file");
     /* A uniform design without R takes R0, and a uniform network's R is its own reference. */
     if (fam == VM_FAMILY_UNIFORM) {
@@ -1002,7 +275,7 @@ static vm_status finish(scene_full *sf, vm_error *err)
             int x = 0;
             vm_ini_int(b, (size_t)(e - b), &x, why, sizeof why);
             if (x > sc->mesh.half_rows)
-                return fail_at(sf, k_rows, winner(sf, k_rows), VM_ERR_INVALID, err,
+                return vm_scene_fail_at(sf, k_rows, winner(sf, k_rows), VM_ERR_INVALID, err,
                                "row %d is not on the mesh (allowed: 0 .. half_rows = %d)", x,
                                sc->mesh.half_rows);
             p->rows[p->n_rows++] = x;
@@ -1019,7 +292,7 @@ static vm_status finish(scene_full *sf, vm_error *err)
         int j = 0;
         for (b = vm_ini_token(text, 0, &e); b; b = vm_ini_token(e, 0, &e), j++) {
             vm_lattice_edge *le = sf->major + j;
-            parse_edge(b, e, le);
+            vm_scene_parse_edge(b, e, le);
             const char *bad = !on_mesh(&sc->mesh, le->k0, le->i0) ? "first end is not on the mesh"
                               : !on_mesh(&sc->mesh, le->k1, le->i1) ? "second end is not on the mesh"
                               : !neighbours(le->k0, le->i0, le->k1, le->i1) ? "its ends are not neighbours"
@@ -1031,7 +304,7 @@ static vm_status finish(scene_full *sf, vm_error *err)
                     bad = "it is listed twice";
             }
             if (bad)
-                return fail_at(sf, k_major, winner(sf, k_major), VM_ERR_INVALID, err,
+                return vm_scene_fail_at(sf, k_major, winner(sf, k_major), VM_ERR_INVALID, err,
                                "edge %d '%.*s': %s (mesh: |k| <= %d, 0 <= i <= %d - |k|; neighbours: "
                                "i +- 1 on a row, or x = i + |k|/2 within 1/2 on the next row)",
                                j + 1, (int)(e - b), b, bad, sc->mesh.half_rows, sc->mesh.midline - 1);
@@ -1058,26 +331,26 @@ static vm_status finish(scene_full *sf, vm_error *err)
     const int k_dt = KEY("flow", "dt"), k_oe = KEY("flow", "output_every"), k_te = KEY("flow", "t_end");
     double q;
     if (fl->params.output_every > fl->t_end)
-        return fail_at(sf, sf->origin[k_oe] >= 0 ? k_oe : k_te, sf->origin[sf->origin[k_oe] >= 0 ? k_oe : k_te],
+        return vm_scene_fail_at(sf, sf->origin[k_oe] >= 0 ? k_oe : k_te, sf->origin[sf->origin[k_oe] >= 0 ? k_oe : k_te],
                        VM_ERR_INVALID, err, "output_every = %g must be <= t_end = %g",
                        fl->params.output_every, fl->t_end);
     if (!divides(fl->params.output_every, fl->t_end, &q))
-        return fail_at(sf, sf->origin[k_te] >= 0 ? k_te : k_oe, sf->origin[sf->origin[k_te] >= 0 ? k_te : k_oe],
+        return vm_scene_fail_at(sf, sf->origin[k_te] >= 0 ? k_te : k_oe, sf->origin[sf->origin[k_te] >= 0 ? k_te : k_oe],
                        VM_ERR_INVALID, err,
                        "t_end = %g is not a whole number of output_every = %g (ratio %.9g; "
                        "allowed: an integer within 1e-9 relative)",
                        fl->t_end, fl->params.output_every, q);
     if (q + 1 > INT_MAX)
-        return fail_at(sf, k_oe, sf->origin[k_oe], VM_ERR_INVALID, err,
+        return vm_scene_fail_at(sf, k_oe, sf->origin[k_oe], VM_ERR_INVALID, err,
                        "t_end / output_every = %g outputs is more than %d; raise output_every", q,
                        INT_MAX - 1);
     fl->n_outputs = (int)nearbyint(q) + 1;
     if (fl->params.dt > fl->params.output_every)
-        return fail_at(sf, sf->origin[k_dt] >= 0 ? k_dt : k_oe, sf->origin[sf->origin[k_dt] >= 0 ? k_dt : k_oe],
+        return vm_scene_fail_at(sf, sf->origin[k_dt] >= 0 ? k_dt : k_oe, sf->origin[sf->origin[k_dt] >= 0 ? k_dt : k_oe],
                        VM_ERR_INVALID, err, "dt = %g must be <= output_every = %g", fl->params.dt,
                        fl->params.output_every);
     if (!divides(fl->params.dt, fl->params.output_every, &q))
-        return fail_at(sf, sf->origin[k_dt] >= 0 ? k_dt : k_oe, sf->origin[sf->origin[k_dt] >= 0 ? k_dt : k_oe],
+        return vm_scene_fail_at(sf, sf->origin[k_dt] >= 0 ? k_dt : k_oe, sf->origin[sf->origin[k_dt] >= 0 ? k_dt : k_oe],
                        VM_ERR_INVALID, err,
                        "output_every = %g is not a whole number of steps dt = %g (ratio %.9g; "
                        "allowed: an integer within 1e-9 relative)",
@@ -1092,12 +365,12 @@ static vm_status finish(scene_full *sf, vm_error *err)
         const char *text = value_of(sf, k_ff);
         const char *c = strstr(text, ".h5:"), *c5 = strstr(text, ".hdf5:");
         const char *colon = c ? c + 3 : c5 ? c5 + 5 : NULL;
-        if (colon && !(me->fluid_field_dataset = dup_s(colon + 1)))
+        if (colon && !(me->fluid_field_dataset = strdup(colon + 1)))
             return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         if ((st = check_readable(sf, k_ff, me->fluid_field_file, err)) != VM_OK)
             return st;
         if (!me->enabled)
-            return fail_at(sf, k_ff, sf->origin[k_ff], VM_ERR_INVALID, err,
+            return vm_scene_fail_at(sf, k_ff, sf->origin[k_ff], VM_ERR_INVALID, err,
                            "a prescribed fluid field only feeds the mechanics, and "
                            "mechanics.enabled = false; enable the mechanics or remove fluid_field");
     }
@@ -1107,7 +380,7 @@ static vm_status finish(scene_full *sf, vm_error *err)
     const int k_t0 = KEY("analysis", "regression_t_min"), k_t1 = KEY("analysis", "regression_t_max");
     if (an->regression_t_min > an->regression_t_max) {
         const int k = sf->origin[k_t0] >= sf->origin[k_t1] ? k_t0 : k_t1;
-        return fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
+        return vm_scene_fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
                        "regression_t_min = %g must be <= regression_t_max = %g", an->regression_t_min,
                        an->regression_t_max);
     }
@@ -1120,32 +393,32 @@ static vm_status finish(scene_full *sf, vm_error *err)
         for (b = vm_ini_token(text, 1, &e); b; b = vm_ini_token(e, 1, &e)) {
             if ((size_t)(e - b) == 3 && strncmp(b, "all", 3) == 0)
                 sc->output.store = VM_STORE_ALL;
-            for (int i = 0; store_names[i]; i++)
-                if (strlen(store_names[i]) == (size_t)(e - b) && strncmp(b, store_names[i], (size_t)(e - b)) == 0)
+            for (int i = 0; vm_scene_store_names[i]; i++)
+                if (strlen(vm_scene_store_names[i]) == (size_t)(e - b) && strncmp(b, vm_scene_store_names[i], (size_t)(e - b)) == 0)
                     sc->output.store |= 1u << i;
         }
     }
 
     /* The parameter list: winning text, resolved paths, R's effective default. */
-    for (int k = 0; k < N_KEYS; k++) {
+    for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
         const char *text = value_of(sf, k);
         char *own = NULL;
-        if (keys[k].type == T_PATH || keys[k].type == T_FIELD) {
+        if (vm_scene_keys[k].type == T_PATH || vm_scene_keys[k].type == T_FIELD) {
             const char *path = k == KEY("design", "file") ? sc->design_file
                                : k == k_res ? sc->resistance_file
                                : k == k_ff ? me->fluid_field_file
                                            : sc->output.file;
-            if (path && keys[k].type == T_FIELD && me->fluid_field_dataset) {
+            if (path && vm_scene_keys[k].type == T_FIELD && me->fluid_field_dataset) {
                 own = malloc(strlen(path) + strlen(me->fluid_field_dataset) + 2);
                 if (own)
                     sprintf(own, "%s:%s", path, me->fluid_field_dataset);
             } else {
-                own = dup_s(path ? path : "");
+                own = strdup(path ? path : "");
             }
         } else if (!text && k == KEY("design", "R") && fam == VM_FAMILY_UNIFORM) {
-            own = dup_s(value_of(sf, KEY("design", "R0")));
+            own = strdup(value_of(sf, KEY("design", "R0")));
         } else {
-            own = dup_s(text ? text : "");
+            own = strdup(text ? text : "");
         }
         if (!own)
             return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
@@ -1159,7 +432,7 @@ void vm_scene_destroy(vm_scene *scene)
     if (!scene)
         return;
     scene_full *sf = (scene_full *)(void *)scene;
-    for (int k = 0; k < N_KEYS; k++) {
+    for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
         for (int l = 0; l < N_LEVELS; l++)
             free(sf->slots[k][l].text);
         free(sf->final_text[k]);
@@ -1186,7 +459,7 @@ vm_status vm_scene_load(const char *path, const char *const *overrides, int n_ov
     if (!sf)
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory for a scene");
     vm_status st = VM_OK;
-    registry_init();
+    vm_scene_registry_init();
     vm_design_params_default(&sf->pub.design);
     /* The module fields no key sets keep the libraries' defaults. */
     sf->pub.flow.params = vm_flow_params_default();
@@ -1194,26 +467,26 @@ vm_status vm_scene_load(const char *path, const char *const *overrides, int n_ov
     /* Keys without a default keep these values; the registry has the rest. */
     sf->pub.design.n_rows = 0;
     if (path) {
-        if (!(sf->pub.path = dup_s(path))) {
+        if (!(sf->pub.path = strdup(path))) {
             st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
             goto fail;
         }
-        if ((st = read_ini(sf, LV_SCENE, sf->pub.path, NULL, err)) != VM_OK)
+        if ((st = vm_scene_read_ini(sf, LV_SCENE, sf->pub.path, NULL, err)) != VM_OK)
             goto fail;
     }
     for (int j = 0; j < n_overrides; j++)
-        if ((st = apply_override(sf, overrides[j], err)) != VM_OK)
+        if ((st = vm_scene_apply_override(sf, overrides[j], err)) != VM_OK)
             goto fail;
     const int k_file = KEY("design", "file");
     const int l = winner(sf, k_file);
     if (l >= 0) {
         char ctx[512];
-        where(sf, k_file, l, ctx, sizeof ctx);
+        vm_scene_where(sf, k_file, l, ctx, sizeof ctx);
         if (!(sf->design_path = vm_ini_resolve_path(sf->slots[k_file][l].file, sf->slots[k_file][l].text))) {
             st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
             goto fail;
         }
-        if ((st = read_ini(sf, LV_DESIGN, sf->design_path, ctx, err)) != VM_OK)
+        if ((st = vm_scene_read_ini(sf, LV_DESIGN, sf->design_path, ctx, err)) != VM_OK)
             goto fail;
     }
     if ((st = finish(sf, err)) != VM_OK)
@@ -1233,78 +506,19 @@ vm_status vm_scene_default(vm_scene **out, vm_error *err)
 int vm_scene_n_params(const vm_scene *scene)
 {
     (void)scene;
-    return N_KEYS;
+    return VM_SCENE_N_KEYS;
 }
 
 vm_status vm_scene_param_get(const vm_scene *scene, int index, vm_scene_param *out)
 {
-    if (!scene || !out || index < 0 || index >= N_KEYS)
+    if (!scene || !out || index < 0 || index >= VM_SCENE_N_KEYS)
         return VM_ERR_INVALID;
     const scene_full *sf = (const scene_full *)(const void *)scene;
-    out->section = keys[index].section;
-    out->key = keys[index].key;
+    out->section = vm_scene_keys[index].section;
+    out->key = vm_scene_keys[index].key;
     out->value = sf->final_text[index] ? sf->final_text[index] : "";
     out->given = sf->origin[index] >= 0;
-    out->origin = sf->origin[index] >= 0 ? level_names[sf->origin[index]] : "default";
+    out->origin = sf->origin[index] >= 0 ? vm_scene_level_names[sf->origin[index]] : "default";
     return VM_OK;
 }
 
-/* The compact form of a key's type and allowed values, for the listing. */
-static void spec_text(const key_def *d, char *out, size_t cap)
-{
-    strbuf b = {out, 0, cap};
-    out[0] = '\0';
-    switch (d->type) {
-    case T_REAL:
-    case T_INT:
-    case T_INT_LIST:
-        sb_add(&b, "%s", type_names[d->type]);
-        if (d->flags & F_LO)
-            sb_add(&b, " %s %g", d->flags & F_LO_OPEN ? ">" : ">=", d->lo);
-        break;
-    case T_BOOL:
-        sb_add(&b, "true|false");
-        break;
-    case T_NAME:
-    case T_NAME_LIST:
-        if (d->type == T_NAME_LIST)
-            sb_add(&b, "list of ");
-        for (int i = 0; key_name_at(d, i); i++)
-            sb_add(&b, "%s%s", i ? "|" : "", key_name_at(d, i));
-        if (d->type == T_NAME_LIST)
-            sb_add(&b, ", or all|none");
-        break;
-    case T_PATH:
-        sb_add(&b, "path");
-        break;
-    case T_EDGES:
-        sb_add(&b, "edges k,i-k,i ...");
-        break;
-    case T_FIELD:
-        sb_add(&b, "FILE.csv|FILE.h5:/dataset");
-        break;
-    }
-}
-
-void vm_scene_print_keys(FILE *stream)
-{
-    registry_init();
-    const char *section = "";
-    for (int k = 0; k < N_KEYS; k++) {
-        const key_def *d = keys + k;
-        char spec[384], head[96];
-        if (strcmp(d->section, section) != 0) {
-            section = d->section;
-            fprintf(stream, "%s[%s]\n", k ? "\n" : "", section);
-        }
-        spec_text(d, spec, sizeof spec);
-        snprintf(head, sizeof head, "%s = %s", d->key, d->def ? d->def : "");
-        if (strlen(spec) > 22) /* a long list of names: help on its own line */
-            fprintf(stream, "  %-26s %s\n  %-26s %-22s %s\n", head, spec, "", "", d->help);
-        else
-            fprintf(stream, "  %-26s %-22s %s\n", head, spec, d->help);
-    }
-    fprintf(stream, "\nPaths are relative to the file that names them (--set: to the current "
-                    "directory).\nThe scene's [design] keys override those of its design file; "
-                    "--set overrides both.\n");
-}
