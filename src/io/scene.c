@@ -157,13 +157,12 @@ static int divides(double b, double a, double *q)
     return fabs(*q - nearbyint(*q)) <= 1e-9 * fmax(1.0, fabs(*q));
 }
 
-static vm_status finish(scene_full *sf, vm_error *err)
+/* Every scalar key's winning text (or default) converted into its field of the scene, by
+ * the registry's offsets; the text was checked when it was read. */
+static vm_status finish_scalars(scene_full *sf, vm_error *err)
 {
     vm_scene *sc = &sf->pub;
-    vm_status st = VM_OK;
     char why[384];
-
-    /* Scalars by offset, from the winning text or the default. */
     for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
         const key_def *d = vm_scene_keys + k;
         const char *text = value_of(sf, k);
@@ -212,7 +211,12 @@ static vm_status finish(scene_full *sf, vm_error *err)
         }
     }
 
-    /* Mesh. */
+    return VM_OK;
+}
+
+static vm_status finish_mesh(scene_full *sf, vm_error *err)
+{
+    const vm_scene *sc = &sf->pub;
     const int k_h = KEY("mesh", "half_rows"), k_m = KEY("mesh", "midline");
     if (sc->mesh.half_rows >= sc->mesh.midline) {
         const int k = sf->origin[k_h] >= sf->origin[k_m] ? k_h : k_m;
@@ -221,7 +225,13 @@ static vm_status finish(scene_full *sf, vm_error *err)
                        sc->mesh.half_rows, sc->mesh.midline, sc->mesh.midline - 1);
     }
 
-    /* Design: keys that apply to each family, then the lists. */
+    return VM_OK;
+}
+
+/* The design keys that apply to the family, the keys a family needs, and R's default. */
+static vm_status finish_design_family(scene_full *sf, vm_error *err)
+{
+    vm_scene *sc = &sf->pub;
     vm_design_params *p = &sc->design;
     const vm_family fam = p->family;
     const char *fname = vm_family_name(fam);
@@ -267,6 +277,17 @@ static vm_status finish(scene_full *sf, vm_error *err)
         p->R0 = p->R;
     }
 
+    return VM_OK;
+}
+
+/* The design's lists and files: rows on the mesh, major edges between neighbours, the
+ * resistance file with one value per edge. */
+static vm_status finish_design_lists(scene_full *sf, vm_error *err)
+{
+    vm_scene *sc = &sf->pub;
+    vm_design_params *p = &sc->design;
+    vm_status st;
+    char why[384];
     const int k_rows = KEY("design", "rows");
     if (winner(sf, k_rows) >= 0) {
         const char *b, *e;
@@ -326,7 +347,13 @@ static vm_status finish(scene_full *sf, vm_error *err)
         p->edge_resistance = sf->resistance;
     }
 
-    /* Flow times. */
+    return VM_OK;
+}
+
+/* Output times: t_end a whole number of output_every, output_every of dt. */
+static vm_status finish_flow_times(scene_full *sf, vm_error *err)
+{
+    vm_scene *sc = &sf->pub;
     vm_scene_flow *fl = &sc->flow;
     const int k_dt = KEY("flow", "dt"), k_oe = KEY("flow", "output_every"), k_te = KEY("flow", "t_end");
     double q;
@@ -356,7 +383,14 @@ static vm_status finish(scene_full *sf, vm_error *err)
                        "allowed: an integer within 1e-9 relative)",
                        fl->params.output_every, fl->params.dt, q);
 
-    /* Mechanics: the prescribed field. */
+    return VM_OK;
+}
+
+/* The prescribed fluid field: its file and dataset. */
+static vm_status finish_mechanics(scene_full *sf, vm_error *err)
+{
+    vm_scene *sc = &sf->pub;
+    vm_status st;
     vm_scene_mechanics *me = &sc->mechanics;
     const int k_ff = KEY("mechanics", "fluid_field");
     if ((st = resolved_path(sf, k_ff, &me->fluid_field_file, err)) != VM_OK)
@@ -375,7 +409,14 @@ static vm_status finish(scene_full *sf, vm_error *err)
                            "mechanics.enabled = false; enable the mechanics or remove fluid_field");
     }
 
-    /* Analysis window. */
+    return VM_OK;
+}
+
+/* The regression window, the result file and the stored fields. */
+static vm_status finish_analysis_output(scene_full *sf, vm_error *err)
+{
+    vm_scene *sc = &sf->pub;
+    vm_status st;
     vm_scene_analysis *an = &sc->analysis;
     const int k_t0 = KEY("analysis", "regression_t_min"), k_t1 = KEY("analysis", "regression_t_max");
     if (an->regression_t_min > an->regression_t_max) {
@@ -399,7 +440,17 @@ static vm_status finish(scene_full *sf, vm_error *err)
         }
     }
 
-    /* The parameter list: winning text, resolved paths, R's effective default. */
+    return VM_OK;
+}
+
+/* The parameter list result files store: winning text, resolved paths, R's effective
+ * default. */
+static vm_status finish_param_list(scene_full *sf, vm_error *err)
+{
+    const vm_scene *sc = &sf->pub;
+    const vm_scene_mechanics *me = &sc->mechanics;
+    const int k_res = KEY("design", "resistance_file"), k_ff = KEY("mechanics", "fluid_field");
+    const vm_family fam = sc->design.family;
     for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
         const char *text = value_of(sf, k);
         char *own = NULL;
@@ -425,6 +476,18 @@ static vm_status finish(scene_full *sf, vm_error *err)
         sf->final_text[k] = own;
     }
     return VM_OK;
+}
+
+/* The scene from the values read: conversions first, then the rules section by section. */
+static vm_status finish(scene_full *sf, vm_error *err)
+{
+    vm_status st;
+    if ((st = finish_scalars(sf, err)) != VM_OK || (st = finish_mesh(sf, err)) != VM_OK ||
+        (st = finish_design_family(sf, err)) != VM_OK || (st = finish_design_lists(sf, err)) != VM_OK ||
+        (st = finish_flow_times(sf, err)) != VM_OK || (st = finish_mechanics(sf, err)) != VM_OK ||
+        (st = finish_analysis_output(sf, err)) != VM_OK)
+        return st;
+    return finish_param_list(sf, err);
 }
 
 void vm_scene_destroy(vm_scene *scene)
