@@ -810,6 +810,15 @@ static void test_sweep(void)
         CHECK(s && s->flow.params.Rp == 0.2 && s->design.ratio == 100 && !s->mechanics.enabled && s->flow.params.C == 2,
               "case 4 values");
         vm_scene_destroy(s);
+        /* A varied value is applied as the value the sweep checked, not parsed again from the
+         * case's "section.key=value" record: spoiling the record changes nothing. */
+        sw->cases[4].overrides[0][0] = '#';
+        s = NULL;
+        CHECK(vm_sweep_case_load(sw, 4, NULL, 0, &s, &err) == VM_OK && s && s->flow.params.Rp == 0.2 &&
+                  s->design.ratio == 100,
+              "case 4 from its values: %s", s ? "wrong values" : err.message);
+        CHECK(s && strcmp(param(s, "flow", "Rp", NULL, NULL), "0.2") == 0, "Rp's text from the value");
+        vm_scene_destroy(s);
         /* A case error names the case. */
         const char *const bad[] = {"flow.C=-1"};
         CHECK(vm_sweep_case_load(sw, 0, bad, 1, &s, &err) == VM_ERR_INVALID && !s &&

@@ -174,6 +174,9 @@ typedef struct vm_sweep_case {
     char *scene_path; /* resolved path of the scene file */
     int n_overrides;
     char **overrides; /* "section.key=value", applied after the scene file */
+    /* The same overrides as the loader applies them: a registry row and the value, checked
+     * once when the sweep was read and not parsed from `overrides` again (internal). */
+    struct vm_scene_value *values;
 } vm_sweep_case;
 
 typedef struct vm_sweep {

@@ -5,6 +5,7 @@
 #include "io/scene_registry.h"
 #include "io/ini_value.h"
 #include "ini_source.h"
+#include "scene_internal.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -515,7 +516,35 @@ void vm_scene_destroy(vm_scene *scene)
 vm_status vm_scene_load(const char *path, const char *const *overrides, int n_overrides,
                         vm_scene **out, vm_error *err)
 {
-    if (!out || (n_overrides > 0 && !overrides) || n_overrides < 0)
+    return vm_scene_load_values(path, overrides, n_overrides, NULL, 0, out, err);
+}
+
+int vm_scene_key_index(const char *section, const char *key)
+{
+    vm_scene_registry_init();
+    return vm_scene_key_find(section, key);
+}
+
+/* Stores a checked value at the --set level of its key (the last one wins). */
+static vm_status set_value(scene_full *sf, const vm_scene_value *v, vm_error *err)
+{
+    if (v->key < 0 || v->key >= VM_SCENE_N_KEYS || !v->text)
+        return vm_error_set(err, VM_ERR_INTERNAL, "scene value for key %d: bad row", v->key);
+    slot *s = &sf->slots[v->key][LV_SET];
+    free(s->text);
+    s->file = NULL;
+    s->line = 0;
+    if (!(s->text = strdup(v->text)))
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    return VM_OK;
+}
+
+vm_status vm_scene_load_values(const char *path, const char *const *overrides, int n_overrides,
+                               const vm_scene_value *values, int n_values, vm_scene **out,
+                               vm_error *err)
+{
+    if (!out || (n_overrides > 0 && !overrides) || n_overrides < 0 || n_values < 0 ||
+        (n_values > 0 && !values))
         return vm_error_set(err, VM_ERR_INVALID, "vm_scene_load: NULL argument");
     *out = NULL;
     scene_full *sf = calloc(1, sizeof *sf);
@@ -539,6 +568,9 @@ vm_status vm_scene_load(const char *path, const char *const *overrides, int n_ov
     }
     for (int j = 0; j < n_overrides; j++)
         if ((st = vm_scene_apply_override(sf, overrides[j], err)) != VM_OK)
+            goto fail;
+    for (int j = 0; j < n_values; j++)
+        if ((st = set_value(sf, values + j, err)) != VM_OK)
             goto fail;
     const int k_file = KEY("design", "file");
     const int l = winner(sf, k_file);

@@ -105,6 +105,7 @@ void vm_sweep_destroy(vm_sweep *sweep)
         for (int j = 0; j < k->n_overrides; j++)
             free(k->overrides[j]);
         free(k->overrides);
+        free(k->values);
     }
     free(sweep->cases);
     free(sweep->path);
@@ -307,11 +308,12 @@ static vm_status expand(vm_sweep *sw, sweep_reader *r, vm_error *err)
             vm_sweep_case *k = sw->cases + sw->n_cases++;
             k->scene_path = strdup(base_path);
             k->overrides = calloc((size_t)(nv > 0 ? nv : 1), sizeof *k->overrides);
+            k->values = calloc((size_t)(nv > 0 ? nv : 1), sizeof *k->values);
             size_t name_cap = strlen(base_stem) + 1;
             for (int v = 0; v < nv; v++)
                 name_cap += strlen(vary[v]->key) + strlen(vary[v]->value) + 2;
             k->name = malloc(name_cap);
-            if (!k->scene_path || !k->overrides || !k->name) {
+            if (!k->scene_path || !k->overrides || !k->values || !k->name) {
                 st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
                 break;
             }
@@ -354,8 +356,11 @@ static vm_status expand(vm_sweep *sw, sweep_reader *r, vm_error *err)
                     st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
                     break;
                 }
-                k->n_overrides++;
                 snprintf(k->overrides[v], kl + len + 2, "%s=%.*s", vary[v]->key, (int)len, w);
+                /* The loader takes the checked value as it is, at its registry row. */
+                k->values[v].key = vm_scene_key_index(section, dot + 1);
+                k->values[v].text = k->overrides[v] + kl + 1;
+                k->n_overrides++;
                 char *end = k->name + strlen(k->name);
                 if (stem)
                     snprintf(end, name_cap - (size_t)(end - k->name), "_%s=%s", dot + 1, stem);
@@ -426,16 +431,8 @@ vm_status vm_sweep_case_load(const vm_sweep *sweep, int index, const char *const
         return vm_error_set(err, VM_ERR_INVALID, "vm_sweep_case_load: bad argument");
     *out = NULL;
     const vm_sweep_case *c = sweep->cases + index;
-    const int n = n_overrides + c->n_overrides;
-    const char **all = malloc(sizeof *all * (size_t)(n > 0 ? n : 1));
-    if (!all)
-        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-    for (int j = 0; j < n_overrides; j++)
-        all[j] = overrides[j];
-    for (int j = 0; j < c->n_overrides; j++)
-        all[n_overrides + j] = c->overrides[j];
-    const vm_status st = vm_scene_load(c->scene_path, all, n, out, err);
-    free(all);
+    const vm_status st =
+        vm_scene_load_values(c->scene_path, overrides, n_overrides, c->values, c->n_overrides, out, err);
     if (st != VM_OK)
         vm_error_prefix(err, "sweep case %s: ", c->name);
     return st;
