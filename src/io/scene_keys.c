@@ -225,7 +225,8 @@ void vm_scene_key_allowed(const key_def *k, char *out, size_t cap)
             vm_scene_sb_add(&b, "any finite real");
         break;
     case T_BOOL:
-        vm_scene_sb_add(&b, "true, false, yes, no, on, off, 1, 0");
+        for (int i = 0; vm_ini_bool_true[i]; i++) /* true, false, yes, no, ...: pairs */
+            vm_scene_sb_add(&b, "%s%s, %s", i ? ", " : "", vm_ini_bool_true[i], vm_ini_bool_false[i]);
         break;
     case T_NAME:
     case T_NAME_LIST:

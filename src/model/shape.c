@@ -7,6 +7,7 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -85,8 +86,13 @@ vm_status vm_minimizer_from_name(const char *name, vm_minimizer *out, vm_error *
         *out = (vm_minimizer)v;
         return VM_OK;
     }
-    return vm_error_set(err, VM_ERR_INVALID, "minimizer '%s' is unknown (allowed: newton, lbfgs)",
-                        name ? name : "(null)");
+    char list[128];
+    size_t len = 0;
+    list[0] = '\0';
+    for (int i = 0; minimizer_names[i] && len + 2 < sizeof list; i++)
+        len += (size_t)snprintf(list + len, sizeof list - len, "%s%s", i ? ", " : "", minimizer_names[i]);
+    return vm_error_set(err, VM_ERR_INVALID, "minimizer '%s' is unknown (allowed: %s)",
+                        name ? name : "(null)", list);
 }
 
 static vm_status check_params(const vm_shape_params *p, vm_error *err)
