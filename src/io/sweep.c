@@ -1,10 +1,10 @@
 /* Sweep files: a list of scenes, or a base scene and the Cartesian product of varied keys,
  * expanded into cases (name, scene path, overrides) that the pipeline runs one by one. */
 #include "ini_source.h"
+#include "io/ini_value.h"
 #include "scene_internal.h"
 #include "veinmorph/scene.h"
 
-#include <ctype.h>
 #include <errno.h>
 #include <ini.h>
 #include <stdio.h>
@@ -112,36 +112,20 @@ void vm_sweep_destroy(vm_sweep *sweep)
     free(sweep);
 }
 
-/* Words of a space-separated list: how many, and word t (0-based) with its length. */
+/* Words of a space-separated list (the INI layer's tokens): how many, and word t (0-based,
+ * t < the count) with its length. */
 static int count_words(const char *s)
 {
-    int n = 0;
-    for (const char *p = s; *p;) {
-        while (*p && isspace((unsigned char)*p))
-            p++;
-        if (!*p)
-            break;
-        n++;
-        while (*p && !isspace((unsigned char)*p))
-            p++;
-    }
-    return n;
+    return vm_ini_count_tokens(s, 0);
 }
 
 static const char *word(const char *s, int t, size_t *len)
 {
-    const char *p = s;
-    for (int n = 0;; n++) {
-        while (*p && isspace((unsigned char)*p))
-            p++;
-        const char *b = p;
-        while (*p && !isspace((unsigned char)*p))
-            p++;
-        if (n == t) {
-            *len = (size_t)(p - b);
-            return b;
-        }
-    }
+    const char *e = s, *b = NULL;
+    for (int n = 0; n <= t; n++)
+        b = vm_ini_token(e, 0, &e);
+    *len = (size_t)(e - b);
+    return b;
 }
 
 /* The file name without directory and ".ini". */
@@ -179,6 +163,184 @@ static vm_status check_file(const char *sweep_file, const entry *e, const char *
     vm_ini_strerror(errno, reason, sizeof reason);
     return vm_error_set(err, VM_ERR_IO, "%s:%d: [sweep] %s = %s: cannot open %s: %s", sweep_file, e->line,
                         e->key, e->value, path, reason);
+}
+
+/* The cases of `[sweep] scenes = a.ini b.ini ...`: one per file, named by its stem. */
+static vm_status expand_scenes(vm_sweep *sw, const entry *scenes, vm_error *err)
+{
+    const char *file = sw->path;
+    const int n = count_words(scenes->value);
+    if (n > MAX_CASES)
+        return vm_error_set(err, VM_ERR_INVALID, "%s:%d: %d scenes (allowed: at most %d)", file,
+                            scenes->line, n, MAX_CASES);
+    sw->cases = calloc((size_t)n, sizeof *sw->cases);
+    if (!sw->cases)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory for %d cases", n);
+    for (int t = 0; t < n; t++) {
+        size_t len;
+        const char *w = word(scenes->value, t, &len);
+        char name[4096];
+        snprintf(name, sizeof name, "%.*s", (int)len, w);
+        vm_sweep_case *c = sw->cases + sw->n_cases++;
+        c->scene_path = vm_ini_resolve_path(file, name);
+        c->name = c->scene_path ? stem_of(c->scene_path) : NULL;
+        if (!c->name)
+            return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        vm_status st = check_file(file, scenes, c->scene_path, err);
+        if (st != VM_OK)
+            return st;
+    }
+    return VM_OK;
+}
+
+/* Checks one [vary] entry as a scene would check each of its values, before the values are
+ * multiplied out; *n is the number of values. */
+static vm_status check_vary(const char *file, const entry *e, int *n, vm_error *err)
+{
+    const char *dot = strchr(e->key, '.');
+    char section[64], key[64];
+    if (!dot)
+        return vm_error_set(err, VM_ERR_PARSE, "%s:%d: [vary] %s = %s: expected SECTION.KEY, e.g. flow.Rp",
+                            file, e->line, e->key, e->value);
+    snprintf(section, sizeof section, "%.*s", (int)(dot - e->key), e->key);
+    snprintf(key, sizeof key, "%s", dot + 1);
+    *n = count_words(e->value);
+    for (int t = 0; t < *n; t++) {
+        size_t len;
+        const char *w = word(e->value, t, &len);
+        char val[1024], why[512];
+        snprintf(val, sizeof val, "%.*s", (int)len, w);
+        for (int q = 0; q < t; q++) {
+            size_t l2;
+            const char *w2 = word(e->value, q, &l2);
+            if (l2 == len && strncmp(w, w2, len) == 0)
+                return vm_error_set(err, VM_ERR_INVALID, "%s:%d: [vary] %s = %s: %s is listed twice",
+                                    file, e->line, e->key, e->value, val);
+        }
+        const vm_status cs = vm_scene_check_entry(section, key, val, why, sizeof why);
+        if (cs != VM_OK)
+            return vm_error_set(err, cs, "%s:%d: [vary] %s = %s: value '%s': %s", file, e->line,
+                                e->key, e->value, val, why);
+    }
+    return VM_OK;
+}
+
+/* Sets value `t` of the varied entry e as override v of case k, and appends "_key=value" to
+ * the case's name (a path: its stem, relative to the sweep file like the scenes it names). */
+static vm_status vary_value(vm_sweep_case *k, size_t name_cap, const char *file, const entry *e,
+                            int v, int t, vm_error *err)
+{
+    size_t len;
+    const char *w = word(e->value, t, &len);
+    const size_t kl = strlen(e->key);
+    const char *dot = strchr(e->key, '.');
+    char section[64];
+    snprintf(section, sizeof section, "%.*s", (int)(dot - e->key), e->key);
+    char *resolved = NULL, *stem = NULL;
+    if (vm_scene_key_is_path(section, dot + 1)) {
+        char *text = strndup(w, len);
+        resolved = text ? vm_ini_resolve_path(file, text) : NULL;
+        stem = resolved ? stem_of(resolved) : NULL;
+        free(text);
+        if (!stem) {
+            free(resolved);
+            return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        }
+        w = resolved;
+        len = strlen(resolved);
+    }
+    k->overrides[v] = malloc(kl + len + 2);
+    if (!k->overrides[v]) {
+        free(resolved);
+        free(stem);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
+    snprintf(k->overrides[v], kl + len + 2, "%s=%.*s", e->key, (int)len, w);
+    /* The loader takes the checked value as it is, at its registry row. */
+    k->values[v].key = vm_scene_key_index(section, dot + 1);
+    k->values[v].text = k->overrides[v] + kl + 1;
+    k->n_overrides++;
+    char *end = k->name + strlen(k->name);
+    if (stem)
+        snprintf(end, name_cap - (size_t)(end - k->name), "_%s=%s", dot + 1, stem);
+    else
+        snprintf(end, name_cap - (size_t)(end - k->name), "_%s=%.*s", dot + 1, (int)len, w);
+    free(resolved);
+    free(stem);
+    for (char *p = end; *p; p++)
+        if (*p == '/')
+            *p = '_';
+    return VM_OK;
+}
+
+/* Case c of the product: digit v of c in mixed radix (last key fastest) picks the value of
+ * varied entry v. */
+static vm_status vary_case(vm_sweep_case *k, const char *file, const char *base_path,
+                           const char *base_stem, const entry *const *vary, const int *counts, int nv,
+                           long c, vm_error *err)
+{
+    k->scene_path = strdup(base_path);
+    k->overrides = calloc((size_t)(nv > 0 ? nv : 1), sizeof *k->overrides);
+    k->values = calloc((size_t)(nv > 0 ? nv : 1), sizeof *k->values);
+    size_t name_cap = strlen(base_stem) + 1;
+    for (int v = 0; v < nv; v++)
+        name_cap += strlen(vary[v]->key) + strlen(vary[v]->value) + 2;
+    k->name = malloc(name_cap);
+    if (!k->scene_path || !k->overrides || !k->values || !k->name)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    strcpy(k->name, base_stem);
+    long rest = c;
+    int digit[64];
+    for (int v = nv - 1; v >= 0; v--) {
+        digit[v] = (int)(rest % counts[v]);
+        rest /= counts[v];
+    }
+    vm_status st = VM_OK;
+    for (int v = 0; v < nv && st == VM_OK; v++)
+        st = vary_value(k, name_cap, file, vary[v], v, digit[v], err);
+    return st;
+}
+
+/* The cases of `[sweep] base = scene.ini` and its [vary] keys: their Cartesian product. */
+static vm_status expand_vary(vm_sweep *sw, const sweep_reader *r, const entry *base, int n_vary,
+                             vm_error *err)
+{
+    const char *file = sw->path;
+    long total = 1;
+    const entry **vary = malloc(sizeof *vary * (size_t)(n_vary > 0 ? n_vary : 1));
+    int *counts = malloc(sizeof *counts * (size_t)(n_vary > 0 ? n_vary : 1));
+    vm_status st = vary && counts ? VM_OK : vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    int nv = 0;
+    for (int j = 0; j < r->n && st == VM_OK; j++) {
+        const entry *e = r->entries + j;
+        if (!e->vary)
+            continue;
+        st = check_vary(file, e, &counts[nv], err);
+        if (st != VM_OK)
+            break;
+        total *= counts[nv];
+        vary[nv++] = e;
+        if (total > MAX_CASES)
+            st = vm_error_set(err, VM_ERR_INVALID,
+                              "%s:%d: [vary] %s: the product reaches more than %d cases", file,
+                              e->line, e->key, MAX_CASES);
+    }
+    char *base_path = st == VM_OK ? vm_ini_resolve_path(file, base->value) : NULL;
+    char *base_stem = base_path ? stem_of(base_path) : NULL;
+    if (st == VM_OK && !base_stem)
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    if (st == VM_OK)
+        st = check_file(file, base, base_path, err);
+    if (st == VM_OK && !(sw->cases = calloc((size_t)total, sizeof *sw->cases)))
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory for %ld cases", total);
+    for (long c = 0; c < total && st == VM_OK; c++)
+        st = vary_case(sw->cases + sw->n_cases++, file, base_path, base_stem, vary, counts, nv, c,
+                       err);
+    free(base_path);
+    free(base_stem);
+    free(vary);
+    free(counts);
+    return st;
 }
 
 static vm_status expand(vm_sweep *sw, sweep_reader *r, vm_error *err)
@@ -223,164 +385,9 @@ static vm_status expand(vm_sweep *sw, sweep_reader *r, vm_error *err)
                             "= scene.ini instead of scenes",
                             file, v->line, v->key, v->value);
     }
-
-    if (scenes) {
-        const int n = count_words(scenes->value);
-        if (n > MAX_CASES)
-            return vm_error_set(err, VM_ERR_INVALID, "%s:%d: %d scenes (allowed: at most %d)", file,
-                                scenes->line, n, MAX_CASES);
-        sw->cases = calloc((size_t)n, sizeof *sw->cases);
-        if (!sw->cases)
-            return vm_error_set(err, VM_ERR_NOMEM, "out of memory for %d cases", n);
-        for (int t = 0; t < n; t++) {
-            size_t len;
-            const char *w = word(scenes->value, t, &len);
-            char name[4096];
-            snprintf(name, sizeof name, "%.*s", (int)len, w);
-            vm_sweep_case *c = sw->cases + sw->n_cases++;
-            c->scene_path = vm_ini_resolve_path(file, name);
-            c->name = c->scene_path ? stem_of(c->scene_path) : NULL;
-            if (!c->name)
-                return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-            vm_status st = check_file(file, scenes, c->scene_path, err);
-            if (st != VM_OK)
-                return st;
-        }
-    } else {
-        /* Check every varied key and value as a scene would, before multiplying them out. */
-        long total = 1;
-        const entry **vary = malloc(sizeof *vary * (size_t)(n_vary > 0 ? n_vary : 1));
-        int *counts = malloc(sizeof *counts * (size_t)(n_vary > 0 ? n_vary : 1));
-        vm_status st = vary && counts ? VM_OK : vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-        int nv = 0;
-        for (int j = 0; j < r->n && st == VM_OK; j++) {
-            const entry *e = r->entries + j;
-            if (!e->vary)
-                continue;
-            const char *dot = strchr(e->key, '.');
-            char section[64], key[64];
-            if (!dot) {
-                st = vm_error_set(err, VM_ERR_PARSE,
-                                  "%s:%d: [vary] %s = %s: expected SECTION.KEY, e.g. flow.Rp", file,
-                                  e->line, e->key, e->value);
-                break;
-            }
-            snprintf(section, sizeof section, "%.*s", (int)(dot - e->key), e->key);
-            snprintf(key, sizeof key, "%s", dot + 1);
-            const int n = count_words(e->value);
-            for (int t = 0; t < n && st == VM_OK; t++) {
-                size_t len;
-                const char *w = word(e->value, t, &len);
-                char val[1024], why[512];
-                snprintf(val, sizeof val, "%.*s", (int)len, w);
-                for (int q = 0; q < t; q++) {
-                    size_t l2;
-                    const char *w2 = word(e->value, q, &l2);
-                    if (l2 == len && strncmp(w, w2, len) == 0) {
-                        st = vm_error_set(err, VM_ERR_INVALID, "%s:%d: [vary] %s = %s: %s is listed twice",
-                                          file, e->line, e->key, e->value, val);
-                        break;
-                    }
-                }
-                const vm_status cs = st == VM_OK ? vm_scene_check_entry(section, key, val, why, sizeof why)
-                                                 : st;
-                if (st == VM_OK && cs != VM_OK)
-                    st = vm_error_set(err, cs, "%s:%d: [vary] %s = %s: value '%s': %s", file, e->line,
-                                      e->key, e->value, val, why);
-            }
-            vary[nv] = e;
-            counts[nv++] = n;
-            total *= n;
-            if (st == VM_OK && total > MAX_CASES)
-                st = vm_error_set(err, VM_ERR_INVALID,
-                                  "%s:%d: [vary] %s: the product reaches more than %d cases", file,
-                                  e->line, e->key, MAX_CASES);
-        }
-        char *base_path = st == VM_OK ? vm_ini_resolve_path(file, base->value) : NULL;
-        char *base_stem = base_path ? stem_of(base_path) : NULL;
-        if (st == VM_OK && !base_stem)
-            st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-        if (st == VM_OK)
-            st = check_file(file, base, base_path, err);
-        if (st == VM_OK && !(sw->cases = calloc((size_t)total, sizeof *sw->cases)))
-            st = vm_error_set(err, VM_ERR_NOMEM, "out of memory for %ld cases", total);
-        for (long c = 0; c < total && st == VM_OK; c++) {
-            vm_sweep_case *k = sw->cases + sw->n_cases++;
-            k->scene_path = strdup(base_path);
-            k->overrides = calloc((size_t)(nv > 0 ? nv : 1), sizeof *k->overrides);
-            k->values = calloc((size_t)(nv > 0 ? nv : 1), sizeof *k->values);
-            size_t name_cap = strlen(base_stem) + 1;
-            for (int v = 0; v < nv; v++)
-                name_cap += strlen(vary[v]->key) + strlen(vary[v]->value) + 2;
-            k->name = malloc(name_cap);
-            if (!k->scene_path || !k->overrides || !k->values || !k->name) {
-                st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-                break;
-            }
-            strcpy(k->name, base_stem);
-            /* Mixed radix, last key fastest. */
-            long rest = c;
-            int digit[64];
-            for (int v = nv - 1; v >= 0; v--) {
-                digit[v] = (int)(rest % counts[v]);
-                rest /= counts[v];
-            }
-            for (int v = 0; v < nv && st == VM_OK; v++) {
-                size_t len;
-                const char *w = word(vary[v]->value, digit[v], &len);
-                const size_t kl = strlen(vary[v]->key);
-                const char *dot = strchr(vary[v]->key, '.');
-                char section[64];
-                snprintf(section, sizeof section, "%.*s", (int)(dot - vary[v]->key),
-                         vary[v]->key);
-                /* A varied path is relative to the sweep file, like the scenes it names;
-                 * the case name takes only its stem. */
-                char *resolved = NULL, *stem = NULL;
-                if (vm_scene_key_is_path(section, dot + 1)) {
-                    char *text = strndup(w, len);
-                    resolved = text ? vm_ini_resolve_path(file, text) : NULL;
-                    stem = resolved ? stem_of(resolved) : NULL;
-                    free(text);
-                    if (!stem) {
-                        free(resolved);
-                        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-                        break;
-                    }
-                    w = resolved;
-                    len = strlen(resolved);
-                }
-                k->overrides[v] = malloc(kl + len + 2);
-                if (!k->overrides[v]) {
-                    free(resolved);
-                    free(stem);
-                    st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-                    break;
-                }
-                snprintf(k->overrides[v], kl + len + 2, "%s=%.*s", vary[v]->key, (int)len, w);
-                /* The loader takes the checked value as it is, at its registry row. */
-                k->values[v].key = vm_scene_key_index(section, dot + 1);
-                k->values[v].text = k->overrides[v] + kl + 1;
-                k->n_overrides++;
-                char *end = k->name + strlen(k->name);
-                if (stem)
-                    snprintf(end, name_cap - (size_t)(end - k->name), "_%s=%s", dot + 1, stem);
-                else
-                    snprintf(end, name_cap - (size_t)(end - k->name), "_%s=%.*s", dot + 1,
-                             (int)len, w);
-                free(resolved);
-                free(stem);
-                for (char *p = end; *p; p++)
-                    if (*p == '/')
-                        *p = '_';
-            }
-        }
-        free(base_path);
-        free(base_stem);
-        free(vary);
-        free(counts);
-        if (st != VM_OK)
-            return st;
-    }
+    vm_status st = scenes ? expand_scenes(sw, scenes, err) : expand_vary(sw, r, base, n_vary, err);
+    if (st != VM_OK)
+        return st;
     /* Group names must be unique (two scenes with one stem, or a value repeated). */
     for (int a = 0; a < sw->n_cases; a++)
         for (int b = a + 1; b < sw->n_cases; b++)
