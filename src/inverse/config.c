@@ -95,127 +95,105 @@ static vm_status set_path(reader *r, char **dst, const char *value)
     return *dst ? VM_OK : vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory");
 }
 
-/* One entry; returns VM_OK or the error (already recorded). */
-static vm_status entry(reader *r, const char *section, const char *key, const char *value)
+/* [bounds] NAME = LO HI: a search parameter's range (ratio: the two-level ratio's). */
+static vm_status entry_bounds(reader *r, const char *section, const char *key, const char *value)
+{
+    vm_inverse_config *c = r->cfg;
+    const int line = r->from_set ? 0 : r->src.line;
+    double v[3];
+    if (parse_reals(value, v, 3) != 2)
+        return bad(r, VM_ERR_INVALID, section, key, value,
+                   "expected two numbers LO HI (use LO = HI to fix the parameter)");
+    if (v[0] > v[1])
+        return bad(r, VM_ERR_INVALID, section, key, value,
+                   "empty range: LO must not exceed HI");
+    if (!strcmp(key, "ratio")) {
+        if (v[0] < 1)
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "the ratio R_min / R_maj must be >= 1");
+        c->space.ratio_lo = v[0];
+        c->space.ratio_hi = v[1];
+        return VM_OK;
+    }
+    int j = 0;
+    while (j < c->n_bounds && strcmp(c->bounds[j].name, key) != 0)
+        j++;
+    if (j == VM_SPACE_MAX_DIM || strlen(key) >= sizeof c->bounds[0].name)
+        return bad(r, VM_ERR_INVALID, section, key, value, "too many bounds");
+    if (j == c->n_bounds)
+        c->n_bounds++;
+    snprintf(c->bounds[j].name, sizeof c->bounds[j].name, "%s", key);
+    c->bounds[j].lo = v[0];
+    c->bounds[j].hi = v[1];
+    c->bounds[j].line = line;
+    return VM_OK;
+}
+
+static vm_status entry_output(reader *r, const char *section, const char *key, const char *value)
+{
+    vm_inverse_config *c = r->cfg;
+    if (!strcmp(key, "file"))
+        return set_path(r, &c->output_file, value);
+    if (!parse_bool(value, &c->forward))
+        return bad(r, VM_ERR_INVALID, section, key, value,
+                   "expected a boolean (true/false, yes/no, on/off, 1/0)");
+    return VM_OK;
+}
+
+static vm_status entry_target(reader *r, const char *section, const char *key, const char *value)
 {
     vm_inverse_config *c = r->cfg;
     char msg[512];
-    if (!in_list(sections, section)) {
-        char list[200];
-        join_list(sections, list, sizeof list);
-        snprintf(msg, sizeof msg,
-                 "unknown section [%s] (allowed: %s; scene keys belong in the scene file)",
-                 section, list);
-        return bad(r, VM_ERR_PARSE, section, key, value, msg);
-    }
-    const char *const *keys = !strcmp(section, "scene")    ? keys_scene
-                              : !strcmp(section, "target") ? keys_target
-                              : !strcmp(section, "search") ? keys_search
-                              : !strcmp(section, "output") ? keys_output
-                                                           : NULL;
-    if (keys && !in_list(keys, key)) {
-        char list[400];
-        join_list(keys, list, sizeof list);
-        snprintf(msg, sizeof msg, "unknown key (allowed: %s)", list);
-        return bad(r, VM_ERR_PARSE, section, key, value, msg);
-    }
-    if (!r->from_set) {
-        char sk[48];
-        snprintf(sk, sizeof sk, "%s.%s", section, key);
-        for (int j = 0; j < r->n_seen; j++)
-            if (!strcmp(r->seen[j], sk))
-                return bad(r, VM_ERR_PARSE, section, key, value,
-                           "key given twice in this file; keep one");
-        if (r->n_seen < 64)
-            snprintf(r->seen[r->n_seen++], sizeof r->seen[0], "%s", sk);
-    }
-    const int line = r->from_set ? 0 : r->src.line;
-    if (!strcmp(section, "bounds")) {
-        double v[3];
-        if (parse_reals(value, v, 3) != 2)
+    if (!strcmp(key, "source")) {
+        if (!strcmp(value, "preset"))
+            c->source = VM_TARGET_PRESET;
+        else if (!strcmp(value, "file"))
+            c->source = VM_TARGET_FILE;
+        else if (!strcmp(value, "csv"))
+            c->source = VM_TARGET_CSV;
+        else
             return bad(r, VM_ERR_INVALID, section, key, value,
-                       "expected two numbers LO HI (use LO = HI to fix the parameter)");
-        if (v[0] > v[1])
+                       "unknown source (allowed: preset, file, csv)");
+    } else if (!strcmp(key, "preset")) {
+        if (vm_target_preset_from_name(value, &c->preset) != VM_OK)
             return bad(r, VM_ERR_INVALID, section, key, value,
-                       "empty range: LO must not exceed HI");
-        if (!strcmp(key, "ratio")) {
-            if (v[0] < 1)
-                return bad(r, VM_ERR_INVALID, section, key, value,
-                           "the ratio R_min / R_maj must be >= 1");
-            c->space.ratio_lo = v[0];
-            c->space.ratio_hi = v[1];
-            return VM_OK;
+                       "unknown preset (allowed: bowl, saddle, alternating)");
+    } else if (!strcmp(key, "amplitude")) {
+        if (!parse_real(value, &c->amplitude) || c->amplitude == 0)
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "expected a finite nonzero number (curvature, 1/length^2)");
+    } else if (!strcmp(key, "periods")) {
+        if (!parse_real(value, &c->periods) || !(c->periods > 0))
+            return bad(r, VM_ERR_INVALID, section, key, value, "expected a number > 0");
+    } else if (!strcmp(key, "file")) {
+        return set_path(r, &c->target_file, value);
+    } else if (!strcmp(key, "dataset")) {
+        free(c->dataset);
+        c->dataset = strdup(value);
+        if (!c->dataset)
+            return vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory");
+    } else if (!strcmp(key, "times")) {
+        const int n = parse_reals(value, c->times, VM_TARGET_MAX_TIMES);
+        if (n < 1) {
+            snprintf(msg, sizeof msg, "expected 1 .. %d increasing times > 0",
+                     VM_TARGET_MAX_TIMES);
+            return bad(r, VM_ERR_INVALID, section, key, value, msg);
         }
-        int j = 0;
-        while (j < c->n_bounds && strcmp(c->bounds[j].name, key) != 0)
-            j++;
-        if (j == VM_SPACE_MAX_DIM || strlen(key) >= sizeof c->bounds[0].name)
-            return bad(r, VM_ERR_INVALID, section, key, value, "too many bounds");
-        if (j == c->n_bounds)
-            c->n_bounds++;
-        snprintf(c->bounds[j].name, sizeof c->bounds[j].name, "%s", key);
-        c->bounds[j].lo = v[0];
-        c->bounds[j].hi = v[1];
-        c->bounds[j].line = line;
-        return VM_OK;
-    }
-    if (!strcmp(section, "scene"))
-        return set_path(r, &c->scene_file, value);
-    if (!strcmp(section, "output")) {
-        if (!strcmp(key, "file"))
-            return set_path(r, &c->output_file, value);
-        if (!parse_bool(value, &c->forward))
+        c->n_times = n;
+    } else { /* weights */
+        const int n = parse_reals(value, c->weights, VM_TARGET_MAX_TIMES);
+        if (n < 1)
             return bad(r, VM_ERR_INVALID, section, key, value,
-                       "expected a boolean (true/false, yes/no, on/off, 1/0)");
-        return VM_OK;
+                       "expected one weight >= 0 per target time");
+        c->n_weights = n;
     }
-    if (!strcmp(section, "target")) {
-        if (!strcmp(key, "source")) {
-            if (!strcmp(value, "preset"))
-                c->source = VM_TARGET_PRESET;
-            else if (!strcmp(value, "file"))
-                c->source = VM_TARGET_FILE;
-            else if (!strcmp(value, "csv"))
-                c->source = VM_TARGET_CSV;
-            else
-                return bad(r, VM_ERR_INVALID, section, key, value,
-                           "unknown source (allowed: preset, file, csv)");
-        } else if (!strcmp(key, "preset")) {
-            if (vm_target_preset_from_name(value, &c->preset) != VM_OK)
-                return bad(r, VM_ERR_INVALID, section, key, value,
-                           "unknown preset (allowed: bowl, saddle, alternating)");
-        } else if (!strcmp(key, "amplitude")) {
-            if (!parse_real(value, &c->amplitude) || c->amplitude == 0)
-                return bad(r, VM_ERR_INVALID, section, key, value,
-                           "expected a finite nonzero number (curvature, 1/length^2)");
-        } else if (!strcmp(key, "periods")) {
-            if (!parse_real(value, &c->periods) || !(c->periods > 0))
-                return bad(r, VM_ERR_INVALID, section, key, value, "expected a number > 0");
-        } else if (!strcmp(key, "file")) {
-            return set_path(r, &c->target_file, value);
-        } else if (!strcmp(key, "dataset")) {
-            free(c->dataset);
-            c->dataset = strdup(value);
-            if (!c->dataset)
-                return vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory");
-        } else if (!strcmp(key, "times")) {
-            const int n = parse_reals(value, c->times, VM_TARGET_MAX_TIMES);
-            if (n < 1) {
-                snprintf(msg, sizeof msg, "expected 1 .. %d increasing times > 0",
-                         VM_TARGET_MAX_TIMES);
-                return bad(r, VM_ERR_INVALID, section, key, value, msg);
-            }
-            c->n_times = n;
-        } else { /* weights */
-            const int n = parse_reals(value, c->weights, VM_TARGET_MAX_TIMES);
-            if (n < 1)
-                return bad(r, VM_ERR_INVALID, section, key, value,
-                           "expected one weight >= 0 per target time");
-            c->n_weights = n;
-        }
-        return VM_OK;
-    }
-    /* [search] */
+    return VM_OK;
+}
+
+static vm_status entry_search(reader *r, const char *section, const char *key, const char *value)
+{
+    vm_inverse_config *c = r->cfg;
+    char msg[512];
     vm_search_params *sp = &c->search;
     int ok = 1;
     if (!strcmp(key, "space")) {
@@ -300,6 +278,50 @@ static vm_status entry(reader *r, const char *section, const char *key, const ch
                          "verify_every >= 1; "
                          "seed, cache >= 0)");
     return VM_OK;
+}
+
+/* One entry; returns VM_OK or the error (already recorded). */
+static vm_status entry(reader *r, const char *section, const char *key, const char *value)
+{
+    char msg[512];
+    if (!in_list(sections, section)) {
+        char list[200];
+        join_list(sections, list, sizeof list);
+        snprintf(msg, sizeof msg,
+                 "unknown section [%s] (allowed: %s; scene keys belong in the scene file)",
+                 section, list);
+        return bad(r, VM_ERR_PARSE, section, key, value, msg);
+    }
+    const char *const *keys = !strcmp(section, "scene")    ? keys_scene
+                              : !strcmp(section, "target") ? keys_target
+                              : !strcmp(section, "search") ? keys_search
+                              : !strcmp(section, "output") ? keys_output
+                                                           : NULL;
+    if (keys && !in_list(keys, key)) {
+        char list[400];
+        join_list(keys, list, sizeof list);
+        snprintf(msg, sizeof msg, "unknown key (allowed: %s)", list);
+        return bad(r, VM_ERR_PARSE, section, key, value, msg);
+    }
+    if (!r->from_set) {
+        char sk[48];
+        snprintf(sk, sizeof sk, "%s.%s", section, key);
+        for (int j = 0; j < r->n_seen; j++)
+            if (!strcmp(r->seen[j], sk))
+                return bad(r, VM_ERR_PARSE, section, key, value,
+                           "key given twice in this file; keep one");
+        if (r->n_seen < 64)
+            snprintf(r->seen[r->n_seen++], sizeof r->seen[0], "%s", sk);
+    }
+    if (!strcmp(section, "bounds"))
+        return entry_bounds(r, section, key, value);
+    if (!strcmp(section, "scene"))
+        return set_path(r, &r->cfg->scene_file, value);
+    if (!strcmp(section, "output"))
+        return entry_output(r, section, key, value);
+    if (!strcmp(section, "target"))
+        return entry_target(r, section, key, value);
+    return entry_search(r, section, key, value);
 }
 
 static int handler(void *user, const char *section, const char *name, const char *value)
