@@ -164,7 +164,7 @@ static vm_status finish_scalars(scene_full *sf, vm_error *err)
 {
     vm_scene *sc = &sf->pub;
     char why[384];
-    for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
+    for (int k = 0; k < vm_scene_n_keys; k++) {
         const key_def *d = vm_scene_keys + k;
         const char *text = value_of(sf, k);
         sf->origin[k] = winner(sf, k);
@@ -452,7 +452,7 @@ static vm_status finish_param_list(scene_full *sf, vm_error *err)
     const vm_scene_mechanics *me = &sc->mechanics;
     const int k_res = KEY("design", "resistance_file"), k_ff = KEY("mechanics", "fluid_field");
     const vm_family fam = sc->design.family;
-    for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
+    for (int k = 0; k < vm_scene_n_keys; k++) {
         const char *text = value_of(sf, k);
         char *own = NULL;
         if (vm_scene_keys[k].type == T_PATH || vm_scene_keys[k].type == T_FIELD) {
@@ -496,7 +496,7 @@ void vm_scene_destroy(vm_scene *scene)
     if (!scene)
         return;
     scene_full *sf = (scene_full *)(void *)scene;
-    for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
+    for (int k = 0; k < vm_scene_n_keys; k++) {
         for (int l = 0; l < N_LEVELS; l++)
             free(sf->slots[k][l].text);
         free(sf->final_text[k]);
@@ -528,7 +528,7 @@ int vm_scene_key_index(const char *section, const char *key)
 /* Stores a checked value at the --set level of its key (the last one wins). */
 static vm_status set_value(scene_full *sf, const vm_scene_value *v, vm_error *err)
 {
-    if (v->key < 0 || v->key >= VM_SCENE_N_KEYS || !v->text)
+    if (v->key < 0 || v->key >= vm_scene_n_keys || !v->text)
         return vm_error_set(err, VM_ERR_INTERNAL, "scene value for key %d: bad row", v->key);
     slot *s = &sf->slots[v->key][LV_SET];
     free(s->text);
@@ -601,12 +601,12 @@ vm_status vm_scene_default(vm_scene **out, vm_error *err)
 int vm_scene_n_params(const vm_scene *scene)
 {
     (void)scene;
-    return VM_SCENE_N_KEYS;
+    return vm_scene_n_keys;
 }
 
 vm_status vm_scene_param_get(const vm_scene *scene, int index, vm_scene_param *out)
 {
-    if (!scene || !out || index < 0 || index >= VM_SCENE_N_KEYS)
+    if (!scene || !out || index < 0 || index >= vm_scene_n_keys)
         return VM_ERR_INVALID;
     const scene_full *sf = (const scene_full *)(const void *)scene;
     out->section = vm_scene_keys[index].section;

@@ -117,8 +117,9 @@ key_def vm_scene_keys[] = {
      "per-time fields to keep"},
 };
 
-_Static_assert(sizeof vm_scene_keys / sizeof vm_scene_keys[0] == VM_SCENE_N_KEYS,
-               "VM_SCENE_N_KEYS counts the rows above");
+const int vm_scene_n_keys = (int)(sizeof vm_scene_keys / sizeof vm_scene_keys[0]);
+_Static_assert(sizeof vm_scene_keys / sizeof vm_scene_keys[0] <= VM_SCENE_MAX_KEYS,
+               "raise VM_SCENE_MAX_KEYS (scene_registry.h)");
 
 const char *const vm_scene_section_names[] = {
     "mesh", "design", "flow", "mechanics", "analysis", "output", NULL,
@@ -127,12 +128,12 @@ const char *const vm_scene_section_names[] = {
 int vm_scene_is_section(const char *section);
 
 /* The table row of each F_MODULE key (NULL for the scene's own keys). */
-const vm_param_def *vm_scene_key_module[VM_SCENE_N_KEYS];
+const vm_param_def *vm_scene_key_module[VM_SCENE_MAX_KEYS];
 
 /* Fills the module parameters' rows from their tables, once. */
 static void registry_fill(void)
 {
-    for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
+    for (int k = 0; k < vm_scene_n_keys; k++) {
         key_def *d = vm_scene_keys + k;
         if (!(d->flags & F_MODULE))
             continue;
@@ -168,7 +169,7 @@ const char *const *vm_scene_integrator_names(void)
 
 int vm_scene_key_find(const char *section, const char *key)
 {
-    for (int k = 0; k < VM_SCENE_N_KEYS; k++)
+    for (int k = 0; k < vm_scene_n_keys; k++)
         if (strcmp(vm_scene_keys[k].section, section) == 0 && strcmp(vm_scene_keys[k].key, key) == 0)
             return k;
     return -1;
@@ -411,7 +412,7 @@ vm_status vm_scene_check_entry(const char *section, const char *key, const char 
         } else {
             vm_scene_sb_add(&b, "unknown key %s.%s (allowed: ", section, key);
             int first = 1;
-            for (int j = 0; j < VM_SCENE_N_KEYS; j++)
+            for (int j = 0; j < vm_scene_n_keys; j++)
                 if (strcmp(vm_scene_keys[j].section, section) == 0) {
                     vm_scene_sb_add(&b, "%s%s", first ? "" : ", ", vm_scene_keys[j].key);
                     first = 0;
@@ -469,7 +470,7 @@ void vm_scene_print_keys(FILE *stream)
 {
     vm_scene_registry_init();
     const char *section = "";
-    for (int k = 0; k < VM_SCENE_N_KEYS; k++) {
+    for (int k = 0; k < vm_scene_n_keys; k++) {
         const key_def *d = vm_scene_keys + k;
         char spec[384], head[96];
         if (strcmp(d->section, section) != 0) {

@@ -137,7 +137,7 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
         char list[512], hint[96] = "";
         strbuf b = {list, 0, sizeof list};
         list[0] = '\0';
-        for (int j = 0; j < VM_SCENE_N_KEYS; j++)
+        for (int j = 0; j < vm_scene_n_keys; j++)
             if (strcmp(vm_scene_keys[j].section, section) == 0 &&
                 !(r->level == LV_DESIGN && strcmp(vm_scene_keys[j].key, "file") == 0)) {
                 vm_scene_sb_add(&b, "%s%s", b.n ? ", " : "", vm_scene_keys[j].key);
@@ -220,7 +220,7 @@ vm_status vm_scene_apply_override(scene_full *sf, const char *arg, vm_error *err
         char list[512];
         strbuf b = {list, 0, sizeof list};
         list[0] = '\0';
-        for (int j = 0; j < VM_SCENE_N_KEYS; j++)
+        for (int j = 0; j < vm_scene_n_keys; j++)
             if (strcmp(vm_scene_keys[j].section, section) == 0)
                 vm_scene_sb_add(&b, "%s%s", b.n ? ", " : "", vm_scene_keys[j].key);
         if (!vm_scene_is_section(section)) {

@@ -51,12 +51,13 @@ typedef struct strbuf {
     size_t n, cap;
 } strbuf;
 
-/* Rows of the registry, in the order result files and `run --help` list them; a row more or
- * less is a compile error (scene_keys.c) until this count follows. */
-#define VM_SCENE_N_KEYS 40
-extern key_def vm_scene_keys[]; /* VM_SCENE_N_KEYS rows */
+/* The rows of the registry, in the order result files and `run --help` list them; a scene
+ * holds room for VM_SCENE_MAX_KEYS (a compile-time check in scene_keys.c). */
+#define VM_SCENE_MAX_KEYS 64
+extern key_def vm_scene_keys[];
+extern const int vm_scene_n_keys;
 /* The table row of each F_MODULE key, NULL for the scene's own keys. */
-extern const vm_param_def *vm_scene_key_module[VM_SCENE_N_KEYS];
+extern const vm_param_def *vm_scene_key_module[VM_SCENE_MAX_KEYS];
 extern const char *const vm_scene_section_names[]; /* NULL-terminated */
 extern const char *const vm_scene_store_names[];   /* in bit order of vm_store_field */
 
@@ -95,9 +96,9 @@ typedef struct slot {
 
 typedef struct scene_full {
     vm_scene pub; /* first, so a vm_scene * is a scene_full * */
-    slot slots[VM_SCENE_N_KEYS][N_LEVELS];
-    char *final_text[VM_SCENE_N_KEYS]; /* what vm_scene_param_get reports */
-    int origin[VM_SCENE_N_KEYS];       /* winning level, or -1 for the default */
+    slot slots[VM_SCENE_MAX_KEYS][N_LEVELS];
+    char *final_text[VM_SCENE_MAX_KEYS]; /* what vm_scene_param_get reports */
+    int origin[VM_SCENE_MAX_KEYS];      /* winning level, or -1 for the default */
     char *design_path;        /* file names the slots point to */
     vm_lattice_edge *major;
     double *resistance;
