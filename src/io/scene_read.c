@@ -85,19 +85,15 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
         const int k = r->prev_key;
         slot *s = &sf->slots[k][r->level];
         if (vm_scene_keys[k].type != T_INT_LIST && vm_scene_keys[k].type != T_EDGES && vm_scene_keys[k].type != T_NAME_LIST) {
-            r->src.err_line = r->src.line;
-            r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE,
-                                 "%s:%d: indented line '%s' reads as a continuation of [%s] %s (line %d), "
-                                 "which takes one value; remove the leading white space",
-                                 r->src.file, r->src.line, value, section, name, s->line);
-            return 0;
+            return vm_ini_fail(&r->src, VM_ERR_PARSE,
+                               "%s:%d: indented line '%s' reads as a continuation of [%s] %s (line %d), "
+                               "which takes one value; remove the leading white space",
+                               r->src.file, r->src.line, value, section, name, s->line);
         }
         const size_t a = strlen(s->text), b = strlen(value);
         char *t = realloc(s->text, a + b + 2);
         if (!t) {
-            r->src.err_line = r->src.line;
-            r->src.st = vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory reading %s", r->src.file);
-            return 0;
+            return vm_ini_fail(&r->src, VM_ERR_NOMEM, "out of memory reading %s", r->src.file);
         }
         t[a] = ' ';
         memcpy(t + a + 1, value, b + 1);
@@ -112,11 +108,9 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
             return 1; /* reported at the list's own line, which is earlier */
     }
     if (!section[0]) {
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: %s = %s: key outside any section; put it "
-                                                   "under a [section] header",
-                             r->src.file, r->src.line, name, value);
-        return 0;
+        return vm_ini_fail(&r->src, VM_ERR_PARSE, "%s:%d: %s = %s: key outside any section; put it "
+                           "under a [section] header",
+                           r->src.file, r->src.line, name, value);
     }
     if (!vm_scene_is_section(section) || (r->level == LV_DESIGN && strcmp(section, "design") != 0)) {
         char list[256];
@@ -127,10 +121,8 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
         else
             for (int s = 0; vm_scene_section_names[s]; s++)
                 vm_scene_sb_add(&b, "%s%s", s ? ", " : "", vm_scene_section_names[s]);
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown section [%s] (allowed: %s)",
-                             r->src.file, r->src.line, section, name, value, section, list);
-        return 0;
+        return vm_ini_fail(&r->src, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown section [%s] (allowed: %s)",
+                           r->src.file, r->src.line, section, name, value, section, list);
     }
     const int k = vm_scene_key_find(section, name);
     if (k < 0 || (r->level == LV_DESIGN && strcmp(name, "file") == 0)) {
@@ -145,29 +137,23 @@ static int ini_handler_fn(void *user, const char *section, const char *name, con
                     snprintf(hint, sizeof hint, "; did you mean '%s'? keys are case-sensitive",
                              vm_scene_keys[j].key);
             }
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown key%s%s (allowed: %s)",
-                             r->src.file, r->src.line, section, name, value,
-                             k >= 0 ? " in a design file, which cannot name another design file" : "",
-                             hint, list);
-        return 0;
+        return vm_ini_fail(&r->src, VM_ERR_PARSE, "%s:%d: [%s] %s = %s: unknown key%s%s (allowed: %s)",
+                           r->src.file, r->src.line, section, name, value,
+                           k >= 0 ? " in a design file, which cannot name another design file" : "",
+                           hint, list);
     }
     slot *s = &sf->slots[k][r->level];
     if (s->text) {
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_PARSE,
-                             "%s:%d: [%s] %s = %s: key given twice in this file (first on line %d); "
-                             "keep one",
-                             r->src.file, r->src.line, section, name, value, s->line);
-        return 0;
+        return vm_ini_fail(&r->src, VM_ERR_PARSE,
+                           "%s:%d: [%s] %s = %s: key given twice in this file (first on line %d); "
+                           "keep one",
+                           r->src.file, r->src.line, section, name, value, s->line);
     }
     s->text = strdup(value);
     s->file = r->src.file;
     s->line = r->src.line;
     if (!s->text) {
-        r->src.err_line = r->src.line;
-        r->src.st = vm_error_set(r->src.err, VM_ERR_NOMEM, "out of memory reading %s", r->src.file);
-        return 0;
+        return vm_ini_fail(&r->src, VM_ERR_NOMEM, "out of memory reading %s", r->src.file);
     }
     r->prev_key = k;
     r->prev_line = r->src.line;
