@@ -204,6 +204,143 @@ static void timing(const vm_mesh *m, const vm_forward_config *fc, const vm_targe
     free(dR);
 }
 
+/* --diagnose (a): the path t = 0..t_end of a design as `veinmorph run` follows it, and at
+ * each output time the lowest Hessian eigenvalue off the six rigid motions (inverse
+ * iteration, vm_shape_lowest_mode), the bending fraction of the energy and max |z|. */
+static void diagnose_path(const vm_mesh *m, const vm_forward_config *fc, const char *label,
+                          const double *resistance, int t_end)
+{
+    vm_flow *flow = NULL;
+    vm_shape *shape = NULL;
+    vm_error err;
+    if (vm_flow_create(m, resistance, &fc->flow, &flow, &err) != VM_OK ||
+        vm_shape_create(m, &fc->shape, &shape, &err) != VM_OK)
+        die("diagnose", &err);
+    const int n = 3 * m->n_nodes;
+    double *vec = malloc(sizeof(double) * (size_t)n);
+    printf("\n%s: path t = 0..%d\n| t | converged | energy | bend / energy | max |z| | "
+           "lowest eigenvalue off rigid | residual | stable (adjoint's test) | shift | "
+           "inverse iterations | lowest mode's max |dz| / max |d| |\n"
+           "|---|---|---|---|---|---|---|---|---|---|---|\n",
+           label, t_end);
+    for (int t = 0; t <= t_end; t++) {
+        if (vm_flow_advance(flow, t, &err) != VM_OK ||
+            vm_shape_set_fluid(shape, vm_flow_relative_fluid(flow), &err) != VM_OK)
+            die("diagnose flow", &err);
+        vm_shape_report rep;
+        if (vm_shape_relax(shape, &rep, &err) < 0)
+            die("diagnose relax", &err);
+        vm_shape_mode_report mr;
+        if (vm_shape_lowest_mode(shape, 2000, 1e-5, 0, vec, &mr, &err) != VM_OK)
+            die("diagnose mode", &err);
+        const double *x = vm_shape_positions(shape);
+        double zmax = 0, dmax = 0, dzmax = 0;
+        for (int v = 0; v < m->n_nodes; v++) {
+            zmax = fmax(zmax, fabs(x[3 * v + 2]));
+            dzmax = fmax(dzmax, fabs(vec[3 * v + 2]));
+            for (int a = 0; a < 3; a++)
+                dmax = fmax(dmax, fabs(vec[3 * v + a]));
+        }
+        printf("| %d | %d | %.10g | %.3g | %.3g | %.4g | %.2g | %d | %.2g | %d | %.3f |\n", t,
+               rep.converged, rep.energy, rep.energy > 0 ? rep.energy_bend / rep.energy : 0.0,
+               zmax, mr.lambda, mr.residual, mr.stable, mr.shift, mr.iterations,
+               dmax > 0 ? dzmax / dmax : 0.0);
+        fflush(stdout);
+    }
+    free(vec);
+    vm_shape_destroy(shape);
+    vm_flow_destroy(flow);
+}
+
+/* --diagnose (b): the real model, printing every failed evaluation's or gradient's error. */
+typedef struct loud_work {
+    const vm_forward_model *inner;
+    void *work;
+    long evals, failed_eval, failed_vjp;
+} loud_work;
+static const vm_forward_model *loud_inner;
+static loud_work *loud_last;
+
+static vm_status loud_create(const void *config, const vm_mesh *mesh, const vm_target *target,
+                             void **work, vm_error *err)
+{
+    (void)config;
+    loud_work *l = calloc(1, sizeof *l);
+    l->inner = loud_inner;
+    vm_status st = l->inner->create(l->inner->config, mesh, target, &l->work, err);
+    *work = l;
+    loud_last = l;
+    return st;
+}
+static vm_status loud_eval(void *work, const vm_design *d, vm_forward_out *out, vm_error *err)
+{
+    loud_work *l = work;
+    l->evals++;
+    vm_status st = l->inner->eval(l->work, d, out, err);
+    if (st < 0) {
+        l->failed_eval++;
+        printf("  evaluation %ld failed: %s\n", l->evals, err->message);
+    }
+    return st;
+}
+static vm_status loud_vjp(void *work, const double *dK, double *dR, vm_error *err)
+{
+    loud_work *l = work;
+    vm_status st = l->inner->vjp(l->work, dK, dR, err);
+    if (st != VM_OK) {
+        l->failed_vjp++;
+        printf("  gradient of evaluation %ld failed: %s\n", l->evals, err->message);
+    }
+    return st;
+}
+static void loud_destroy(void *work)
+{
+    loud_work *l = work;
+    if (!l)
+        return;
+    l->inner->destroy(l->work);
+    printf("  (%ld evaluations, %ld failed forward, %ld failed gradients)\n", l->evals,
+           l->failed_eval, l->failed_vjp);
+    free(l);
+}
+static void loud_reset(void *work)
+{
+    loud_work *l = work;
+    l->inner->reset(l->work);
+}
+
+static void diagnose_search(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
+                            const char *label, const char *alg, int max_evals,
+                            const double *x0)
+{
+    vm_space *space = edges_space(m);
+    vm_forward_config cc = *fc;
+    cc.continuation = 1;
+    cc.verify_every = 10;
+    const vm_forward_model real = vm_forward_real(&cc);
+    loud_inner = &real;
+    const vm_forward_model model = {loud_create, loud_eval, loud_destroy, &cc, loud_vjp,
+                                    loud_reset};
+    vm_search_params p;
+    vm_search_params_default(&p);
+    snprintf(p.algorithm, sizeof p.algorithm, "%s", alg);
+    p.n_starts = 1;
+    p.max_evals = max_evals;
+    p.n_threads = 1;
+    p.xtol_rel = 0;
+    p.start_x = x0;
+    printf("\n%s, %s, %d evaluations from %s:\n", label, alg, max_evals,
+           x0 ? "fork_c's layout" : "the uniform network");
+    vm_search_summary s;
+    vm_error err;
+    if (vm_search(space, t, &model, &p, NULL, &s, &err) < 0)
+        die(alg, &err);
+    printf("  best verified %.4f, %ld evaluations, %ld failed, %.1f s\n", s.best_objective,
+           s.n_evals, s.n_failed, s.wall);
+    vm_search_summary_free(&s);
+    vm_space_destroy(space);
+}
+
 typedef struct progress {
     double first_hit_t;
     long n, first_hit_n;
@@ -293,7 +430,8 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
 int main(int argc, char **argv)
 {
     int do_timing = 0, do_recovery = 0, do_reach = 0, threads = 2, midline = 37, half = 16;
-    int with_masks = 0, two_targets = 0, reach_times = 2, from_fork_c = 0;
+    int with_masks = 0, two_targets = 0, reach_times = 2, from_fork_c = 0, do_diagnose = 0;
+    int diagnose_evals = 30;
     double seconds = -1;
     const char *algs = "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP";
     for (int a = 1; a < argc; a++) {
@@ -317,6 +455,10 @@ int main(int argc, char **argv)
             reach_times = 1;
         else if (!strcmp(argv[a], "--from-fork-c"))
             from_fork_c = 1;
+        else if (!strcmp(argv[a], "--diagnose"))
+            do_diagnose = 1;
+        else if (!strcmp(argv[a], "--diagnose-evals") && a + 1 < argc)
+            diagnose_evals = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--csv") && a + 1 < argc) {
             csv_out = fopen(argv[++a], "w");
             if (!csv_out) {
@@ -335,7 +477,7 @@ int main(int argc, char **argv)
             return 2;
         }
     }
-    if (!do_timing && !do_recovery && !do_reach)
+    if (!do_timing && !do_recovery && !do_reach && !do_diagnose)
         do_timing = 1;
     if (threads < 1 || midline < 3 || half < 1) {
         fprintf(stderr, "bench_gradient: bad --threads or --mesh\n");
@@ -378,6 +520,44 @@ int main(int argc, char **argv)
     }
     if (do_timing)
         timing(m, &fc, t, mask);
+    if (do_diagnose) {
+        vm_space *space = edges_space(m);
+        vm_space_work *sw = NULL;
+        vm_design *du = NULL;
+        double *x0 = calloc((size_t)m->n_edges, sizeof(double));
+        if (vm_space_work_create(space, &sw, &err) != VM_OK ||
+            vm_space_design(space, sw, x0, &du, &err) != VM_OK)
+            die("uniform", &err);
+        diagnose_path(m, &fc, "uniform network (edges x = 0)", du->resistance, 10);
+        diagnose_path(m, &fc, "diagonal veins", d->resistance, 10);
+        vm_design_params fb;
+        vm_design_params_default(&fb);
+        fb.family = VM_FAMILY_FORK;
+        fb.spine = 1;
+        fb.n_rows = 0;
+        for (int k = 0; k <= m->half_rows; k += 4)
+            fb.rows[fb.n_rows++] = k;
+        vm_design *dfb = NULL;
+        if (vm_design_build(m, &fb, &dfb, &err) != VM_OK)
+            die("fork_b", &err);
+        diagnose_path(m, &fc, "fork_b", dfb->resistance, 10);
+        vm_target *tfb = target_of(m, &fc, dfb, 10);
+        diagnose_search(m, &fc, tfb, "fork_b t=10", "LD_MMA", diagnose_evals, start_x);
+        diagnose_search(m, &fc, t, "diagonal veins t=10", "LD_CCSAQ", diagnose_evals, start_x);
+        vm_target *pt = NULL;
+        const double t10 = 10;
+        if (vm_target_from_preset(m, VM_PRESET_SADDLE, 1e-3, 1.5, 1, &t10, NULL, &pt, &err) !=
+            VM_OK)
+            die("preset", &err);
+        diagnose_search(m, &fc, pt, "saddle 1e-3 t=10", "LD_MMA", diagnose_evals, start_x);
+        vm_target_destroy(pt);
+        vm_target_destroy(tfb);
+        vm_design_destroy(dfb);
+        vm_design_destroy(du);
+        vm_space_work_destroy(sw);
+        vm_space_destroy(space);
+        free(x0);
+    }
     if (do_recovery) {
         printf("\nRecovery of the diagonal layout's K at t = 10 (%dx%d), edges space, start "
                "0 = uniform network, continuation (verify_every 10), %g s limit, %d thread%s\n",

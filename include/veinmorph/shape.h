@@ -223,6 +223,36 @@ VM_API vm_status vm_shape_adjoint(vm_shape *s, const double *dJ_dx, double *dJ_d
 /* The figures of the last vm_shape_adjoint call on s (zeros before the first). */
 VM_API void vm_shape_adjoint_get_report(const vm_shape *s, vm_shape_adjoint_report *rep);
 
+/* What vm_shape_lowest_mode found. */
+typedef struct vm_shape_mode_report {
+    double lambda;        /* Rayleigh quotient v . H v of the returned unit vector v (off the
+                             rigid motions): the lowest eigenvalue of H there, once converged */
+    double residual;      /* |P H v - lambda v|_2 */
+    double shift;         /* mu of the positive definite H + mu I the iteration inverted */
+    int stable;           /* 1 when H + mu I is positive definite at a shift mu <= 1e-6 of the
+                             larger modulus, the test vm_shape_adjoint applies: no eigenvalue
+                             below -1e-6 of the modulus off the rigid motions */
+    int definite;         /* 1 when H + mu I was positive definite at the first, smallest
+                             shift (1e-10 of the modulus, or twice the rotations' curvature):
+                             no eigenvalue below about -1e-10 of the modulus */
+    int iterations;       /* inverse iterations (one triangular solve pair each) */
+    int n_factorizations; /* CHOLMOD factorisations, failed ones included */
+} vm_shape_mode_report;
+
+/* The lowest eigenvalue of the Hessian at the current positions and rest lengths, off the
+ * six rigid motions, and its eigenvector (vec: 3 n_nodes, may be NULL), by inverse iteration
+ * on P (H + mu I)^{-1} P with mu the smallest shift (tenfold steps from 1e-10 of the modulus,
+ * bisected geometrically three times when above 1e-6) that makes H + mu I positive definite.
+ * Stops when |P H v - lambda v| <= tol max(|lambda|, 1e-6 modulus) or after max_iter
+ * iterations. Any state, converged or not; uses vm_shape_adjoint's workspace (a stable
+ * factor is kept for an adjoint call at the same state). rep->stable is the stability test
+ * alone, decided before any iteration. With skip_definite, a state whose first shift is
+ * positive definite (rep->definite) returns after that one factorisation, with no iteration
+ * (lambda NaN, vec untouched): the cheap test of vm_shape_params.escape. VM_ERR_NUMERIC when no shift up to 1e4 of the modulus
+ * is positive definite. */
+VM_API vm_status vm_shape_lowest_mode(vm_shape *s, int max_iter, double tol, int skip_definite,
+                                      double *vec, vm_shape_mode_report *rep, vm_error *err);
+
 /* The chain through vm_rest_lengths: with rho_e = rho0 + (m/2)(w_j + w_k),
  * dJ_dw[n] = (m/2) sum of dJ_drest[e] over the edges e at node n (n_nodes values, written;
  * dJ_drest has n_edges). Does nothing when an argument is NULL. */

@@ -2,6 +2,7 @@
  * Gaussian curvature at the target times, with one shape workspace per thread reused for
  * every evaluation (the flow network depends on the design, so it is built per evaluation). */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -301,6 +302,23 @@ static vm_status real_vjp(void *p, const double *dJ_dK, double *dJ_dR, vm_error 
                 VM_OK)
             return st;
         st = vm_shape_adjoint(r->shape, r->dx, r->drest, err);
+        if (st == VM_ERR_NUMERIC && err) {
+            /* Say how unstable: the lowest eigenvalue off the rigid motions, and how flat. */
+            vm_shape_mode_report mr;
+            vm_error e2;
+            double zmax = 0;
+            for (size_t v = 0; v < N; v++)
+                zmax = fmax(zmax, fabs(x[3 * v + 2]));
+            if (vm_shape_lowest_mode(r->shape, 300, 1e-6, 0, NULL, &mr, &e2) == VM_OK) {
+                char tail[160];
+                snprintf(tail, sizeof tail,
+                         " [lowest eigenvalue off the rigid motions %.3g after %d inverse "
+                         "iterations; max |z| %.3g]",
+                         mr.lambda, mr.iterations, zmax);
+                const size_t len = strlen(err->message);
+                snprintf(err->message + len, sizeof err->message - len, "%s", tail);
+            }
+        }
         if (st != VM_OK) {
             vm_error_prefix(err, "t = %g: ", t->times[j]);
             return st < 0 ? st : VM_ERR_NUMERIC;

@@ -263,6 +263,144 @@ static vm_status factor_at(vm_shape *s, vm_error *err)
     return VM_OK;
 }
 
+/* Shift past which vm_shape_lowest_mode stops looking for a positive definite H + mu I,
+ * relative to the larger modulus: far beyond any negative curvature of a sane shape. */
+#define MODE_MU_MAX_REL 1e4
+/* Geometric bisections of the shift between the last failure and the first success, so that
+ * inverse iteration's contraction (lambda_1 + mu) / (lambda_2 + mu) is small. */
+#define MODE_BISECT 3
+
+/* Deterministic start vector of the inverse iteration: splitmix64 noise in [-1, 1). */
+static void mode_start(double *v, int n)
+{
+    unsigned long long st = 0x243f6a8885a308d3ULL;
+    for (int i = 0; i < n; i++) {
+        unsigned long long z = (st += 0x9e3779b97f4a7c15ULL);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+        z ^= z >> 31;
+        v[i] = 2.0 * ((double)(z >> 11) * 0x1.0p-53) - 1.0;
+    }
+}
+
+vm_status vm_shape_lowest_mode(vm_shape *s, int max_iter, double tol, int skip_definite,
+                               double *vec, vm_shape_mode_report *rep, vm_error *err)
+{
+    if (!s || !rep)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_shape_lowest_mode: NULL argument");
+    memset(rep, 0, sizeof *rep);
+    rep->lambda = NAN;
+    const int n = s->n;
+    vm_status st;
+    if (!s->adj && (st = adj_init(s, err)) != VM_OK) {
+        vm_adjoint_free(s);
+        return st;
+    }
+    struct vm_adjoint_ws *w = s->adj;
+    const double scale = fmax(s->p.eps, s->p.kappa);
+    w->have = 0;
+    w->nq = rigid_basis(s->x, n, w->Q);
+    if ((st = vm_hessian_eval(w->H, s->x, s->rest, s->p.eps, s->p.kappa, err)) != VM_OK)
+        return st;
+    double curv = 0;
+    for (int k = 3; k < w->nq; k++) {
+        const double *q = w->Q + (size_t)k * n;
+        vm_hessian_mult(w->H, q, w->q);
+        curv = fmax(curv, -dot(q, w->q, n));
+    }
+    /* The shifts factor_at tries, then tenfold on: while mu <= ADJ_MU_MAX_REL the factor is
+     * the one vm_shape_adjoint would make here, and it is kept for that call. */
+    double mu = fmax(ADJ_MU_REL * scale, ADJ_ROT_MARGIN * curv), mu_fail = 0;
+    cholmod_sparse *A = vm_hessian_matrix(w->H);
+    int pd = 0;
+    for (;;) {
+        double beta[2] = {mu, 0.0};
+        const int ok = vm_newton_factorize(A, beta, w->L, &w->cc);
+        rep->n_factorizations++;
+        if (!ok || w->cc.status < 0)
+            return adj_cholmod_failure(w, "factorize", err);
+        if (w->cc.status != CHOLMOD_NOT_POSDEF) {
+            pd = 1;
+            rep->definite = rep->n_factorizations == 1;
+            break;
+        }
+        mu_fail = mu;
+        if (mu >= MODE_MU_MAX_REL * scale)
+            break;
+        mu = mu < ADJ_MU_MAX_REL * scale ? fmin(10.0 * mu, ADJ_MU_MAX_REL * scale) : 10.0 * mu;
+    }
+    if (!pd)
+        return vm_error_set(err, VM_ERR_NUMERIC,
+                            "lowest mode: H + mu I is not positive definite at mu = %.3g",
+                            mu);
+    rep->stable = !(mu > ADJ_MU_MAX_REL * scale);
+    if (rep->stable) {
+        w->mu = mu;
+        memcpy(w->xf, s->x, sizeof(double) * (size_t)n);
+        memcpy(w->restf, s->rest, sizeof(double) * (size_t)s->mesh->n_edges);
+        w->have = 1;
+    } else {
+        /* Bring the shift down towards -lambda_min: lambda_min lies in (-mu, -mu_fail]. */
+        for (int b = 0; b < MODE_BISECT; b++) {
+            const double mid = sqrt(mu * mu_fail);
+            double beta[2] = {mid, 0.0};
+            const int ok = vm_newton_factorize(A, beta, w->L, &w->cc);
+            rep->n_factorizations++;
+            if (!ok || w->cc.status < 0)
+                return adj_cholmod_failure(w, "factorize", err);
+            if (w->cc.status == CHOLMOD_NOT_POSDEF) {
+                mu_fail = mid;
+            } else {
+                mu = mid;
+            }
+        }
+        /* The factor must hold H + mu I at the last successful shift. */
+        double beta[2] = {mu, 0.0};
+        const int ok = vm_newton_factorize(A, beta, w->L, &w->cc);
+        rep->n_factorizations++;
+        if (!ok || w->cc.status < 0 || w->cc.status == CHOLMOD_NOT_POSDEF)
+            return adj_cholmod_failure(w, "factorize", err);
+    }
+    rep->shift = mu;
+    if (skip_definite && rep->definite)
+        return VM_OK;
+    /* Inverse iteration on P (H + mu I)^{-1} P: converges to the lowest eigenvector of H off
+     * the rigid motions, at the rate (lambda_1 + mu) / (lambda_2 + mu). */
+    double *v = w->a, *z = w->z;
+    mode_start(v, n);
+    project(w, n, v);
+    double nv = sqrt(dot(v, v, n));
+    for (int i = 0; i < n; i++)
+        v[i] /= nv;
+    double lambda = NAN, res = INFINITY;
+    for (int it = 0; it < max_iter; it++) {
+        if ((st = precondition(w, n, v, z, err)) != VM_OK)
+            return st;
+        nv = sqrt(dot(z, z, n));
+        if (!(nv > 0) || !isfinite(nv))
+            return vm_error_set(err, VM_ERR_NUMERIC, "lowest mode: inverse iteration broke down");
+        for (int i = 0; i < n; i++)
+            v[i] = z[i] / nv;
+        vm_hessian_mult(w->H, v, w->q);
+        project(w, n, w->q);
+        lambda = dot(v, w->q, n);
+        double r2 = 0;
+        for (int i = 0; i < n; i++) {
+            const double ri = w->q[i] - lambda * v[i];
+            r2 += ri * ri;
+        }
+        res = sqrt(r2);
+        rep->iterations = it + 1;
+        if (res <= tol * fmax(fabs(lambda), ADJ_MU_MAX_REL * scale))
+            break;
+    }
+    rep->lambda = lambda;
+    rep->residual = res;
+    if (vec)
+        memcpy(vec, v, sizeof(double) * (size_t)n);
+    return VM_OK;
+}
+
 /* True residual r = P (b - H a); returns |r|_2. */
 static double residual(struct vm_adjoint_ws *w, int n)
 {
