@@ -12,7 +12,14 @@
  *   --reach       the best error a short search reaches for the presets (bowl, saddle,
  *                 alternating) at five amplitudes 1e-4 .. 1e-2, at t = 10 and 25
  *                 (--seconds S per row, default 60; --reach-t10: t = 10 only);
- *   --from-fork-c the edges searches start at fork_c's layout instead of the uniform one.
+ *   --from-fork-c the edges searches start at fork_c's layout instead of the uniform one;
+ *   --starts S    edges rows: S starts (start s > 0 perturbed by 0.1 of the box) on --threads;
+ *   --verify-every V  edges rows: a full path every V evaluations (default 10);
+ *   --escape 0|1  the saddle escape of the shape solver (mechanics.escape), default 1;
+ *   --diagnose    the lowest Hessian eigenvalue along the uniform, diagonal and fork_b paths,
+ *                 and every failed evaluation of --diagnose-evals N evaluations of LD_MMA
+ *                 (fork_b, saddle 1e-3) and LD_CCSAQ (diagonal); N < 0: the objective along
+ *                 the steepest descent from the start instead.
  * usage: bench_gradient [--timing] [--recovery] [--reach] [--seconds S] [--threads T]
  *                       [--algorithms A,B,...] [--mesh M H]  (no mode: --timing) */
 #include <math.h>
@@ -341,6 +348,87 @@ static void diagnose_search(const vm_mesh *m, const vm_forward_config *fc, const
     vm_space_destroy(space);
 }
 
+/* --diagnose (c): objective and gradient at x (full path), then the full-path objective
+ * along the steepest-descent direction, steps scaled so the largest change is `frac` of the
+ * box half-width. */
+static void diagnose_line(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
+                          const char *label, const double *x_in)
+{
+    vm_space *space = edges_space(m);
+    vm_space_work *sw = NULL;
+    vm_error err;
+    if (vm_space_work_create(space, &sw, &err) != VM_OK)
+        die("space work", &err);
+    const int N = m->n_nodes, E = m->n_edges;
+    double lo, hi;
+    vm_space_param_bounds(space, 0, &lo, &hi);
+    double *x = calloc((size_t)E, sizeof(double)), *g = malloc(sizeof(double) * (size_t)E);
+    double *xt = malloc(sizeof(double) * (size_t)E);
+    double *K = malloc(sizeof(double) * (size_t)N), *w = malloc(sizeof(double) * (size_t)N);
+    double *dK = malloc(sizeof(double) * (size_t)N), *dR = malloc(sizeof(double) * (size_t)E);
+    if (x_in)
+        memcpy(x, x_in, sizeof(double) * (size_t)E);
+    vm_forward_config full = *fc;
+    full.continuation = 0;
+    const vm_forward_model model = vm_forward_real(&full);
+    void *work = NULL;
+    if (model.create(model.config, m, t, &work, &err) != VM_OK)
+        die("model", &err);
+    vm_forward_out fo = {.K = K, .w = w};
+    vm_design *d = NULL;
+    vm_space_design(space, sw, x, &d, &err);
+    if (model.eval(work, d, &fo, &err) < 0)
+        die("eval", &err);
+    vm_design_destroy(d);
+    vm_eval_result res;
+    vm_objective_from_fields(t, K, w, &res);
+    double kn = 0, ktn = 0, wmin = 1e300, wmax = -1e300;
+    for (int v = 0; v < N; v++) {
+        kn += K[v] * K[v];
+        ktn += t->K[v] * t->K[v];
+        wmin = fmin(wmin, w[v]);
+        wmax = fmax(wmax, w[v]);
+    }
+    vm_objective_gradient(t, K, dK);
+    if (model.vjp(work, dK, dR, &err) != VM_OK)
+        die("vjp", &err);
+    vm_space_resistance_vjp(space, x, dR, g);
+    double gn = 0, gi = 0;
+    for (int e = 0; e < E; e++) {
+        gn += g[e] * g[e];
+        gi = fmax(gi, fabs(g[e]));
+    }
+    printf("\n%s: objective %.6f, |K| %.3g, |K*| %.3g, w in [%.3g, %.3g], |grad| %.3g, "
+           "|grad|_inf %.3g\n| step (largest change / box half-width) | objective | "
+           "predicted |\n|---|---|---|\n",
+           label, res.objective, sqrt(kn), sqrt(ktn), wmin, wmax, sqrt(gn), gi);
+    const double fracs[5] = {0.01, 0.03, 0.1, 0.3, 1.0};
+    for (int k = 0; k < 5; k++) {
+        const double a = fracs[k] * 0.5 * (hi - lo) / gi;
+        for (int e = 0; e < E; e++) {
+            const double v = x[e] - a * g[e];
+            xt[e] = v < lo ? lo : v > hi ? hi : v;
+        }
+        vm_space_design(space, sw, xt, &d, &err);
+        vm_eval_result r2 = {.objective = NAN};
+        if (model.eval(work, d, &fo, &err) >= 0)
+            vm_objective_from_fields(t, K, w, &r2);
+        vm_design_destroy(d);
+        printf("| %.2f | %.6f | %.6f |\n", fracs[k], r2.objective, res.objective - a * gn);
+        fflush(stdout);
+    }
+    model.destroy(work);
+    vm_space_work_destroy(sw);
+    vm_space_destroy(space);
+    free(x);
+    free(g);
+    free(xt);
+    free(K);
+    free(w);
+    free(dK);
+    free(dR);
+}
+
 typedef struct progress {
     double first_hit_t;
     long n, first_hit_n;
@@ -369,6 +457,8 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
 /* One search from the uniform network; prints a table row. */
 static FILE *csv_out;
 static const double *start_x; /* edges rows: the first start (NULL: the uniform network) */
+static int edges_starts = 1;  /* edges rows: starts (start s > 0 perturbed), --starts */
+static int verify_every = 10; /* edges rows: --verify-every */
 
 /* One search; prints a table row. kind: the edges space (continuation on, start 0 the
  * uniform network) or a mask space (fork family or 4 segments, full paths, uniform random
@@ -382,7 +472,8 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
     if (kind == VM_SPACE_EDGES) {
         space = edges_space(m);
         cc.continuation = 1;
-        cc.verify_every = 10;
+        cc.verify_every = verify_every;
+        starts = edges_starts;
     } else {
         vm_space_params spp;
         vm_space_params_default(&spp);
@@ -431,7 +522,7 @@ int main(int argc, char **argv)
 {
     int do_timing = 0, do_recovery = 0, do_reach = 0, threads = 2, midline = 37, half = 16;
     int with_masks = 0, two_targets = 0, reach_times = 2, from_fork_c = 0, do_diagnose = 0;
-    int diagnose_evals = 30;
+    int diagnose_evals = 30, escape = 1;
     double seconds = -1;
     const char *algs = "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP";
     for (int a = 1; a < argc; a++) {
@@ -455,6 +546,12 @@ int main(int argc, char **argv)
             reach_times = 1;
         else if (!strcmp(argv[a], "--from-fork-c"))
             from_fork_c = 1;
+        else if (!strcmp(argv[a], "--escape") && a + 1 < argc)
+            escape = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--starts") && a + 1 < argc)
+            edges_starts = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--verify-every") && a + 1 < argc)
+            verify_every = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--diagnose"))
             do_diagnose = 1;
         else if (!strcmp(argv[a], "--diagnose-evals") && a + 1 < argc)
@@ -473,13 +570,16 @@ int main(int argc, char **argv)
         } else {
             fprintf(stderr, "usage: bench_gradient [--timing] [--recovery [--masks] [--fork-b]] "
                             "[--reach [--reach-t10]] [--from-fork-c] [--seconds S] [--threads T] "
-                            "[--algorithms A,B] [--mesh M H] [--csv FILE]\n");
+                            "[--algorithms A,B] [--mesh M H] [--csv FILE] [--starts S] "
+                            "[--verify-every V] [--escape 0|1] [--diagnose] "
+                            "[--diagnose-evals N]\n");
             return 2;
         }
     }
     if (!do_timing && !do_recovery && !do_reach && !do_diagnose)
         do_timing = 1;
-    if (threads < 1 || midline < 3 || half < 1) {
+    if (threads < 1 || midline < 3 || half < 1 || edges_starts < 1 || verify_every < 1 ||
+        (escape != 0 && escape != 1)) {
         fprintf(stderr, "bench_gradient: bad --threads or --mesh\n");
         return 2;
     }
@@ -491,6 +591,8 @@ int main(int argc, char **argv)
                             .shape = vm_shape_params_default(),
                             .output_every = 1,
                             .warm_every = 1};
+    /* The saddle escape (mechanics.escape) on unless --escape 0: the target's own path too. */
+    fc.shape.escape = escape;
     unsigned char *mask = malloc((size_t)m->n_edges);
     diagonal_mask(m, mask);
     vm_design *d = NULL;
@@ -528,8 +630,10 @@ int main(int argc, char **argv)
         if (vm_space_work_create(space, &sw, &err) != VM_OK ||
             vm_space_design(space, sw, x0, &du, &err) != VM_OK)
             die("uniform", &err);
-        diagnose_path(m, &fc, "uniform network (edges x = 0)", du->resistance, 10);
-        diagnose_path(m, &fc, "diagonal veins", d->resistance, 10);
+        if (diagnose_evals >= 0) {
+            diagnose_path(m, &fc, "uniform network (edges x = 0)", du->resistance, 10);
+            diagnose_path(m, &fc, "diagonal veins", d->resistance, 10);
+        }
         vm_design_params fb;
         vm_design_params_default(&fb);
         fb.family = VM_FAMILY_FORK;
@@ -540,8 +644,14 @@ int main(int argc, char **argv)
         vm_design *dfb = NULL;
         if (vm_design_build(m, &fb, &dfb, &err) != VM_OK)
             die("fork_b", &err);
-        diagnose_path(m, &fc, "fork_b", dfb->resistance, 10);
+        if (diagnose_evals >= 0)
+            diagnose_path(m, &fc, "fork_b", dfb->resistance, 10);
         vm_target *tfb = target_of(m, &fc, dfb, 10);
+        if (diagnose_evals < 0) {
+            diagnose_line(m, &fc, tfb, "fork_b t=10 from the start", start_x);
+            diagnose_line(m, &fc, t, "diagonal veins t=10 from the start", start_x);
+            goto diagnosed;
+        }
         diagnose_search(m, &fc, tfb, "fork_b t=10", "LD_MMA", diagnose_evals, start_x);
         diagnose_search(m, &fc, t, "diagonal veins t=10", "LD_CCSAQ", diagnose_evals, start_x);
         vm_target *pt = NULL;
@@ -551,6 +661,7 @@ int main(int argc, char **argv)
             die("preset", &err);
         diagnose_search(m, &fc, pt, "saddle 1e-3 t=10", "LD_MMA", diagnose_evals, start_x);
         vm_target_destroy(pt);
+    diagnosed:
         vm_target_destroy(tfb);
         vm_design_destroy(dfb);
         vm_design_destroy(du);
@@ -560,8 +671,11 @@ int main(int argc, char **argv)
     }
     if (do_recovery) {
         printf("\nRecovery of the diagonal layout's K at t = 10 (%dx%d), edges space, start "
-               "0 = uniform network, continuation (verify_every 10), %g s limit, %d thread%s\n",
-               midline, half, seconds > 0 ? seconds : 120, threads, threads > 1 ? "s" : "");
+               "0 = %s, %d start%s, continuation (verify_every %d), escape %d, %g s limit, "
+               "%d thread%s\n",
+               midline, half, from_fork_c ? "fork_c's layout" : "uniform network",
+               edges_starts, edges_starts > 1 ? "s" : "", verify_every, escape,
+               seconds > 0 ? seconds : 120, threads, threads > 1 ? "s" : "");
         printf("| target | space | algorithm | best | full path | evaluations | wall | first "
                "verified <= 5 %% |\n|---|---|---|---|---|---|---|---|\n");
         vm_design_params fb;

@@ -296,7 +296,12 @@ static void check_adjoint(const char *label, vm_shape *s, const vm_mesh *m, uint
     CHECK(ar.residual <= 1e-10, "%s: adjoint residual %.3g", label, ar.residual);
     CHECK(ar.rigid_removed <= 1e-10, "%s: dJ/dx had a rigid part %.3g", label,
           ar.rigid_removed);
-    CHECK(ar.n_factorizations >= 1, "%s: no factorisation", label);
+    /* A factorisation here, or the one of the solve's stability test at this very state
+     * (params.escape), reused. */
+    vm_shape_report sr;
+    vm_shape_get_report(s, &sr);
+    CHECK(ar.n_factorizations >= 1 || sr.stability_factorizations >= 1, "%s: no factorisation",
+          label);
     const double gnorm = sqrt(dotn(gr, gr, E));
     CHECK(gnorm > 0, "%s: zero gradient", label);
 
@@ -512,6 +517,7 @@ static void test_adjoint_stability(void)
     const vm_surface surf = vm_surface_from_mesh(m);
     vm_shape_params p = vm_shape_params_default();
     p.pre_gtol = 0; /* Newton alone: the L-BFGS pre-phase would leave the saddle (the point) */
+    p.escape = 0;   /* and so would the saddle escape (test_escape) */
     vm_shape *s = NULL;
     vm_error err;
     vm_shape_create(m, &p, &s, NULL);
@@ -552,6 +558,127 @@ static void test_adjoint_stability(void)
     vm_mesh_destroy(m);
 }
 
+static double max_abs_z(const vm_mesh *m, const double *x)
+{
+    double z = 0;
+    for (int v = 0; v < m->n_nodes; v++)
+        z = fmax(z, fabs(x[3 * v + 2]));
+    return z;
+}
+
+/* The saddle escape (vm_shape_params.escape). Two constructions on the 11 x 4 sheet where
+ * Newton alone converges to a flat saddle: (a) an exactly flat start (perturbation 0) under
+ * the compressive growth w = 1.2 exp(-d / 5), where z = 0 is invariant under Newton's steps;
+ * (b) the path w = 0.3 t exp(-d / 5), t = 1..4, of test_adjoint_stability, whose t = 4 shape
+ * is a nearly flat saddle. With the escape each returns a buckled shape of lower energy
+ * whose Hessian is positive semidefinite (dense spectrum: nothing below -1e-9, the seventh
+ * eigenvalue above 1e-4), reports the escape, and the adjoint accepts it, reusing the
+ * stability test's factor. The stable shapes of t = 1..3 are bit-identical with and without
+ * the escape (the test changes nothing there). Also the lowest mode alone at the saddle: the
+ * eigenvalue inverse iteration gives equals the dense spectrum's lowest off the rigid
+ * motions. */
+static void test_escape(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(11, 4, &m, NULL);
+    const int N = m->n_nodes, n = 3 * N;
+    double *w = malloc(sizeof(double) * N), *ev = malloc(sizeof(double) * n);
+    double *gx = malloc(sizeof(double) * n), *gr = malloc(sizeof(double) * m->n_edges);
+    double *c = malloc(sizeof(double) * N);
+    uint64_t seed = 3;
+    random_weights(m, &seed, c);
+    const vm_surface surf = vm_surface_from_mesh(m);
+    vm_error err;
+    for (int cs = 0; cs < 2; cs++) {
+        vm_shape_params p = vm_shape_params_default();
+        p.pre_gtol = 0;
+        if (cs == 0)
+            p.perturbation = 0;
+        vm_shape *off = NULL, *on = NULL;
+        p.escape = 0;
+        vm_shape_create(m, &p, &off, NULL);
+        p.escape = 1;
+        vm_shape_create(m, &p, &on, NULL);
+        const int t0 = cs == 0 ? 4 : 1;
+        for (int t = t0; t <= 4; t++) {
+            if (cs == 0)
+                source_field(m, 1.2, 5.0, w);
+            else
+                source_field(m, 0.3 * t, 5.0, w);
+            vm_shape_report r0, r1;
+            vm_shape_set_fluid(off, w, NULL);
+            vm_shape_set_fluid(on, w, NULL);
+            CHECK(vm_shape_relax(off, &r0, &err) == VM_OK, "case %d t = %d: %s", cs, t,
+                  err.message);
+            CHECK(vm_shape_relax(on, &r1, &err) == VM_OK, "case %d t = %d: %s", cs, t,
+                  err.message);
+            CHECK(r1.converged, "case %d t = %d: escape solve not converged", cs, t);
+            if (t < 4) {
+                CHECK(r1.escapes == 0 && !r1.unstable, "case %d t = %d: %d escapes", cs, t,
+                      r1.escapes);
+                CHECK(memcmp(vm_shape_positions(off), vm_shape_positions(on),
+                             sizeof(double) * n) == 0,
+                      "case %d t = %d: a stable shape changed with the escape on", cs, t);
+                continue;
+            }
+            /* Without the escape: the saddle. */
+            hessian_spectrum(m, off, &p, ev);
+            const double z0 = max_abs_z(m, vm_shape_positions(off));
+            CHECK(ev[0] < -1e-4, "case %d: Newton alone did not stop at a saddle (lowest "
+                                 "eigenvalue %g, max |z| %g)",
+                  cs, ev[0], z0);
+            vm_shape_mode_report mr;
+            CHECK(vm_shape_lowest_mode(off, 500, 1e-8, 0, NULL, &mr, &err) == VM_OK, "%s",
+                  err.message);
+            CHECK(!mr.stable && !mr.definite &&
+                      fabs(mr.lambda - ev[0]) <= 1e-6 * fabs(ev[0]),
+                  "case %d: lowest mode %.10g (stable %d), dense spectrum %.10g", cs,
+                  mr.lambda, mr.stable, ev[0]);
+            printf("escape case %d: saddle E = %.10g, max |z| = %.3g, lowest eigenvalue %.4g "
+                   "(inverse iteration %.10g in %d iterations)\n",
+                   cs, r0.energy, z0, ev[0], mr.lambda, mr.iterations);
+            /* With it: a buckled minimum below the saddle. */
+            hessian_spectrum(m, on, &p, ev);
+            const double z1 = max_abs_z(m, vm_shape_positions(on));
+            printf("escape case %d: escaped %d time(s), E = %.10g, max |z| = %.3g, spectrum "
+                   "%.3g .. %.3g, seventh %.3g; %d Newton iterations, %d + %d "
+                   "factorisations\n",
+                   cs, r1.escapes, r1.energy, z1, ev[0], ev[5], ev[6], r1.iterations,
+                   r1.n_factorizations, r1.stability_factorizations);
+            CHECK(r1.escapes >= 1 && !r1.unstable, "case %d: escapes %d, unstable %d", cs,
+                  r1.escapes, r1.unstable);
+            CHECK(r1.energy < r0.energy - 1e-6 * fabs(r0.energy),
+                  "case %d: energy %.12g not below the saddle's %.12g", cs, r1.energy,
+                  r0.energy);
+            CHECK(ev[0] > -1e-9 && ev[6] > 1e-4, "case %d: escaped shape's spectrum %g, %g",
+                  cs, ev[0], ev[6]);
+            CHECK(z1 > 10 * z0 + 1e-2, "case %d: not buckled (max |z| %g, saddle %g)", cs, z1,
+                  z0);
+            vm_gaussian_curvature_vjp(&surf, vm_shape_positions(on), c, gx, NULL);
+            CHECK(vm_shape_adjoint(on, gx, gr, &err) == VM_OK, "case %d: adjoint: %s", cs,
+                  err.message);
+            vm_shape_adjoint_report ar;
+            vm_shape_adjoint_get_report(on, &ar);
+            CHECK(ar.n_factorizations == 0,
+                  "case %d: the adjoint refactored (%d) instead of reusing the test's factor",
+                  cs, ar.n_factorizations);
+        }
+        vm_shape_destroy(off);
+        vm_shape_destroy(on);
+    }
+    vm_shape_params bad = vm_shape_params_default();
+    bad.escape = 2;
+    vm_shape *s = NULL;
+    CHECK(vm_shape_create(m, &bad, &s, &err) == VM_ERR_INVALID && strstr(err.message, "escape"),
+          "escape = 2 accepted");
+    free(w);
+    free(ev);
+    free(gx);
+    free(gr);
+    free(c);
+    vm_mesh_destroy(m);
+}
+
 /* An adjoint call between two solves leaves the minimiser's path bit-identical: two
  * workspaces follow the same growth, one calls vm_shape_adjoint after each solve. */
 static void test_minimiser_untouched(void)
@@ -565,6 +692,7 @@ static void test_minimiser_untouched(void)
     random_weights(m, &seed, c);
     const vm_surface surf = vm_surface_from_mesh(m);
     vm_shape_params p = vm_shape_params_default();
+    p.escape = 0; /* its stability test would leave the factor the adjoint then reuses */
     vm_shape *a = NULL, *b = NULL;
     vm_shape_create(m, &p, &a, NULL);
     vm_shape_create(m, &p, &b, NULL);
@@ -653,6 +781,7 @@ int main(void)
     test_adjoint_small();
     test_adjoint_stability();
     test_minimiser_untouched();
+    test_escape();
     test_adjoint_default(6);
     return vm_test_summary("adjoint");
 }

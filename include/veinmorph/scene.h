@@ -87,6 +87,7 @@ typedef struct vm_scene_mechanics {
     int max_iter;            /* per output time, >= 1 */
     int seed;                /* of the initial out-of-plane perturbation, >= 0 */
     double perturbation;     /* its amplitude, >= 0 */
+    int escape;              /* leave saddles after each solve (vm_shape_params.escape) */
     /* Prescribed relative fluid instead of a flow network: NULL when not given. */
     char *fluid_field_file;    /* resolved path of the .h5 or .csv file (it exists) */
     char *fluid_field_dataset; /* HDF5 dataset path ("/flow/relative_fluid"); NULL for CSV */

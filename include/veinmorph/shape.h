@@ -109,6 +109,16 @@ typedef struct vm_shape_params {
                             t = 0..100: 197 instead of 241). From a flat start (the first
                             buckling, where the branch is chosen) Newton alone runs, as
                             before. 1e-3 by default; 0 turns it off */
+    int escape;          /* after a solve converges, test that the shape is a stable
+                            equilibrium and leave a saddle: one factorisation of H + mu I at
+                            a shift of 1e-10 of the modulus (kept for a vm_shape_adjoint call
+                            at the same state); when it is not positive definite, the lowest
+                            eigenvector off the rigid motions by inverse iteration and, if its
+                            eigenvalue is below -1e-9 of the modulus, a step of 0.05 rho0 along
+                            it (both signs) and a new solve, keeping the lower energy; up to 3
+                            times. 0 (off) by default: on the paper's sweep it changes
+                            uniform_a..c, fork_c, leaf_a and loop_a (their paths pass
+                            saddles), docs/inverse.md */
 } vm_shape_params;
 
 /* The paper's values and the defaults above. */
@@ -130,6 +140,16 @@ typedef struct vm_shape_report {
                                extrapolated shape, 0 otherwise */
     int pre_evals;          /* energy evaluations of the L-BFGS pre-phase (params.pre_gtol),
                                not counted in iterations */
+    int escapes;            /* saddles left (params.escape); the counts above include the
+                               solves after each escape */
+    int unstable;           /* 1 when the returned shape still has an eigenvalue below -1e-9
+                               of the modulus off the rigid motions (no escape lowered the
+                               energy, or 3 did not suffice): not a state a real sheet keeps */
+    double lowest_eigenvalue; /* the last test's lowest eigenvalue off the rigid motions when
+                               it was not definite at the smallest shift; NaN otherwise (or
+                               with escape off) */
+    int stability_factorizations; /* factorisations of the stability tests (not counted in
+                               n_factorizations) */
 } vm_shape_report;
 
 typedef struct vm_shape vm_shape;

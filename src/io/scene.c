@@ -146,6 +146,8 @@ static const key_def keys[] = {
      "seed of the initial out-of-plane perturbation"},
     {"mechanics", "perturbation", T_REAL, "1e-3", 0, F_LO, NULL, OFF(mechanics.perturbation),
      "amplitude of the initial out-of-plane perturbation"},
+    {"mechanics", "escape", T_BOOL, "false", 0, 0, NULL, OFF(mechanics.escape),
+     "after each solve, test stability and leave a saddle along its negative mode"},
     {"mechanics", "fluid_field", T_FIELD, NULL, NONE, NULL, 0,
      "prescribed relative fluid per node (no flow network then)"},
     {"mechanics", "on_failure", T_NAME, "continue", 0, 0, on_failure_names, OFF(mechanics.on_failure),

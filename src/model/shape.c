@@ -40,6 +40,7 @@ vm_shape_params vm_shape_params_default(void)
     p.reuse_factor = 2;
     p.extrapolate = 1;
     p.pre_gtol = 1e-3;
+    p.escape = 0;
     return p;
 }
 
@@ -101,6 +102,8 @@ static vm_status check_params(const vm_shape_params *p, vm_error *err)
         return vm_error_set(err, VM_ERR_INVALID,
                             "mechanics.perturbation = %g must be finite and >= 0",
                             p->perturbation);
+    if (p->escape != 0 && p->escape != 1)
+        return vm_error_set(err, VM_ERR_INVALID, "escape = %d must be 0 or 1", p->escape);
     if (!vm_minimizer_name(p->minimizer))
         return vm_error_set(err, VM_ERR_INVALID, "minimizer %d is unknown (newton, lbfgs)",
                             (int)p->minimizer);
@@ -298,6 +301,7 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
         return vm_error_set(err, VM_ERR_INVALID, "vm_shape_start: NULL workspace");
     gsl_set_error_handler_off();
     memset(&s->rep, 0, sizeof s->rep);
+    s->rep.lowest_eigenvalue = NAN;
     vm_status st = vm_shape_eval_current(s, err);
     /* Predictors along the solution path, linear 2 x_k - x_{k-1} and, with three shapes,
      * quadratic 3 x_k - 3 x_{k-1} + x_{k-2}: the start is whichever of them and the current
@@ -414,11 +418,13 @@ static vm_status pre_phase(vm_shape *s, vm_error *err)
     return VM_OK;
 }
 
-vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
+/* One solve from the current positions: start, pre-phase, iterate to the gradient test. */
+static vm_status relax_core(vm_shape *s, int *early, vm_error *err)
 {
     vm_status st = vm_shape_start(s, err);
     if (st == VM_OK)
         st = pre_phase(s, err);
+    *early = st != VM_OK;
     if (st != VM_OK)
         return st;
     while (vm_shape_test(s) != VM_OK) {
@@ -449,6 +455,134 @@ vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
     }
     if (s->p.minimizer == VM_MIN_LBFGS)
         s->rep.iterations = s->evals;
+    return st;
+}
+
+/* Saddle escape (params.escape). An eigenvalue below -ESC_LAMBDA_REL of the modulus off the
+ * rigid motions is negative curvature: far above the rounding of v . H v (~1e-15) and of the
+ * rotations' O(|g|) curvature, which the projection removes anyway. */
+#define ESC_LAMBDA_REL 1e-9
+#define ESC_MAX 3
+#define ESC_ITERS 300
+#define ESC_TOL 1e-3
+/* Largest coordinate change of the step along the negative mode, in rho0: well inside the
+ * basin of the buckled states (max |z| of order 1 on the default mesh), well above the
+ * rounding of the saddle. */
+#define ESC_STEP_RHO0 0.05
+
+static void add_counts(vm_shape_report *acc, const vm_shape_report *r)
+{
+    acc->iterations += r->iterations;
+    acc->n_factorizations += r->n_factorizations;
+    acc->n_reused += r->n_reused;
+    acc->cg_iterations += r->cg_iterations;
+    acc->factor_seconds += r->factor_seconds;
+    acc->max_shift = fmax(acc->max_shift, r->max_shift);
+    acc->pre_evals += r->pre_evals;
+}
+
+/* After a converged solve: the stability test (vm_shape_lowest_mode with skip_definite) and,
+ * on negative curvature, steps of ESC_STEP_RHO0 along the lowest mode in both directions,
+ * each solved again; the lower converged energy below the saddle's wins. A state that no
+ * escape lowers is returned as it is, flagged unstable. */
+static vm_status escape_saddles(vm_shape *s, vm_error *err)
+{
+    vm_shape_report acc = s->rep;
+    acc.lowest_eigenvalue = NAN;
+    const int n = s->n;
+    const double scale = fmax(s->p.eps, s->p.kappa);
+    double *x0 = NULL, *xb = NULL;
+    vm_status st = VM_OK;
+    for (int k = 0;; k++) {
+        vm_shape_mode_report mr;
+        /* s->step is the Newton scratch, free between solves. */
+        st = vm_shape_lowest_mode(s, ESC_ITERS, ESC_TOL, 1, s->step, &mr, err);
+        acc.stability_factorizations += mr.n_factorizations;
+        if (st != VM_OK)
+            break;
+        if (mr.definite) {
+            acc.unstable = 0;
+            break;
+        }
+        acc.lowest_eigenvalue = mr.lambda;
+        if (!(mr.lambda < -ESC_LAMBDA_REL * scale)) {
+            acc.unstable = 0;
+            break;
+        }
+        acc.unstable = 1;
+        if (k == ESC_MAX)
+            break;
+        if (!x0) {
+            x0 = malloc(sizeof(double) * (size_t)n);
+            xb = malloc(sizeof(double) * (size_t)n);
+            if (!x0 || !xb) {
+                st = vm_error_set(err, VM_ERR_NOMEM, "out of memory for the saddle escape");
+                break;
+            }
+        }
+        memcpy(x0, s->x, sizeof(double) * (size_t)n);
+        const double E0 = s->e.total;
+        const double vmax = vm_inf_norm(s->step, n);
+        const double a = vmax > 0 ? ESC_STEP_RHO0 * s->p.rho0 / vmax : 0.0;
+        memcpy(xb, s->step, sizeof(double) * (size_t)n); /* the mode; relax overwrites step */
+        double *mode = xb;
+        double E_best = E0;
+        int have = 0;
+        double *xs = malloc(sizeof(double) * (size_t)n);
+        if (!xs) {
+            st = vm_error_set(err, VM_ERR_NOMEM, "out of memory for the saddle escape");
+            break;
+        }
+        for (int sign = 1; sign >= -1; sign -= 2) {
+            for (int i = 0; i < n; i++)
+                s->x[i] = x0[i] + sign * a * mode[i];
+            s->started = 0;
+            s->untouched = 0;
+            vm_error e2;
+            vm_error_clear(&e2);
+            int early;
+            const vm_status s2 = relax_core(s, &early, &e2);
+            add_counts(&acc, &s->rep);
+            if (s2 < 0 && s2 != VM_ERR_NUMERIC) {
+                st = s2;
+                if (err)
+                    *err = e2;
+                break;
+            }
+            if (s2 == VM_OK && s->ginf <= s->p.gtol && s->e.total < E_best) {
+                E_best = s->e.total;
+                memcpy(xs, s->x, sizeof(double) * (size_t)n);
+                have = 1;
+            }
+        }
+        if (st < 0) {
+            free(xs);
+            break;
+        }
+        memcpy(s->x, have ? xs : x0, sizeof(double) * (size_t)n);
+        free(xs);
+        if ((st = vm_shape_eval_current(s, err)) != VM_OK)
+            break;
+        s->started = 1;
+        if (!have)
+            break; /* no lower state found: returned as it is, flagged */
+        acc.escapes++;
+    }
+    free(x0);
+    free(xb);
+    s->rep = acc;
+    return st;
+}
+
+vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
+{
+    int early;
+    vm_status st = relax_core(s, &early, err);
+    if (early)
+        return st;
+    s->rep.lowest_eigenvalue = NAN;
+    if (st == VM_OK && s->p.escape && s->ginf <= s->p.gtol)
+        st = escape_saddles(s, err);
     fill_report(s);
     if (st == VM_OK && s->rep.converged) {
         double *t = s->xk2;

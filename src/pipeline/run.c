@@ -79,6 +79,7 @@ vm_status vm_run_shape_params(const vm_scene *sc, vm_shape_params *sp, vm_error 
     sp->max_iter = sc->mechanics.max_iter;
     sp->seed = (unsigned long long)sc->mechanics.seed;
     sp->perturbation = sc->mechanics.perturbation;
+    sp->escape = sc->mechanics.escape;
     return vm_minimizer_from_name(sc->mechanics.minimizer, &sp->minimizer, err);
 }
 
