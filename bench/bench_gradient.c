@@ -15,6 +15,10 @@
  *   --from-fork-c the edges searches start at fork_c's layout instead of the uniform one;
  *   --starts S    edges rows: S starts (start s > 0 perturbed by 0.1 of the box) on --threads;
  *   --verify-every V  edges rows: a full path every V evaluations (default 10);
+ *   --evals N     at most N evaluations per start (with a large --seconds: a budget that the
+ *                 load of a shared machine does not change);
+ *   --restart     edges rows: NLopt restarts from the best verified point after a branch
+ *                 jump or a stall (vm_search_params.restart);
  *   --escape 0|1  the saddle escape of the shape solver (mechanics.escape), default 1;
  *   --diagnose    the lowest Hessian eigenvalue along the uniform, diagonal and fork_b paths,
  *                 and every failed evaluation of --diagnose-evals N evaluations of LD_MMA
@@ -26,10 +30,19 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "veinmorph/design.h"
 #include "veinmorph/inverse_forward.h"
 #include "model/clock.h"
+
+/* CPU time of the process (all threads), for figures on a shared machine. */
+static double cpu_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static int cmp_d(const void *a, const void *b)
 {
@@ -459,6 +472,9 @@ static FILE *csv_out;
 static const double *start_x; /* edges rows: the first start (NULL: the uniform network) */
 static int edges_starts = 1;  /* edges rows: starts (start s > 0 perturbed), --starts */
 static int verify_every = 10; /* edges rows: --verify-every */
+static int restart = 0;       /* edges rows: --restart (vm_search_params.restart) */
+static int max_evals = 100000; /* every row: --evals (with a large --seconds, a noise-free
+                                  budget on a loaded machine) */
 
 /* One search; prints a table row. kind: the edges space (continuation on, start 0 the
  * uniform network) or a mask space (fork family or 4 segments, full paths, uniform random
@@ -487,12 +503,14 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
     vm_search_params_default(&p);
     snprintf(p.algorithm, sizeof p.algorithm, "%s", alg);
     p.n_starts = starts;
-    p.max_evals = 100000;
+    p.max_evals = max_evals;
     p.max_time = seconds;
     p.n_threads = threads;
     p.xtol_rel = 0;
-    if (kind == VM_SPACE_EDGES)
+    if (kind == VM_SPACE_EDGES) {
         p.start_x = start_x;
+        p.restart = restart;
+    }
     progress pr = {.first_hit_t = -1,
                    .csv = csv_out,
                    .label = label,
@@ -501,7 +519,9 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
     vm_search_hooks h = {.trial = on_trial, .user = &pr};
     vm_search_summary s;
     vm_error err;
+    const double cpu0 = cpu_seconds();
     const vm_status st = vm_search(space, t, &model, &p, &h, &s, &err);
+    const double cpu = cpu_seconds() - cpu0;
     if (st < 0)
         die(alg, &err);
     const double ver = kind == VM_SPACE_EDGES ? verified_objective(m, space, fc, t, s.best_x)
@@ -510,9 +530,9 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
     if (pr.first_hit_t >= 0)
         snprintf(first, sizeof first, "%.1f s (%ld evals)", pr.first_hit_t, pr.first_hit_n);
     printf("| %-22s | %-8s | %-10s | %8.4f | %8.4f | %5ld (%ld full path, %ld branch jumps, "
-           "%ld failed) | %6.1f s | %s |\n",
+           "%ld failed, %ld restarts) | %6.1f s (CPU %.1f s) | %s |\n",
            label, vm_space_kind_name(kind), alg, s.best_objective, ver, s.n_evals, pr.verified,
-           pr.jumps, s.n_failed, s.wall, first);
+           pr.jumps, s.n_failed, s.n_restarts, s.wall, cpu, first);
     fflush(stdout);
     vm_search_summary_free(&s);
     vm_space_destroy(space);
@@ -548,6 +568,10 @@ int main(int argc, char **argv)
             from_fork_c = 1;
         else if (!strcmp(argv[a], "--escape") && a + 1 < argc)
             escape = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--restart"))
+            restart = 1;
+        else if (!strcmp(argv[a], "--evals") && a + 1 < argc)
+            max_evals = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--starts") && a + 1 < argc)
             edges_starts = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--verify-every") && a + 1 < argc)
@@ -571,7 +595,7 @@ int main(int argc, char **argv)
             fprintf(stderr, "usage: bench_gradient [--timing] [--recovery [--masks] [--fork-b]] "
                             "[--reach [--reach-t10]] [--from-fork-c] [--seconds S] [--threads T] "
                             "[--algorithms A,B] [--mesh M H] [--csv FILE] [--starts S] "
-                            "[--verify-every V] [--escape 0|1] [--diagnose] "
+                            "[--verify-every V] [--evals N] [--restart] [--escape 0|1] [--diagnose] "
                             "[--diagnose-evals N]\n");
             return 2;
         }
@@ -579,6 +603,7 @@ int main(int argc, char **argv)
     if (!do_timing && !do_recovery && !do_reach && !do_diagnose)
         do_timing = 1;
     if (threads < 1 || midline < 3 || half < 1 || edges_starts < 1 || verify_every < 1 ||
+        max_evals < 1 ||
         (escape != 0 && escape != 1)) {
         fprintf(stderr, "bench_gradient: bad --threads or --mesh\n");
         return 2;

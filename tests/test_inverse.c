@@ -850,13 +850,14 @@ static void test_config(void)
     /* The edges space's keys; its default algorithm is LD_MMA, a given one wins. */
     c = NULL;
     CHECK(load_text("[search]\nspace = edges\ncontinuation = true\nverify_every = 4\n"
-                    "perturbation = 0.3\nstart = scene\nlevels = two\n",
+                    "perturbation = 0.3\nstart = scene\nlevels = two\nrestart = true\n",
                     &c, &err) == VM_OK,
           "%s", err.message);
     if (c)
         CHECK(c->space.kind == VM_SPACE_EDGES && !strcmp(c->search.algorithm, "LD_MMA") &&
                   c->continuation == 1 && c->verify_every == 4 &&
-                  c->search.perturbation == 0.3 && c->start_from_scene && c->two_levels,
+                  c->search.perturbation == 0.3 && c->start_from_scene && c->two_levels &&
+                  c->search.restart == 1,
               "edges keys (algorithm %s)", c->search.algorithm);
     vm_inverse_config_destroy(c);
     c = NULL;
@@ -868,6 +869,7 @@ static void test_config(void)
         const char *text, *needle;
     } bad[] = {
         {"[search]\ncontinuation = maybe\n", "expected true or false"},
+        {"[search]\nrestart = often\n", "expected true or false"},
         {"[search]\nverify_every = 0\n", "verify_every >= 1"},
         {"[search]\nperturbation = 2\n", "[0, 1]"},
         {"[search]\nstart = middle\n", "unknown start"},
@@ -1172,6 +1174,163 @@ static void test_edges_space(const vm_mesh *m)
     vm_space_destroy(space);
 }
 
+/* ---------- restarts (vm_search_params.restart) ---------- */
+
+/* A smooth stand-in with a gradient: K_v = 0.01 sum of log R_e over the edges at v, exact
+ * vjp; every evaluation is "verified", and the 4th of the search reports a branch jump. */
+typedef struct jump_work {
+    const vm_mesh *mesh;
+    double *logR;
+    int evals;
+} jump_work;
+
+static vm_status jump_create(const void *config, const vm_mesh *mesh, const vm_target *target,
+                             void **work, vm_error *err)
+{
+    (void)config;
+    (void)target;
+    (void)err;
+    jump_work *j = calloc(1, sizeof *j);
+    j->mesh = mesh;
+    j->logR = malloc(sizeof(double) * (size_t)mesh->n_edges);
+    *work = j;
+    return VM_OK;
+}
+static vm_status jump_eval(void *work, const vm_design *d, vm_forward_out *out, vm_error *err)
+{
+    (void)err;
+    jump_work *j = work;
+    const vm_mesh *m = j->mesh;
+    memset(out->K, 0, sizeof(double) * (size_t)m->n_nodes);
+    for (int v = 0; v < m->n_nodes; v++)
+        out->w[v] = 0.5;
+    for (int e = 0; e < m->n_edges; e++) {
+        j->logR[e] = log(d->resistance[e]);
+        out->K[m->edges[2 * e]] += 0.01 * j->logR[e];
+        out->K[m->edges[2 * e + 1]] += 0.01 * j->logR[e];
+    }
+    out->converged = out->verified = 1;
+    out->branch_jump = ++j->evals == 4;
+    out->self_intersections = 0;
+    out->n_solves = 1;
+    return VM_OK;
+}
+static vm_status jump_vjp(void *work, const double *dJ_dK, double *dJ_dR, vm_error *err)
+{
+    (void)err;
+    jump_work *j = work;
+    const vm_mesh *m = j->mesh;
+    for (int e = 0; e < m->n_edges; e++)
+        dJ_dR[e] = 0.01 * (dJ_dK[m->edges[2 * e]] + dJ_dK[m->edges[2 * e + 1]]) /
+                   exp(j->logR[e]);
+    return VM_OK;
+}
+/* Nothing carried between evaluations; the count is the test's (one jump per search). */
+static void jump_reset(void *work) { (void)work; }
+static void jump_destroy(void *work)
+{
+    jump_work *j = work;
+    if (j)
+        free(j->logR);
+    free(j);
+}
+
+typedef struct restart_log {
+    int dim, n;
+    double best;
+    double *best_x;  /* the best verified point before each trial */
+    int after_jump;  /* the trial after the jump started at the best point */
+    int jump_at;     /* eval index of the jump, -1 */
+} restart_log;
+
+static vm_status restart_trial(void *user, const vm_trial *tr, vm_error *err)
+{
+    (void)err;
+    restart_log *l = user;
+    if (l->jump_at >= 0 && tr->eval == l->jump_at + 1)
+        l->after_jump = memcmp(tr->x, l->best_x, sizeof(double) * (size_t)l->dim) == 0;
+    if (tr->res->branch_jump)
+        l->jump_at = tr->eval;
+    if (tr->res->verified && tr->res->objective < l->best) {
+        l->best = tr->res->objective;
+        memcpy(l->best_x, tr->x, sizeof(double) * (size_t)l->dim);
+    }
+    l->n++;
+    return VM_OK;
+}
+
+/* With restart = 1, a branch jump restarts NLopt at the start's best verified point (the
+ * next trial is that point, and the summary counts the restart), within max_evals; with
+ * restart = 0 it does not. */
+static void test_restart(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(11, 4, &m, NULL);
+    vm_space_params spp;
+    vm_space_params_default(&spp);
+    spp.kind = VM_SPACE_EDGES;
+    vm_space *space = NULL;
+    vm_error err;
+    CHECK(vm_space_create(m, &spp, &space, &err) == VM_OK, "%s", err.message);
+    const int D = vm_space_dim(space);
+    /* The target: K of a layout with random log-conductances. */
+    const vm_forward_model model = {jump_create, jump_eval, jump_destroy, NULL, jump_vjp,
+                                    jump_reset};
+    double *xt = malloc(sizeof(double) * (size_t)D);
+    for (int e = 0; e < D; e++)
+        xt[e] = sin(1.7 * e + 0.3); /* a fixed, irregular layout inside the box */
+    vm_space_work *sw = NULL;
+    vm_design *d = NULL;
+    void *work = NULL;
+    double *K = malloc(sizeof(double) * (size_t)m->n_nodes);
+    double *w = malloc(sizeof(double) * (size_t)m->n_nodes);
+    vm_forward_out fo = {.K = K, .w = w};
+    vm_target *target = NULL;
+    const double t1 = 1;
+    CHECK(vm_space_work_create(space, &sw, &err) == VM_OK &&
+              vm_space_design(space, sw, xt, &d, &err) == VM_OK &&
+              model.create(NULL, m, NULL, &work, &err) == VM_OK &&
+              model.eval(work, d, &fo, &err) == VM_OK &&
+              vm_target_create(m, 1, &t1, NULL, K, &target, &err) == VM_OK,
+          "restart target: %s", err.message);
+    model.destroy(work);
+    for (int r = 0; r <= 1 && target; r++) {
+        vm_search_params p;
+        vm_search_params_default(&p);
+        snprintf(p.algorithm, sizeof p.algorithm, "LD_MMA");
+        p.n_starts = 1;
+        p.max_evals = 30;
+        p.xtol_rel = 0;
+        p.restart = r;
+        restart_log l = {.dim = D, .best = INFINITY, .jump_at = -1,
+                         .best_x = malloc(sizeof(double) * (size_t)D)};
+        vm_search_hooks h = {.trial = restart_trial, .user = &l};
+        vm_search_summary sum;
+        CHECK(vm_search(space, target, &model, &p, &h, &sum, &err) >= 0, "%s", err.message);
+        CHECK(l.jump_at == 3, "restart %d: the jump was at eval %d", r, l.jump_at);
+        if (r) {
+            CHECK(sum.n_restarts >= 1 && l.after_jump,
+                  "restart: %ld restarts; the trial after the jump %s at the best point",
+                  sum.n_restarts, l.after_jump ? "was" : "was not");
+        } else {
+            CHECK(sum.n_restarts == 0, "restart off: %ld restarts", sum.n_restarts);
+        }
+        CHECK(sum.n_evals <= 30 && l.n == sum.n_evals, "restart %d: %ld evaluations, %d logged",
+              r, sum.n_evals, l.n);
+        CHECK(sum.best_objective < 0.5, "restart %d: best %g", r, sum.best_objective);
+        vm_search_summary_free(&sum);
+        free(l.best_x);
+    }
+    vm_target_destroy(target);
+    vm_design_destroy(d);
+    vm_space_work_destroy(sw);
+    vm_space_destroy(space);
+    free(xt);
+    free(K);
+    free(w);
+    vm_mesh_destroy(m);
+}
+
 int main(void)
 {
     vm_mesh *m = NULL;
@@ -1190,6 +1349,7 @@ int main(void)
     test_config();
     test_shipped_files(m);
     test_driver(m);
+    test_restart();
     vm_mesh_destroy(m);
     return vm_test_summary("inverse");
 }

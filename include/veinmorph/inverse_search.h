@@ -109,7 +109,16 @@ typedef struct vm_search_params {
                             free parameters of 4 (x - lo)(hi - x) / (hi - lo)^2 (0 at a bound,
                             1 in the middle): the push toward two levels of the edges
                             space's levels = two continuation. 0 (default) = none */
+    int restart;         /* gradient algorithms: 1 restarts NLopt (fresh asymptotes, fresh
+                            quasi-Newton memory) from the start's best verified point when a
+                            verification lands on another branch (branch_jump) or when
+                            VM_SEARCH_STALL evaluations in a row return the same objective
+                            (an inner loop whose steps have shrunk to nothing), within the
+                            start's max_evals; 0 (default) = one NLopt run per start */
 } vm_search_params;
+
+/* Evaluations in a row with the same objective that count as a stalled gradient run. */
+#define VM_SEARCH_STALL 5
 
 /* LN_SBPLX, 4 starts, 200 evaluations each, no time limit, seed 1, 1 thread, cache 4096,
  * xtol_rel 1e-4, initial step 0.25. */
@@ -160,6 +169,7 @@ typedef struct vm_search_summary {
     long n_cache_hits;
     long n_replayed;
     long n_failed;         /* evaluations whose forward solve failed (objective +inf) */
+    long n_restarts;       /* NLopt restarts (params.restart) */
     double wall;           /* seconds */
     double evals_per_second;  /* forward evaluations per wall second */
     int stopped;           /* 1 when stopped by the hook, the time limit or a trial error */

@@ -23,7 +23,8 @@ static const char *const keys_search[] = {"space",   "family",    "segments",  "
                                           "algorithm", "max_evals", "max_time",  "starts",
                                           "seed",    "cache",     "xtol_rel",  "initial_step",
                                           "warm_every", "continuation", "verify_every",
-                                          "perturbation", "start", "levels", ""};
+                                          "perturbation", "start", "levels", "restart",
+                                          ""};
 static const char *const keys_output[] = {"file", "forward", ""};
 
 typedef struct reader {
@@ -310,6 +311,9 @@ static vm_status entry(reader *r, const char *section, const char *key, const ch
         c->start_from_scene = !strcmp(value, "scene");
     } else if (!strcmp(key, "continuation")) {
         if (!parse_bool(value, &c->continuation))
+            return bad(r, VM_ERR_INVALID, section, key, value, "expected true or false");
+    } else if (!strcmp(key, "restart")) {
+        if (!parse_bool(value, &sp->restart))
             return bad(r, VM_ERR_INVALID, section, key, value, "expected true or false");
     } else {
         double x;

@@ -250,6 +250,7 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
         (st = vm_h5_attr_int(g, "continuation", c->continuation, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "verify_every", c->verify_every, err)) == VM_OK &&
         (st = vm_h5_attr_double(g, "perturbation", c->search.perturbation, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "restart", c->search.restart, err)) == VM_OK &&
         (st = vm_h5_attr_string(g, "start", c->start_from_scene ? "scene" : "uniform", err)) ==
             VM_OK &&
         (st = vm_h5_attr_string(g, "param_names", names, err)) == VM_OK &&

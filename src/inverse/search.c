@@ -274,6 +274,10 @@ typedef struct thread_state {
     double *x_full;               /* dim */
     double best_obj, *best_x;     /* dim */
     int last_verified;            /* the last evaluation followed the full path */
+    int restart_wanted;           /* params.restart: this NLopt run was stopped to restart */
+    int same_count;               /* evaluations in a row with the objective last_obj */
+    double last_obj;
+    long n_restarts;
     vm_eval_result best_res;
     long n_evals, n_forward, n_hits, n_replayed, n_failed;
     double forward_wall;
@@ -513,6 +517,15 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
         }
     }
     ts->eval++;
+    /* params.restart: a branch jump, or a run whose steps have shrunk to nothing. */
+    if (sh->gradient && sh->params->restart && ts->opt) {
+        ts->same_count = res.objective == ts->last_obj ? ts->same_count + 1 : 0;
+        ts->last_obj = res.objective;
+        if (res.branch_jump || ts->same_count + 1 >= VM_SEARCH_STALL) {
+            ts->restart_wanted = 1;
+            nlopt_force_stop(ts->opt);
+        }
+    }
     return isfinite(res.objective) ? res.objective : FAILED_OBJECTIVE;
 }
 
@@ -555,20 +568,45 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
     /* Stochastic algorithms draw from NLopt's generator, which is thread-local in Debian's
      * build: seeding it per start makes the start's path independent of the thread. */
     nlopt_srand(p->seed * 7919UL + (unsigned long)s);
-    nlopt_set_lower_bounds(ts->opt, lo);
-    nlopt_set_upper_bounds(ts->opt, hi);
-    nlopt_set_min_objective(ts->opt, objective, ts);
-    nlopt_set_maxeval(ts->opt, p->max_evals);
-    if (p->xtol_rel > 0)
-        nlopt_set_xtol_rel(ts->opt, p->xtol_rel);
-    if (p->initial_step > 0 && alg != NLOPT_GN_CRS2_LM && alg != NLOPT_GN_ISRES &&
-        alg != NLOPT_GN_DIRECT_L && alg != NLOPT_GN_DIRECT && alg != NLOPT_GN_ESCH &&
-        !sh->gradient)
-        nlopt_set_initial_step(ts->opt, dx);
-    /* The time limit is enforced by the objective through the shared deadline rather than
-     * nlopt_set_maxtime, so that all starts stop together. */
     double f = 0.0;
-    *nlopt_code = (int)nlopt_optimize(ts->opt, xf, &f);
+    ts->same_count = 0;
+    ts->last_obj = NAN;
+    for (;;) {
+        nlopt_set_lower_bounds(ts->opt, lo);
+        nlopt_set_upper_bounds(ts->opt, hi);
+        nlopt_set_min_objective(ts->opt, objective, ts);
+        nlopt_set_maxeval(ts->opt, p->max_evals - ts->eval);
+        if (p->xtol_rel > 0)
+            nlopt_set_xtol_rel(ts->opt, p->xtol_rel);
+        if (p->initial_step > 0 && alg != NLOPT_GN_CRS2_LM && alg != NLOPT_GN_ISRES &&
+            alg != NLOPT_GN_DIRECT_L && alg != NLOPT_GN_DIRECT && alg != NLOPT_GN_ESCH &&
+            !sh->gradient)
+            nlopt_set_initial_step(ts->opt, dx);
+        /* The time limit is enforced by the objective through the shared deadline rather
+         * than nlopt_set_maxtime, so that all starts stop together. */
+        ts->restart_wanted = 0;
+        *nlopt_code = (int)nlopt_optimize(ts->opt, xf, &f);
+        if (!ts->restart_wanted || ts->stopped || sh->abort_all || ts->eval >= p->max_evals ||
+            !isfinite(ts->best_obj))
+            break;
+        /* params.restart: a fresh NLopt run from the best verified point. The continuation
+         * state is kept only when the last evaluation was the full path of that point. */
+        ts->n_restarts++;
+        const int at_best = ts->last_verified &&
+                            memcmp(ts->x_full, ts->best_x, sizeof(double) * (size_t)sh->dim) == 0;
+        if (!at_best && sh->model->reset)
+            sh->model->reset(ts->model_work);
+        for (unsigned j = 0; j < n; j++)
+            xf[j] = ts->best_x[sh->free_index[j]];
+        ts->same_count = 0;
+        ts->last_obj = NAN;
+        nlopt_destroy(ts->opt);
+        ts->opt = nlopt_create(alg, n);
+        if (!ts->opt) {
+            *nlopt_code = NLOPT_OUT_OF_MEMORY;
+            goto done;
+        }
+    }
     /* The algorithm's answer, when its last evaluation was a continuation one, once more on
      * the full path (a reset forgets the continuation state), so it can be the start's best. */
     if (!ts->last_verified && sh->model->reset && !ts->stopped && !sh->abort_all) {
@@ -684,12 +722,13 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
     vm_status thread_status = VM_OK;
     vm_error thread_err;
     vm_error_clear(&thread_err);
-    long n_evals = 0, n_forward = 0, n_hits = 0, n_replayed = 0, n_failed = 0;
+    long n_evals = 0, n_forward = 0, n_hits = 0, n_replayed = 0, n_failed = 0, n_restarts = 0;
     int any_stopped = 0;
     const int T = params->n_threads < S ? params->n_threads : S;
 
 #pragma omp parallel num_threads(T) reduction(+ : n_evals, n_forward, n_hits, n_replayed, \
-                                                  n_failed) reduction(| : any_stopped)
+                                                  n_failed, n_restarts) \
+    reduction(| : any_stopped)
     {
         thread_state ts;
         vm_error e;
@@ -725,6 +764,7 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
         n_hits += ts.n_hits;
         n_replayed += ts.n_replayed;
         n_failed += ts.n_failed;
+        n_restarts += ts.n_restarts;
         thread_free(&ts);
     }
     if (thread_status != VM_OK) {
@@ -739,6 +779,7 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
     summary->n_cache_hits = n_hits;
     summary->n_replayed = n_replayed;
     summary->n_failed = n_failed;
+    summary->n_restarts = n_restarts;
     summary->evals_per_second = summary->wall > 0 ? n_forward / summary->wall : 0;
     summary->stopped = any_stopped || sh.abort_all;
     for (int s = 0; s < S; s++) {
