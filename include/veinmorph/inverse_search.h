@@ -114,7 +114,9 @@ typedef struct vm_search_params {
                             verification lands on another branch (branch_jump) or when
                             VM_SEARCH_STALL evaluations in a row return the same objective
                             (an inner loop whose steps have shrunk to nothing), within the
-                            start's max_evals; 0 (default) = one NLopt run per start */
+                            start's max_evals; a restart from the same best point as the last
+                            one adds noise of perturbation / 10 of the box (else the fresh run
+                            retraces its steps); 0 (default) = one NLopt run per start */
 } vm_search_params;
 
 /* Evaluations in a row with the same objective that count as a stalled gradient run. */

@@ -277,6 +277,7 @@ typedef struct thread_state {
     int restart_wanted;           /* params.restart: this NLopt run was stopped to restart */
     int same_count;               /* evaluations in a row with the objective last_obj */
     double last_obj;
+    double restart_obj;           /* the best objective at the last restart */
     long n_restarts;
     vm_eval_result best_res;
     long n_evals, n_forward, n_hits, n_replayed, n_failed;
@@ -571,6 +572,8 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
     double f = 0.0;
     ts->same_count = 0;
     ts->last_obj = NAN;
+    ts->restart_obj = NAN;
+    int restarts = 0; /* of this start */
     for (;;) {
         nlopt_set_lower_bounds(ts->opt, lo);
         nlopt_set_upper_bounds(ts->opt, hi);
@@ -598,6 +601,22 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
             sh->model->reset(ts->model_work);
         for (unsigned j = 0; j < n; j++)
             xf[j] = ts->best_x[sh->free_index[j]];
+        /* From the same best point as the last restart, a fresh run would retrace the same
+         * steps to the same jump (seen: a 10-evaluation cycle): perturb the point by a tenth
+         * of `perturbation` of the box, from a generator of (seed, start, restart). */
+        /* (per-start counts only: the thread's totals depend on the schedule) */
+        if (++restarts > 1 && ts->best_obj == ts->restart_obj) {
+            uint64_t state = (uint64_t)p->seed * 0x9e3779b97f4a7c15ULL +
+                             (uint64_t)s * 0x100000001b3ULL + (uint64_t)restarts;
+            for (unsigned j = 0; j < n; j++) {
+                const double u = (double)(splitmix(&state) >> 11) * 0x1.0p-53;
+                const double v = xf[j] + 0.1 * p->perturbation * (hi[j] - lo[j]) * (2 * u - 1);
+                xf[j] = v < lo[j] ? lo[j] : v > hi[j] ? hi[j] : v;
+            }
+            if (sh->model->reset)
+                sh->model->reset(ts->model_work);
+        }
+        ts->restart_obj = ts->best_obj;
         ts->same_count = 0;
         ts->last_obj = NAN;
         nlopt_destroy(ts->opt);
