@@ -117,7 +117,7 @@ typedef struct vm_shape_params {
                             eigenvalue is below -1e-9 of the modulus, a step of 0.05 rho0 along
                             it (both signs) and a new solve, keeping the lower energy; up to 3
                             times. 0 (off) by default: on the paper's sweep it changes
-                            uniform_a..c, fork_c, leaf_a and loop_a (their paths pass
+                            uniform_a..c, fork_d, leaf_a and loop_a (their paths pass
                             saddles), docs/inverse.md */
 } vm_shape_params;
 
