@@ -96,6 +96,8 @@ key_def vm_scene_keys[] = {
     SHAPE("max_iter"),
     SHAPE("seed"),
     SHAPE("perturbation"),
+    {"mechanics", "escape", T_BOOL, "false", 0, 0, NULL, OFF(mechanics.params.escape),
+     "after each solve, test stability and leave a saddle along its negative mode"},
     {"mechanics", "fluid_field", T_FIELD, NULL, NONE, NULL, 0,
      "prescribed relative fluid per node (no flow network then)"},
     {"mechanics", "on_failure", T_NAME, "continue", 0, 0, on_failure_names, OFF(mechanics.on_failure),
