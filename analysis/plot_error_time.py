@@ -1,66 +1,119 @@
 #!/usr/bin/env python3
-"""Error against run time of inverse-design searches, from the trial log that
+"""Error against run time of inverse-design searches, from the trial logs that
 `bench_gradient --recovery --csv FILE` writes (one row per trial: target, space, algorithm,
-start, eval, elapsed, objective, verified).
+start, eval, elapsed, objective, verified, and origin, the start 0 of an edges search; logs
+written before the origin column existed read as origin "uniform").
 
-For every target one panel: for each search (space and algorithm) the best objective so far
-against wall time, counting only verified trials (K from the full path, as `veinmorph run`
-gives it) as the line, and every trial as faint dots.
+For every target one panel: for each search (space, algorithm and origin) the best objective
+so far against wall time, counting only verified trials (K from the full path, as
+`veinmorph run` gives it) as the line, and every trial as faint dots. With --table, a
+Markdown table of the best verified objective by given wall times is printed as well.
 
-usage: plot_error_time.py TRIALS.csv [-o OUT.png] [--dpi N]
+usage: plot_error_time.py TRIALS.csv [MORE.csv ...] [-o OUT.png] [--dpi N]
+                          [--table] [--at 15,30,60,120]
 """
 import argparse
 import csv
+import math
 import sys
 
 import numpy as np
 
 
+def read_rows(paths):
+    need = {"target", "space", "algorithm", "elapsed", "objective", "verified"}
+    rows = []
+    for path in paths:
+        try:
+            with open(path, newline="") as f:
+                # A log still being written may end in a partial row: keep complete rows only.
+                part = [r for r in csv.DictReader(f) if None not in r.values()]
+        except OSError as e:
+            sys.exit(f"plot_error_time.py: {path}: {e.strerror}")
+        if not part or not need <= set(part[0]):
+            sys.exit(f"plot_error_time.py: {path}: not a bench_gradient trial log (columns "
+                     f"{', '.join(sorted(need))})")
+        for r in part:
+            r.setdefault("origin", "uniform")
+        rows += part
+    return rows
+
+
+def search_name(key):
+    space, alg, origin = key
+    if space == "edges":
+        return f"{space} {alg} from {origin}"
+    return f"{space} {alg}"
+
+
+def best_verified(rows):
+    """Times (sorted), every trial's objective, and the best verified objective so far."""
+    t = np.array([float(r["elapsed"]) for r in rows])
+    y = np.array([float(r["objective"]) for r in rows])
+    v = np.array([int(r["verified"]) for r in rows]) == 1
+    order = np.argsort(t, kind="stable")
+    t, y, v = t[order], y[order], v[order]
+    y = np.where(np.isfinite(y) & (y < 1e5), y, np.nan)
+    best = np.fmin.accumulate(np.where(v, np.nan_to_num(y, nan=np.inf), np.inf))
+    return t, y, best
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("csv", help="trial log of bench_gradient --recovery --csv")
+    ap.add_argument("csv", nargs="+", help="trial logs of bench_gradient --recovery --csv")
     ap.add_argument("-o", "--output", default="error_time.png", help="figure file (PNG)")
     ap.add_argument("--dpi", type=int, default=120)
+    ap.add_argument("--table", action="store_true",
+                    help="print the best verified objective by the --at wall times")
+    ap.add_argument("--at", default="15,30,60,120", help="wall times of the table (s)")
     a = ap.parse_args(argv)
     try:
-        with open(a.csv, newline="") as f:
-            # A log still being written may end in a partial row: keep complete rows only.
-            rows = [r for r in csv.DictReader(f) if None not in r.values()]
-    except OSError as e:
-        sys.exit(f"plot_error_time.py: {a.csv}: {e.strerror}")
-    need = {"target", "space", "algorithm", "elapsed", "objective", "verified"}
-    if not rows or not need <= set(rows[0]):
-        sys.exit(f"plot_error_time.py: {a.csv}: not a bench_gradient trial log (columns "
-                 f"{', '.join(sorted(need))})")
+        at = [float(s) for s in a.at.split(",")]
+    except ValueError:
+        sys.exit(f"plot_error_time.py: --at {a.at}: not a list of seconds")
+    rows = read_rows(a.csv)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     targets = list(dict.fromkeys(r["target"] for r in rows))
-    fig, axes = plt.subplots(1, len(targets), figsize=(6.2 * len(targets), 4.6), squeeze=False)
-    for ax, tgt in zip(axes[0], targets):
+    ncol = min(len(targets), 2)
+    nrow = math.ceil(len(targets) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(6.2 * ncol, 4.6 * nrow), squeeze=False)
+    table = []
+    for ax, tgt in zip(axes.flat, targets):
         sel = [r for r in rows if r["target"] == tgt]
-        for key in dict.fromkeys((r["space"], r["algorithm"]) for r in sel):
-            rr = [r for r in sel if (r["space"], r["algorithm"]) == key]
-            t = np.array([float(r["elapsed"]) for r in rr])
-            y = np.array([float(r["objective"]) for r in rr])
-            v = np.array([int(r["verified"]) for r in rr]) == 1
-            order = np.argsort(t)
-            t, y, v = t[order], y[order], v[order]
-            y = np.where(np.isfinite(y) & (y < 1e5), y, np.nan)
-            best = np.fmin.accumulate(np.where(v, np.nan_to_num(y, nan=np.inf), np.inf))
+        for key in dict.fromkeys((r["space"], r["algorithm"], r["origin"]) for r in sel):
+            rr = [r for r in sel if (r["space"], r["algorithm"], r["origin"]) == key]
+            t, y, best = best_verified(rr)
             line, = ax.step(t, np.where(np.isfinite(best), best, np.nan), where="post",
-                            label=f"{key[0]} {key[1]}")
+                            label=search_name(key))
             ax.plot(t, y, ".", ms=2, alpha=0.3, color=line.get_color())
+            cells = []
+            for s in at:
+                k = np.searchsorted(t, s, side="right")
+                cells.append(best[k - 1] if k > 0 else np.inf)
+            table.append((tgt, search_name(key), cells, best[-1] if len(best) else np.inf,
+                          t[-1] if len(t) else 0.0, len(rr)))
         ax.axhline(0.05, color="0.5", lw=0.8, ls="--")
         ax.set_yscale("log")
         ax.set_xlabel("wall time (s)")
         ax.set_ylabel("objective (relative L2 error of K)")
         ax.set_title(tgt)
         ax.legend(fontsize=8)
+    for ax in list(axes.flat)[len(targets):]:
+        ax.set_visible(False)
     fig.tight_layout()
     fig.savefig(a.output, dpi=a.dpi)
     print("wrote", a.output)
+    if a.table:
+        fmt = lambda x: f"{x:.3f}" if np.isfinite(x) else "-"
+        print("| target | search | " + " | ".join(f"by {s:g} s" for s in at)
+              + " | end (s) | trials |")
+        print("|---|---|" + "---|" * len(at) + "---|---|")
+        for tgt, name, cells, last, tend, n in table:
+            print(f"| {tgt} | {name} | " + " | ".join(fmt(c) for c in cells)
+                  + f" | {fmt(last)} ({tend:.0f}) | {n} |")
 
 
 if __name__ == "__main__":

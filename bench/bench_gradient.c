@@ -6,21 +6,34 @@
  *   --recovery    the search from the uniform network (start 0) with each gradient algorithm
  *                 and continuation, --seconds S each (default 120 s), and the full-path error
  *                 of the best layout found; --masks adds the fork family and 4 segments with
- *                 GN_CRS2_LM (2 T starts on --threads T, default 2); --fork-b adds fork_b's
- *                 K at t = 10 as a second target; --csv FILE logs every trial (elapsed,
- *                 objective, verified) for analysis/plot_error_time.py;
- *   --reach       the best error a short search reaches for the presets (bowl, saddle,
- *                 alternating) at five amplitudes 1e-4 .. 1e-2, at t = 10 and 25
- *                 (--seconds S per row, default 60; --reach-t10: t = 10 only);
- *   --from-fork-c the edges searches start at fork_c's layout instead of the uniform one.
- * usage: bench_gradient [--timing] [--recovery] [--reach] [--seconds S] [--threads T]
- *                       [--algorithms A,B,...] [--mesh M H]  (no mode: --timing) */
+ *                 GN_CRS2_LM (2 T starts on --threads T, default 2); --targets LIST picks the
+ *                 targets (diagonal, fork_b, bowl, saddle; default diagonal; --fork-b adds
+ *                 fork_b), the presets at t = 10 with --amplitude A (default 1e-3);
+ *                 --csv FILE logs every trial (elapsed, objective, verified, origin) for
+ *                 analysis/plot_error_time.py;
+ *   --library     the lettered hierarchies of --designs DIR (default designs) and the uniform
+ *                 network, as corners of the edges space's box, run to t = 10 and 25: mean,
+ *                 RMS and largest |K|, the spread of w, and the preset amplitude each fits
+ *                 best; and the bound on a constant |K| that growth can give (w in [0, 1]);
+ *   --reach       the best error for the presets (bowl, saddle, alternating) at five
+ *                 amplitudes 1e-4 .. 1e-2, at t = 10 and 25: the best letter of the library
+ *                 (full paths), then an edges search from it (--seconds S per t = 10 row,
+ *                 default 60, --seconds-t25 S per t = 25 row, default S; --reach-t10: t = 10
+ *                 only); implies --library and --start best-letter unless --start is given;
+ *   --start X     start 0 of the edges searches: uniform (default), fork_c (fork_c's layout,
+ *                 a sheet that buckles; --from-fork-c is the same) or best-letter (the
+ *                 library's layout closest to the target); --starts N edges starts (default 1;
+ *                 start s > 0 adds noise of 0.1 of the box to start 0), on --threads T.
+ * usage: bench_gradient [--timing] [--recovery] [--library] [--reach] [--seconds S]
+ *                       [--threads T] [--algorithms A,B,...] [--mesh M H] ... (--help lists
+ *                       every option; no mode: --timing) */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "veinmorph/design.h"
+#include "veinmorph/scene.h"
 #include "veinmorph/inverse_forward.h"
 #include "model/clock.h"
 
@@ -91,10 +104,11 @@ static vm_space *edges_space(const vm_mesh *m)
     return space;
 }
 
-/* The full-path objective of layout x (what `veinmorph run` of the written design gives). */
+/* The full-path objective of layout x (what `veinmorph run` of the written design gives);
+ * *selfx (may be NULL) receives the edge-triangle crossings of its shapes (-1: unknown). */
 static double verified_objective(const vm_mesh *m, const vm_space *space,
                                  const vm_forward_config *fc, const vm_target *t,
-                                 const double *x)
+                                 const double *x, int *selfx)
 {
     vm_forward_config full = *fc;
     full.continuation = 0;
@@ -103,21 +117,282 @@ static double verified_objective(const vm_mesh *m, const vm_space *space,
     vm_design *d = NULL;
     void *work = NULL;
     vm_error err;
-    double *K = malloc(sizeof(double) * (size_t)m->n_nodes);
-    double *w = malloc(sizeof(double) * (size_t)m->n_nodes);
-    vm_forward_out fo = {.K = K, .w = w};
+    const size_t NT = (size_t)m->n_nodes * (size_t)t->n_times;
+    double *K = malloc(sizeof(double) * NT);
+    double *w = malloc(sizeof(double) * NT);
+    vm_forward_out fo = {.K = K, .w = w, .self_intersections = -1};
     vm_eval_result res = {.objective = NAN};
     if (vm_space_work_create(space, &sw, &err) == VM_OK &&
         vm_space_design(space, sw, x, &d, &err) == VM_OK &&
         model.create(model.config, m, t, &work, &err) == VM_OK &&
         model.eval(work, d, &fo, &err) == VM_OK)
         vm_objective_from_fields(t, K, w, &res);
+    if (selfx)
+        *selfx = fo.self_intersections;
     model.destroy(work);
     vm_design_destroy(d);
     vm_space_work_destroy(sw);
     free(K);
     free(w);
     return res.objective;
+}
+
+/* ---------- the library: lettered layouts as corners of the edges space's box ---------- */
+
+enum { N_LETTERS = 13, LIB_T = 2 };
+static const char *const letter_names[N_LETTERS] = {
+    "fork_a", "fork_b", "fork_c", "fork_d", "fork_e", "leaf_a", "leaf_b",
+    "leaf_c", "leaf_d", "loop_a", "loop_b", "loop_c", "loop_d"};
+static const double lib_times[LIB_T] = {10, 25};
+
+typedef struct lib_entry {
+    char name[16];
+    double *x;        /* E: the edges-space point (hi on the major edges, lo elsewhere; 0 for
+                         the uniform network), so a search can start from it */
+    double *K, *w;    /* LIB_T x N, from the full path, at lib_times */
+    int selfx;        /* edge-triangle crossings at those times (-1: unknown) */
+    int converged;
+} lib_entry;
+static lib_entry lib[N_LETTERS + 1];
+static int n_lib;
+static double lib_wall;
+
+/* Runs the uniform network and every letter of `dir` (designs/NAME.ini) to t = 25 once. The
+ * letters are two-level layouts at R0 = 0.2, ratio 1000: the box corner of their mask is
+ * exactly their design (docs/inverse.md), so K here is what `veinmorph run` of the letter
+ * gives at these times. */
+static void build_library(const vm_mesh *m, const vm_forward_config *fc, const char *dir)
+{
+    if (n_lib)
+        return;
+    const int N = m->n_nodes, E = m->n_edges;
+    vm_space *space = edges_space(m);
+    vm_space_work *sw = NULL;
+    vm_error err;
+    if (vm_space_work_create(space, &sw, &err) != VM_OK)
+        die("space work", &err);
+    double lo, hi;
+    vm_space_param_bounds(space, 0, &lo, &hi);
+    double *ones = malloc(sizeof(double) * (size_t)N * LIB_T);
+    for (int v = 0; v < N * LIB_T; v++)
+        ones[v] = 1;
+    vm_target *probe = NULL;
+    if (vm_target_create(m, LIB_T, lib_times, NULL, ones, &probe, &err) != VM_OK)
+        die("library target", &err);
+    free(ones);
+    vm_forward_config full = *fc;
+    full.continuation = 0;
+    const vm_forward_model model = vm_forward_real(&full);
+    void *work = NULL;
+    if (model.create(model.config, m, probe, &work, &err) != VM_OK)
+        die("library model", &err);
+    const double t0 = vm_clock_seconds();
+    for (int k = -1; k < N_LETTERS; k++) {
+        lib_entry *le = &lib[n_lib];
+        le->x = calloc((size_t)E, sizeof(double));
+        if (k >= 0) {
+            char path[4096];
+            snprintf(path, sizeof path, "%s/%s.ini", dir, letter_names[k]);
+            vm_scene *sc = NULL;
+            vm_design *ld = NULL;
+            if (vm_scene_load(path, NULL, 0, &sc, &err) != VM_OK ||
+                vm_design_build(m, &sc->design, &ld, &err) != VM_OK) {
+                fprintf(stderr, "bench_gradient: library: %s skipped: %s\n", letter_names[k],
+                        err.message);
+                vm_scene_destroy(sc);
+                free(le->x);
+                continue;
+            }
+            for (int e = 0; e < E; e++)
+                le->x[e] = ld->major[e] ? hi : lo;
+            vm_design_destroy(ld);
+            vm_scene_destroy(sc);
+        }
+        snprintf(le->name, sizeof le->name, "%s", k < 0 ? "uniform" : letter_names[k]);
+        le->K = malloc(sizeof(double) * (size_t)N * LIB_T);
+        le->w = malloc(sizeof(double) * (size_t)N * LIB_T);
+        vm_design *d = NULL;
+        vm_forward_out fo = {.K = le->K, .w = le->w, .self_intersections = -1};
+        model.reset(work);
+        if (vm_space_design(space, sw, le->x, &d, &err) != VM_OK ||
+            model.eval(work, d, &fo, &err) != VM_OK)
+            die(le->name, &err);
+        vm_design_destroy(d);
+        le->selfx = fo.self_intersections;
+        le->converged = fo.converged;
+        n_lib++;
+    }
+    lib_wall = vm_clock_seconds() - t0;
+    model.destroy(work);
+    vm_target_destroy(probe);
+    vm_space_work_destroy(sw);
+    vm_space_destroy(space);
+}
+
+static int lib_time_index(double t)
+{
+    for (int j = 0; j < LIB_T; j++)
+        if (fabs(t - lib_times[j]) < 1e-9)
+            return j;
+    return -1;
+}
+
+/* The library entry with the least relative error against single-time target t (-1 when the
+ * target time is not a library time); *error receives it. */
+static int lib_best(const vm_target *t, double *error)
+{
+    const int j = lib_time_index(t->times[0]);
+    int best = -1;
+    *error = INFINITY;
+    for (int i = 0; j >= 0 && i < n_lib; i++) {
+        const double e = vm_target_relative_error(t, 0, lib[i].K + (size_t)j * t->n_nodes);
+        if (e < *error) {
+            *error = e;
+            best = i;
+        }
+    }
+    return best;
+}
+
+/* The amplitude A > 0 at which A phi fits K best in the relative L2 error over the interior,
+ * A = |K|^2 / <K, phi>, and that error sqrt(1 - <K, phi>^2 / (|K|^2 |phi|^2)); A = NaN when
+ * K leans the other way (<K, phi> <= 0: no positive amplitude beats the flat sheet's 1). */
+static void best_fit(const vm_target *shape, const double *K, double *A, double *e)
+{
+    double a = 0, k = 0, b = 0;
+    for (int v = 0; v < shape->n_nodes; v++)
+        if (shape->interior[v]) {
+            a += K[v] * shape->K[v];
+            k += K[v] * K[v];
+            b += shape->K[v] * shape->K[v];
+        }
+    if (!(a > 0)) {
+        *A = NAN;
+        *e = 1;
+        return;
+    }
+    *A = k / a;
+    *e = sqrt(fmax(0.0, 1.0 - a * a / (k * b)));
+}
+
+/* J0 by its power series (|x| <= 8 here: 40 terms are ample). */
+static double bessel_j0(double x)
+{
+    double term = 1, sum = 1;
+    for (int k = 1; k < 40; k++) {
+        term *= -(x * x / 4) / ((double)k * k);
+        sum += term;
+    }
+    return sum;
+}
+
+/* The library table and the growth bound (see docs/inverse.md, "What is reachable"). */
+static void print_library(const vm_mesh *m, const vm_forward_config *fc)
+{
+    const int N = m->n_nodes;
+    vm_error err;
+    vm_target *phi[LIB_T][3];
+    const vm_target_preset presets[3] = {VM_PRESET_BOWL, VM_PRESET_SADDLE,
+                                         VM_PRESET_ALTERNATING};
+    for (int j = 0; j < LIB_T; j++)
+        for (int p = 0; p < 3; p++)
+            if (vm_target_from_preset(m, presets[p], 1.0, 1.5, 1, &lib_times[j], NULL,
+                                      &phi[j][p], &err) != VM_OK)
+                die("preset", &err);
+    const unsigned char *in = phi[0][0]->interior;
+    printf("\nLibrary: the uniform network and the 13 letters as box corners of the edges space "
+           "(%dx%d), full paths to t = 25 (%.1f s for all, one thread)\n",
+           m->midline, m->half_rows, lib_wall);
+    printf("| layout | t | mean K | RMS K | max abs K | w min .. max | bowl: best A (error) | "
+           "saddle: best A (error) | alternating: best A (error) | self-intersections |\n"
+           "|---|---|---|---|---|---|---|---|---|---|\n");
+    double wspread[LIB_T] = {0, 0}, rms_max[LIB_T] = {0, 0};
+    for (int i = 0; i < n_lib; i++)
+        for (int j = 0; j < LIB_T; j++) {
+            const double *K = lib[i].K + (size_t)j * N, *w = lib[i].w + (size_t)j * N;
+            double s = 0, s2 = 0, mx = 0, wlo = INFINITY, whi = -INFINITY;
+            int n = 0;
+            for (int v = 0; v < N; v++)
+                if (in[v]) {
+                    s += K[v];
+                    s2 += K[v] * K[v];
+                    mx = fmax(mx, fabs(K[v]));
+                    wlo = fmin(wlo, w[v]);
+                    whi = fmax(whi, w[v]);
+                    n++;
+                }
+            wspread[j] = fmax(wspread[j], whi - wlo);
+            rms_max[j] = fmax(rms_max[j], sqrt(s2 / n));
+            printf("| %-7s | %2g | %+.2e | %.2e | %.2e | %.3f .. %.3f |", lib[i].name,
+                   lib_times[j], s / n, sqrt(s2 / n), mx, wlo, whi);
+            for (int p = 0; p < 3; p++) {
+                double A, e;
+                best_fit(phi[j][p], K, &A, &e);
+                if (isnan(A))
+                    printf(" - |");
+                else
+                    printf(" %.2e (%.3f) |", A, e);
+            }
+            printf(" %d%s |\n", lib[i].selfx, lib[i].converged ? "" : " (not converged)");
+        }
+    /* The bound. Growth is isotropic: an edge's rest length is rho0 (1 + (m/rho0)(w_j+w_k)/2),
+     * the discrete form of the conformal metric rho0^2 exp(2u) |dx|^2 with
+     * exp(u) = 1 + (m/rho0) w, so u lies in [0, ln(1 + m/rho0)]. Its curvature is
+     * K = -exp(-2u) Laplacian(u) / rho0^2. For K >= A > 0 everywhere (a bowl; a saddle the
+     * same with the signs turned), u + A rho0^2 |x - x0|^2 / 4 is superharmonic, so on a disk
+     * of radius R about x0, u(x0) - mean over its circle >= A rho0^2 R^2 / 4: the spread of u
+     * bounds A <= 4 ln(1 + m/rho0) / (rho0^2 R^2) with R the largest disk inside the sheet.
+     * For the alternating field A cos(k (x - x_min)) the same mean-value identity (linear
+     * in u) gives u(x0) - mean = A rho0^2 (1 - J0(k R)) / k^2 at a crest or trough x0. */
+    double R = 0;
+    for (int v = 0; v < N; v++) {
+        if (!in[v])
+            continue;
+        double dmin = INFINITY;
+        for (int b = 0; b < N; b++)
+            if (m->boundary[b])
+                dmin = fmin(dmin, hypot(m->xy[2 * v] - m->xy[2 * b],
+                                        m->xy[2 * v + 1] - m->xy[2 * b + 1]));
+        R = fmax(R, dmin);
+    }
+    const double rho0 = fc->shape.rho0, gm = fc->shape.m;
+    const double u_max = log1p(gm / rho0);
+    double xmin = INFINITY, xmax = -INFINITY;
+    for (int v = 0; v < N; v++) {
+        xmin = fmin(xmin, m->xy[2 * v]);
+        xmax = fmax(xmax, m->xy[2 * v]);
+    }
+    const double kw = 2 * 3.14159265358979323846 * 1.5 / (xmax - xmin);
+    double alt_gain = 0; /* the largest (1 - J0(k R0)) / k^2 over crest/trough nodes */
+    for (int v = 0; v < N; v++) {
+        if (!in[v] || fabs(fabs(cos(kw * (m->xy[2 * v] - xmin))) - 1) > 0.02)
+            continue;
+        double dmin = INFINITY;
+        for (int b = 0; b < N; b++)
+            if (m->boundary[b])
+                dmin = fmin(dmin, hypot(m->xy[2 * v] - m->xy[2 * b],
+                                        m->xy[2 * v + 1] - m->xy[2 * b + 1]));
+        /* (1 - J0) grows with R up to J0's first minimum (k R = 3.83) */
+        const double kr = fmin(kw * dmin, 3.8317);
+        alt_gain = fmax(alt_gain, (1 - bessel_j0(kr)) / (kw * kw));
+    }
+    printf("\nGrowth bound (rho0 = %g, m = %g, w in [0, 1]: u = ln(1 + m w / rho0) spreads by at "
+           "most %.3f; largest disk inside the sheet R = %.2f):\n",
+           rho0, gm, u_max, R);
+    printf("  bowl or saddle, |K| constant: A <= 4 u_max / (rho0^2 R^2) = %.2e\n",
+           4 * u_max / (rho0 * rho0 * R * R));
+    printf("  alternating (1.5 periods), linearised: A <= u_max k^2 / (rho0^2 (1 - J0(k R0))) = "
+           "%.2e\n", u_max / (rho0 * rho0 * alt_gain));
+    for (int j = 0; j < LIB_T; j++) {
+        const double u_t = log1p(gm * wspread[j] / rho0);
+        printf("  with the largest w spread the library reaches at t = %g (%.3f): bowl/saddle "
+               "%.2e, alternating %.2e; largest RMS K there %.2e\n",
+               lib_times[j], wspread[j], 4 * u_t / (rho0 * rho0 * R * R),
+               u_t / (rho0 * rho0 * alt_gain), rms_max[j]);
+    }
+    for (int j = 0; j < LIB_T; j++)
+        for (int p = 0; p < 3; p++)
+            vm_target_destroy(phi[j][p]);
 }
 
 static void timing(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
@@ -209,19 +484,20 @@ typedef struct progress {
     long n, first_hit_n;
     long verified, jumps;
     FILE *csv;            /* one row per trial, or NULL */
-    const char *label, *space, *alg;
+    const char *label, *space, *alg, *origin;
 } progress;
 
 static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
 {
     (void)err;
-    progress *p = user;
+    progress *p = user; /* the search calls this hook serialised */
     p->n++;
     p->verified += tr->res->verified;
     p->jumps += tr->res->branch_jump;
     if (p->csv)
-        fprintf(p->csv, "%s,%s,%s,%d,%d,%.4f,%.10g,%d\n", p->label, p->space, p->alg, tr->start,
-                tr->eval, tr->elapsed, tr->res->objective, tr->res->verified);
+        fprintf(p->csv, "%s,%s,%s,%d,%d,%.4f,%.10g,%d,%s\n", p->label, p->space, p->alg,
+                tr->start, tr->eval, tr->elapsed, tr->res->objective, tr->res->verified,
+                p->origin);
     if (p->first_hit_t < 0 && tr->res->verified && tr->res->objective <= 0.05) {
         p->first_hit_t = tr->elapsed;
         p->first_hit_n = p->n;
@@ -229,16 +505,23 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
     return VM_OK;
 }
 
-/* One search from the uniform network; prints a table row. */
 static FILE *csv_out;
-static const double *start_x; /* edges rows: the first start (NULL: the uniform network) */
+static int edge_starts = 1; /* --starts: starts of an edges search */
 
-/* One search; prints a table row. kind: the edges space (continuation on, start 0 the
- * uniform network) or a mask space (fork family or 4 segments, full paths, uniform random
- * starts, verified by construction). */
-static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
-                       const char *label, const char *alg, double seconds, int threads,
-                       int starts, vm_space_kind kind)
+typedef struct row_result {
+    double best, full_path, wall, first_hit_t;
+    long n_evals, n_verified, n_jumps, n_failed, first_hit_n;
+    int selfx;
+} row_result;
+
+/* One search. kind: the edges space (continuation on, verify_every 10, start 0 at x0 or the
+ * uniform network when x0 is NULL, starts s > 0 perturbed from it, edge_starts of them) or a
+ * mask space (fork family or 4 segments, full paths, uniform random starts, verified by
+ * construction). origin names start 0 in the trial log. */
+static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
+                             const char *label, const char *alg, double seconds, int threads,
+                             int starts, vm_space_kind kind, const double *x0,
+                             const char *origin)
 {
     vm_space *space = NULL;
     vm_forward_config cc = *fc;
@@ -258,44 +541,137 @@ static void search_row(const vm_mesh *m, const vm_forward_config *fc, const vm_t
     vm_search_params p;
     vm_search_params_default(&p);
     snprintf(p.algorithm, sizeof p.algorithm, "%s", alg);
-    p.n_starts = starts;
+    p.n_starts = kind == VM_SPACE_EDGES ? edge_starts : starts;
     p.max_evals = 100000;
     p.max_time = seconds;
     p.n_threads = threads;
     p.xtol_rel = 0;
     if (kind == VM_SPACE_EDGES)
-        p.start_x = start_x;
+        p.start_x = x0;
     progress pr = {.first_hit_t = -1,
                    .csv = csv_out,
                    .label = label,
                    .space = vm_space_kind_name(kind),
-                   .alg = alg};
+                   .alg = alg,
+                   .origin = kind == VM_SPACE_EDGES ? origin : "random"};
     vm_search_hooks h = {.trial = on_trial, .user = &pr};
     vm_search_summary s;
     vm_error err;
     const vm_status st = vm_search(space, t, &model, &p, &h, &s, &err);
     if (st < 0)
         die(alg, &err);
-    const double ver = kind == VM_SPACE_EDGES ? verified_objective(m, space, fc, t, s.best_x)
-                                              : s.best_objective;
-    char first[48] = "never";
-    if (pr.first_hit_t >= 0)
-        snprintf(first, sizeof first, "%.1f s (%ld evals)", pr.first_hit_t, pr.first_hit_n);
-    printf("| %-22s | %-8s | %-10s | %8.4f | %8.4f | %5ld (%ld full path, %ld branch jumps, "
-           "%ld failed) | %6.1f s | %s |\n",
-           label, vm_space_kind_name(kind), alg, s.best_objective, ver, s.n_evals, pr.verified,
-           pr.jumps, s.n_failed, s.wall, first);
-    fflush(stdout);
+    row_result r = {.best = s.best_objective,
+                    .wall = s.wall,
+                    .first_hit_t = pr.first_hit_t,
+                    .first_hit_n = pr.first_hit_n,
+                    .n_evals = s.n_evals,
+                    .n_verified = pr.verified,
+                    .n_jumps = pr.jumps,
+                    .n_failed = s.n_failed,
+                    .selfx = -1};
+    r.full_path = verified_objective(m, space, fc, t, s.best_x, &r.selfx);
+    if (csv_out)
+        fflush(csv_out);
     vm_search_summary_free(&s);
     vm_space_destroy(space);
+    return r;
+}
+
+static void print_row(const char *label, vm_space_kind kind, const char *alg, const char *origin,
+                      const row_result *r)
+{
+    char first[48] = "never";
+    if (r->first_hit_t >= 0)
+        snprintf(first, sizeof first, "%.1f s (%ld evals)", r->first_hit_t, r->first_hit_n);
+    printf("| %-22s | %-8s | %-10s | %-16s | %8.4f | %8.4f | %d | %5ld (%ld full path, %ld "
+           "branch jumps, %ld failed) | %6.1f s | %s |\n",
+           label, vm_space_kind_name(kind), alg, kind == VM_SPACE_EDGES ? origin : "random",
+           r->best, r->full_path, r->selfx, r->n_evals, r->n_verified, r->n_jumps, r->n_failed,
+           r->wall, first);
+    fflush(stdout);
+}
+
+static const char *const table_head =
+    "| target | space | algorithm | start 0 | best | full path | self-intersections | "
+    "evaluations | wall | first verified <= 5 % |\n|---|---|---|---|---|---|---|---|---|---|\n";
+
+/* start 0 of an edges search on target t: the uniform network, fork_c or the library's best
+ * layout for t. Fills name (what the log calls it). */
+static const char *start_kind = "uniform";
+static const double *x_fork_c;
+static const double *edges_start(const vm_target *t, char *name, size_t size)
+{
+    if (!strcmp(start_kind, "fork_c")) {
+        snprintf(name, size, "fork_c");
+        return x_fork_c;
+    }
+    if (!strcmp(start_kind, "best-letter")) {
+        double e;
+        const int i = lib_best(t, &e);
+        if (i < 0) {
+            fprintf(stderr, "bench_gradient: --start best-letter needs a target at t = 10 "
+                            "or 25\n");
+            exit(2);
+        }
+        snprintf(name, size, "%s", lib[i].name);
+        return lib[i].x;
+    }
+    snprintf(name, size, "uniform");
+    return NULL;
+}
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: bench_gradient [MODE ...] [OPTION ...]   (no mode: --timing)\n"
+            "modes:\n"
+            "  --timing            cost of a full-path, a continuation and a gradient evaluation\n"
+            "  --recovery          edges searches (each of --algorithms) on --targets\n"
+            "  --library           the letters and the uniform network at t = 10, 25; the "
+            "growth bound\n"
+            "  --reach             the presets at 5 amplitudes, t = 10 and 25 (with --library)\n"
+            "options:\n"
+            "  --seconds S         per search (default 120 for --recovery, 60 for --reach)\n"
+            "  --seconds-t25 S     per --reach row at t = 25 (default: --seconds)\n"
+            "  --reach-t10         --reach at t = 10 only\n"
+            "  --threads T         threads of a search (default 2)\n"
+            "  --algorithms A,B    gradient algorithms of --recovery (default "
+            "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP)\n"
+            "  --masks             --recovery also runs the fork family and 4 segments "
+            "(GN_CRS2_LM, 2 T starts)\n"
+            "  --targets LIST      --recovery targets: diagonal,fork_b,bowl,saddle (default "
+            "diagonal)\n"
+            "  --fork-b            adds fork_b to --targets\n"
+            "  --amplitude A       of the bowl and saddle targets of --recovery (default 1e-3)\n"
+            "  --start X           start 0 of an edges search: uniform, fork_c, best-letter "
+            "(default uniform; best-letter for --reach)\n"
+            "  --from-fork-c       --start fork_c\n"
+            "  --starts N          starts of an edges search (default 1; s > 0 perturbed)\n"
+            "  --designs DIR       the letters' design files (default designs)\n"
+            "  --mesh M H          mesh (default 37 16)\n"
+            "  --csv FILE          every trial of --recovery / --reach for "
+            "analysis/plot_error_time.py\n"
+            "  --help              this list\n");
+}
+
+/* A preset target at one time. */
+static vm_target *preset_target(const vm_mesh *m, vm_target_preset pr, double amp, double t)
+{
+    vm_target *pt = NULL;
+    vm_error err;
+    if (vm_target_from_preset(m, pr, amp, 1.5, 1, &t, NULL, &pt, &err) != VM_OK)
+        die("preset", &err);
+    return pt;
 }
 
 int main(int argc, char **argv)
 {
-    int do_timing = 0, do_recovery = 0, do_reach = 0, threads = 2, midline = 37, half = 16;
-    int with_masks = 0, two_targets = 0, reach_times = 2, from_fork_c = 0;
-    double seconds = -1;
-    const char *algs = "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP";
+    int do_timing = 0, do_recovery = 0, do_reach = 0, do_library = 0, threads = 2;
+    int midline = 37, half = 16, with_masks = 0, two_targets = 0, reach_times = 2;
+    double seconds = -1, seconds25 = -1, amplitude = 1e-3;
+    const char *algs = "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP", *targets_arg = NULL;
+    const char *designs = "designs";
+    int start_given = 0;
     for (int a = 1; a < argc; a++) {
         if (!strcmp(argv[a], "--timing"))
             do_timing = 1;
@@ -303,8 +679,12 @@ int main(int argc, char **argv)
             do_recovery = 1;
         else if (!strcmp(argv[a], "--reach"))
             do_reach = 1;
+        else if (!strcmp(argv[a], "--library"))
+            do_library = 1;
         else if (!strcmp(argv[a], "--seconds") && a + 1 < argc)
             seconds = atof(argv[++a]);
+        else if (!strcmp(argv[a], "--seconds-t25") && a + 1 < argc)
+            seconds25 = atof(argv[++a]);
         else if (!strcmp(argv[a], "--threads") && a + 1 < argc)
             threads = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--algorithms") && a + 1 < argc)
@@ -313,33 +693,76 @@ int main(int argc, char **argv)
             with_masks = 1;
         else if (!strcmp(argv[a], "--fork-b"))
             two_targets = 1;
+        else if (!strcmp(argv[a], "--targets") && a + 1 < argc)
+            targets_arg = argv[++a];
+        else if (!strcmp(argv[a], "--amplitude") && a + 1 < argc)
+            amplitude = atof(argv[++a]);
         else if (!strcmp(argv[a], "--reach-t10"))
             reach_times = 1;
-        else if (!strcmp(argv[a], "--from-fork-c"))
-            from_fork_c = 1;
+        else if (!strcmp(argv[a], "--from-fork-c")) {
+            start_kind = "fork_c";
+            start_given = 1;
+        } else if (!strcmp(argv[a], "--start") && a + 1 < argc) {
+            start_kind = argv[++a];
+            start_given = 1;
+        } else if (!strcmp(argv[a], "--starts") && a + 1 < argc)
+            edge_starts = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--designs") && a + 1 < argc)
+            designs = argv[++a];
         else if (!strcmp(argv[a], "--csv") && a + 1 < argc) {
             csv_out = fopen(argv[++a], "w");
             if (!csv_out) {
                 fprintf(stderr, "bench_gradient: cannot write %s\n", argv[a]);
                 return 1;
             }
-            fprintf(csv_out, "target,space,algorithm,start,eval,elapsed,objective,verified\n");
-        }
-        else if (!strcmp(argv[a], "--mesh") && a + 2 < argc) {
+            fprintf(csv_out,
+                    "target,space,algorithm,start,eval,elapsed,objective,verified,origin\n");
+        } else if (!strcmp(argv[a], "--mesh") && a + 2 < argc) {
             midline = atoi(argv[++a]);
             half = atoi(argv[++a]);
+        } else if (!strcmp(argv[a], "--help") || !strcmp(argv[a], "-h")) {
+            usage(stdout);
+            return 0;
         } else {
-            fprintf(stderr, "usage: bench_gradient [--timing] [--recovery [--masks] [--fork-b]] "
-                            "[--reach [--reach-t10]] [--from-fork-c] [--seconds S] [--threads T] "
-                            "[--algorithms A,B] [--mesh M H] [--csv FILE]\n");
+            fprintf(stderr, "bench_gradient: unknown or incomplete option '%s'\n", argv[a]);
+            usage(stderr);
             return 2;
         }
     }
-    if (!do_timing && !do_recovery && !do_reach)
+    if (!do_timing && !do_recovery && !do_reach && !do_library)
         do_timing = 1;
-    if (threads < 1 || midline < 3 || half < 1) {
-        fprintf(stderr, "bench_gradient: bad --threads or --mesh\n");
+    if (do_reach && !start_given)
+        start_kind = "best-letter";
+    if (threads < 1 || midline < 3 || half < 1 || edge_starts < 1 || !(amplitude > 0)) {
+        fprintf(stderr, "bench_gradient: bad --threads, --starts, --amplitude or --mesh\n");
         return 2;
+    }
+    if (strcmp(start_kind, "uniform") && strcmp(start_kind, "fork_c") &&
+        strcmp(start_kind, "best-letter")) {
+        fprintf(stderr, "bench_gradient: --start %s (allowed: uniform, fork_c, best-letter)\n",
+                start_kind);
+        return 2;
+    }
+    /* --recovery targets */
+    int want[4] = {1, two_targets, 0, 0};
+    const char *const target_names[4] = {"diagonal", "fork_b", "bowl", "saddle"};
+    if (targets_arg) {
+        want[0] = want[1] = 0;
+        char list[256];
+        snprintf(list, sizeof list, "%s", targets_arg);
+        for (char *save = NULL, *tk = strtok_r(list, ",", &save); tk;
+             tk = strtok_r(NULL, ",", &save)) {
+            int k = 0;
+            while (k < 4 && strcmp(tk, target_names[k]))
+                k++;
+            if (k == 4) {
+                fprintf(stderr, "bench_gradient: --targets: unknown target '%s' (allowed: "
+                                "diagonal, fork_b, bowl, saddle)\n", tk);
+                return 2;
+            }
+            want[k] = 1;
+        }
+        want[1] |= two_targets;
     }
     vm_mesh *m = NULL;
     vm_error err;
@@ -354,11 +777,13 @@ int main(int argc, char **argv)
     vm_design *d = NULL;
     if (vm_design_from_mask(m, mask, 0.2, 1000, &d, &err) != VM_OK)
         die("design", &err);
-    vm_target *t = target_of(m, &fc, d, 10);
-    /* --from-fork-c: the edges searches start at fork_c's layout (spine, rows 0 +-8 +-16) on
-     * the corners of the box, a sheet that buckles, instead of the near-flat uniform one. */
+    vm_target *t = NULL;
+    if (do_timing || (do_recovery && want[0]))
+        t = target_of(m, &fc, d, 10);
+    /* fork_c's layout (spine, rows 0 +-8 +-16) on the corners of the box, a sheet that
+     * buckles, instead of the near-flat uniform one. */
     double *x_fork = NULL;
-    if (from_fork_c) {
+    if (!strcmp(start_kind, "fork_c")) {
         vm_design_params fp;
         vm_design_params_default(&fp);
         fp.family = VM_FAMILY_FORK;
@@ -369,76 +794,102 @@ int main(int argc, char **argv)
         vm_design *dfc = NULL;
         if (vm_design_build(m, &fp, &dfc, &err) != VM_OK)
             die("fork_c", &err);
-        const double half = 0.5 * log(1000.0);
+        const double hb = 0.5 * log(1000.0);
         x_fork = malloc(sizeof(double) * (size_t)m->n_edges);
         for (int e = 0; e < m->n_edges; e++)
-            x_fork[e] = dfc->major[e] ? half : -half;
+            x_fork[e] = dfc->major[e] ? hb : -hb;
         vm_design_destroy(dfc);
-        start_x = x_fork;
+        x_fork_c = x_fork;
     }
+    if (do_library || do_reach || !strcmp(start_kind, "best-letter"))
+        build_library(m, &fc, designs);
     if (do_timing)
         timing(m, &fc, t, mask);
+    if (do_library || do_reach)
+        print_library(m, &fc);
     if (do_recovery) {
-        printf("\nRecovery of the diagonal layout's K at t = 10 (%dx%d), edges space, start "
-               "0 = uniform network, continuation (verify_every 10), %g s limit, %d thread%s\n",
-               midline, half, seconds > 0 ? seconds : 120, threads, threads > 1 ? "s" : "");
-        printf("| target | space | algorithm | best | full path | evaluations | wall | first "
-               "verified <= 5 %% |\n|---|---|---|---|---|---|---|---|\n");
-        vm_design_params fb;
-        vm_design_params_default(&fb);
-        fb.family = VM_FAMILY_FORK;
-        fb.spine = 1;
-        fb.n_rows = 0;
-        for (int k = 0; k <= m->half_rows; k += 4)
-            fb.rows[fb.n_rows++] = k; /* fork_b: rows every 4th */
+        const double sec = seconds > 0 ? seconds : 120;
+        printf("\nRecovery at t = 10 (%dx%d), edges space with continuation (verify_every 10, "
+               "%d start%s), %g s limit per search, %d thread%s\n",
+               midline, half, edge_starts, edge_starts > 1 ? "s" : "", sec, threads,
+               threads > 1 ? "s" : "");
+        printf("%s", table_head);
+        vm_target *tt[4] = {t, NULL, NULL, NULL};
+        char labels[4][48] = {"diagonal veins t=10", "fork_b t=10", "", ""};
+        snprintf(labels[2], sizeof labels[2], "bowl %.0e t=10", amplitude);
+        snprintf(labels[3], sizeof labels[3], "saddle %.0e t=10", amplitude);
         vm_design *dfb = NULL;
-        if (vm_design_build(m, &fb, &dfb, &err) != VM_OK)
-            die("fork_b", &err);
-        vm_target *tfb = target_of(m, &fc, dfb, 10);
-        const vm_target *targets[2] = {t, tfb};
-        const char *labels[2] = {"diagonal veins t=10", "fork_b t=10"};
-        for (int k = 0; k < 2; k++) {
-            if (with_masks) {
-                search_row(m, &fc, targets[k], labels[k], "GN_CRS2_LM",
-                           seconds > 0 ? seconds : 120, threads, 2 * threads, VM_SPACE_FAMILY);
-                search_row(m, &fc, targets[k], labels[k], "GN_CRS2_LM",
-                           seconds > 0 ? seconds : 120, threads, 2 * threads,
-                           VM_SPACE_SEGMENTS);
-            }
+        if (want[1]) {
+            vm_design_params fb;
+            vm_design_params_default(&fb);
+            fb.family = VM_FAMILY_FORK;
+            fb.spine = 1;
+            fb.n_rows = 0;
+            for (int k = 0; k <= m->half_rows; k += 4)
+                fb.rows[fb.n_rows++] = k; /* fork_b: rows every 4th */
+            if (vm_design_build(m, &fb, &dfb, &err) != VM_OK)
+                die("fork_b", &err);
+            tt[1] = target_of(m, &fc, dfb, 10);
+        }
+        if (want[2])
+            tt[2] = preset_target(m, VM_PRESET_BOWL, amplitude, 10);
+        if (want[3])
+            tt[3] = preset_target(m, VM_PRESET_SADDLE, amplitude, 10);
+        for (int k = 0; k < 4; k++) {
+            if (!want[k])
+                continue;
+            if (with_masks)
+                for (int sp = 0; sp < 2; sp++) {
+                    const vm_space_kind kind = sp ? VM_SPACE_SEGMENTS : VM_SPACE_FAMILY;
+                    const row_result r = search_row(m, &fc, tt[k], labels[k], "GN_CRS2_LM", sec,
+                                                    threads, 2 * threads, kind, NULL, NULL);
+                    print_row(labels[k], kind, "GN_CRS2_LM", NULL, &r);
+                }
+            char origin[32];
+            const double *x0 = edges_start(tt[k], origin, sizeof origin);
             char list[256];
             snprintf(list, sizeof list, "%s", algs);
-            for (char *save = NULL, *a = strtok_r(list, ",", &save); a;
-                 a = strtok_r(NULL, ",", &save))
-                search_row(m, &fc, targets[k], labels[k], a, seconds > 0 ? seconds : 120,
-                           threads, 1, VM_SPACE_EDGES);
-            if (!two_targets)
-                break;
+            for (char *save = NULL, *al = strtok_r(list, ",", &save); al;
+                 al = strtok_r(NULL, ",", &save)) {
+                const row_result r = search_row(m, &fc, tt[k], labels[k], al, sec, threads, 1,
+                                                VM_SPACE_EDGES, x0, origin);
+                print_row(labels[k], VM_SPACE_EDGES, al, origin, &r);
+            }
         }
-        vm_target_destroy(tfb);
+        for (int k = 1; k < 4; k++)
+            vm_target_destroy(tt[k]);
         vm_design_destroy(dfb);
     }
     if (do_reach) {
-        printf("\nPresets: best error of an edges-space search (LD_MMA, continuation, %g s per "
-               "row, %dx%d, start: %s)\n",
-               seconds > 0 ? seconds : 60, midline, half,
-               from_fork_c ? "fork_c's layout" : "the uniform network");
-        printf("| target | space | algorithm | best | full path | evaluations | wall | first "
-               "verified <= 5 %% |\n|---|---|---|---|---|---|---|---|\n");
+        const double s10 = seconds > 0 ? seconds : 60, s25 = seconds25 > 0 ? seconds25 : s10;
+        printf("\nPresets: the best letter of the library, then an edges-space search (LD_MMA, "
+               "continuation, %d start%s on %d thread%s, %g s per t = 10 row, %g s per t = 25 "
+               "row, %dx%d, start 0: %s)\n",
+               edge_starts, edge_starts > 1 ? "s" : "", threads, threads > 1 ? "s" : "", s10,
+               s25, midline, half, start_kind);
+        printf("| target | best letter (full path) | search best | search full path | "
+               "self-intersections | evaluations | wall |\n|---|---|---|---|---|---|---|\n");
         const vm_target_preset presets[3] = {VM_PRESET_BOWL, VM_PRESET_SADDLE,
                                              VM_PRESET_ALTERNATING};
-        const double amps[5] = {1e-4, 3e-4, 1e-3, 3e-3, 1e-2}, times[2] = {10, 25};
+        const double amps[5] = {1e-4, 3e-4, 1e-3, 3e-3, 1e-2};
         for (int ti = 0; ti < reach_times; ti++)
             for (int pi = 0; pi < 3; pi++)
                 for (int ai = 0; ai < 5; ai++) {
-                    vm_target *pt = NULL;
-                    if (vm_target_from_preset(m, presets[pi], amps[ai], 1.5, 1, &times[ti],
-                                              NULL, &pt, &err) != VM_OK)
-                        die("preset", &err);
-                    char label[64];
+                    vm_target *pt = preset_target(m, presets[pi], amps[ai], lib_times[ti]);
+                    char label[64], origin[32];
                     snprintf(label, sizeof label, "%s %.0e t=%g",
-                             vm_target_preset_name(presets[pi]), amps[ai], times[ti]);
-                    search_row(m, &fc, pt, label, "LD_MMA", seconds > 0 ? seconds : 60,
-                               threads, 1, VM_SPACE_EDGES);
+                             vm_target_preset_name(presets[pi]), amps[ai], lib_times[ti]);
+                    double le;
+                    const int li = lib_best(pt, &le);
+                    const double *x0 = edges_start(pt, origin, sizeof origin);
+                    const row_result r =
+                        search_row(m, &fc, pt, label, "LD_MMA", ti ? s25 : s10, threads, 1,
+                                   VM_SPACE_EDGES, x0, origin);
+                    printf("| %-22s | %s %.4f | %8.4f | %8.4f | %d | %5ld (%ld full path, %ld "
+                           "branch jumps, %ld failed) | %6.1f s |\n",
+                           label, li >= 0 ? lib[li].name : "-", le, r.best, r.full_path,
+                           r.selfx, r.n_evals, r.n_verified, r.n_jumps, r.n_failed, r.wall);
+                    fflush(stdout);
                     vm_target_destroy(pt);
                 }
     }
@@ -446,6 +897,11 @@ int main(int argc, char **argv)
     vm_design_destroy(d);
     free(x_fork);
     free(mask);
+    for (int i = 0; i < n_lib; i++) {
+        free(lib[i].x);
+        free(lib[i].K);
+        free(lib[i].w);
+    }
     vm_mesh_destroy(m);
     if (csv_out)
         fclose(csv_out);
