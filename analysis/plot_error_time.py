@@ -10,7 +10,7 @@ so far against wall time, counting only verified trials (K from the full path, a
 Markdown table of the best verified objective by given wall times is printed as well.
 
 usage: plot_error_time.py TRIALS.csv [MORE.csv ...] [-o OUT.png] [--dpi N]
-                          [--table] [--at 15,30,60,120]
+                          [--table] [--at 15,30,60,120] [--targets A,B,...]
 """
 import argparse
 import csv
@@ -66,6 +66,8 @@ def main(argv=None):
     ap.add_argument("--table", action="store_true",
                     help="print the best verified objective by the --at wall times")
     ap.add_argument("--at", default="15,30,60,120", help="wall times of the table (s)")
+    ap.add_argument("--targets", help="comma-separated target labels to keep, in panel order "
+                    "(default: every target, in the order of the logs)")
     a = ap.parse_args(argv)
     try:
         at = [float(s) for s in a.at.split(",")]
@@ -77,6 +79,13 @@ def main(argv=None):
     import matplotlib.pyplot as plt
 
     targets = list(dict.fromkeys(r["target"] for r in rows))
+    if a.targets:
+        keep = a.targets.split(",")
+        missing = [t for t in keep if t not in targets]
+        if missing:
+            sys.exit(f"plot_error_time.py: --targets: not in the logs: {', '.join(missing)} "
+                     f"(the logs have: {', '.join(targets)})")
+        targets = keep
     ncol = min(len(targets), 2)
     nrow = math.ceil(len(targets) / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(6.2 * ncol, 4.6 * nrow), squeeze=False)
