@@ -23,7 +23,13 @@
  *   --start X     start 0 of the edges searches: uniform (default), fork_c (fork_c's layout,
  *                 a sheet that buckles; --from-fork-c is the same) or best-letter (the
  *                 library's layout closest to the target); --starts N edges starts (default 1;
- *                 start s > 0 adds noise of 0.1 of the box to start 0), on --threads T.
+ *                 start s > 0 adds noise of 0.1 of the box to start 0), on --threads T;
+ *   --verify-every V  edges searches: a full path every V evaluations (default 10);
+ *   --escape 0|1  the saddle escape of the shape solver (mechanics.escape), default 1;
+ *   --diagnose    the lowest Hessian eigenvalue along the uniform, diagonal and fork_b paths,
+ *                 and every failed evaluation of --diagnose-evals N evaluations of LD_MMA
+ *                 (fork_b, saddle 1e-3) and LD_CCSAQ (diagonal); N < 0: the objective along
+ *                 the steepest descent from the start instead.
  * usage: bench_gradient [--timing] [--recovery] [--library] [--reach] [--seconds S]
  *                       [--threads T] [--algorithms A,B,...] [--mesh M H] ... (--help lists
  *                       every option; no mode: --timing) */
@@ -479,6 +485,224 @@ static void timing(const vm_mesh *m, const vm_forward_config *fc, const vm_targe
     free(dR);
 }
 
+/* --diagnose (a): the path t = 0..t_end of a design as `veinmorph run` follows it, and at
+ * each output time the lowest Hessian eigenvalue off the six rigid motions (inverse
+ * iteration, vm_shape_lowest_mode), the bending fraction of the energy and max |z|. */
+static void diagnose_path(const vm_mesh *m, const vm_forward_config *fc, const char *label,
+                          const double *resistance, int t_end)
+{
+    vm_flow *flow = NULL;
+    vm_shape *shape = NULL;
+    vm_error err;
+    if (vm_flow_create(m, resistance, &fc->flow, &flow, &err) != VM_OK ||
+        vm_shape_create(m, &fc->shape, &shape, &err) != VM_OK)
+        die("diagnose", &err);
+    const int n = 3 * m->n_nodes;
+    double *vec = malloc(sizeof(double) * (size_t)n);
+    printf("\n%s: path t = 0..%d\n| t | converged | energy | bend / energy | max |z| | "
+           "lowest eigenvalue off rigid | residual | stable (adjoint's test) | shift | "
+           "inverse iterations | lowest mode's max |dz| / max |d| |\n"
+           "|---|---|---|---|---|---|---|---|---|---|---|\n",
+           label, t_end);
+    for (int t = 0; t <= t_end; t++) {
+        if (vm_flow_advance(flow, t, &err) != VM_OK ||
+            vm_shape_set_fluid(shape, vm_flow_relative_fluid(flow), &err) != VM_OK)
+            die("diagnose flow", &err);
+        vm_shape_report rep;
+        if (vm_shape_relax(shape, &rep, &err) < 0)
+            die("diagnose relax", &err);
+        vm_shape_mode_report mr;
+        if (vm_shape_lowest_mode(shape, 2000, 1e-5, 0, vec, &mr, &err) != VM_OK)
+            die("diagnose mode", &err);
+        const double *x = vm_shape_positions(shape);
+        double zmax = 0, dmax = 0, dzmax = 0;
+        for (int v = 0; v < m->n_nodes; v++) {
+            zmax = fmax(zmax, fabs(x[3 * v + 2]));
+            dzmax = fmax(dzmax, fabs(vec[3 * v + 2]));
+            for (int a = 0; a < 3; a++)
+                dmax = fmax(dmax, fabs(vec[3 * v + a]));
+        }
+        printf("| %d | %d | %.10g | %.3g | %.3g | %.4g | %.2g | %d | %.2g | %d | %.3f |\n", t,
+               rep.converged, rep.energy, rep.energy > 0 ? rep.energy_bend / rep.energy : 0.0,
+               zmax, mr.lambda, mr.residual, mr.stable, mr.shift, mr.iterations,
+               dmax > 0 ? dzmax / dmax : 0.0);
+        fflush(stdout);
+    }
+    free(vec);
+    vm_shape_destroy(shape);
+    vm_flow_destroy(flow);
+}
+
+/* --diagnose (b): the real model, printing every failed evaluation's or gradient's error. */
+typedef struct loud_work {
+    const vm_forward_model *inner;
+    void *work;
+    long evals, failed_eval, failed_vjp;
+} loud_work;
+static const vm_forward_model *loud_inner;
+static loud_work *loud_last;
+
+static vm_status loud_create(const void *config, const vm_mesh *mesh, const vm_target *target,
+                             void **work, vm_error *err)
+{
+    (void)config;
+    loud_work *l = calloc(1, sizeof *l);
+    l->inner = loud_inner;
+    vm_status st = l->inner->create(l->inner->config, mesh, target, &l->work, err);
+    *work = l;
+    loud_last = l;
+    return st;
+}
+static vm_status loud_eval(void *work, const vm_design *d, vm_forward_out *out, vm_error *err)
+{
+    loud_work *l = work;
+    l->evals++;
+    vm_status st = l->inner->eval(l->work, d, out, err);
+    if (st < 0) {
+        l->failed_eval++;
+        printf("  evaluation %ld failed: %s\n", l->evals, err->message);
+    }
+    return st;
+}
+static vm_status loud_vjp(void *work, const double *dK, double *dR, vm_error *err)
+{
+    loud_work *l = work;
+    vm_status st = l->inner->vjp(l->work, dK, dR, err);
+    if (st != VM_OK) {
+        l->failed_vjp++;
+        printf("  gradient of evaluation %ld failed: %s\n", l->evals, err->message);
+    }
+    return st;
+}
+static void loud_destroy(void *work)
+{
+    loud_work *l = work;
+    if (!l)
+        return;
+    l->inner->destroy(l->work);
+    printf("  (%ld evaluations, %ld failed forward, %ld failed gradients)\n", l->evals,
+           l->failed_eval, l->failed_vjp);
+    free(l);
+}
+static void loud_reset(void *work)
+{
+    loud_work *l = work;
+    l->inner->reset(l->work);
+}
+
+static void diagnose_search(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
+                            const char *label, const char *alg, int max_evals,
+                            const double *x0)
+{
+    vm_space *space = edges_space(m);
+    vm_forward_config cc = *fc;
+    cc.continuation = 1;
+    cc.verify_every = 10;
+    const vm_forward_model real = vm_forward_real(&cc);
+    loud_inner = &real;
+    const vm_forward_model model = {loud_create, loud_eval, loud_destroy, &cc, loud_vjp,
+                                    loud_reset};
+    vm_search_params p;
+    vm_search_params_default(&p);
+    snprintf(p.algorithm, sizeof p.algorithm, "%s", alg);
+    p.n_starts = 1;
+    p.max_evals = max_evals;
+    p.n_threads = 1;
+    p.xtol_rel = 0;
+    p.start_x = x0;
+    printf("\n%s, %s, %d evaluations from %s:\n", label, alg, max_evals,
+           x0 ? "fork_c's layout" : "the uniform network");
+    vm_search_summary s;
+    vm_error err;
+    if (vm_search(space, t, &model, &p, NULL, &s, &err) < 0)
+        die(alg, &err);
+    printf("  best verified %.4f, %ld evaluations, %ld failed, %.1f s\n", s.best_objective,
+           s.n_evals, s.n_failed, s.wall);
+    vm_search_summary_free(&s);
+    vm_space_destroy(space);
+}
+
+/* --diagnose (c): objective and gradient at x (full path), then the full-path objective
+ * along the steepest-descent direction, steps scaled so the largest change is `frac` of the
+ * box half-width. */
+static void diagnose_line(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
+                          const char *label, const double *x_in)
+{
+    vm_space *space = edges_space(m);
+    vm_space_work *sw = NULL;
+    vm_error err;
+    if (vm_space_work_create(space, &sw, &err) != VM_OK)
+        die("space work", &err);
+    const int N = m->n_nodes, E = m->n_edges;
+    double lo, hi;
+    vm_space_param_bounds(space, 0, &lo, &hi);
+    double *x = calloc((size_t)E, sizeof(double)), *g = malloc(sizeof(double) * (size_t)E);
+    double *xt = malloc(sizeof(double) * (size_t)E);
+    double *K = malloc(sizeof(double) * (size_t)N), *w = malloc(sizeof(double) * (size_t)N);
+    double *dK = malloc(sizeof(double) * (size_t)N), *dR = malloc(sizeof(double) * (size_t)E);
+    if (x_in)
+        memcpy(x, x_in, sizeof(double) * (size_t)E);
+    vm_forward_config full = *fc;
+    full.continuation = 0;
+    const vm_forward_model model = vm_forward_real(&full);
+    void *work = NULL;
+    if (model.create(model.config, m, t, &work, &err) != VM_OK)
+        die("model", &err);
+    vm_forward_out fo = {.K = K, .w = w};
+    vm_design *d = NULL;
+    vm_space_design(space, sw, x, &d, &err);
+    if (model.eval(work, d, &fo, &err) < 0)
+        die("eval", &err);
+    vm_design_destroy(d);
+    vm_eval_result res;
+    vm_objective_from_fields(t, K, w, &res);
+    double kn = 0, ktn = 0, wmin = 1e300, wmax = -1e300;
+    for (int v = 0; v < N; v++) {
+        kn += K[v] * K[v];
+        ktn += t->K[v] * t->K[v];
+        wmin = fmin(wmin, w[v]);
+        wmax = fmax(wmax, w[v]);
+    }
+    vm_objective_gradient(t, K, dK);
+    if (model.vjp(work, dK, dR, &err) != VM_OK)
+        die("vjp", &err);
+    vm_space_resistance_vjp(space, x, dR, g);
+    double gn = 0, gi = 0;
+    for (int e = 0; e < E; e++) {
+        gn += g[e] * g[e];
+        gi = fmax(gi, fabs(g[e]));
+    }
+    printf("\n%s: objective %.6f, |K| %.3g, |K*| %.3g, w in [%.3g, %.3g], |grad| %.3g, "
+           "|grad|_inf %.3g\n| step (largest change / box half-width) | objective | "
+           "predicted |\n|---|---|---|\n",
+           label, res.objective, sqrt(kn), sqrt(ktn), wmin, wmax, sqrt(gn), gi);
+    const double fracs[5] = {0.01, 0.03, 0.1, 0.3, 1.0};
+    for (int k = 0; k < 5; k++) {
+        const double a = fracs[k] * 0.5 * (hi - lo) / gi;
+        for (int e = 0; e < E; e++) {
+            const double v = x[e] - a * g[e];
+            xt[e] = v < lo ? lo : v > hi ? hi : v;
+        }
+        vm_space_design(space, sw, xt, &d, &err);
+        vm_eval_result r2 = {.objective = NAN};
+        if (model.eval(work, d, &fo, &err) >= 0)
+            vm_objective_from_fields(t, K, w, &r2);
+        vm_design_destroy(d);
+        printf("| %.2f | %.6f | %.6f |\n", fracs[k], r2.objective, res.objective - a * gn);
+        fflush(stdout);
+    }
+    model.destroy(work);
+    vm_space_work_destroy(sw);
+    vm_space_destroy(space);
+    free(x);
+    free(g);
+    free(xt);
+    free(K);
+    free(w);
+    free(dK);
+    free(dR);
+}
+
 typedef struct progress {
     double first_hit_t;
     long n, first_hit_n;
@@ -506,7 +730,8 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
 }
 
 static FILE *csv_out;
-static int edge_starts = 1; /* --starts: starts of an edges search */
+static int edge_starts = 1;   /* --starts: starts of an edges search */
+static int verify_every = 10; /* edges searches: --verify-every */
 
 typedef struct row_result {
     double best, full_path, wall, first_hit_t;
@@ -528,7 +753,7 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     if (kind == VM_SPACE_EDGES) {
         space = edges_space(m);
         cc.continuation = 1;
-        cc.verify_every = 10;
+        cc.verify_every = verify_every;
     } else {
         vm_space_params spp;
         vm_space_params_default(&spp);
@@ -626,6 +851,7 @@ static void usage(FILE *f)
             "usage: bench_gradient [MODE ...] [OPTION ...]   (no mode: --timing)\n"
             "modes:\n"
             "  --timing            cost of a full-path, a continuation and a gradient evaluation\n"
+            "  --diagnose          lowest Hessian eigenvalues along paths, failed evaluations\n"
             "  --recovery          edges searches (each of --algorithms) on --targets\n"
             "  --library           the letters and the uniform network at t = 10, 25; the "
             "growth bound\n"
@@ -647,6 +873,12 @@ static void usage(FILE *f)
             "(default uniform; best-letter for --reach)\n"
             "  --from-fork-c       --start fork_c\n"
             "  --starts N          starts of an edges search (default 1; s > 0 perturbed)\n"
+            "  --verify-every V    an edges search follows the full path every V evaluations "
+            "(default 10)\n"
+            "  --escape 0|1        the shape solver's saddle escape (mechanics.escape; default "
+            "1)\n"
+            "  --diagnose-evals N  evaluations of each --diagnose search (default 30; < 0: a "
+            "steepest-descent line)\n"
             "  --designs DIR       the letters' design files (default designs)\n"
             "  --mesh M H          mesh (default 37 16)\n"
             "  --csv FILE          every trial of --recovery / --reach for "
@@ -672,6 +904,7 @@ int main(int argc, char **argv)
     const char *algs = "LD_MMA,LD_CCSAQ,LD_LBFGS,LD_SLSQP", *targets_arg = NULL;
     const char *designs = "designs";
     int start_given = 0;
+    int do_diagnose = 0, diagnose_evals = 30, escape = 1;
     for (int a = 1; a < argc; a++) {
         if (!strcmp(argv[a], "--timing"))
             do_timing = 1;
@@ -709,6 +942,14 @@ int main(int argc, char **argv)
             edge_starts = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--designs") && a + 1 < argc)
             designs = argv[++a];
+        else if (!strcmp(argv[a], "--escape") && a + 1 < argc)
+            escape = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--verify-every") && a + 1 < argc)
+            verify_every = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--diagnose"))
+            do_diagnose = 1;
+        else if (!strcmp(argv[a], "--diagnose-evals") && a + 1 < argc)
+            diagnose_evals = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--csv") && a + 1 < argc) {
             csv_out = fopen(argv[++a], "w");
             if (!csv_out) {
@@ -729,12 +970,14 @@ int main(int argc, char **argv)
             return 2;
         }
     }
-    if (!do_timing && !do_recovery && !do_reach && !do_library)
+    if (!do_timing && !do_recovery && !do_reach && !do_library && !do_diagnose)
         do_timing = 1;
     if (do_reach && !start_given)
         start_kind = "best-letter";
-    if (threads < 1 || midline < 3 || half < 1 || edge_starts < 1 || !(amplitude > 0)) {
-        fprintf(stderr, "bench_gradient: bad --threads, --starts, --amplitude or --mesh\n");
+    if (threads < 1 || midline < 3 || half < 1 || edge_starts < 1 || !(amplitude > 0) ||
+        verify_every < 1 || (escape != 0 && escape != 1)) {
+        fprintf(stderr, "bench_gradient: bad --threads, --starts, --amplitude, --verify-every, "
+                        "--escape or --mesh\n");
         return 2;
     }
     if (strcmp(start_kind, "uniform") && strcmp(start_kind, "fork_c") &&
@@ -772,13 +1015,15 @@ int main(int argc, char **argv)
                             .shape = vm_shape_params_default(),
                             .output_every = 1,
                             .warm_every = 1};
+    /* The saddle escape (mechanics.escape) on unless --escape 0: the target's own path too. */
+    fc.shape.escape = escape;
     unsigned char *mask = malloc((size_t)m->n_edges);
     diagonal_mask(m, mask);
     vm_design *d = NULL;
     if (vm_design_from_mask(m, mask, 0.2, 1000, &d, &err) != VM_OK)
         die("design", &err);
     vm_target *t = NULL;
-    if (do_timing || (do_recovery && want[0]))
+    if (do_timing || do_diagnose || (do_recovery && want[0]))
         t = target_of(m, &fc, d, 10);
     /* fork_c's layout (spine, rows 0 +-8 +-16) on the corners of the box, a sheet that
      * buckles, instead of the near-flat uniform one. */
@@ -807,12 +1052,59 @@ int main(int argc, char **argv)
         timing(m, &fc, t, mask);
     if (do_library || do_reach)
         print_library(m, &fc);
+    if (do_diagnose) {
+        vm_space *space = edges_space(m);
+        vm_space_work *sw = NULL;
+        vm_design *du = NULL;
+        double *x0 = calloc((size_t)m->n_edges, sizeof(double));
+        if (vm_space_work_create(space, &sw, &err) != VM_OK ||
+            vm_space_design(space, sw, x0, &du, &err) != VM_OK)
+            die("uniform", &err);
+        if (diagnose_evals >= 0) {
+            diagnose_path(m, &fc, "uniform network (edges x = 0)", du->resistance, 10);
+            diagnose_path(m, &fc, "diagonal veins", d->resistance, 10);
+        }
+        vm_design_params fb;
+        vm_design_params_default(&fb);
+        fb.family = VM_FAMILY_FORK;
+        fb.spine = 1;
+        fb.n_rows = 0;
+        for (int k = 0; k <= m->half_rows; k += 4)
+            fb.rows[fb.n_rows++] = k;
+        vm_design *dfb = NULL;
+        if (vm_design_build(m, &fb, &dfb, &err) != VM_OK)
+            die("fork_b", &err);
+        if (diagnose_evals >= 0)
+            diagnose_path(m, &fc, "fork_b", dfb->resistance, 10);
+        vm_target *tfb = target_of(m, &fc, dfb, 10);
+        if (diagnose_evals < 0) {
+            diagnose_line(m, &fc, tfb, "fork_b t=10 from the start", x_fork_c);
+            diagnose_line(m, &fc, t, "diagonal veins t=10 from the start", x_fork_c);
+            goto diagnosed;
+        }
+        diagnose_search(m, &fc, tfb, "fork_b t=10", "LD_MMA", diagnose_evals, x_fork_c);
+        diagnose_search(m, &fc, t, "diagonal veins t=10", "LD_CCSAQ", diagnose_evals, x_fork_c);
+        vm_target *pt = NULL;
+        const double t10 = 10;
+        if (vm_target_from_preset(m, VM_PRESET_SADDLE, 1e-3, 1.5, 1, &t10, NULL, &pt, &err) !=
+            VM_OK)
+            die("preset", &err);
+        diagnose_search(m, &fc, pt, "saddle 1e-3 t=10", "LD_MMA", diagnose_evals, x_fork_c);
+        vm_target_destroy(pt);
+    diagnosed:
+        vm_target_destroy(tfb);
+        vm_design_destroy(dfb);
+        vm_design_destroy(du);
+        vm_space_work_destroy(sw);
+        vm_space_destroy(space);
+        free(x0);
+    }
     if (do_recovery) {
         const double sec = seconds > 0 ? seconds : 120;
-        printf("\nRecovery at t = 10 (%dx%d), edges space with continuation (verify_every 10, "
-               "%d start%s), %g s limit per search, %d thread%s\n",
-               midline, half, edge_starts, edge_starts > 1 ? "s" : "", sec, threads,
-               threads > 1 ? "s" : "");
+        printf("\nRecovery at t = 10 (%dx%d), edges space with continuation (verify_every %d, "
+               "%d start%s), saddle escape %d, %g s limit per search, %d thread%s\n",
+               midline, half, verify_every, edge_starts, edge_starts > 1 ? "s" : "", escape,
+               sec, threads, threads > 1 ? "s" : "");
         printf("%s", table_head);
         vm_target *tt[4] = {t, NULL, NULL, NULL};
         char labels[4][48] = {"diagonal veins t=10", "fork_b t=10", "", ""};
