@@ -18,7 +18,7 @@ Where a profile leaves [0, 1] it is clipped and the row says so: that amplitude 
 growth than w in [0, 1] gives on this sheet.
 
 usage: ideal_growth.py [--veinmorph build/veinmorph] [--scene S.ini] [--steps 5] [--amplitudes A,B,...]
-                       [--presets bowl,saddle,alternating] [--workdir DIR]
+                       [--presets bowl,saddle,alternating] [--escape] [--workdir DIR]
 """
 import argparse
 import os
@@ -67,6 +67,8 @@ def main(argv=None):
     ap.add_argument("--periods", type=float, default=1.5, help="of the alternating preset")
     ap.add_argument("--rho0", type=float, default=1.0, help="the scene's mechanics.rho0")
     ap.add_argument("--m", type=float, default=1.0, help="the scene's mechanics.m")
+    ap.add_argument("--escape", action="store_true",
+                    help="mechanics.escape = true: leave saddles along their negative mode")
     ap.add_argument("--workdir", help="keep the fields and result files here")
     a = ap.parse_args(argv)
     import h5py
@@ -85,9 +87,10 @@ def main(argv=None):
         xy = f["/mesh/xy"][...]
         interior = f["/mesh/boundary"][...] == 0
     x, y = xy[:, 0], xy[:, 1]
-    sets = [f"mechanics.rho0={a.rho0:.17g}", f"mechanics.m={a.m:.17g}"]
+    sets = [f"mechanics.rho0={a.rho0:.17g}", f"mechanics.m={a.m:.17g}",
+            f"mechanics.escape={'true' if a.escape else 'false'}"]
     print(f"Prescribed ideal growth, {len(x)} nodes, ramp over {a.steps} output times, "
-          f"rho0 = {a.rho0:g}, m = {a.m:g}")
+          f"rho0 = {a.rho0:g}, m = {a.m:g}, escape {'on' if a.escape else 'off'}")
     print("| preset | amplitude | w range | nodes clipped | error | best-fit amplitude of K | "
           "converged | self-intersections |")
     print("|---|---|---|---|---|---|---|---|")
