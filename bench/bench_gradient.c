@@ -25,6 +25,10 @@
  *                 library's layout closest to the target); --starts N edges starts (default 1;
  *                 start s > 0 adds noise of 0.1 of the box to start 0), on --threads T;
  *   --verify-every V  edges searches: a full path every V evaluations (default 10);
+ *   --evals N     at most N evaluations per start (with a large --seconds: a budget that the
+ *                 load of a shared machine does not change);
+ *   --restart     edges searches: NLopt restarts from the best verified point after a branch
+ *                 jump or a stall (vm_search_params.restart);
  *   --escape 0|1  the saddle escape of the shape solver (mechanics.escape), default 1;
  *   --diagnose    the lowest Hessian eigenvalue along the uniform, diagonal and fork_b paths,
  *                 and every failed evaluation of --diagnose-evals N evaluations of LD_MMA
@@ -37,11 +41,20 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "veinmorph/design.h"
 #include "veinmorph/scene.h"
 #include "veinmorph/inverse_forward.h"
 #include "model/clock.h"
+
+/* CPU time of the process (all threads), for figures on a shared machine. */
+static double cpu_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static int cmp_d(const void *a, const void *b)
 {
@@ -732,10 +745,14 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
 static FILE *csv_out;
 static int edge_starts = 1;   /* --starts: starts of an edges search */
 static int verify_every = 10; /* edges searches: --verify-every */
+static int restart = 0;       /* edges searches: --restart (vm_search_params.restart) */
+static int max_evals = 100000; /* every search: --evals (with a large --seconds, a noise-free
+                                  budget on a loaded machine) */
 
 typedef struct row_result {
     double best, full_path, wall, first_hit_t;
-    long n_evals, n_verified, n_jumps, n_failed, first_hit_n;
+    long n_evals, n_verified, n_jumps, n_failed, n_restarts, first_hit_n;
+    double cpu; /* CPU seconds of the process during the search (all threads) */
     int selfx;
 } row_result;
 
@@ -767,12 +784,14 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     vm_search_params_default(&p);
     snprintf(p.algorithm, sizeof p.algorithm, "%s", alg);
     p.n_starts = kind == VM_SPACE_EDGES ? edge_starts : starts;
-    p.max_evals = 100000;
+    p.max_evals = max_evals;
     p.max_time = seconds;
     p.n_threads = threads;
     p.xtol_rel = 0;
-    if (kind == VM_SPACE_EDGES)
+    if (kind == VM_SPACE_EDGES) {
         p.start_x = x0;
+        p.restart = restart;
+    }
     progress pr = {.first_hit_t = -1,
                    .csv = csv_out,
                    .label = label,
@@ -782,7 +801,9 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     vm_search_hooks h = {.trial = on_trial, .user = &pr};
     vm_search_summary s;
     vm_error err;
+    const double cpu0 = cpu_seconds();
     const vm_status st = vm_search(space, t, &model, &p, &h, &s, &err);
+    const double cpu = cpu_seconds() - cpu0;
     if (st < 0)
         die(alg, &err);
     row_result r = {.best = s.best_objective,
@@ -793,6 +814,8 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
                     .n_verified = pr.verified,
                     .n_jumps = pr.jumps,
                     .n_failed = s.n_failed,
+                    .n_restarts = s.n_restarts,
+                    .cpu = cpu,
                     .selfx = -1};
     r.full_path = verified_objective(m, space, fc, t, s.best_x, &r.selfx);
     if (csv_out)
@@ -809,10 +832,10 @@ static void print_row(const char *label, vm_space_kind kind, const char *alg, co
     if (r->first_hit_t >= 0)
         snprintf(first, sizeof first, "%.1f s (%ld evals)", r->first_hit_t, r->first_hit_n);
     printf("| %-22s | %-8s | %-10s | %-16s | %8.4f | %8.4f | %d | %5ld (%ld full path, %ld "
-           "branch jumps, %ld failed) | %6.1f s | %s |\n",
+           "branch jumps, %ld failed, %ld restarts) | %6.1f s (CPU %.1f s) | %s |\n",
            label, vm_space_kind_name(kind), alg, kind == VM_SPACE_EDGES ? origin : "random",
            r->best, r->full_path, r->selfx, r->n_evals, r->n_verified, r->n_jumps, r->n_failed,
-           r->wall, first);
+           r->n_restarts, r->wall, r->cpu, first);
     fflush(stdout);
 }
 
@@ -873,6 +896,8 @@ static void usage(FILE *f)
             "(default uniform; best-letter for --reach)\n"
             "  --from-fork-c       --start fork_c\n"
             "  --starts N          starts of an edges search (default 1; s > 0 perturbed)\n"
+            "  --evals N           at most N evaluations per start (default 100000)\n"
+            "  --restart           edges searches restart NLopt after a branch jump or a stall\n"
             "  --verify-every V    an edges search follows the full path every V evaluations "
             "(default 10)\n"
             "  --escape 0|1        the shape solver's saddle escape (mechanics.escape; default "
@@ -944,6 +969,10 @@ int main(int argc, char **argv)
             designs = argv[++a];
         else if (!strcmp(argv[a], "--escape") && a + 1 < argc)
             escape = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--restart"))
+            restart = 1;
+        else if (!strcmp(argv[a], "--evals") && a + 1 < argc)
+            max_evals = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--verify-every") && a + 1 < argc)
             verify_every = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--diagnose"))
@@ -975,9 +1004,9 @@ int main(int argc, char **argv)
     if (do_reach && !start_given)
         start_kind = "best-letter";
     if (threads < 1 || midline < 3 || half < 1 || edge_starts < 1 || !(amplitude > 0) ||
-        verify_every < 1 || (escape != 0 && escape != 1)) {
+        verify_every < 1 || max_evals < 1 || (escape != 0 && escape != 1)) {
         fprintf(stderr, "bench_gradient: bad --threads, --starts, --amplitude, --verify-every, "
-                        "--escape or --mesh\n");
+                        "--evals, --escape or --mesh\n");
         return 2;
     }
     if (strcmp(start_kind, "uniform") && strcmp(start_kind, "fork_c") &&
@@ -1102,9 +1131,9 @@ int main(int argc, char **argv)
     if (do_recovery) {
         const double sec = seconds > 0 ? seconds : 120;
         printf("\nRecovery at t = 10 (%dx%d), edges space with continuation (verify_every %d, "
-               "%d start%s), saddle escape %d, %g s limit per search, %d thread%s\n",
+               "%d start%s), saddle escape %d, restart %d, %g s limit per search, %d thread%s\n",
                midline, half, verify_every, edge_starts, edge_starts > 1 ? "s" : "", escape,
-               sec, threads, threads > 1 ? "s" : "");
+               restart, sec, threads, threads > 1 ? "s" : "");
         printf("%s", table_head);
         vm_target *tt[4] = {t, NULL, NULL, NULL};
         char labels[4][48] = {"diagonal veins t=10", "fork_b t=10", "", ""};
@@ -1156,11 +1185,11 @@ int main(int argc, char **argv)
         const double s10 = seconds > 0 ? seconds : 60, s25 = seconds25 > 0 ? seconds25 : s10;
         printf("\nPresets: the best letter of the library, then an edges-space search (LD_MMA, "
                "continuation, %d start%s on %d thread%s, %g s per t = 10 row, %g s per t = 25 "
-               "row, %dx%d, start 0: %s)\n",
+               "row, %dx%d, start 0: %s, saddle escape %d, restart %d)\n",
                edge_starts, edge_starts > 1 ? "s" : "", threads, threads > 1 ? "s" : "", s10,
-               s25, midline, half, start_kind);
+               s25, midline, half, start_kind, escape, restart);
         printf("| target | best letter (full path) | search best | search full path | "
-               "self-intersections | evaluations | wall |\n|---|---|---|---|---|---|---|\n");
+               "self-intersections | evaluations | wall (CPU) |\n|---|---|---|---|---|---|---|\n");
         const vm_target_preset presets[3] = {VM_PRESET_BOWL, VM_PRESET_SADDLE,
                                              VM_PRESET_ALTERNATING};
         const double amps[5] = {1e-4, 3e-4, 1e-3, 3e-3, 1e-2};
@@ -1178,9 +1207,10 @@ int main(int argc, char **argv)
                         search_row(m, &fc, pt, label, "LD_MMA", ti ? s25 : s10, threads, 1,
                                    VM_SPACE_EDGES, x0, origin);
                     printf("| %-22s | %s %.4f | %8.4f | %8.4f | %d | %5ld (%ld full path, %ld "
-                           "branch jumps, %ld failed) | %6.1f s |\n",
+                           "branch jumps, %ld failed, %ld restarts) | %6.1f s (CPU %.1f s) |\n",
                            label, li >= 0 ? lib[li].name : "-", le, r.best, r.full_path,
-                           r.selfx, r.n_evals, r.n_verified, r.n_jumps, r.n_failed, r.wall);
+                           r.selfx, r.n_evals, r.n_verified, r.n_jumps, r.n_failed,
+                           r.n_restarts, r.wall, r.cpu);
                     fflush(stdout);
                     vm_target_destroy(pt);
                 }
