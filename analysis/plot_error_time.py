@@ -9,21 +9,29 @@ so far against wall time, counting only verified trials (K from the full path, a
 `veinmorph run` gives it) as the line, and every trial as faint dots. With --table, a
 Markdown table of the best verified objective by given wall times is printed as well.
 
-usage: plot_error_time.py TRIALS.csv [MORE.csv ...] [-o OUT.png] [--dpi N]
+A log given as TRIALS.csv:TAG (for example an earlier run under other settings) has TAG
+added to its searches' names and is drawn dashed.
+
+usage: plot_error_time.py TRIALS.csv[:TAG] [MORE.csv[:TAG] ...] [-o OUT.png] [--dpi N]
                           [--table] [--at 15,30,60,120] [--targets A,B,...]
 """
 import argparse
 import csv
 import math
+import os
 import sys
 
 import numpy as np
 
 
 def read_rows(paths):
+    """Rows of every log; a log given as PATH:TAG has TAG added to its searches' names."""
     need = {"target", "space", "algorithm", "elapsed", "objective", "verified"}
     rows = []
-    for path in paths:
+    for arg in paths:
+        path, tag = arg, ""
+        if ":" in arg and not os.path.exists(arg):
+            path, tag = arg.rsplit(":", 1)
         try:
             with open(path, newline="") as f:
                 # A log still being written may end in a partial row: keep complete rows only.
@@ -35,15 +43,15 @@ def read_rows(paths):
                      f"{', '.join(sorted(need))})")
         for r in part:
             r.setdefault("origin", "uniform")
+            r["tag"] = tag
         rows += part
     return rows
 
 
 def search_name(key):
-    space, alg, origin = key
-    if space == "edges":
-        return f"{space} {alg} from {origin}"
-    return f"{space} {alg}"
+    space, alg, origin, tag = key
+    name = f"{space} {alg} from {origin}" if space == "edges" else f"{space} {alg}"
+    return f"{name} ({tag})" if tag else name
 
 
 def best_verified(rows):
@@ -60,12 +68,14 @@ def best_verified(rows):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("csv", nargs="+", help="trial logs of bench_gradient --recovery --csv")
+    ap.add_argument("csv", nargs="+",
+                    help="trial logs of bench_gradient --recovery --csv, each PATH or PATH:TAG")
     ap.add_argument("-o", "--output", default="error_time.png", help="figure file (PNG)")
     ap.add_argument("--dpi", type=int, default=120)
     ap.add_argument("--table", action="store_true",
                     help="print the best verified objective by the --at wall times")
-    ap.add_argument("--at", default="15,30,60,120", help="wall times of the table (s)")
+    ap.add_argument("--at", default="15,30,60,120",
+                    help="wall times of the table (s); a cell past a search's end is empty")
     ap.add_argument("--targets", help="comma-separated target labels to keep, in panel order "
                     "(default: every target, in the order of the logs)")
     a = ap.parse_args(argv)
@@ -90,18 +100,25 @@ def main(argv=None):
     nrow = math.ceil(len(targets) / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(6.2 * ncol, 4.6 * nrow), squeeze=False)
     table = []
+    colours = {}
     for ax, tgt in zip(axes.flat, targets):
         sel = [r for r in rows if r["target"] == tgt]
-        for key in dict.fromkeys((r["space"], r["algorithm"], r["origin"]) for r in sel):
-            rr = [r for r in sel if (r["space"], r["algorithm"], r["origin"]) == key]
+        keyof = lambda r: (r["space"], r["algorithm"], r["origin"], r["tag"])
+        for key in dict.fromkeys(keyof(r) for r in sel):
+            rr = [r for r in sel if keyof(r) == key]
             t, y, best = best_verified(rr)
+            # one colour per space and algorithm, so that a tagged (earlier) run of the same
+            # search sits beside it dashed
+            colour = colours.setdefault(key[:2], f"C{len(colours) % 10}")
             line, = ax.step(t, np.where(np.isfinite(best), best, np.nan), where="post",
-                            label=search_name(key))
+                            label=search_name(key), ls="--" if key[3] else "-", color=colour)
             ax.plot(t, y, ".", ms=2, alpha=0.3, color=line.get_color())
             cells = []
             for s in at:
                 k = np.searchsorted(t, s, side="right")
-                cells.append(best[k - 1] if k > 0 else np.inf)
+                # past the search's last trial: no figure (it had stopped)
+                cells.append(np.nan if len(t) == 0 or s > t[-1] + 5
+                             else best[k - 1] if k > 0 else np.inf)
             table.append((tgt, search_name(key), cells, best[-1] if len(best) else np.inf,
                           t[-1] if len(t) else 0.0, len(rr)))
         ax.axhline(0.05, color="0.5", lw=0.8, ls="--")
@@ -116,7 +133,7 @@ def main(argv=None):
     fig.savefig(a.output, dpi=a.dpi)
     print("wrote", a.output)
     if a.table:
-        fmt = lambda x: f"{x:.3f}" if np.isfinite(x) else "-"
+        fmt = lambda x: f"{x:.3f}" if np.isfinite(x) else ("" if np.isnan(x) else "-")
         print("| target | search | " + " | ".join(f"by {s:g} s" for s in at)
               + " | end (s) | trials |")
         print("|---|---|" + "---|" * len(at) + "---|---|")
