@@ -13,6 +13,7 @@ model_sources = files(
   'model/lbfgs.c',
   'model/curvature.c',
   'model/selfcheck.c',
+  'model/contact.c',
 )
 
 io_sources = files(

@@ -17,6 +17,7 @@ test_programs = {
   'inverse_forward' : 'test_inverse_forward.c',
   'xdmf' : 'test_xdmf.c',
   'selfcheck' : 'test_selfcheck.c',
+  'contact' : 'test_contact.c',
 }
 
 foreach name, src : test_programs
