@@ -20,6 +20,7 @@ test_programs = {
   'inverse_gradient' : 'test_inverse_gradient.c',
   'xdmf' : 'test_xdmf.c',
   'selfcheck' : 'test_selfcheck.c',
+  'contact' : 'test_contact.c',
 }
 
 foreach name, src : test_programs
