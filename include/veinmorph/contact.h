@@ -1,26 +1,32 @@
-/* A contact barrier for the sheet (the start of [mechanics] contact = barrier; NOT yet wired
- * into the minimisers: Newton's Hessian pattern is fixed per mesh and contact pairs join
- * nodes outside it, see the note at the end).
+/* The contact barrier of [mechanics] contact = barrier (docs/model.md §8).
  *
- * Pairs are those of veinmorph/selfcheck.h: a node and a triangle, or two edges, that share
- * no node. For a pair at squared distance s below s_hat = contact_gap^2 the energy is
+ * Pairs are a node and a triangle, or two edges, as in veinmorph/selfcheck.h, but the
+ * barrier acts only on pairs where no node of one element equals or is joined by a mesh
+ * edge to a node of the other. The sheet's thickness h = 0.8655 is about the lattice
+ * spacing: on the flat lattice a node and the triangle across its opposite edge are
+ * sqrt(3)/2 = 0.866 apart, so a barrier on every pair that shares no node would press
+ * lattice neighbours apart wherever the sheet is compressed by 0.06 %. Without those pairs
+ * the closest pair of the flat sheet is sqrt(3) rho0 apart; a gap must stay below it
+ * (vm_contact_create checks). For a pair at squared distance s below s_hat =
+ * contact_gap^2 the energy is
  *     kappa_c b(s),   b(s) = -(s - s_hat)^2 ln(s / s_hat)   (0 for s >= s_hat),
  * which is C2 at s_hat (b, b' and b'' vanish there) and grows without bound as s -> 0, so a
- * minimiser that starts without contact never lets two elements meet. The squared distance
- * of a pair is the one of its closest-point type: point-point, point-line (a side or edge
- * interior), point-plane (the triangle's interior), or line-line (two edge interiors); its
- * exact gradient and Hessian come from second-order forward differentiation of that
- * formula over the pair's 12 coordinates. Across the boundary between two types the
- * distance is C1, its Hessian is not continuous; nearly parallel edges (where the line-line
- * formula degenerates) are taken by their point-line type.
+ * minimiser whose steps never jump over a contact (vm_contact_step) never lets two
+ * elements meet. The squared distance of a pair is the one of its closest-point type:
+ * point-point, point-line (a side or edge interior), point-plane (the triangle's interior),
+ * or line-line (two edge interiors); its exact gradient and Hessian come from second-order
+ * forward differentiation of that formula over the pair's 12 coordinates. Across the
+ * boundary between two types the distance is C1, its Hessian is not continuous; nearly
+ * parallel edges (where the line-line formula degenerates) are taken by their point-line
+ * type.
  *
- * Integration still to do: an energy term summing the pairs that vm_selfcheck finds within
- * contact_gap; Newton needs those node pairs in its Hessian (a pattern that changes with the
- * contact set: CHOLMOD must re-analyse, or the pattern must hold the candidates); the line
- * search must cap its step with vm_contact_step_bound. */
+ * Candidate pairs come from the self-check's bounding-volume tree, refitted to the
+ * positions at every call. */
 #ifndef VEINMORPH_CONTACT_H
 #define VEINMORPH_CONTACT_H
 
+#include "veinmorph/mesh.h"
+#include "veinmorph/shape.h"
 #include "veinmorph/status.h"
 
 typedef enum vm_contact_kind {
@@ -44,5 +50,39 @@ VM_API vm_status vm_contact_pair(vm_contact_kind kind, const double *x, double c
  * (vm_selfcheck's min_gap): a point of an element moves by at most the largest node
  * displacement, so two elements approach by at most 2 alpha max_v |p_v|. */
 VM_API double vm_contact_step_bound(const double *p, int n_nodes, double gap, double fraction);
+
+/* ---------- the contact term over a mesh ---------- */
+
+typedef struct vm_contact vm_contact;
+
+/* Builds the term for `mesh` (which must outlive it): gap contact_gap > 0, stiffness
+ * kappa_c > 0. VM_ERR_INVALID, naming the bound, when the gap is not below the smallest
+ * distance between elements the barrier acts on in the flat sheet scaled by rho0. */
+VM_API vm_status vm_contact_create(const vm_mesh *mesh, double rho0, double contact_gap,
+                                   double kappa_c, vm_contact **out, vm_error *err);
+VM_API void vm_contact_destroy(vm_contact *c);
+/* That smallest flat distance (sqrt(3) rho0 on the lattice). */
+VM_API double vm_contact_flat_distance(const vm_contact *c);
+
+/* The barrier energy at positions x (3 n_nodes) into *energy; when grad is not NULL its
+ * gradient is ADDED to grad; *active (may be NULL) the number of pairs within the gap.
+ * VM_ERR_NUMERIC when two elements touch. */
+VM_API vm_status vm_contact_energy(vm_contact *c, const double *x, double *energy, double *grad,
+                                   int *active, vm_error *err);
+/* Adds the barrier's Hessian at x to H's values (after vm_hessian_eval). When a pair within
+ * the gap joins nodes outside H's pattern nothing is added and *missing counts those node
+ * pairs: the caller builds a larger pattern (vm_contact_pattern_pairs) and calls again. */
+VM_API vm_status vm_contact_hessian(vm_contact *c, const double *x, vm_hessian *H, int *missing,
+                                    vm_error *err);
+/* The node pairs (p < q, sorted, no repeats; *n of them in *pairs, owned by c until its next
+ * call) that the barrier's Hessian joins for every pair closer than r at x. */
+VM_API vm_status vm_contact_pattern_pairs(vm_contact *c, const double *x, double r,
+                                          const int **pairs, int *n, vm_error *err);
+/* The largest tau in [0, 1] such that no two elements the barrier acts on meet anywhere on
+ * the straight step from x to x + tau p (a continuous collision check): conservative
+ * advancement per candidate pair, each advance keeping 10 % of the distance, with the
+ * approach speed bounded by the nodes' motions relative to one node of the pair. */
+VM_API vm_status vm_contact_step(vm_contact *c, const double *x, const double *p, double *tau,
+                                 vm_error *err);
 
 #endif

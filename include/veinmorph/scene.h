@@ -91,6 +91,8 @@ typedef struct vm_scene_mechanics {
     char *fluid_field_file;    /* resolved path of the .h5 or .csv file (it exists) */
     char *fluid_field_dataset; /* HDF5 dataset path ("/flow/relative_fluid"); NULL for CSV */
     const char *on_failure;  /* "continue" or "stop" when a shape solve does not converge */
+    const char *contact;     /* "none" or "barrier"; static storage */
+    double contact_gap;      /* > 0; default the thickness 2 sqrt(2 kappa / eps) */
 } vm_scene_mechanics;
 
 typedef struct vm_scene_analysis {

@@ -21,9 +21,10 @@
 /* ---------- energy ---------- */
 
 typedef struct vm_energy_parts {
-    double total;   /* stretch + bend */
+    double total;   /* stretch + bend (+ contact with the contact term on) */
     double stretch; /* 1/2 sum_edges eps (|r_j - r_k| - rho_jk)^2 */
     double bend;    /* sum_hinges kappa (1 - n_a . n_b) */
+    double contact; /* the contact barrier (veinmorph/contact.h); 0 without it */
 } vm_energy_parts;
 
 /* Rest lengths rho_jk = rho0 + (m/2)(w_j + w_k) for every edge, from the relative fluid w
@@ -49,6 +50,17 @@ VM_API vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const doub
 typedef struct vm_hessian vm_hessian;
 
 VM_API vm_status vm_hessian_create(const vm_mesh *mesh, vm_hessian **out, vm_error *err);
+/* The same pattern with the node pairs extra[2 t], extra[2 t + 1] (t < n_extra, two
+ * distinct nodes each, in either order, repeats allowed) added: the contact term's pairs.
+ * With n_extra = 0 it is vm_hessian_create's pattern. */
+VM_API vm_status vm_hessian_create_extra(const vm_mesh *mesh, const int *extra, int n_extra,
+                                         vm_hessian **out, vm_error *err);
+/* Adds the 3x3 block B (row-major, leading dimension ld) of rows of node p and columns of
+ * node q (p == q: its upper part to the diagonal block) to the values, for a term added
+ * after vm_hessian_eval. Returns 0, changing nothing, when the pair is not in the pattern. */
+VM_API int vm_hessian_add_pair_block(vm_hessian *h, int p, int q, const double *B, int ld);
+/* 1 when node pair (p, q) is in the pattern. */
+VM_API int vm_hessian_has_pair(const vm_hessian *h, int p, int q);
 VM_API void vm_hessian_destroy(vm_hessian *h);
 VM_API vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, double eps,
                                  double kappa, vm_error *err);
@@ -80,6 +92,18 @@ typedef enum vm_factor_kind {
     VM_FACTOR_AUTO        /* CHOLMOD chooses from the fill-in */
 } vm_factor_kind;
 
+/* The contact term (veinmorph/contact.h). */
+typedef enum vm_contact_model {
+    VM_CONTACT_NONE,   /* the paper's energy: the sheet may pass through itself */
+    VM_CONTACT_BARRIER /* a log barrier on distances below contact_gap (Newton only) */
+} vm_contact_model;
+
+/* "none", "barrier"; NULL for an unknown value. */
+VM_API const char *vm_contact_model_name(vm_contact_model c);
+/* Parses a name; VM_ERR_INVALID (with the allowed names) when unknown. */
+VM_API vm_status vm_contact_model_from_name(const char *name, vm_contact_model *out,
+                                            vm_error *err);
+
 typedef struct vm_shape_params {
     double eps;          /* stretching modulus, > 0 (paper 1) */
     double kappa;        /* bending modulus, >= 0 (paper 0.306^2 = 0.093636) */
@@ -109,6 +133,12 @@ typedef struct vm_shape_params {
                             t = 0..100: 197 instead of 241). From a flat start (the first
                             buckling, where the branch is chosen) Newton alone runs, as
                             before. 1e-3 by default; 0 turns it off */
+    vm_contact_model contact; /* VM_CONTACT_NONE by default */
+    double contact_gap;  /* the barrier's reach, > 0 and below sqrt(3) rho0 (default 0.8655,
+                            the thickness h of the default moduli; the scene sets h of its
+                            own moduli) */
+    double contact_stiffness; /* kappa_c = contact_stiffness eps / contact_gap^2, > 0
+                            (default 1: a pair at half the gap stores 0.78 eps gap^2) */
 } vm_shape_params;
 
 /* The paper's values and the defaults above. */
@@ -130,6 +160,13 @@ typedef struct vm_shape_report {
                                extrapolated shape, 0 otherwise */
     int pre_evals;          /* energy evaluations of the L-BFGS pre-phase (params.pre_gtol),
                                not counted in iterations */
+    double energy_contact;  /* the contact barrier's part of energy (0 without contact) */
+    int contact_pairs;      /* pairs within the gap at the returned positions */
+    int n_analyses;         /* CHOLMOD symbolic analyses of a grown contact pattern */
+    int n_step_cut;         /* Newton steps shortened by the collision check */
+    int pre_rejected;       /* 1 when the pre-phase's result was dropped: the straight path
+                               to it was not free of contact (the solve went on from its
+                               start) */
 } vm_shape_report;
 
 typedef struct vm_shape vm_shape;

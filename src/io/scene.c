@@ -29,6 +29,7 @@ static const char *const integrator_names[] = {
 };
 static const char *const initial_names[] = {"empty", "zero_pressure", NULL};
 static const char *const minimizer_names[] = {"newton", "lbfgs", NULL};
+static const char *const contact_names[] = {"none", "barrier", NULL};
 static const char *const on_failure_names[] = {"continue", "stop", NULL};
 static const char *const bool_true[] = {"true", "yes", "on", "1", NULL};
 static const char *const bool_false[] = {"false", "no", "off", "0", NULL};
@@ -142,6 +143,11 @@ static const key_def keys[] = {
      "gradient-norm tolerance"},
     {"mechanics", "max_iter", T_INT, "200", 1, F_LO, NULL, OFF(mechanics.max_iter),
      "iterations per output time"},
+    {"mechanics", "contact", T_NAME, "none", 0, 0, contact_names, OFF(mechanics.contact),
+     "self-contact: none (the paper's energy) or barrier (Newton only)"},
+    {"mechanics", "contact_gap", T_REAL, NULL, 0, F_LO | F_LO_OPEN, NULL,
+     OFF(mechanics.contact_gap),
+     "reach of the contact barrier (default: the thickness h = 2 sqrt(2 kappa / eps))"},
     {"mechanics", "seed", T_INT, "1", 0, F_LO, NULL, OFF(mechanics.seed),
      "seed of the initial out-of-plane perturbation"},
     {"mechanics", "perturbation", T_REAL, "1e-3", 0, F_LO, NULL, OFF(mechanics.perturbation),
@@ -1126,6 +1132,25 @@ static vm_status finish(scene_full *sf, vm_error *err)
             return fail_at(sf, k_ff, sf->origin[k_ff], VM_ERR_INVALID, err,
                            "a prescribed fluid field only feeds the mechanics, and "
                            "mechanics.enabled = false; enable the mechanics or remove fluid_field");
+    }
+
+    /* Contact: the gap defaults to the sheet's thickness; the barrier needs Newton. */
+    if (!given(sf, "mechanics", "contact_gap"))
+        me->contact_gap = 2.0 * sqrt(2.0 * me->kappa / me->eps);
+    if (strcmp(me->contact, "barrier") == 0 && strcmp(me->minimizer, "newton") != 0) {
+        const int k_c = KEY("mechanics", "contact"), k_m = KEY("mechanics", "minimizer");
+        const int k = sf->origin[k_c] >= sf->origin[k_m] ? k_c : k_m;
+        return fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
+                       "contact = barrier needs minimizer = newton (L-BFGS takes steps the "
+                       "collision check cannot bound); minimizer is %s",
+                       me->minimizer);
+    }
+    if (strcmp(me->contact, "barrier") == 0 && !(me->contact_gap > 0)) {
+        const int k = KEY("mechanics", "kappa");
+        return fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
+                       "contact = barrier: the default contact_gap is the thickness h = %g, "
+                       "which kappa = %g makes 0; set contact_gap",
+                       me->contact_gap, me->kappa);
     }
 
     /* Analysis window. */

@@ -310,6 +310,7 @@ vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *res
     if (out) {
         out->stretch = es;
         out->bend = eb;
+        out->contact = 0.0;
         out->total = es + eb;
     }
     return VM_OK;
@@ -326,6 +327,7 @@ struct vm_hessian {
     int *edge_off;       /* per edge: offset of block (j, k), j < k, in node k's columns */
     int *hinge_off;      /* per hinge, 16 entries: offset of pair (l, l') or -1 when the
                             pair is stored from the other side or is the diagonal */
+    int *up_ptr, *up;    /* per node q, its upper neighbours p < q in the pattern, sorted */
     cholmod_sparse A;    /* a view on colp/rowi/val */
 };
 
@@ -339,6 +341,8 @@ void vm_hessian_destroy(vm_hessian *h)
     free(h->diag_off);
     free(h->edge_off);
     free(h->hinge_off);
+    free(h->up_ptr);
+    free(h->up);
     free(h);
 }
 
@@ -369,11 +373,26 @@ static int pair_offset(const int *up_ptr, const int *up, int p, int q)
 
 vm_status vm_hessian_create(const vm_mesh *mesh, vm_hessian **out, vm_error *err)
 {
+    return vm_hessian_create_extra(mesh, NULL, 0, out, err);
+}
+
+vm_status vm_hessian_create_extra(const vm_mesh *mesh, const int *extra, int n_extra,
+                                  vm_hessian **out, vm_error *err)
+{
     if (!out)
         return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_create: out is NULL");
     *out = NULL;
     if (!mesh || mesh->n_nodes < 1)
         return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_create: empty mesh");
+    if (n_extra < 0 || (n_extra > 0 && !extra))
+        return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_create: %d extra pairs", n_extra);
+    for (int t = 0; t < n_extra; t++)
+        if (extra[2 * t] < 0 || extra[2 * t + 1] < 0 || extra[2 * t] >= mesh->n_nodes ||
+            extra[2 * t + 1] >= mesh->n_nodes || extra[2 * t] == extra[2 * t + 1])
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "vm_hessian_create: extra pair %d (%d, %d) is not two distinct "
+                                "nodes of the mesh",
+                                t, extra[2 * t], extra[2 * t + 1]);
     const int N = mesh->n_nodes, E = mesh->n_edges, Hn = mesh->n_hinges;
     int *pairs = NULL, *up_ptr = NULL, *up = NULL;
     vm_hessian *h = calloc(1, sizeof *h);
@@ -382,8 +401,9 @@ vm_status vm_hessian_create(const vm_mesh *mesh, vm_hessian **out, vm_error *err
     h->mesh = mesh;
     h->n = 3 * N;
 
-    /* Node pairs p < q that interact: every edge, and the two tips c, d of every hinge. */
-    const size_t np_max = (size_t)E + (size_t)Hn;
+    /* Node pairs p < q that interact: every edge, the two tips c, d of every hinge, and the
+     * extra pairs (contact). */
+    const size_t np_max = (size_t)E + (size_t)Hn + (size_t)n_extra;
     pairs = malloc(sizeof(int) * 2 * (np_max > 0 ? np_max : 1));
     up_ptr = calloc((size_t)N + 1, sizeof(int));
     if (!pairs || !up_ptr)
@@ -395,6 +415,11 @@ vm_status vm_hessian_create(const vm_mesh *mesh, vm_hessian **out, vm_error *err
     }
     for (int k = 0; k < Hn; k++, np++) {
         const int c = mesh->hinges[4 * k + 2], d = mesh->hinges[4 * k + 3];
+        pairs[2 * np] = c < d ? c : d;
+        pairs[2 * np + 1] = c < d ? d : c;
+    }
+    for (int t = 0; t < n_extra; t++, np++) {
+        const int c = extra[2 * t], d = extra[2 * t + 1];
         pairs[2 * np] = c < d ? c : d;
         pairs[2 * np + 1] = c < d ? d : c;
     }
@@ -467,8 +492,8 @@ vm_status vm_hessian_create(const vm_mesh *mesh, vm_hessian **out, vm_error *err
     h->A.packed = 1;
 
     free(pairs);
-    free(up_ptr);
-    free(up);
+    h->up_ptr = up_ptr;
+    h->up = up;
     *out = h;
     return VM_OK;
 
@@ -553,6 +578,38 @@ vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, do
         if (!isfinite(h->val[t]))
             return vm_error_set(err, VM_ERR_NUMERIC, "Hessian entry %d is not finite", t);
     return VM_OK;
+}
+
+int vm_hessian_add_pair_block(vm_hessian *h, int p, int q, const double *B, int ld)
+{
+    if (p == q) {
+        add_block(h, p, h->diag_off[p], B, ld, 1);
+        return 1;
+    }
+    if (p < q) {
+        const int off = pair_offset(h->up_ptr, h->up, p, q);
+        if (off < 0)
+            return 0;
+        add_block(h, q, off, B, ld, 0);
+        return 1;
+    }
+    const int off = pair_offset(h->up_ptr, h->up, q, p);
+    if (off < 0)
+        return 0;
+    double Bt[9];
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++)
+            Bt[3 * b + a] = B[ld * a + b];
+    add_block(h, p, off, Bt, 3, 0);
+    return 1;
+}
+
+int vm_hessian_has_pair(const vm_hessian *h, int p, int q)
+{
+    if (p == q)
+        return 1;
+    return p < q ? pair_offset(h->up_ptr, h->up, p, q) >= 0
+                 : pair_offset(h->up_ptr, h->up, q, p) >= 0;
 }
 
 void *vm_hessian_matrix(vm_hessian *h) { return h ? &h->A : NULL; }

@@ -21,8 +21,7 @@ static double objective(unsigned n, const double *x, double *grad, void *data)
     s->evals++;
     vm_energy_parts e;
     double *g = grad ? grad : s->gt;
-    vm_status st = vm_energy_eval(s->mesh, x, s->rest, s->p.eps, s->p.kappa, &e, g,
-                                  &s->eval_err);
+    vm_status st = vm_shape_energy(s, x, &e, g, NULL, &s->eval_err);
     if (st != VM_OK) {
         /* A collapsed edge or face: report an infinite energy so the line search backs off;
          * remember why in case nothing better is ever found. */

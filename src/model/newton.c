@@ -313,8 +313,106 @@ static void project_rigid(vm_shape *s, double *v)
  * collapsed edge or face), which the line search treats as "too far". */
 static int eval_trial(vm_shape *s, vm_energy_parts *et)
 {
-    return vm_energy_eval(s->mesh, s->xt, s->rest, s->p.eps, s->p.kappa, et, s->gt, NULL) ==
-           VM_OK;
+    return vm_shape_energy(s, s->xt, et, s->gt, &s->active_t, NULL) == VM_OK;
+}
+
+/* The first step length along p: at most STEP_MAX_RHO0 rho0 in any coordinate and, with
+ * contact, no farther than the collision check allows (0 when it fails). */
+static double first_step(vm_shape *s, const double *p)
+{
+    double alpha = fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(p, s->n));
+    if (!s->contact)
+        return alpha;
+    for (int i = 0; i < s->n; i++)
+        s->pd[i] = alpha * p[i];
+    double tau = 0.0;
+    if (vm_contact_step(s->contact, s->x, s->pd, &tau, NULL) != VM_OK)
+        return 0.0;
+    if (tau < 1.0)
+        s->rep.n_step_cut++;
+    return alpha * tau;
+}
+
+/* Node pairs of the contact pairs within this many gaps join the pattern when it grows, so
+ * that pairs about to enter the gap find their entries there. */
+#define PATTERN_REACH 2.0
+
+/* The Hessian pattern grows to hold the contact pairs near x (the union with the pairs it
+ * holds): a new vm_hessian, a new symbolic analysis (not shared: it belongs to this shape)
+ * and no held factor. */
+static vm_status grow_pattern(vm_shape *s, vm_error *err)
+{
+    const int *np = NULL;
+    int n = 0;
+    vm_status st = vm_contact_pattern_pairs(s->contact, s->x, PATTERN_REACH * s->p.contact_gap,
+                                            &np, &n, err);
+    if (st != VM_OK)
+        return st;
+    int *u = malloc(sizeof(int) * 2 * (size_t)(s->n_extra + n + 1));
+    if (!u)
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory growing the Hessian pattern");
+    int i = 0, j = 0, m = 0;
+    while (i < s->n_extra || j < n) {
+        const int *a = i < s->n_extra ? s->extra + 2 * i : NULL, *b = j < n ? np + 2 * j : NULL;
+        const int c = !a ? 1 : !b ? -1 : a[0] != b[0] ? (a[0] < b[0] ? -1 : 1)
+                                                      : (a[1] > b[1]) - (a[1] < b[1]);
+        const int *t = c <= 0 ? a : b;
+        u[2 * m] = t[0];
+        u[2 * m + 1] = t[1];
+        m++;
+        i += c <= 0;
+        j += c >= 0;
+    }
+    vm_hessian *H = NULL;
+    if ((st = vm_hessian_create_extra(s->mesh, u, m, &H, err)) != VM_OK) {
+        free(u);
+        return st;
+    }
+    cholmod_factor *L = NULL;
+#pragma omp critical(vm_cholmod_analyze)
+    {
+        L = cholmod_analyze(vm_hessian_matrix(H), &s->cc);
+        analyses_done++;
+    }
+    if (!L || s->cc.status < 0) {
+        free(u);
+        vm_hessian_destroy(H);
+        cholmod_free_factor(&L, &s->cc);
+        return cholmod_failure(s, "analyze (contact pattern)", err);
+    }
+    cholmod_free_factor(&s->L, &s->cc);
+    s->L = L;
+    vm_hessian_destroy(s->H);
+    s->H = H;
+    free(s->extra);
+    s->extra = u;
+    s->n_extra = m;
+    s->have_factor = 0;
+    s->rep.n_analyses++;
+    return VM_OK;
+}
+
+/* The Hessian at x into s->H: the sheet's, plus the contact barrier's when it is on
+ * (growing the pattern when a contact pair joins nodes outside it). */
+static vm_status hessian_at_x(vm_shape *s, vm_error *err)
+{
+    vm_status st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
+    if (st != VM_OK || !s->contact)
+        return st;
+    int missing = 0;
+    if ((st = vm_contact_hessian(s->contact, s->x, s->H, &missing, err)) != VM_OK)
+        return st;
+    if (!missing)
+        return VM_OK;
+    if ((st = grow_pattern(s, err)) != VM_OK ||
+        (st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err)) != VM_OK ||
+        (st = vm_contact_hessian(s->contact, s->x, s->H, &missing, err)) != VM_OK)
+        return st;
+    if (missing)
+        return vm_error_set(err, VM_ERR_INTERNAL,
+                            "the grown Hessian pattern still lacks %d contact node pairs",
+                            missing);
+    return VM_OK;
 }
 
 /* Solves (factored matrix) p = -g into s->X; returns g . p, or NAN on a CHOLMOD failure. */
@@ -375,6 +473,7 @@ static void commit(vm_shape *s, const vm_energy_parts *et, double gt_inf)
     s->gt = t;
     s->e = *et;
     s->ginf = gt_inf;
+    s->rep.contact_pairs = s->active_t;
     s->rep.iterations++;
 }
 
@@ -496,8 +595,8 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
         if (st != VM_OK)
             return st;
         if (gp < 0) {
-            double alpha = fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(s->X->x, n));
-            if (line_search(s, s->X->x, gp, 0, &alpha, &et, &gt_inf) &&
+            double alpha = first_step(s, s->X->x);
+            if (alpha > 0 && line_search(s, s->X->x, gp, 0, &alpha, &et, &gt_inf) &&
                 gt_inf <= REUSE_CONTRACTION * s->ginf) {
                 commit(s, &et, gt_inf);
                 s->rep.n_reused++;
@@ -506,12 +605,13 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
         }
     } else if (s->p.reuse_factor == 2 && s->have_factor &&
                s->mu <= PCG_MU_MAX_REL * modulus_scale(s)) {
-        st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
+        st = hessian_at_x(s, err);
         if (st != VM_OK)
             return st;
         hessian_ready = 1;
         int iters = 0;
-        const int ok = pcg_direction(s, s->mu, &iters, &st, err);
+        /* A grown contact pattern leaves no held factor. */
+        const int ok = s->have_factor ? pcg_direction(s, s->mu, &iters, &st, err) : 0;
         if (st != VM_OK)
             return st;
         s->rep.cg_iterations += iters;
@@ -520,12 +620,11 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             for (int i = 0; i < n; i++)
                 gp += s->g[i] * s->step[i];
             if (gp < 0) {
-                const double alpha0 =
-                    fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(s->step, n));
+                const double alpha0 = first_step(s, s->step);
                 double alpha = alpha0;
                 /* At most one halving: a step that needs more is far from Newton's regime,
                  * where the stale factor is a poor guide; factor the current H instead. */
-                if (line_search(s, s->step, gp, 1, &alpha, &et, &gt_inf)) {
+                if (alpha0 > 0 && line_search(s, s->step, gp, 1, &alpha, &et, &gt_inf)) {
                     adapt_shift(s, s->step, gp, alpha, alpha0, s->mu, et.total, 0);
                     commit(s, &et, gt_inf);
                     s->rep.n_reused++;
@@ -536,7 +635,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
     }
 
     if (!hessian_ready) {
-        st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
+        st = hessian_at_x(s, err);
         if (st != VM_OK)
             return st;
     }
@@ -603,9 +702,9 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             continue;
         }
         const double *p = s->X->x;
-        const double alpha0 = fmin(1.0, STEP_MAX_RHO0 * s->p.rho0 / vm_inf_norm(p, n));
+        const double alpha0 = first_step(s, p);
         double alpha = alpha0;
-        if (line_search(s, p, gp, MAX_BACKTRACKS, &alpha, &et, &gt_inf)) {
+        if (alpha0 > 0 && line_search(s, p, gp, MAX_BACKTRACKS, &alpha, &et, &gt_inf)) {
             adapt_shift(s, p, gp, alpha, alpha0, mu, et.total, failed);
             commit(s, &et, gt_inf);
             return VM_OK;

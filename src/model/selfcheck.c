@@ -10,7 +10,7 @@
  * triangle), (node, triangle) and (edge, edge) pair is tested in exactly one face pair. The
  * walk reaches leaves depth first, so the gap bound is tight (a lattice spacing or less)
  * before any large subtree pair is compared. */
-#include "veinmorph/selfcheck.h"
+#include "selfcheck_internal.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -471,8 +471,9 @@ static inline void gap_offer(gap_state *g, double d2, vm_gap_kind kind, int a, i
     }
 }
 
-/* Edge and face boxes, then the tree's boxes bottom up (children come after their
- * parent). */
+static void refit_tree(vm_selfcheck *w);
+
+/* Edge and face boxes, then the tree's boxes. */
 static void refit(vm_selfcheck *w, const double *x)
 {
     const vm_mesh *m = w->mesh;
@@ -502,6 +503,12 @@ static void refit(vm_selfcheck *w, const double *x)
             bx[3 + a] = max2(p, max2(q, r));
         }
     }
+    refit_tree(w);
+}
+
+/* The tree's boxes from the face boxes, bottom up (children come after their parent). */
+static void refit_tree(vm_selfcheck *w)
+{
     for (int i = w->n_tree - 1; i >= 0; i--) {
         double *tb = w->tbox + 6 * i;
         if (w->child[2 * i] < 0) {
@@ -532,7 +539,21 @@ typedef struct walk {
     gap_state gs;
     int crossings, first_e, first_f;
     long tests;
+    /* Candidate mode (vm_selfcheck_candidates): every pair whose boxes come within r is
+     * handed to cb instead of being measured; x2, when not NULL, is a second position
+     * whose boxes are joined to those at x (a swept step). */
+    vm_candidate_fn cb;
+    vm_face_skip_fn skip;
+    void *cb_data;
+    double r;
+    const double *x2;
 } walk;
+
+/* The pruning radius: the current gap, or the candidate radius. */
+static inline double reach(const walk *k)
+{
+    return k->cb ? k->r : k->gs.best;
+}
 
 /* Edge e (nodes p, q; box eb) against face g: the crossing, when they share no node. */
 static void edge_face(walk *k, int e, int g)
@@ -569,6 +590,14 @@ static void node_face(walk *k, int v, int g)
     if (face_has(gc, v))
         return;
     const double *xv = k->x + 3 * v;
+    if (k->cb) {
+        const double *yv = k->x2 ? k->x2 + 3 * v : xv;
+        const double vb[6] = {min2(xv[0], yv[0]), min2(xv[1], yv[1]), min2(xv[2], yv[2]),
+                              max2(xv[0], yv[0]), max2(xv[1], yv[1]), max2(xv[2], yv[2])};
+        if (boxes_near(vb, k->w->fbox + 6 * g, k->r))
+            k->cb(k->cb_data, VM_GAP_POINT_TRIANGLE, v, g);
+        return;
+    }
     const double vb[6] = {xv[0], xv[1], xv[2], xv[0], xv[1], xv[2]};
     const double vs[4] = {xv[0], xv[1], xv[2], 0.0};
     if (!boxes_near(vb, k->w->fbox + 6 * g, k->gs.best) ||
@@ -588,6 +617,11 @@ static void edge_edge(walk *k, int e1, int e2)
     if (u == p || u == q || v == p || v == q)
         return;
     const double *x = k->x;
+    if (k->cb) {
+        if (boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->r))
+            k->cb(k->cb_data, VM_GAP_EDGE_EDGE, e1 < e2 ? e1 : e2, e1 < e2 ? e2 : e1);
+        return;
+    }
     if (!boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->gs.best) ||
         !balls_near(k->w->esph + 4 * e1, k->w->esph + 4 * e2, k->gs.best))
         return;
@@ -605,9 +639,13 @@ static void face_pair(walk *k, int f, int g)
 {
     const vm_selfcheck *w = k->w;
     const unsigned char of = w->owns[f], og = w->owns[g];
-    if (!balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->gs.best))
+    if (!k->cb && !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->gs.best))
         return;
-    for (int s = 0; s < 3; s++) {
+    if (k->cb && !k->x2 && !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
+        return;
+    if (k->skip && k->skip(k->cb_data, f, g))
+        return;
+    for (int s = 0; s < 3 && !k->cb; s++) {
         if (of & (1u << s))
             edge_face(k, w->face_edges[3 * f + s], g);
         if (og & (1u << s))
@@ -630,7 +668,7 @@ static void face_pair(walk *k, int f, int g)
 static void walk_pair(walk *k, int a, int b)
 {
     const vm_selfcheck *w = k->w;
-    if (!boxes_near(w->tbox + 6 * a, w->tbox + 6 * b, k->gs.best))
+    if (!boxes_near(w->tbox + 6 * a, w->tbox + 6 * b, reach(k)))
         return;
     const int la = w->child[2 * a] < 0, lb = w->child[2 * b] < 0;
     if (la && lb) {
@@ -638,7 +676,7 @@ static void walk_pair(walk *k, int a, int b)
             const int f = w->order[w->first[a] + i];
             for (int j = 0; j < w->count[b]; j++) {
                 const int g = w->order[w->first[b] + j];
-                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, k->gs.best))
+                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, reach(k)))
                     face_pair(k, f, g);
             }
         }
@@ -662,7 +700,7 @@ static void walk_self(walk *k, int a)
         for (int i = 0; i < w->count[a]; i++)
             for (int j = i + 1; j < w->count[a]; j++) {
                 const int f = w->order[w->first[a] + i], g = w->order[w->first[a] + j];
-                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, k->gs.best))
+                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, reach(k)))
                     face_pair(k, f, g);
             }
         return;
@@ -691,7 +729,8 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
         rep->min_gap = INFINITY;
         return VM_OK;
     }
-    walk k = {w, x, involved, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, 0, -1, -1, 0};
+    walk k = {w, x, involved, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, 0, -1, -1, 0,
+              NULL, NULL, NULL, 0.0, NULL};
     refit(w, x);
     /* Pairs of distinct faces only: the elements of one face all share nodes. */
     walk_self(&k, 0);
@@ -720,4 +759,44 @@ vm_status vm_self_intersections(const vm_mesh *mesh, const double *x, vm_selfche
         st = vm_selfcheck_eval(w, x, NULL, rep, err);
     vm_selfcheck_destroy(w);
     return st;
+}
+
+vm_status vm_selfcheck_candidates(vm_selfcheck *w, const double *x, const double *x2, double r,
+                                  vm_candidate_fn cb, vm_face_skip_fn skip, void *data)
+{
+    if (!w || !x || !cb || !(r >= 0))
+        return VM_ERR_INVALID;
+    const vm_mesh *m = w->mesh;
+    if (m->n_faces == 0)
+        return VM_OK;
+    refit(w, x);
+    if (x2) {
+        /* Boxes of the whole straight step from x to x2: each element's box at both ends
+         * (an element's points move along straight lines between boxes at both ends). */
+        for (int e = 0; e < m->n_edges; e++) {
+            double *b = w->ebox + 6 * e;
+            for (int s = 0; s < 2; s++) {
+                const double *p = x2 + 3 * m->edges[2 * e + s];
+                for (int a = 0; a < 3; a++) {
+                    b[a] = min2(b[a], p[a]);
+                    b[3 + a] = max2(b[3 + a], p[a]);
+                }
+            }
+        }
+        for (int f = 0; f < m->n_faces; f++) {
+            double *b = w->fbox + 6 * f;
+            for (int s = 0; s < 3; s++) {
+                const double *p = x2 + 3 * m->faces[3 * f + s];
+                for (int a = 0; a < 3; a++) {
+                    b[a] = min2(b[a], p[a]);
+                    b[3 + a] = max2(b[3 + a], p[a]);
+                }
+            }
+        }
+        refit_tree(w);
+    }
+    walk k = {w, x, NULL, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, 0, -1, -1, 0,
+              cb, skip, data, r, x2};
+    walk_self(&k, 0);
+    return VM_OK;
 }

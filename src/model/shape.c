@@ -40,7 +40,37 @@ vm_shape_params vm_shape_params_default(void)
     p.reuse_factor = 2;
     p.extrapolate = 1;
     p.pre_gtol = 1e-3;
+    p.contact = VM_CONTACT_NONE;
+    p.contact_gap = vm_shape_thickness(p.eps, p.kappa);
+    p.contact_stiffness = 1.0;
     return p;
+}
+
+const char *vm_contact_model_name(vm_contact_model c)
+{
+    switch (c) {
+    case VM_CONTACT_NONE:
+        return "none";
+    case VM_CONTACT_BARRIER:
+        return "barrier";
+    }
+    return NULL;
+}
+
+vm_status vm_contact_model_from_name(const char *name, vm_contact_model *out, vm_error *err)
+{
+    if (name && out) {
+        if (strcmp(name, "none") == 0) {
+            *out = VM_CONTACT_NONE;
+            return VM_OK;
+        }
+        if (strcmp(name, "barrier") == 0) {
+            *out = VM_CONTACT_BARRIER;
+            return VM_OK;
+        }
+    }
+    return vm_error_set(err, VM_ERR_INVALID, "contact '%s' is unknown (allowed: none, barrier)",
+                        name ? name : "(null)");
 }
 
 const char *vm_minimizer_name(vm_minimizer m)
@@ -107,6 +137,28 @@ static vm_status check_params(const vm_shape_params *p, vm_error *err)
     if (p->factor != VM_FACTOR_SIMPLICIAL && p->factor != VM_FACTOR_SUPERNODAL &&
         p->factor != VM_FACTOR_AUTO)
         return vm_error_set(err, VM_ERR_INVALID, "factor kind %d is unknown", (int)p->factor);
+    if (!vm_contact_model_name(p->contact))
+        return vm_error_set(err, VM_ERR_INVALID, "contact %d is unknown (none, barrier)",
+                            (int)p->contact);
+    if (p->contact == VM_CONTACT_BARRIER) {
+        if (p->minimizer != VM_MIN_NEWTON)
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "mechanics.contact = barrier needs minimizer = newton: L-BFGS "
+                                "takes steps that the collision check cannot bound, so it could "
+                                "step through the sheet");
+        if (!(p->contact_gap > 0) || !isfinite(p->contact_gap))
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "mechanics.contact_gap = %g: the contact gap must be finite and "
+                                "> 0%s",
+                                p->contact_gap,
+                                p->kappa == 0 && p->contact_gap == 0
+                                    ? " (kappa = 0 gives the sheet no thickness: set the gap)"
+                                    : "");
+        if (!(p->contact_stiffness > 0) || !isfinite(p->contact_stiffness))
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "contact_stiffness = %g must be finite and > 0",
+                                p->contact_stiffness);
+    }
     return VM_OK;
 }
 
@@ -117,6 +169,9 @@ void vm_shape_destroy(vm_shape *s)
     vm_newton_free(s);
     vm_lbfgs_free(s);
     vm_adjoint_free(s);
+    vm_contact_destroy(s->contact);
+    free(s->extra);
+    free(s->xpre);
     free(s->x);
     free(s->g);
     free(s->rest);
@@ -203,6 +258,17 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
     }
     for (int e = 0; e < mesh->n_edges; e++)
         s->rest[e] = p.rho0;
+    if (p.contact == VM_CONTACT_BARRIER) {
+        st = vm_contact_create(mesh, p.rho0, p.contact_gap,
+                               p.contact_stiffness * p.eps / (p.contact_gap * p.contact_gap),
+                               &s->contact, err);
+        if (st != VM_OK)
+            goto fail;
+        if (!(s->xpre = malloc(sizeof(double) * n))) {
+            st = vm_error_set(err, VM_ERR_NOMEM, "out of memory creating the shape workspace");
+            goto fail;
+        }
+    }
     vm_shape_reset(s);
     st = p.minimizer == VM_MIN_NEWTON ? vm_newton_init(s, err) : vm_lbfgs_init(s, err);
     if (st != VM_OK)
@@ -273,10 +339,26 @@ vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *err)
     return VM_OK;
 }
 
+vm_status vm_shape_energy(vm_shape *s, const double *x, vm_energy_parts *e, double *grad,
+                          int *active, vm_error *err)
+{
+    vm_status st = vm_energy_eval(s->mesh, x, s->rest, s->p.eps, s->p.kappa, e, grad, err);
+    if (active)
+        *active = 0;
+    if (st != VM_OK || !s->contact)
+        return st;
+    double ec = 0.0;
+    st = vm_contact_energy(s->contact, x, &ec, grad, active, err);
+    if (st != VM_OK)
+        return st;
+    e->contact = ec;
+    e->total = e->stretch + e->bend + ec;
+    return VM_OK;
+}
+
 vm_status vm_shape_eval_current(vm_shape *s, vm_error *err)
 {
-    vm_status st =
-        vm_energy_eval(s->mesh, s->x, s->rest, s->p.eps, s->p.kappa, &s->e, s->g, err);
+    vm_status st = vm_shape_energy(s, s->x, &s->e, s->g, &s->rep.contact_pairs, err);
     if (st != VM_OK)
         return st;
     s->ginf = vm_inf_norm(s->g, s->n);
@@ -288,6 +370,7 @@ static void fill_report(vm_shape *s)
     s->rep.energy = s->e.total;
     s->rep.energy_stretch = s->e.stretch;
     s->rep.energy_bend = s->e.bend;
+    s->rep.energy_contact = s->contact ? s->e.contact : 0.0;
     s->rep.grad_inf = s->ginf;
     s->rep.converged = s->ginf <= s->p.gtol;
 }
@@ -308,8 +391,18 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
             s->xt[i] = q == 1 ? 2.0 * s->xk[i] - s->xk1[i]
                               : 3.0 * (s->xk[i] - s->xk1[i]) + s->xk2[i];
         vm_energy_parts et;
-        if (vm_energy_eval(s->mesh, s->xt, s->rest, s->p.eps, s->p.kappa, &et, s->gt, NULL) ==
-                VM_OK &&
+        int active = 0;
+        /* With contact, only a predictor reached from the current shape without any two
+         * elements meeting on the way. */
+        double tau = 1.0;
+        if (s->contact) {
+            for (int i = 0; i < s->n; i++)
+                s->gt[i] = s->xt[i] - s->x[i];
+            if (vm_contact_step(s->contact, s->x, s->gt, &tau, NULL) != VM_OK)
+                tau = 0.0;
+        }
+        if (tau >= 1.0 &&
+            vm_shape_energy(s, s->xt, &et, s->gt, &active, NULL) == VM_OK &&
             et.total < s->e.total) {
             double *t = s->x;
             s->x = s->xt;
@@ -320,6 +413,7 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
             s->e = et;
             s->ginf = vm_inf_norm(s->g, s->n);
             s->rep.extrapolated = q;
+            s->rep.contact_pairs = active;
         }
     }
     s->untouched = 0;
@@ -393,6 +487,8 @@ static vm_status pre_phase(vm_shape *s, vm_error *err)
         return st;
     const double gtol = s->p.gtol;
     const int max_eval = s->p.max_eval, iterations = s->rep.iterations;
+    if (s->contact)
+        memcpy(s->xpre, s->x, sizeof(double) * (size_t)s->n);
     s->p.gtol = s->p.pre_gtol;
     s->p.max_eval = PRE_MAX_EVALS;
     vm_lbfgs_begin(s);
@@ -408,6 +504,23 @@ static vm_status pre_phase(vm_shape *s, vm_error *err)
     if (st != VM_OK) {
         vm_error_prefix(err, "in the L-BFGS pre-phase: ");
         return st;
+    }
+    if (s->contact) {
+        /* L-BFGS's steps are not bounded by the collision check: keep its result only when
+         * the straight path from the start to it is free of contact, else go on from the
+         * start. */
+        double tau = 0.0;
+        for (int i = 0; i < s->n; i++)
+            s->gt[i] = s->x[i] - s->xpre[i];
+        st = vm_contact_step(s->contact, s->xpre, s->gt, &tau, err);
+        if (st != VM_OK)
+            return st;
+        if (tau < 1.0) {
+            memcpy(s->x, s->xpre, sizeof(double) * (size_t)s->n);
+            s->rep.pre_rejected = 1;
+            if ((st = vm_shape_eval_current(s, err)) != VM_OK)
+                return st;
+        }
     }
     vm_newton_begin(s); /* the positions moved */
     fill_report(s);

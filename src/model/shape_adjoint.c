@@ -317,6 +317,10 @@ vm_status vm_shape_adjoint(vm_shape *s, const double *dJ_dx, double *dJ_drest, v
 {
     if (!s || !dJ_dx || !dJ_drest)
         return vm_error_set(err, VM_ERR_INVALID, "vm_shape_adjoint: NULL argument");
+    if (s->contact)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "vm_shape_adjoint: the adjoint does not include the contact term "
+                            "(mechanics.contact = barrier); use contact = none");
     const double t_start = vm_clock_seconds();
     const int n = s->n;
     const vm_mesh *mesh = s->mesh;

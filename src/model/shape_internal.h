@@ -3,6 +3,7 @@
 #ifndef VM_SHAPE_INTERNAL_H
 #define VM_SHAPE_INTERNAL_H
 
+#include "veinmorph/contact.h"
 #include "veinmorph/shape.h"
 
 #include <cholmod.h>
@@ -23,6 +24,13 @@ struct vm_shape {
     double *xk, *xk1, *xk2; /* the last three converged shapes, for the predictor */
     int hist;              /* how many of them are valid (0..3) */
     int untouched;         /* positions unchanged since the last converged solve */
+
+    /* The contact term (NULL without it), its node pairs added to the Hessian pattern
+     * (sorted, p < q; only ever grows), and the start of the pre-phase. */
+    vm_contact *contact;
+    int *extra, n_extra;
+    double *xpre;
+    int active_t;          /* contact pairs within the gap at the trial point */
 
     /* Newton */
     vm_hessian *H;
@@ -56,6 +64,11 @@ struct vm_shape {
 };
 
 double vm_inf_norm(const double *a, int n);
+
+/* The shape's energy at x: vm_energy_eval plus the contact term when it is on (*active, may
+ * be NULL, its pairs within the gap). grad may be NULL. */
+vm_status vm_shape_energy(vm_shape *s, const double *x, vm_energy_parts *e, double *grad,
+                          int *active, vm_error *err);
 
 /* Evaluates energy and gradient at s->x into s->e, s->g, s->ginf. */
 vm_status vm_shape_eval_current(vm_shape *s, vm_error *err);

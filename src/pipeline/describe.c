@@ -45,9 +45,13 @@ static const described datasets[] = {
     /* /shape: one row per output time */
     {"shape/positions", LEN, "3D position of each node in the least-energy shape at each "
                              "output time (rest lengths rho = rho0 + (m/2)(w_j + w_k))"},
-    {"shape/energy", ENERGY, "total elastic energy (stretching + bending) of the shape"},
+    {"shape/energy", ENERGY, "total energy of the shape: stretching + bending (+ contact with "
+                             "contact = barrier)"},
     {"shape/energy_stretch", ENERGY, "stretching energy: sum over edges of eps/2 (l - rho)^2"},
     {"shape/energy_bend", ENERGY, "bending energy: sum over hinges of kappa (1 - n_a . n_b)"},
+    {"shape/energy_contact", ENERGY, "contact = barrier only: the contact barrier's energy, "
+                                     "included in energy"},
+    {"shape/contact_pairs", "1", "contact = barrier only: element pairs within contact_gap"},
     {"shape/gradient_norm", "eps length (length in the unit of rho0)",
      "largest absolute component of the energy's gradient at the returned shape"},
     {"shape/iterations", "1", "iterations of the minimiser for this output time"},
