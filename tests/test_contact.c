@@ -10,7 +10,12 @@
 #include "veinmorph/contact.h"
 #include "veinmorph/mesh.h"
 #include "veinmorph/selfcheck.h"
+#include "veinmorph/shape.h"
 #include "vmtest.h"
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
 
 static unsigned long long rng_state = 0x9E3779B97F4A7C15ULL;
 static double urand(void)
@@ -92,6 +97,14 @@ static void check_pair(const char *name, vm_contact_kind kind, const double *x0,
           gmax);
     CHECK(herr <= 1e-5 * hmax, "%s: Hessian error %.3g (largest entry %.3g)", name, herr, hmax);
     CHECK(asym <= 1e-12 * hmax, "%s: Hessian asymmetry %.3g", name, asym);
+}
+
+static double vm_test_inf(const double *a, int n)
+{
+    double r = 0;
+    for (int i = 0; i < n; i++)
+        r = fmax(r, fabs(a[i]));
+    return r;
 }
 
 static void jitter(double *x, int n, double a)
@@ -186,10 +199,237 @@ static void test_step_bound(void)
     vm_mesh_destroy(m);
 }
 
+/* A strip folded back over itself: flat for x <= a, a half circle of radius rho, then the
+ * upper layer running back at height 2 rho. */
+static void fold(const vm_mesh *m, double a, double rho, double *x)
+{
+    for (int v = 0; v < m->n_nodes; v++) {
+        const double X = m->xy[2 * v], Y = m->xy[2 * v + 1], s = X - a;
+        x[3 * v + 1] = Y;
+        if (s <= 0) {
+            x[3 * v] = X;
+            x[3 * v + 2] = 0;
+        } else if (s < M_PI * rho) {
+            x[3 * v] = a + rho * sin(s / rho);
+            x[3 * v + 2] = rho * (1 - cos(s / rho));
+        } else {
+            x[3 * v] = a - (s - M_PI * rho);
+            x[3 * v + 2] = 2 * rho;
+        }
+    }
+}
+
+/* The term over a mesh: the left-out pairs (the flat sheet's closest pair the barrier acts
+ * on is sqrt(3) apart, so a flat sheet has no contact energy), gradient and Hessian against
+ * central differences on a folded strip whose layers are 0.7 apart, gap 0.8655, and the
+ * collision check against a step that pushes the upper layer through the lower one. */
+static void test_mesh_term(void)
+{
+    vm_mesh *m = NULL;
+    vm_error err;
+    CHECK(vm_mesh_create(14, 3, &m, &err) == VM_OK, "mesh");
+    const int N = m->n_nodes, n = 3 * N;
+    const double gap = 0.8655, kc = 1.3;
+    vm_contact *c = NULL;
+    CHECK(vm_contact_create(m, 1.0, gap, kc, &c, &err) == VM_OK, "create: %s", err.message);
+    CHECK(fabs(vm_contact_flat_distance(c) - sqrt(3.0)) < 1e-12, "flat distance %.15g",
+          vm_contact_flat_distance(c));
+    vm_contact *bad = NULL;
+    CHECK(vm_contact_create(m, 1.0, 1.8, kc, &bad, &err) == VM_ERR_INVALID && !bad &&
+              strstr(err.message, "contact_gap = 1.8 must be below 1.73205"),
+          "a gap beyond the flat sheet's closest pair: %s", err.message);
+    CHECK(vm_contact_create(m, 1.0, -0.5, kc, &bad, &err) == VM_ERR_INVALID && !bad,
+          "a negative gap: %s", err.message);
+
+    double *x = malloc(sizeof(double) * n), *g = calloc(n, sizeof(double)),
+           *gp = malloc(sizeof(double) * n), *gm = malloc(sizeof(double) * n),
+           *v = malloc(sizeof(double) * n), *hv = malloc(sizeof(double) * n),
+           *y = malloc(sizeof(double) * n);
+    /* Flat: no pair within the gap. */
+    for (int i = 0; i < N; i++) {
+        x[3 * i] = m->xy[2 * i];
+        x[3 * i + 1] = m->xy[2 * i + 1];
+        x[3 * i + 2] = 0;
+    }
+    double E = -1;
+    int active = -1;
+    CHECK(vm_contact_energy(c, x, &E, g, &active, &err) == VM_OK && E == 0 && active == 0,
+          "flat sheet: E %g, %d active", E, active);
+
+    fold(m, 3.0, 0.35, x);
+    jitter(x, n, 0.05);
+    vm_selfcheck_report r;
+    CHECK(vm_self_intersections(m, x, &r, &err) == VM_OK && r.crossings == 0, "fold crosses");
+    memset(g, 0, sizeof(double) * n);
+    CHECK(vm_contact_energy(c, x, &E, g, &active, &err) == VM_OK, "energy: %s", err.message);
+    CHECK(E > 0 && active > 20, "folded: E %g with %d pairs within the gap", E, active);
+    const double h = 1e-6;
+    double gerr = 0, gmax = vm_test_inf(g, n);
+    for (int t = 0; t < 120; t++) {
+        const int i = (int)(urand() * n);
+        double Ep, Em;
+        const double xi = x[i];
+        x[i] = xi + h;
+        vm_contact_energy(c, x, &Ep, NULL, NULL, NULL);
+        x[i] = xi - h;
+        vm_contact_energy(c, x, &Em, NULL, NULL, NULL);
+        x[i] = xi;
+        gerr = fmax(gerr, fabs((Ep - Em) / (2 * h) - g[i]));
+    }
+    CHECK(gmax > 0 && gerr <= 1e-6 * gmax, "gradient error %.3g (largest %.3g)", gerr, gmax);
+
+    /* Hessian: a pattern grown to hold the contact pairs, then H v against differences of
+     * the gradient along random v. */
+    vm_hessian *H = NULL;
+    CHECK(vm_hessian_create(m, &H, &err) == VM_OK, "hessian");
+    int missing = 0;
+    double *rest = malloc(sizeof(double) * m->n_edges);
+    for (int e = 0; e < m->n_edges; e++)
+        rest[e] = 1.0;
+    CHECK(vm_hessian_eval(H, x, rest, 0.0, 0.0, &err) == VM_OK, "eval: %s", err.message);
+    CHECK(vm_contact_hessian(c, x, H, &missing, &err) == VM_OK && missing > 0,
+          "the mesh pattern lacks the contact pairs (%d missing)", missing);
+    const int *np = NULL;
+    int nn = 0;
+    CHECK(vm_contact_pattern_pairs(c, x, 2 * gap, &np, &nn, &err) == VM_OK && nn > 0,
+          "pattern pairs %d", nn);
+    vm_hessian_destroy(H);
+    H = NULL;
+    CHECK(vm_hessian_create_extra(m, np, nn, &H, &err) == VM_OK, "grown: %s", err.message);
+    CHECK(vm_hessian_eval(H, x, rest, 0.0, 0.0, &err) == VM_OK, "eval: %s", err.message);
+    CHECK(vm_contact_hessian(c, x, H, &missing, &err) == VM_OK && missing == 0,
+          "grown pattern: %d missing", missing);
+    double herr = 0, hmax = 0;
+    for (int t = 0; t < 6; t++) {
+        for (int i = 0; i < n; i++)
+            v[i] = urand() - 0.5;
+        vm_hessian_mult(H, v, hv);
+        for (int i = 0; i < n; i++)
+            y[i] = x[i] + h * v[i];
+        memset(gp, 0, sizeof(double) * n);
+        vm_contact_energy(c, y, &E, gp, NULL, NULL);
+        for (int i = 0; i < n; i++)
+            y[i] = x[i] - h * v[i];
+        memset(gm, 0, sizeof(double) * n);
+        vm_contact_energy(c, y, &E, gm, NULL, NULL);
+        for (int i = 0; i < n; i++) {
+            herr = fmax(herr, fabs((gp[i] - gm[i]) / (2 * h) - hv[i]));
+            hmax = fmax(hmax, fabs(hv[i]));
+        }
+    }
+    CHECK(hmax > 0 && herr <= 1e-5 * hmax, "H v error %.3g (largest %.3g)", herr, hmax);
+
+    /* A smooth dent of the upper layer, 1.4 deep, passes through the lower one (0.7 below):
+     * the collision check stops the step before the layers meet. (Smooth, so that no
+     * triangle folds over its neighbour: the barrier leaves such pairs out.) */
+    memset(v, 0, sizeof(double) * n);
+    for (int i = 0; i < N; i++)
+        if (x[3 * i + 2] > 0.6) {
+            const double dx = x[3 * i] - 1.0, dy = x[3 * i + 1];
+            v[3 * i + 2] = -1.4 * exp(-(dx * dx + dy * dy) / 2.0);
+        }
+    for (int i = 0; i < n; i++)
+        y[i] = x[i] + v[i];
+    CHECK(vm_self_intersections(m, y, &r, &err) == VM_OK && r.crossings > 0,
+          "the full step crosses (%d)", r.crossings);
+    double tau = -1;
+    CHECK(vm_contact_step(c, x, v, &tau, &err) == VM_OK && tau > 0 && tau < 0.5,
+          "collision check: tau %g", tau);
+    int clean = 1;
+    for (int k = 1; k <= 20; k++) {
+        for (int i = 0; i < n; i++)
+            y[i] = x[i] + tau * k / 20.0 * v[i];
+        vm_self_intersections(m, y, &r, &err);
+        if (!(r.crossings == 0 && r.min_gap > 0))
+            clean = 0;
+        if (!(vm_contact_energy(c, y, &E, NULL, NULL, &err) == VM_OK && isfinite(E)))
+            clean = 0;
+        if (!clean)
+            fprintf(stderr, "at %d/20 of the cut step (tau %g): %d crossings, gap %g, E %g\n",
+                    k, tau, r.crossings, r.min_gap, E);
+    }
+    CHECK(clean, "every point of the cut step is free of crossings with a finite barrier");
+    free(rest);
+    free(x);
+    free(g);
+    free(gp);
+    free(gm);
+    free(v);
+    free(hv);
+    free(y);
+    vm_hessian_destroy(H);
+    vm_contact_destroy(c);
+    vm_mesh_destroy(m);
+}
+
+/* The shape solve with contact: a strip folded with its layers 0.6 apart (inside the gap)
+ * opens under its bending stiffness; every Newton step lowers the energy (barrier
+ * included), no iterate crosses itself, and it converges. */
+static void test_solve(void)
+{
+    vm_mesh *m = NULL;
+    vm_error err;
+    CHECK(vm_mesh_create(14, 3, &m, &err) == VM_OK, "mesh");
+    const int n = 3 * m->n_nodes;
+    vm_shape_params p = vm_shape_params_default();
+    p.contact = VM_CONTACT_BARRIER;
+    p.pre_gtol = 0;
+    vm_shape *s = NULL;
+    CHECK(vm_shape_create(m, &p, &s, &err) == VM_OK, "create: %s", err.message);
+    double *x = malloc(sizeof(double) * n);
+    fold(m, 3.0, 0.3, x);
+    jitter(x, n, 0.02);
+    CHECK(vm_shape_set_positions(s, x, &err) == VM_OK, "positions");
+    CHECK(vm_shape_start(s, &err) == VM_OK, "start: %s", err.message);
+    vm_shape_report rep;
+    vm_shape_get_report(s, &rep);
+    CHECK(rep.energy_contact > 0 && rep.contact_pairs > 0, "contact at the start: %g, %d",
+          rep.energy_contact, rep.contact_pairs);
+    double E = rep.energy;
+    int mono = 1, clean = 1, it = 0;
+    vm_selfcheck_report r;
+    while (vm_shape_test(s) != VM_OK && it < 300) {
+        vm_status st = vm_shape_iterate(s, &err);
+        if (st < 0 || st == VM_WARN_STOPPED)
+            break;
+        vm_shape_get_report(s, &rep);
+        mono &= rep.energy <= E;
+        E = rep.energy;
+        vm_self_intersections(m, vm_shape_positions(s), &r, &err);
+        clean &= r.crossings == 0;
+        it++;
+    }
+    CHECK(vm_shape_test(s) == VM_OK, "converged in %d iterations (|g| %g)", it, rep.grad_inf);
+    CHECK(mono, "the energy never rose over %d steps", it);
+    CHECK(clean, "no iterate crossed itself");
+    CHECK(rep.n_analyses >= 1, "the pattern grew %d times", rep.n_analyses);
+    CHECK(vm_shape_adjoint(s, x, x, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "contact term"),
+          "the adjoint refuses contact: %s", err.message);
+    vm_shape_destroy(s);
+
+    /* Parameters refused. */
+    p.minimizer = VM_MIN_LBFGS;
+    CHECK(vm_shape_create(m, &p, &s, &err) == VM_ERR_INVALID && strstr(err.message, "newton"),
+          "barrier with L-BFGS: %s", err.message);
+    p.minimizer = VM_MIN_NEWTON;
+    p.contact_gap = -0.1;
+    CHECK(vm_shape_create(m, &p, &s, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "contact_gap = -0.1"),
+          "negative gap: %s", err.message);
+    p.contact_gap = 2.0;
+    CHECK(vm_shape_create(m, &p, &s, &err) == VM_ERR_INVALID && strstr(err.message, "below"),
+          "gap beyond the sheet: %s", err.message);
+    free(x);
+    vm_mesh_destroy(m);
+}
+
 int main(void)
 {
     test_barrier();
     test_pairs();
     test_step_bound();
+    test_mesh_term();
+    test_solve();
     return vm_test_summary("contact");
 }
