@@ -55,6 +55,10 @@ typedef struct vm_run_summary {
     int n_self_intersecting;
     double self_intersection_t_first, self_intersection_t_last;
     double min_gap;
+    /* contact = barrier: output times with element pairs within contact_gap, and the
+     * largest contact energy over the shapes (0 and 0 without contact). */
+    int n_contact_times;
+    double max_energy_contact;
 } vm_run_summary;
 
 /* Runs `scene` and writes the result to `out_path` (the layout of docs/file-format.md). hooks and

@@ -301,6 +301,25 @@ int vm_cli_info(int argc, char **argv)
         printf("%s: SELF-INTERSECTING: the sheet passes through itself at %lld output times "
                "(/shape/self_intersections): not a physical shape\n",
                path, n_self);
+    /* With the contact barrier: how much it did, beside stretch and bend. */
+    if (H5Aexists(file, "contact_times") > 0 && H5Aexists(file, "max_energy_contact") > 0) {
+        long long n_contact = 0;
+        double e_contact = 0;
+        hid_t a = H5Aopen(file, "contact_times", H5P_DEFAULT);
+        if (a >= 0) {
+            H5Aread(a, H5T_NATIVE_LLONG, &n_contact);
+            H5Aclose(a);
+        }
+        a = H5Aopen(file, "max_energy_contact", H5P_DEFAULT);
+        if (a >= 0) {
+            H5Aread(a, H5T_NATIVE_DOUBLE, &e_contact);
+            H5Aclose(a);
+        }
+        printf("%s: contact = barrier: pairs within the gap at %lld output times, contact "
+               "energy at most %.4g (/shape/energy_contact, beside energy_stretch and "
+               "energy_bend)\n",
+               path, n_contact, e_contact);
+    }
     H5Aiterate2(file, H5_INDEX_NAME, H5_ITER_INC, NULL, print_attr, "  ");
     H5Ovisit2(file, H5_INDEX_NAME, H5_ITER_INC, print_object, NULL, H5O_INFO_BASIC);
     H5Fclose(file);

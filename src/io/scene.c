@@ -1148,9 +1148,9 @@ static vm_status finish(scene_full *sf, vm_error *err)
     if (strcmp(me->contact, "barrier") == 0 && !(me->contact_gap > 0)) {
         const int k = KEY("mechanics", "kappa");
         return fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
-                       "contact = barrier: the default contact_gap is the thickness h = %g, "
-                       "which kappa = %g makes 0; set contact_gap",
-                       me->contact_gap, me->kappa);
+                       "contact = barrier: the default contact_gap is the thickness "
+                       "h = 2 sqrt(2 kappa / eps), which kappa = %g makes 0; set contact_gap",
+                       me->kappa);
     }
 
     /* Analysis window. */

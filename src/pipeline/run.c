@@ -511,6 +511,11 @@ static vm_status write_tail(const vm_run_state *s, hid_t loc, const run_files *f
                                              sum->self_intersection_t_last, err)) != VM_OK ||
                      (st = vm_h5_attr_double(loc, "min_gap", sum->min_gap, err)) != VM_OK))
         return st;
+    if (s->shape && s->shape_params.contact == VM_CONTACT_BARRIER &&
+        ((st = vm_h5_attr_int(loc, "contact_times", sum->n_contact_times, err)) != VM_OK ||
+         (st = vm_h5_attr_double(loc, "max_energy_contact", sum->max_energy_contact, err)) !=
+             VM_OK))
+        return st;
     if (s->shape)
         return vm_h5_attr_double(
             loc, "h", vm_shape_thickness(s->shape_params.eps, s->shape_params.kappa), err);
@@ -657,6 +662,8 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         sum.n_outputs = j + 1;
         if (rec.shape_done) {
             sum.min_gap = fmin(sum.min_gap, rec.self.min_gap);
+            sum.n_contact_times += rec.rep.contact_pairs > 0;
+            sum.max_energy_contact = fmax(sum.max_energy_contact, rec.rep.energy_contact);
             if (rec.self.crossings > 0) {
                 if (sum.n_self_intersecting++ == 0)
                     sum.self_intersection_t_first = rec.t;
