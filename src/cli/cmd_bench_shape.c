@@ -16,13 +16,17 @@
  *   t = 1..T, the Newton solve from the previous time's shape against vm_shape_adjoint at
  *   the converged shape for J = c . K (c random on the interior) and the curvature's
  *   vector-Jacobian product; median times, their ratio, and the noise-free counts
- *   (factorisations, CG iterations) with the adjoint's residual.
+ *   (factorisations, CG iterations) with the adjoint's residual;
+ * - the contact barrier's cost (--only contact): the whole run with contact = none and
+ *   with contact = barrier alternately, wall and CPU time, solver counts, and the output
+ *   times that cross themselves.
  *
  * The fluid is the fork_c flow solution from the flow module (design by vm_design_build
  * with designs/fork_c.ini's parameters, flow defaults as in experiments/default.ini). */
 #include "veinmorph/analysis.h"
 #include "veinmorph/design.h"
 #include "veinmorph/flow.h"
+#include "veinmorph/selfcheck.h"
 #include "veinmorph/shape.h"
 
 #include <getopt.h>
@@ -31,6 +35,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <sys/resource.h>
 #include "cli/cli.h"
 #include "model/clock.h"
@@ -101,7 +106,15 @@ typedef struct whole_stats {
     double time_median, time_max; /* wall seconds per output time t >= 1: flow + shape +
                                      analysis */
     double tau;
+    /* --only contact: CPU seconds of the process, output times that cross themselves and
+     * that have pairs within the contact gap, contact pattern analyses, steps cut by the
+     * collision check. */
+    double cpu_seconds;
+    int crossing_times, crossings, contact_times, analyses, step_cuts;
 } whole_stats;
+
+/* --only contact: whole_run counts self-intersections at every output time. */
+static int check_self;
 
 /* --per-time: whole_run prints each output time's solver counts. */
 static int per_time;
@@ -120,6 +133,13 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
     const vm_surface surf = vm_surface_from_mesh(m);
     int rc = 0;
     const double t_start = vm_clock_seconds();
+    const clock_t c_start = clock();
+    vm_selfcheck *sc = NULL;
+    if (check_self && vm_selfcheck_create(m, &sc, &err) != VM_OK) {
+        fprintf(stderr, "bench shape: %s\n", err.message);
+        rc = 1;
+        goto done;
+    }
     if (fork_c_flow(m, &flow, &err) != VM_OK || vm_shape_create(m, p, &s, &err) != VM_OK) {
         fprintf(stderr, "bench shape: %s\n", err.message);
         rc = 1;
@@ -158,6 +178,19 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         out->cg += r.cg_iterations;
         out->pre_evals += r.pre_evals;
         out->factor_seconds += r.factor_seconds;
+        out->analyses += r.n_analyses;
+        out->step_cuts += r.n_step_cut;
+        out->contact_times += r.contact_pairs > 0;
+        if (sc) {
+            vm_selfcheck_report sr;
+            if (vm_selfcheck_eval(sc, vm_shape_positions(s), NULL, &sr, &err) != VM_OK) {
+                fprintf(stderr, "bench shape: t = %d: %s\n", t, err.message);
+                rc = 1;
+                goto done;
+            }
+            out->crossing_times += sr.crossings > 0;
+            out->crossings += sr.crossings;
+        }
         if (per_time)
             printf("    t %3d: iterations %3d  factorisations %3d  PCG steps %3d (%4d CG its)  "
                    "max shift %.3g  predictor %d  L-BFGS pre-phase %3d evals  E %.15g\n",
@@ -181,6 +214,7 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
     vm_tau_fit fit;
     out->tau = T >= 4 && vm_fit_tau(times + 1, meanw + 1, T, &fit, NULL) == VM_OK ? fit.tau : NAN;
     out->seconds = vm_clock_seconds() - t_start;
+    out->cpu_seconds = (double)(clock() - c_start) / CLOCKS_PER_SEC;
     /* Iterations per time point over t = 1..T (t = 0 is the flat sheet). */
     out->it_max = 0;
     for (int t = 1; t <= T; t++)
@@ -191,6 +225,7 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         out->time_max = fmax(out->time_max, secs[t]);
     out->time_median = median(secs + 1, T);
 done:
+    vm_selfcheck_destroy(sc);
     vm_shape_destroy(s);
     vm_flow_destroy(flow);
     free(K);
@@ -352,8 +387,8 @@ done:
 static void usage(void)
 {
     printf("usage: veinmorph bench shape [--midline M] [--half-rows H] [--times T] "
-           "[--repeats R] [--big-times TB] [--only whole|variants|accuracy|big|adjoint] "
-           "[--no-lbfgs] "
+           "[--repeats R] [--big-times TB] "
+           "[--only whole|variants|accuracy|big|adjoint|contact] [--no-lbfgs] "
            "[--factor supernodal|simplicial|auto] [--reuse 0|1|2] [--extrapolate 0|1] "
            "[--pre-gtol G] [--per-time] [--quick]\n"
            "  Prints solver figures for the sheet's shape on the fork_c flow (see the source "
@@ -440,9 +475,9 @@ int vm_cli_bench_shape(int argc, char **argv)
             only = optarg;
             if (strcmp(only, "whole") != 0 && strcmp(only, "variants") != 0 &&
                 strcmp(only, "accuracy") != 0 && strcmp(only, "big") != 0 &&
-                strcmp(only, "adjoint") != 0)
+                strcmp(only, "adjoint") != 0 && strcmp(only, "contact") != 0)
                 code = vm_cli_usage(cmd, "--only %s: unknown part (allowed: whole, variants, "
-                                    "accuracy, big, adjoint)", only);
+                                    "accuracy, big, adjoint, contact)", only);
             break;
         case O_FACTOR:
             if (strcmp(optarg, "simplicial") == 0)
@@ -501,6 +536,37 @@ int vm_cli_bench_shape(int argc, char **argv)
     printf("bench shape: mesh %d x %d (%d nodes, %d edges), fluid: fork_c flow (chebyshev, "
            "Rp 0.001, empty start), eps %g kappa %g, gtol %g\n",
            M, H, m->n_nodes, m->n_edges, def.eps, def.kappa, def.gtol);
+
+    /* The contact barrier's cost (issue 12): the whole run with contact = none and with
+     * contact = barrier, alternately R times (side by side on a loaded machine), wall and
+     * CPU time, the solver counts, and the crossings at every output time. Only asked
+     * for: --only contact. */
+    if (only && strcmp(only, "contact") == 0) {
+        check_self = 1;
+        printf("contact = none against contact = barrier (gap h = %.4f), whole run t = 0..%d, "
+               "%d runs each, alternately:\n",
+               vm_shape_thickness(def.eps, def.kappa), T, R);
+        for (int k = 0; k < R && !rc; k++)
+            for (int b = 0; b < 2 && !rc; b++) {
+                vm_shape_params p = def;
+                p.contact = b ? VM_CONTACT_BARRIER : VM_CONTACT_NONE;
+                whole_stats st;
+                rc = whole_run(m, &p, T, &st, NULL, NULL);
+                if (rc)
+                    break;
+                printf("  %-7s run %d: wall %.3f s  CPU %.3f s  shapes %.3f s  iterations %d  "
+                       "factorisations %d  PCG steps %d  pre-phase evals %d  unconverged %d  "
+                       "times crossing %d (%d crossings)  times in contact %d  pattern "
+                       "analyses %d  steps cut %d\n",
+                       b ? "barrier" : "none", k + 1, st.seconds, st.cpu_seconds,
+                       st.shape_seconds, st.iterations, st.factorizations, st.reused,
+                       st.pre_evals, st.not_converged, st.crossing_times, st.crossings,
+                       st.contact_times, st.analyses, st.step_cuts);
+                fflush(stdout);
+            }
+        vm_mesh_destroy(m);
+        return rc;
+    }
 
     /* 1. The whole run, flow + shapes t = 0..T + curvature + regression, one core. */
     if (PART("whole")) {
