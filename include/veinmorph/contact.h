@@ -69,6 +69,10 @@ VM_API double vm_contact_flat_distance(const vm_contact *c);
  * VM_ERR_NUMERIC when two elements touch. */
 VM_API vm_status vm_contact_energy(vm_contact *c, const double *x, double *energy, double *grad,
                                    int *active, vm_error *err);
+/* The smallest distance at x between two elements the barrier acts on, when it is below
+ * the gap; +inf otherwise. */
+VM_API vm_status vm_contact_min_distance(vm_contact *c, const double *x, double *d,
+                                         vm_error *err);
 /* Adds the barrier's Hessian at x to H's values (after vm_hessian_eval). When a pair within
  * the gap joins nodes outside H's pattern nothing is added and *missing counts those node
  * pairs: the caller builds a larger pattern (vm_contact_pattern_pairs) and calls again. */

@@ -162,6 +162,9 @@ typedef struct vm_shape_report {
                                not counted in iterations */
     double energy_contact;  /* the contact barrier's part of energy (0 without contact) */
     int contact_pairs;      /* pairs within the gap at the returned positions */
+    double contact_distance; /* vm_shape_relax with contact: the smallest distance between
+                               elements the barrier acts on when below the gap, +inf
+                               otherwise (and without contact) */
     int n_analyses;         /* CHOLMOD symbolic analyses of a grown contact pattern */
     int n_step_cut;         /* Newton steps shortened by the collision check */
     int pre_rejected;       /* 1 when the pre-phase's result was dropped: the straight path

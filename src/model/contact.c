@@ -743,6 +743,30 @@ vm_status vm_contact_energy(vm_contact *c, const double *x, double *energy, doub
     return VM_OK;
 }
 
+vm_status vm_contact_min_distance(vm_contact *c, const double *x, double *d, vm_error *err)
+{
+    if (!c || !x || !d)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_contact_min_distance: NULL argument");
+    int ok;
+    vm_status st = candidates_at(c, x, 0.0, &ok, err);
+    if (st != VM_OK)
+        return st;
+    const double moved = 2 * max_motion(c, x);
+    double best = INFINITY;
+    for (int i = 0; i < c->cache.n; i++) {
+        const cpair *q = &c->cache.p[i];
+        if (q->dref - moved >= c->gap)
+            continue;
+        double y[12];
+        gather(q, x, NULL, 0.0, y);
+        const double dq = pair_distance(q, y);
+        if (dq < c->gap && dq < best)
+            best = dq;
+    }
+    *d = best;
+    return VM_OK;
+}
+
 vm_status vm_contact_hessian(vm_contact *c, const double *x, vm_hessian *H, int *missing,
                              vm_error *err)
 {

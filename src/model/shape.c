@@ -563,6 +563,12 @@ vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
     if (s->p.minimizer == VM_MIN_LBFGS)
         s->rep.iterations = s->evals;
     fill_report(s);
+    s->rep.contact_distance = INFINITY;
+    if (s->contact && st >= 0) {
+        vm_status sd = vm_contact_min_distance(s->contact, s->x, &s->rep.contact_distance, err);
+        if (sd != VM_OK)
+            st = sd;
+    }
     if (st == VM_OK && s->rep.converged) {
         double *t = s->xk2;
         s->xk2 = s->xk1;

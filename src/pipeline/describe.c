@@ -52,6 +52,9 @@ static const described datasets[] = {
     {"shape/energy_contact", ENERGY, "contact = barrier only: the contact barrier's energy, "
                                      "included in energy"},
     {"shape/contact_pairs", "1", "contact = barrier only: element pairs within contact_gap"},
+    {"shape/contact_distance", LEN, "contact = barrier only: smallest distance between "
+                                    "elements the barrier acts on, when below contact_gap "
+                                    "(inf otherwise)"},
     {"shape/gradient_norm", "eps length (length in the unit of rho0)",
      "largest absolute component of the energy's gradient at the returned shape"},
     {"shape/iterations", "1", "iterations of the minimiser for this output time"},

@@ -234,7 +234,7 @@ typedef struct run_files {
     hid_t g_flow, g_shape, g_reg;
     vm_h5_series time, pressure, fluid, relative;
     vm_h5_series positions, energy, e_stretch, e_bend, gnorm, iters, converged, curvature;
-    vm_h5_series self_x, min_gap, e_contact, contact_pairs;
+    vm_h5_series self_x, min_gap, e_contact, contact_pairs, contact_dist;
     vm_h5_series r_time, r_slope, r_intercept, r_r;
 } run_files;
 
@@ -244,7 +244,7 @@ static void run_files_close(run_files *f)
                            &f->energy, &f->e_stretch, &f->e_bend,    &f->gnorm,    &f->iters,
                            &f->converged, &f->curvature, &f->r_time, &f->r_slope, &f->r_intercept,
                            &f->r_r, &f->self_x, &f->min_gap, &f->e_contact,
-                           &f->contact_pairs};
+                           &f->contact_pairs, &f->contact_dist};
     for (size_t j = 0; j < sizeof all / sizeof all[0]; j++)
         vm_h5_series_close(all[j]);
     if (f->g_flow >= 0)
@@ -262,7 +262,7 @@ static void run_files_init(run_files *f)
     f->time = f->pressure = f->fluid = f->relative = none;
     f->positions = f->energy = f->e_stretch = f->e_bend = f->gnorm = none;
     f->iters = f->converged = f->curvature = none;
-    f->self_x = f->min_gap = f->e_contact = f->contact_pairs = none;
+    f->self_x = f->min_gap = f->e_contact = f->contact_pairs = f->contact_dist = none;
     f->r_time = f->r_slope = f->r_intercept = f->r_r = none;
 }
 
@@ -299,6 +299,8 @@ static vm_status open_series(const vm_run_state *s, hid_t loc, run_files *f, vm_
         if (s->shape_params.contact == VM_CONTACT_BARRIER) {
             SERIES(f->g_shape, "energy_contact", H5T_NATIVE_DOUBLE, 0, NULL, &f->e_contact);
             SERIES(f->g_shape, "contact_pairs", H5T_NATIVE_INT32, 0, NULL, &f->contact_pairs);
+            SERIES(f->g_shape, "contact_distance", H5T_NATIVE_DOUBLE, 0, NULL,
+                   &f->contact_dist);
             if ((st = vm_h5_attr_string(f->g_shape, "contact", "barrier", err)) != VM_OK ||
                 (st = vm_h5_attr_double(f->g_shape, "contact_gap", s->shape_params.contact_gap,
                                         err)) != VM_OK)
@@ -446,6 +448,7 @@ static vm_status write_time(run_files *f, const time_record *r, vm_error *err)
             (st = put(&f->e_bend, &r->rep.energy_bend, err)) != VM_OK ||
             (st = put(&f->e_contact, &r->rep.energy_contact, err)) != VM_OK ||
             (st = put(&f->contact_pairs, &r->rep.contact_pairs, err)) != VM_OK ||
+            (st = put(&f->contact_dist, &r->rep.contact_distance, err)) != VM_OK ||
             (st = put(&f->gnorm, &r->rep.grad_inf, err)) != VM_OK ||
             (st = put(&f->iters, &iters, err)) != VM_OK ||
             (st = put(&f->converged, &conv, err)) != VM_OK ||
