@@ -215,6 +215,8 @@ static void test_every_key_by_set(void)
         {"mechanics.perturbation", NULL, "0.01", NULL, 0},
         {"mechanics.fluid_field", a_csv, csv, NULL, 0},
         {"mechanics.on_failure", NULL, "stop", NULL, 0},
+        {"mechanics.contact", NULL, "barrier", NULL, 0},
+        {"mechanics.contact_gap", NULL, "0.5", NULL, 0},
         {"analysis.curvature", NULL, "no", NULL, 0},
         {"analysis.regression", NULL, "off", NULL, 0},
         {"analysis.regression_t_min", NULL, "2", NULL, 0},
@@ -279,7 +281,8 @@ static void test_every_key_by_set(void)
         "mechanics.enabled=yes", "mechanics.eps=2", "mechanics.kappa=0.5", "mechanics.rho0=1.5",
         "mechanics.m=-0.5", "mechanics.minimizer=lbfgs", "mechanics.gtol=1e-6",
         "mechanics.max_iter=50", "mechanics.seed=42", "mechanics.perturbation=0.01", a_h5,
-        "mechanics.on_failure=stop", "analysis.curvature=no", "analysis.regression=off",
+        "mechanics.on_failure=stop", "mechanics.contact_gap=0.7", "analysis.curvature=no",
+        "analysis.regression=off",
         "analysis.regression_t_min=2", "analysis.regression_t_max=40", "analysis.tau_fit=0",
         "output.file=out.h5", "output.store=pressure, gaussian_curvature",
     };
@@ -298,7 +301,8 @@ static void test_every_key_by_set(void)
         const vm_scene_mechanics *m = &s->mechanics;
         CHECK(m->enabled && m->eps == 2 && m->kappa == 0.5 && m->rho0 == 1.5 && m->m == -0.5 &&
                   strcmp(m->minimizer, "lbfgs") == 0 && m->gtol == 1e-6 && m->max_iter == 50 &&
-                  m->seed == 42 && m->perturbation == 0.01 && strcmp(m->on_failure, "stop") == 0,
+                  m->seed == 42 && m->perturbation == 0.01 && strcmp(m->on_failure, "stop") == 0 &&
+                  strcmp(m->contact, "none") == 0 && m->contact_gap == 0.7,
               "mechanics");
         CHECK(m->fluid_field_file && strcmp(m->fluid_field_file, h5) == 0 && m->fluid_field_dataset &&
                   strcmp(m->fluid_field_dataset, "/flow/relative_fluid") == 0,
@@ -310,6 +314,16 @@ static void test_every_key_by_set(void)
         CHECK(s->output.file && strcmp(s->output.file, "out.h5") == 0 &&
                   s->output.store == (VM_STORE_PRESSURE | VM_STORE_GAUSSIAN_CURVATURE),
               "output %s %u", s->output.file ? s->output.file : "(null)", s->output.store);
+        vm_scene_destroy(s);
+    }
+
+    /* The contact gap defaults to the thickness 2 sqrt(2 kappa / eps) of the scene's moduli. */
+    s = load_ok(NULL, (const char *const[]){"mechanics.eps=2", "mechanics.kappa=0.5"}, 2,
+                __LINE__);
+    if (s) {
+        CHECK(strcmp(s->mechanics.contact, "none") == 0 &&
+                  fabs(s->mechanics.contact_gap - 2 * sqrt(0.5)) < 1e-15,
+              "default gap %.17g", s->mechanics.contact_gap);
         vm_scene_destroy(s);
     }
 
