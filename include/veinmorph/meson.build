@@ -2,6 +2,7 @@
 # project version.
 public_headers = files(
   'analysis.h',
+  'contact.h',
   'design.h',
   'flow.h',
   'inverse.h',

@@ -27,7 +27,13 @@
  * rigid motions of the shape it was factored at, so a held factor used at a moved shape
  * turns the small component of g along its old rigid motions into a rigid jump of size
  * |g| |dx| / mu. In PCG the preconditioner is projected the same way (P M^{-1} P), so CG
- * works on the complement and never sees the rotations' off-equilibrium curvature. */
+ * works on the complement and never sees the rotations' off-equilibrium curvature.
+ *
+ * Contact (params.contact = barrier, veinmorph/contact.h). The energy, gradient and Hessian
+ * include the barrier; its pairs join nodes the mesh pattern lacks, so when one enters the
+ * gap the pattern grows (grow_pattern: a new Hessian, a new symbolic analysis, no held
+ * factor) and only ever grows. Every first step length is cut by the continuous collision
+ * check, so no trial point of the line search lies beyond a contact. */
 #include "clock.h"
 #include "serial.h"
 #include "shape_internal.h"
