@@ -18,6 +18,7 @@ model_sources = files(
   'model/curvature_vjp.c',
   'model/shape_adjoint.c',
   'model/selfcheck.c',
+  'model/contact.c',
 )
 
 io_sources = files(

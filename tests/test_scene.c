@@ -224,6 +224,8 @@ static void test_every_key_by_set(void)
         {"mechanics.escape", NULL, "true", NULL, 0},
         {"mechanics.fluid_field", a_csv, csv, NULL, 0},
         {"mechanics.on_failure", NULL, "stop", NULL, 0},
+        {"mechanics.contact", NULL, "barrier", NULL, 0},
+        {"mechanics.contact_gap", NULL, "0.5", NULL, 0},
         {"analysis.curvature", NULL, "no", NULL, 0},
         {"analysis.regression", NULL, "off", NULL, 0},
         {"analysis.regression_t_min", NULL, "2", NULL, 0},
@@ -288,7 +290,8 @@ static void test_every_key_by_set(void)
         "mechanics.enabled=yes", "mechanics.eps=2", "mechanics.kappa=0.5", "mechanics.rho0=1.5",
         "mechanics.m=-0.5", "mechanics.minimizer=lbfgs", "mechanics.gtol=1e-6",
         "mechanics.max_iter=50", "mechanics.seed=42", "mechanics.perturbation=0.01", a_h5,
-        "mechanics.on_failure=stop", "analysis.curvature=no", "analysis.regression=off",
+        "mechanics.on_failure=stop", "mechanics.contact_gap=0.7", "analysis.curvature=no",
+        "analysis.regression=off",
         "analysis.regression_t_min=2", "analysis.regression_t_max=40", "analysis.tau_fit=0",
         "output.file=out.h5", "output.store=pressure, gaussian_curvature",
     };
@@ -308,7 +311,8 @@ static void test_every_key_by_set(void)
         const vm_shape_params *mp = &m->params;
         CHECK(m->enabled && mp->eps == 2 && mp->kappa == 0.5 && mp->rho0 == 1.5 && mp->m == -0.5 &&
                   mp->minimizer == VM_MIN_LBFGS && mp->gtol == 1e-6 && mp->max_iter == 50 &&
-                  mp->seed == 42 && mp->perturbation == 0.01 && strcmp(m->on_failure, "stop") == 0,
+                  mp->seed == 42 && mp->perturbation == 0.01 && strcmp(m->on_failure, "stop") == 0 &&
+                  mp->contact == VM_CONTACT_NONE && mp->contact_gap == 0.7,
               "mechanics");
         CHECK(m->fluid_field_file && strcmp(m->fluid_field_file, h5) == 0 && m->fluid_field_dataset &&
                   strcmp(m->fluid_field_dataset, "/flow/relative_fluid") == 0,
@@ -320,6 +324,16 @@ static void test_every_key_by_set(void)
         CHECK(s->output.file && strcmp(s->output.file, "out.h5") == 0 &&
                   s->output.store == (VM_STORE_PRESSURE | VM_STORE_GAUSSIAN_CURVATURE),
               "output %s %u", s->output.file ? s->output.file : "(null)", s->output.store);
+        vm_scene_destroy(s);
+    }
+
+    /* The contact gap defaults to the thickness 2 sqrt(2 kappa / eps) of the scene's moduli. */
+    s = load_ok(NULL, (const char *const[]){"mechanics.eps=2", "mechanics.kappa=0.5"}, 2,
+                __LINE__);
+    if (s) {
+        CHECK(s->mechanics.params.contact == VM_CONTACT_NONE &&
+                  fabs(s->mechanics.params.contact_gap - 2 * sqrt(0.5)) < 1e-15,
+              "default gap %.17g", s->mechanics.params.contact_gap);
         vm_scene_destroy(s);
     }
 

@@ -410,6 +410,26 @@ static vm_status finish_mechanics(scene_full *sf, vm_error *err)
                            "mechanics.enabled = false; enable the mechanics or remove fluid_field");
     }
 
+    /* Contact: the gap defaults to the sheet's thickness; the barrier needs Newton. */
+    vm_shape_params *mp = &me->params;
+    if (!given(sf, "mechanics", "contact_gap"))
+        mp->contact_gap = vm_shape_thickness(mp->eps, mp->kappa);
+    if (mp->contact == VM_CONTACT_BARRIER && mp->minimizer != VM_MIN_NEWTON) {
+        const int k_c = KEY("mechanics", "contact"), k_m = KEY("mechanics", "minimizer");
+        const int k = sf->origin[k_c] >= sf->origin[k_m] ? k_c : k_m;
+        return vm_scene_fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
+                                "contact = barrier needs minimizer = newton (L-BFGS takes steps "
+                                "the collision check cannot bound); minimizer is %s",
+                                vm_minimizer_name(mp->minimizer));
+    }
+    if (mp->contact == VM_CONTACT_BARRIER && !(mp->contact_gap > 0)) {
+        const int k = KEY("mechanics", "kappa");
+        return vm_scene_fail_at(sf, k, sf->origin[k], VM_ERR_INVALID, err,
+                                "contact = barrier: the default contact_gap is the thickness "
+                                "h = 2 sqrt(2 kappa / eps), which kappa = %g makes 0; set "
+                                "contact_gap",
+                                mp->kappa);
+    }
     return VM_OK;
 }
 

@@ -26,6 +26,7 @@ double vm_inf_norm(const double *a, int n)
 double vm_shape_thickness(double eps, double kappa) { return 2.0 * sqrt(2.0 * kappa / eps); }
 
 static const char *const minimizer_names[] = {"newton", "lbfgs", NULL};
+static const char *const contact_names[] = {"none", "barrier", NULL};
 
 #define SP(field) offsetof(vm_shape_params, field)
 #define GT0 0, VM_PARAM_LO | VM_PARAM_LO_OPEN, NULL
@@ -47,10 +48,13 @@ const vm_param_def vm_shape_param_defs[] = {
      "seed of the initial out-of-plane perturbation"},
     {"perturbation", VM_PARAM_REAL, SP(perturbation), VM_PARAM_DEF(1e-3), GE(0),
      "amplitude of the initial out-of-plane perturbation"},
+    {"contact", VM_PARAM_ENUM, SP(contact), VM_CONTACT_NONE, "none", 0, 0, contact_names,
+     "self-contact: none (the paper's energy) or barrier (Newton only)"},
 };
 const int vm_shape_n_param_defs = (int)(sizeof vm_shape_param_defs / sizeof vm_shape_param_defs[0]);
 
 _Static_assert(sizeof(vm_minimizer) == sizeof(int), "the table stores enums as int");
+_Static_assert(sizeof(vm_contact_model) == sizeof(int), "the table stores enums as int");
 
 vm_shape_params vm_shape_params_default(void)
 {
@@ -67,6 +71,9 @@ vm_shape_params vm_shape_params_default(void)
     p.extrapolate = 1;
     p.pre_gtol = 1e-3;
     p.escape = 0;
+    p.contact = VM_CONTACT_NONE;
+    p.contact_gap = vm_shape_thickness(p.eps, p.kappa);
+    p.contact_stiffness = 1.0;
     return p;
 }
 
@@ -96,6 +103,27 @@ vm_status vm_minimizer_from_name(const char *name, vm_minimizer *out, vm_error *
                         name ? name : "(null)", list);
 }
 
+static const vm_param_def *contact_def(void)
+{
+    return vm_param_find(vm_shape_param_defs, vm_shape_n_param_defs, "contact");
+}
+
+const char *vm_contact_model_name(vm_contact_model c)
+{
+    return vm_param_enum_name(contact_def(), (int)c);
+}
+
+vm_status vm_contact_model_from_name(const char *name, vm_contact_model *out, vm_error *err)
+{
+    const int v = vm_param_enum_value(contact_def(), name);
+    if (v >= 0 && out) {
+        *out = (vm_contact_model)v;
+        return VM_OK;
+    }
+    return vm_error_set(err, VM_ERR_INVALID, "contact '%s' is unknown (allowed: none, barrier)",
+                        name ? name : "(null)");
+}
+
 static vm_status check_params(const vm_shape_params *p, vm_error *err)
 {
     vm_status st = vm_params_check(vm_shape_param_defs, vm_shape_n_param_defs, "mechanics", p, err);
@@ -112,6 +140,28 @@ static vm_status check_params(const vm_shape_params *p, vm_error *err)
     if (p->factor != VM_FACTOR_SIMPLICIAL && p->factor != VM_FACTOR_SUPERNODAL &&
         p->factor != VM_FACTOR_AUTO)
         return vm_error_set(err, VM_ERR_INVALID, "factor kind %d is unknown", (int)p->factor);
+    if (!vm_contact_model_name(p->contact))
+        return vm_error_set(err, VM_ERR_INVALID, "contact %d is unknown (none, barrier)",
+                            (int)p->contact);
+    if (p->contact == VM_CONTACT_BARRIER) {
+        if (p->minimizer != VM_MIN_NEWTON)
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "mechanics.contact = barrier needs minimizer = newton: L-BFGS "
+                                "takes steps that the collision check cannot bound, so it could "
+                                "step through the sheet");
+        if (!(p->contact_gap > 0) || !isfinite(p->contact_gap))
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "mechanics.contact_gap = %g: the contact gap must be finite and "
+                                "> 0%s",
+                                p->contact_gap,
+                                p->kappa == 0 && p->contact_gap == 0
+                                    ? " (kappa = 0 gives the sheet no thickness: set the gap)"
+                                    : "");
+        if (!(p->contact_stiffness > 0) || !isfinite(p->contact_stiffness))
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "contact_stiffness = %g must be finite and > 0",
+                                p->contact_stiffness);
+    }
     return VM_OK;
 }
 
@@ -122,6 +172,9 @@ void vm_shape_destroy(vm_shape *s)
     vm_newton_free(s);
     vm_lbfgs_free(s);
     vm_adjoint_free(s);
+    vm_contact_destroy(s->contact);
+    free(s->extra);
+    free(s->xpre);
     free(s->x);
     free(s->g);
     free(s->rest);
@@ -209,6 +262,17 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
     }
     for (int e = 0; e < mesh->n_edges; e++)
         s->rest[e] = p.rho0;
+    if (p.contact == VM_CONTACT_BARRIER) {
+        st = vm_contact_create(mesh, p.rho0, p.contact_gap,
+                               p.contact_stiffness * p.eps / (p.contact_gap * p.contact_gap),
+                               &s->contact, err);
+        if (st != VM_OK)
+            goto fail;
+        if (!(s->xpre = malloc(sizeof(double) * n))) {
+            st = vm_error_set(err, VM_ERR_NOMEM, "out of memory creating the shape workspace");
+            goto fail;
+        }
+    }
     vm_shape_reset(s);
     st = p.minimizer == VM_MIN_NEWTON ? vm_newton_init(s, err) : vm_lbfgs_init(s, err);
     if (st != VM_OK)
@@ -279,10 +343,26 @@ vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *err)
     return VM_OK;
 }
 
+vm_status vm_shape_energy(vm_shape *s, const double *x, vm_energy_parts *e, double *grad,
+                          int *active, vm_error *err)
+{
+    vm_status st = vm_energy_eval(s->mesh, x, s->rest, s->p.eps, s->p.kappa, e, grad, err);
+    if (active)
+        *active = 0;
+    if (st != VM_OK || !s->contact)
+        return st;
+    double ec = 0.0;
+    st = vm_contact_energy(s->contact, x, &ec, grad, active, err);
+    if (st != VM_OK)
+        return st;
+    e->contact = ec;
+    e->total = e->stretch + e->bend + ec;
+    return VM_OK;
+}
+
 vm_status vm_shape_eval_current(vm_shape *s, vm_error *err)
 {
-    vm_status st =
-        vm_energy_eval(s->mesh, s->x, s->rest, s->p.eps, s->p.kappa, &s->e, s->g, err);
+    vm_status st = vm_shape_energy(s, s->x, &s->e, s->g, &s->rep.contact_pairs, err);
     if (st != VM_OK)
         return st;
     s->ginf = vm_inf_norm(s->g, s->n);
@@ -294,6 +374,7 @@ static void fill_report(vm_shape *s)
     s->rep.energy = s->e.total;
     s->rep.energy_stretch = s->e.stretch;
     s->rep.energy_bend = s->e.bend;
+    s->rep.energy_contact = s->contact ? s->e.contact : 0.0;
     s->rep.grad_inf = s->ginf;
     s->rep.converged = s->ginf <= s->p.gtol;
 }
@@ -314,8 +395,18 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
             s->xt[i] = q == 1 ? 2.0 * s->xk[i] - s->xk1[i]
                               : 3.0 * (s->xk[i] - s->xk1[i]) + s->xk2[i];
         vm_energy_parts et;
-        if (vm_energy_eval(s->mesh, s->xt, s->rest, s->p.eps, s->p.kappa, &et, s->gt, NULL) ==
-                VM_OK &&
+        int active = 0;
+        /* With contact, only a predictor reached from the current shape without any two
+         * elements meeting on the way. */
+        double tau = 1.0;
+        if (s->contact) {
+            for (int i = 0; i < s->n; i++)
+                s->gt[i] = s->xt[i] - s->x[i];
+            if (vm_contact_step(s->contact, s->x, s->gt, &tau, NULL) != VM_OK)
+                tau = 0.0;
+        }
+        if (tau >= 1.0 &&
+            vm_shape_energy(s, s->xt, &et, s->gt, &active, NULL) == VM_OK &&
             et.total < s->e.total) {
             double *t = s->x;
             s->x = s->xt;
@@ -326,6 +417,7 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
             s->e = et;
             s->ginf = vm_inf_norm(s->g, s->n);
             s->rep.extrapolated = q;
+            s->rep.contact_pairs = active;
         }
     }
     s->untouched = 0;
@@ -399,6 +491,8 @@ static vm_status pre_phase(vm_shape *s, vm_error *err)
         return st;
     const double gtol = s->p.gtol;
     const int max_eval = s->p.max_eval, iterations = s->rep.iterations;
+    if (s->contact)
+        memcpy(s->xpre, s->x, sizeof(double) * (size_t)s->n);
     s->p.gtol = s->p.pre_gtol;
     s->p.max_eval = PRE_MAX_EVALS;
     vm_lbfgs_begin(s);
@@ -414,6 +508,23 @@ static vm_status pre_phase(vm_shape *s, vm_error *err)
     if (st != VM_OK) {
         vm_error_prefix(err, "in the L-BFGS pre-phase: ");
         return st;
+    }
+    if (s->contact) {
+        /* L-BFGS's steps are not bounded by the collision check: keep its result only when
+         * the straight path from the start to it is free of contact, else go on from the
+         * start. */
+        double tau = 0.0;
+        for (int i = 0; i < s->n; i++)
+            s->gt[i] = s->x[i] - s->xpre[i];
+        st = vm_contact_step(s->contact, s->xpre, s->gt, &tau, err);
+        if (st != VM_OK)
+            return st;
+        if (tau < 1.0) {
+            memcpy(s->x, s->xpre, sizeof(double) * (size_t)s->n);
+            s->rep.pre_rejected = 1;
+            if ((st = vm_shape_eval_current(s, err)) != VM_OK)
+                return st;
+        }
     }
     vm_newton_begin(s); /* the positions moved */
     fill_report(s);
@@ -586,6 +697,12 @@ vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
     if (st == VM_OK && s->p.escape && s->ginf <= s->p.gtol)
         st = escape_saddles(s, err);
     fill_report(s);
+    s->rep.contact_distance = INFINITY;
+    if (s->contact && st >= 0) {
+        vm_status sd = vm_contact_min_distance(s->contact, s->x, &s->rep.contact_distance, err);
+        if (sd != VM_OK)
+            st = sd;
+    }
     if (st == VM_OK && s->rep.converged) {
         double *t = s->xk2;
         s->xk2 = s->xk1;

@@ -195,7 +195,7 @@ typedef struct run_files {
     hid_t g_flow, g_shape, g_reg;
     vm_h5_series time, pressure, fluid, relative;
     vm_h5_series positions, energy, e_stretch, e_bend, gnorm, iters, converged, curvature;
-    vm_h5_series self_x, min_gap;
+    vm_h5_series self_x, min_gap, e_contact, contact_pairs, contact_dist;
     vm_h5_series r_time, r_slope, r_intercept, r_r;
 } run_files;
 
@@ -204,7 +204,8 @@ static void run_files_close(run_files *f)
     vm_h5_series *all[] = {&f->time,   &f->pressure,  &f->fluid,     &f->relative, &f->positions,
                            &f->energy, &f->e_stretch, &f->e_bend,    &f->gnorm,    &f->iters,
                            &f->converged, &f->curvature, &f->r_time, &f->r_slope, &f->r_intercept,
-                           &f->r_r, &f->self_x, &f->min_gap};
+                           &f->r_r, &f->self_x, &f->min_gap, &f->e_contact,
+                           &f->contact_pairs, &f->contact_dist};
     for (size_t j = 0; j < sizeof all / sizeof all[0]; j++)
         vm_h5_series_close(all[j]);
     if (f->g_flow >= 0)
@@ -222,7 +223,7 @@ static void run_files_init(run_files *f)
     f->time = f->pressure = f->fluid = f->relative = none;
     f->positions = f->energy = f->e_stretch = f->e_bend = f->gnorm = none;
     f->iters = f->converged = f->curvature = none;
-    f->self_x = f->min_gap = none;
+    f->self_x = f->min_gap = f->e_contact = f->contact_pairs = f->contact_dist = none;
     f->r_time = f->r_slope = f->r_intercept = f->r_r = none;
 }
 
@@ -254,6 +255,18 @@ static vm_status open_series(const vm_run_state *s, hid_t loc, run_files *f, vm_
         SERIES(f->g_shape, "energy", H5T_NATIVE_DOUBLE, 0, NULL, &f->energy);
         SERIES(f->g_shape, "energy_stretch", H5T_NATIVE_DOUBLE, 0, NULL, &f->e_stretch);
         SERIES(f->g_shape, "energy_bend", H5T_NATIVE_DOUBLE, 0, NULL, &f->e_bend);
+        /* The contact term's part (in energy, beside stretch and bend) only when it is on:
+         * a contact-free file stays as it was. */
+        if (s->shape_params.contact == VM_CONTACT_BARRIER) {
+            SERIES(f->g_shape, "energy_contact", H5T_NATIVE_DOUBLE, 0, NULL, &f->e_contact);
+            SERIES(f->g_shape, "contact_pairs", H5T_NATIVE_INT32, 0, NULL, &f->contact_pairs);
+            SERIES(f->g_shape, "contact_distance", H5T_NATIVE_DOUBLE, 0, NULL,
+                   &f->contact_dist);
+            if ((st = vm_h5_attr_string(f->g_shape, "contact", "barrier", err)) != VM_OK ||
+                (st = vm_h5_attr_double(f->g_shape, "contact_gap", s->shape_params.contact_gap,
+                                        err)) != VM_OK)
+                return st;
+        }
         SERIES(f->g_shape, "gradient_norm", H5T_NATIVE_DOUBLE, 0, NULL, &f->gnorm);
         SERIES(f->g_shape, "iterations", H5T_NATIVE_INT32, 0, NULL, &f->iters);
         SERIES(f->g_shape, "converged", H5T_NATIVE_UINT8, 0, NULL, &f->converged);
@@ -394,6 +407,9 @@ static vm_status write_time(run_files *f, const time_record *r, vm_error *err)
             (st = put(&f->energy, &r->rep.energy, err)) != VM_OK ||
             (st = put(&f->e_stretch, &r->rep.energy_stretch, err)) != VM_OK ||
             (st = put(&f->e_bend, &r->rep.energy_bend, err)) != VM_OK ||
+            (st = put(&f->e_contact, &r->rep.energy_contact, err)) != VM_OK ||
+            (st = put(&f->contact_pairs, &r->rep.contact_pairs, err)) != VM_OK ||
+            (st = put(&f->contact_dist, &r->rep.contact_distance, err)) != VM_OK ||
             (st = put(&f->gnorm, &r->rep.grad_inf, err)) != VM_OK ||
             (st = put(&f->iters, &iters, err)) != VM_OK ||
             (st = put(&f->converged, &conv, err)) != VM_OK ||
@@ -458,6 +474,11 @@ static vm_status write_tail(const vm_run_state *s, hid_t loc, const run_files *f
                      (st = vm_h5_attr_double(loc, "self_intersection_t_last",
                                              sum->self_intersection_t_last, err)) != VM_OK ||
                      (st = vm_h5_attr_double(loc, "min_gap", sum->min_gap, err)) != VM_OK))
+        return st;
+    if (s->shape && s->shape_params.contact == VM_CONTACT_BARRIER &&
+        ((st = vm_h5_attr_int(loc, "contact_times", sum->n_contact_times, err)) != VM_OK ||
+         (st = vm_h5_attr_double(loc, "max_energy_contact", sum->max_energy_contact, err)) !=
+             VM_OK))
         return st;
     if (s->shape)
         return vm_h5_attr_double(
@@ -605,6 +626,8 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         sum.n_outputs = j + 1;
         if (rec.shape_done) {
             sum.min_gap = fmin(sum.min_gap, rec.self.min_gap);
+            sum.n_contact_times += rec.rep.contact_pairs > 0;
+            sum.max_energy_contact = fmax(sum.max_energy_contact, rec.rep.energy_contact);
             if (rec.self.crossings > 0) {
                 if (sum.n_self_intersecting++ == 0)
                     sum.self_intersection_t_first = rec.t;
