@@ -426,6 +426,7 @@ static void test_solve(void)
 
 int main(void)
 {
+    vm_init();
     test_barrier();
     test_pairs();
     test_step_bound();
