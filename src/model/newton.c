@@ -195,6 +195,19 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err)
     s->cc.nmethods = 1;
     s->cc.method[0].ordering = CHOLMOD_NESDIS;
     s->cc.postorder = 1;
+    /* Coarser supernodes than CHOLMOD's default amalgamation (nrelax 4, 16, 48): each
+     * supernode, and each update between two, opens an OpenMP parallel region in
+     * cholmod_super_numeric, which even run by one thread costs a team set-up and a futex
+     * call (strace: ~1,000 futex calls per factorisation on the paper's mesh, 15 % of the
+     * fork_c run in libgomp and the kernel). Merging supernodes of up to 12 columns
+     * freely, up to 48 with at most 80 % zeros and up to 128 with 10 % (zrelax kept) cuts
+     * them from 195 to 95 at 949 nodes (from 1,359 to 702 at 6,895) for 18 % (11 %) more
+     * entries in L; measured thread CPU time per factorisation (least of 30 and of 8, the
+     * flat Hessian shifted by 1e-2, loaded machine): 7.7 -> 4.8 ms at 949 nodes, 102 -> 79
+     * ms at 6,895; one solve 0.25 -> 0.22 ms and 6.6 -> 5.8 ms. */
+    s->cc.nrelax[0] = 12;
+    s->cc.nrelax[1] = 48;
+    s->cc.nrelax[2] = 128;
 
     cholmod_sparse *A = vm_hessian_matrix(s->H);
     /* METIS keeps its random-number state in globals, so concurrent orderings in two
