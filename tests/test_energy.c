@@ -130,6 +130,24 @@ static void check_hessian_fd(const vm_mesh *m, double eps, double kappa, const c
             if (rowi[p] > j || (p > colp[j] && rowi[p] <= rowi[p - 1]))
                 bad++;
     CHECK(bad == 0 && A->stype == 1, "%d misplaced entries in the stored pattern", bad);
+    /* vm_hessian_mult against the dense product of the entries, both triangles, on a
+     * vector with every component non-zero (out is filled with garbage first: the product
+     * must not depend on what was there). */
+    double *v = gp, *hv = gm, mult_err = 0, hv_max = 0;
+    for (int i = 0; i < n; i++) {
+        v[i] = sin(1.0 + 0.7 * i);
+        hv[i] = NAN;
+    }
+    vm_hessian_mult(H, v, hv);
+    for (int i = 0; i < n; i++) {
+        double d = 0;
+        for (int j = 0; j < n; j++)
+            d += vm_hessian_entry(H, i, j) * v[j];
+        mult_err = fmax(mult_err, fabs(hv[i] - d));
+        hv_max = fmax(hv_max, fabs(d));
+    }
+    CHECK(mult_err <= 1e-13 * hv_max && hv_max > 0, "%s: H v off the dense product by %.3g "
+          "(of %.3g)", label, mult_err, hv_max);
     vm_hessian_destroy(H);
     free(x);
     free(rest);
