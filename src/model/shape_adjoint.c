@@ -118,7 +118,7 @@ static vm_status adj_init(vm_shape *s, vm_error *err)
         return vm_error_set(err, VM_ERR_SOLVER, "shape adjoint: cholmod_start failed");
     w->cc_started = 1;
     /* As in the Newton solver (newton.c): silent, LL' always (a negative pivot must be
-     * reported), the same factor kind and ordering. */
+     * reported), the same factor kind, ordering and supernode amalgamation. */
     w->cc.print = 0;
     w->cc.error_handler = NULL;
     w->cc.final_ll = 1;
@@ -128,6 +128,9 @@ static vm_status adj_init(vm_shape *s, vm_error *err)
     w->cc.nmethods = 1;
     w->cc.method[0].ordering = CHOLMOD_NESDIS;
     w->cc.postorder = 1;
+    w->cc.nrelax[0] = 12; /* newton.c's coarser supernodes */
+    w->cc.nrelax[1] = 48;
+    w->cc.nrelax[2] = 128;
     if (s->L) {
         w->L = cholmod_copy_factor(s->L, &w->cc);
     } else {
