@@ -31,6 +31,7 @@ io_sources = files(
 
 pipeline_sources = files(
   'pipeline/run.c',
+  'pipeline/sink_h5.c',
   'pipeline/sweep.c',
   'pipeline/describe.c',
   'pipeline/inverse_space.c',

@@ -140,186 +140,6 @@ fail:
     return st;
 }
 
-/* Writes every scene parameter as a root attribute "section.key": numbers as float64,
- * everything else as text; `defaulted` lists the keys that took their default. */
-static vm_status write_params(const vm_scene *sc, hid_t loc, vm_error *err)
-{
-    const int n = vm_scene_n_params(sc);
-    size_t cap = 64, len = 0;
-    char *defaulted = malloc(cap);
-    if (!defaulted)
-        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-    defaulted[0] = '\0';
-    vm_status st = VM_OK;
-    for (int j = 0; j < n && st == VM_OK; j++) {
-        vm_scene_param p;
-        if (vm_scene_param_get(sc, j, &p) != VM_OK) {
-            st = vm_error_set(err, VM_ERR_INTERNAL, "scene parameter %d of %d missing", j, n);
-            break;
-        }
-        char name[128];
-        snprintf(name, sizeof name, "%s.%s", p.section, p.key);
-        char *end;
-        const double x = strtod(p.value, &end);
-        if (p.value[0] != '\0' && *end == '\0' && isfinite(x))
-            st = vm_h5_attr_double(loc, name, x, err);
-        else
-            st = vm_h5_attr_string(loc, name, p.value, err);
-        if (!p.given) {
-            const size_t need = len + strlen(name) + 2;
-            if (need > cap) {
-                cap = 2 * need;
-                char *grown = realloc(defaulted, cap);
-                if (!grown) {
-                    st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
-                    break;
-                }
-                defaulted = grown;
-            }
-            len += (size_t)sprintf(defaulted + len, "%s%s", len ? " " : "", name);
-        }
-    }
-    if (st == VM_OK)
-        st = vm_h5_attr_string(loc, "defaulted", defaulted, err);
-    free(defaulted);
-    return st;
-}
-
-vm_status vm_run_write_mesh(const vm_mesh *m, hid_t loc, vm_error *err)
-{
-    hid_t g;
-    vm_status st = vm_h5_group(loc, "mesh", &g, err);
-    if (st != VM_OK)
-        return st;
-    const hsize_t n2[2] = {(hsize_t)m->n_nodes, 2}, e2[2] = {(hsize_t)m->n_edges, 2},
-                  f3[2] = {(hsize_t)m->n_faces, 3}, n1[1] = {(hsize_t)m->n_nodes};
-    if ((st = vm_h5_write(g, "xy", H5T_NATIVE_DOUBLE, 2, n2, m->xy, err)) == VM_OK &&
-        (st = vm_h5_write(g, "lattice", H5T_NATIVE_INT32, 2, n2, m->lattice, err)) == VM_OK &&
-        (st = vm_h5_write(g, "edges", H5T_NATIVE_INT32, 2, e2, m->edges, err)) == VM_OK &&
-        (st = vm_h5_write(g, "faces", H5T_NATIVE_INT32, 2, f3, m->faces, err)) == VM_OK &&
-        (st = vm_h5_write(g, "boundary", H5T_NATIVE_UINT8, 1, n1, m->boundary, err)) == VM_OK &&
-        (st = vm_h5_attr_int(g, "source", m->source, err)) == VM_OK &&
-        (st = vm_h5_attr_int(g, "midline", m->midline, err)) == VM_OK)
-        st = vm_h5_attr_int(g, "half_rows", m->half_rows, err);
-    H5Gclose(g);
-    return st;
-}
-
-static vm_status write_design(const vm_design *d, hid_t loc, vm_error *err)
-{
-    hid_t g;
-    vm_status st = vm_h5_group(loc, "design", &g, err);
-    if (st != VM_OK)
-        return st;
-    const hsize_t e1[1] = {(hsize_t)d->n_edges};
-    if ((st = vm_h5_write(g, "resistance", H5T_NATIVE_DOUBLE, 1, e1, d->resistance, err)) ==
-            VM_OK &&
-        (st = vm_h5_write(g, "major", H5T_NATIVE_UINT8, 1, e1, d->major, err)) == VM_OK &&
-        (st = vm_h5_attr_double(g, "R0", d->R0, err)) == VM_OK &&
-        (st = vm_h5_attr_double(g, "ratio", d->ratio, err)) == VM_OK &&
-        (st = vm_h5_attr_double(g, "R_min", d->R_min, err)) == VM_OK &&
-        (st = vm_h5_attr_double(g, "R_maj", d->R_maj, err)) == VM_OK &&
-        (st = vm_h5_attr_int(g, "n_major", d->n_major, err)) == VM_OK)
-        st = vm_h5_attr_double(g, "cost", d->cost, err);
-    H5Gclose(g);
-    return st;
-}
-
-/* The open datasets of a run, so one cleanup closes them all. */
-typedef struct run_files {
-    hid_t g_flow, g_shape, g_reg;
-    vm_h5_series time, pressure, fluid, relative;
-    vm_h5_series positions, energy, e_stretch, e_bend, gnorm, iters, converged, curvature;
-    vm_h5_series self_x, min_gap;
-    vm_h5_series r_time, r_slope, r_intercept, r_r;
-} run_files;
-
-static void run_files_close(run_files *f)
-{
-    vm_h5_series *all[] = {&f->time,   &f->pressure,  &f->fluid,     &f->relative, &f->positions,
-                           &f->energy, &f->e_stretch, &f->e_bend,    &f->gnorm,    &f->iters,
-                           &f->converged, &f->curvature, &f->r_time, &f->r_slope, &f->r_intercept,
-                           &f->r_r, &f->self_x, &f->min_gap};
-    for (size_t j = 0; j < sizeof all / sizeof all[0]; j++)
-        vm_h5_series_close(all[j]);
-    if (f->g_flow >= 0)
-        H5Gclose(f->g_flow);
-    if (f->g_shape >= 0)
-        H5Gclose(f->g_shape);
-    if (f->g_reg >= 0)
-        H5Gclose(f->g_reg);
-}
-
-static void run_files_init(run_files *f)
-{
-    const vm_h5_series none = VM_H5_SERIES_INIT;
-    f->g_flow = f->g_shape = f->g_reg = H5I_INVALID_HID;
-    f->time = f->pressure = f->fluid = f->relative = none;
-    f->positions = f->energy = f->e_stretch = f->e_bend = f->gnorm = none;
-    f->iters = f->converged = f->curvature = none;
-    f->self_x = f->min_gap = none;
-    f->r_time = f->r_slope = f->r_intercept = f->r_r = none;
-}
-
-static vm_status open_series(const vm_run_state *s, hid_t loc, run_files *f, vm_error *err)
-{
-    const vm_scene *sc = s->scene;
-    const unsigned store = sc->output.store;
-    const hsize_t N = (hsize_t)s->mesh->n_nodes, N3[2] = {N, 3};
-    vm_status st;
-#define SERIES(loc_, name, type, n_tail, tail, dst)                                         \
-    do {                                                                                    \
-        if ((st = vm_h5_series_create(loc_, name, type, n_tail, tail, dst, err)) != VM_OK) \
-            return st;                                                                      \
-    } while (0)
-    if ((st = vm_h5_group(loc, "flow", &f->g_flow, err)) != VM_OK)
-        return st;
-    SERIES(f->g_flow, "time", H5T_NATIVE_DOUBLE, 0, NULL, &f->time);
-    if (s->flow && (store & VM_STORE_PRESSURE))
-        SERIES(f->g_flow, "pressure", H5T_NATIVE_DOUBLE, 1, &N, &f->pressure);
-    if (s->flow && (store & VM_STORE_FLUID))
-        SERIES(f->g_flow, "fluid", H5T_NATIVE_DOUBLE, 1, &N, &f->fluid);
-    if (store & VM_STORE_RELATIVE_FLUID)
-        SERIES(f->g_flow, "relative_fluid", H5T_NATIVE_DOUBLE, 1, &N, &f->relative);
-    if (s->shape) {
-        if ((st = vm_h5_group(loc, "shape", &f->g_shape, err)) != VM_OK)
-            return st;
-        if (store & VM_STORE_POSITIONS)
-            SERIES(f->g_shape, "positions", H5T_NATIVE_DOUBLE, 2, N3, &f->positions);
-        SERIES(f->g_shape, "energy", H5T_NATIVE_DOUBLE, 0, NULL, &f->energy);
-        SERIES(f->g_shape, "energy_stretch", H5T_NATIVE_DOUBLE, 0, NULL, &f->e_stretch);
-        SERIES(f->g_shape, "energy_bend", H5T_NATIVE_DOUBLE, 0, NULL, &f->e_bend);
-        SERIES(f->g_shape, "gradient_norm", H5T_NATIVE_DOUBLE, 0, NULL, &f->gnorm);
-        SERIES(f->g_shape, "iterations", H5T_NATIVE_INT32, 0, NULL, &f->iters);
-        SERIES(f->g_shape, "converged", H5T_NATIVE_UINT8, 0, NULL, &f->converged);
-        /* Always: a shape that passes through itself must never read as a prediction. */
-        SERIES(f->g_shape, "self_intersections", H5T_NATIVE_INT32, 0, NULL, &f->self_x);
-        SERIES(f->g_shape, "min_gap", H5T_NATIVE_DOUBLE, 0, NULL, &f->min_gap);
-        if (sc->analysis.curvature && (store & VM_STORE_GAUSSIAN_CURVATURE))
-            SERIES(f->g_shape, "gaussian_curvature", H5T_NATIVE_DOUBLE, 1, &N, &f->curvature);
-        if ((st = vm_h5_attr_double(f->g_shape, "h",
-                                    vm_shape_thickness(s->shape_params.eps, s->shape_params.kappa),
-                                    err)) != VM_OK)
-            return st;
-        if (sc->analysis.curvature && sc->analysis.regression) {
-            if ((st = vm_h5_group(loc, "regression", &f->g_reg, err)) != VM_OK)
-                return st;
-            SERIES(f->g_reg, "time", H5T_NATIVE_DOUBLE, 0, NULL, &f->r_time);
-            SERIES(f->g_reg, "slope", H5T_NATIVE_DOUBLE, 0, NULL, &f->r_slope);
-            SERIES(f->g_reg, "intercept", H5T_NATIVE_DOUBLE, 0, NULL, &f->r_intercept);
-            SERIES(f->g_reg, "r", H5T_NATIVE_DOUBLE, 0, NULL, &f->r_r);
-        }
-    }
-#undef SERIES
-    return VM_OK;
-}
-
-/* Appends one value to a series when it is open. */
-static vm_status put(vm_h5_series *s, const void *row, vm_error *err)
-{
-    return s->dset >= 0 ? vm_h5_series_append(s, row, err) : VM_OK;
-}
-
 static int in_window(const vm_scene *sc, double t)
 {
     /* Output times are multiples of output_every; compare with a relative slack so that
@@ -365,19 +185,6 @@ static double out_of_plane_extent(const double *x, int n)
     return hi - lo;
 }
 
-/* What one output time produced, gathered before it is written. */
-typedef struct time_record {
-    double t;
-    const double *pressure, *fluid, *w;  /* NULL when not computed */
-    int shape_done;
-    vm_shape_report rep;
-    vm_selfcheck_report self;
-    const double *positions;
-    const double *K;                     /* NULL when curvature is off */
-    int regressed;
-    vm_regression reg;
-} time_record;
-
 /* NaN or Inf must never reach a result file, where it would read as a result: every array
  * of an output time is checked before anything of it is written, and the run stops naming
  * the time, the stage and the entry. */
@@ -393,7 +200,7 @@ static vm_status check_finite(const double *x, long n, double t, const char *sta
     return VM_OK;
 }
 
-static vm_status check_record(const time_record *r, long N, int prescribed, vm_error *err)
+static vm_status check_record(const vm_time_record *r, long N, int prescribed, vm_error *err)
 {
     vm_status st;
     if ((st = check_finite(r->w, N, r->t, prescribed ? "prescribed field" : "flow",
@@ -411,97 +218,8 @@ static vm_status check_record(const time_record *r, long N, int prescribed, vm_e
     return check_finite(r->K, N, r->t, "curvature", "Gaussian curvature", err);
 }
 
-/* Appends one output time to every open series. Called inside the HDF5 critical section. */
-static vm_status write_time(run_files *f, const time_record *r, vm_error *err)
-{
-    vm_status st;
-    if ((st = put(&f->time, &r->t, err)) != VM_OK)
-        return st;
-    if (r->pressure && ((st = put(&f->pressure, r->pressure, err)) != VM_OK ||
-                        (st = put(&f->fluid, r->fluid, err)) != VM_OK))
-        return st;
-    if ((st = put(&f->relative, r->w, err)) != VM_OK)
-        return st;
-    if (r->shape_done) {
-        const unsigned char conv = (unsigned char)r->rep.converged;
-        const int iters = r->rep.iterations;
-        if ((st = put(&f->positions, r->positions, err)) != VM_OK ||
-            (st = put(&f->energy, &r->rep.energy, err)) != VM_OK ||
-            (st = put(&f->e_stretch, &r->rep.energy_stretch, err)) != VM_OK ||
-            (st = put(&f->e_bend, &r->rep.energy_bend, err)) != VM_OK ||
-            (st = put(&f->gnorm, &r->rep.grad_inf, err)) != VM_OK ||
-            (st = put(&f->iters, &iters, err)) != VM_OK ||
-            (st = put(&f->converged, &conv, err)) != VM_OK ||
-            (st = put(&f->self_x, &r->self.crossings, err)) != VM_OK ||
-            (st = put(&f->min_gap, &r->self.min_gap, err)) != VM_OK)
-            return st;
-    }
-    if (r->K && (st = put(&f->curvature, r->K, err)) != VM_OK)
-        return st;
-    if (r->regressed && ((st = put(&f->r_time, &r->t, err)) != VM_OK ||
-                         (st = put(&f->r_slope, &r->reg.slope, err)) != VM_OK ||
-                         (st = put(&f->r_intercept, &r->reg.intercept, err)) != VM_OK ||
-                         (st = put(&f->r_r, &r->reg.r, err)) != VM_OK))
-        return st;
-    return VM_OK;
-}
-
-/* Everything written before the first output time. Inside the HDF5 critical section. */
-static vm_status write_head(const vm_run_state *s, hid_t loc, run_files *f, vm_error *err)
-{
-    const vm_scene *sc = s->scene;
-    vm_status st;
-    if ((st = vm_h5_attr_int(loc, "complete", 0, err)) != VM_OK ||
-        (st = vm_h5_attr_string(loc, "version", VM_VERSION_STRING, err)) != VM_OK ||
-        (st = write_params(sc, loc, err)) != VM_OK || (st = vm_run_write_mesh(s->mesh, loc, err)) != VM_OK)
-        return st;
-    if (s->design && (st = write_design(s->design, loc, err)) != VM_OK)
-        return st;
-    if ((st = open_series(s, loc, f, err)) != VM_OK)
-        return st;
-    if ((st = vm_run_describe(loc, err)) != VM_OK)
-        return st;
-    if (!s->flow)
-        return vm_h5_attr_string(f->g_flow, "source", "prescribed", err);
-    if ((st = vm_h5_attr_string(f->g_flow, "integrator",
-                                vm_integrator_name(s->flow_params.integrator), err)) != VM_OK ||
-        (st = vm_h5_attr_double(f->g_flow, "dt", s->flow_params.dt, err)) != VM_OK)
-        return st;
-    return vm_h5_attr_string(f->g_flow, "initial", sc->flow.initial, err);
-}
-
-/* Summary attributes written after the last output time. Inside the HDF5 critical section. */
-static vm_status write_tail(const vm_run_state *s, hid_t loc, const run_files *f,
-                            const vm_run_summary *sum, int fitted, vm_error *err)
-{
-    vm_status st;
-    if (fitted && ((st = vm_h5_attr_double(f->g_flow, "tau", sum->tau, err)) != VM_OK ||
-                   (st = vm_h5_attr_double(f->g_flow, "tau_a", sum->tau_a, err)) != VM_OK ||
-                   (st = vm_h5_attr_double(f->g_flow, "tau_B", sum->tau_B, err)) != VM_OK ||
-                   (st = vm_h5_attr_double(f->g_flow, "tau_residual", sum->tau_residual, err)) !=
-                       VM_OK))
-        return st;
-    if ((st = vm_h5_attr_double(loc, "wall_flow", sum->wall_flow, err)) != VM_OK ||
-        (st = vm_h5_attr_double(loc, "wall_shape", sum->wall_shape, err)) != VM_OK ||
-        (st = vm_h5_attr_double(loc, "wall_analysis", sum->wall_analysis, err)) != VM_OK ||
-        (st = vm_h5_attr_double(loc, "wall_total", sum->wall_total, err)) != VM_OK)
-        return st;
-    if (s->shape && ((st = vm_h5_attr_int(loc, "self_intersecting_times",
-                                          sum->n_self_intersecting, err)) != VM_OK ||
-                     (st = vm_h5_attr_double(loc, "self_intersection_t_first",
-                                             sum->self_intersection_t_first, err)) != VM_OK ||
-                     (st = vm_h5_attr_double(loc, "self_intersection_t_last",
-                                             sum->self_intersection_t_last, err)) != VM_OK ||
-                     (st = vm_h5_attr_double(loc, "min_gap", sum->min_gap, err)) != VM_OK))
-        return st;
-    if (s->shape)
-        return vm_h5_attr_double(
-            loc, "h", vm_shape_thickness(s->shape_params.eps, s->shape_params.kappa), err);
-    return VM_OK;
-}
-
-vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_run_hooks *hooks,
-                         vm_run_summary *summary, vm_error *err)
+vm_status vm_run_execute_sink(vm_run_state *s, vm_sink *sink, int c, const vm_run_hooks *hooks,
+                              vm_run_summary *summary, vm_error *err)
 {
     const vm_scene *sc = s->scene;
     const vm_mesh *mesh = s->mesh;
@@ -514,8 +232,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
     sum.min_gap = INFINITY;
     const double t_start = vm_clock_seconds();
 
-    run_files f;
-    run_files_init(&f);
+    int begun = 0; /* sink->begin_case was called: end_case must follow */
     double *times = malloc(sizeof(double) * (size_t)T);
     double *mean_w = malloc(sizeof(double) * (size_t)T);
     double *K = malloc(sizeof(double) * (size_t)N);
@@ -526,17 +243,24 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         goto done;
     }
-    /* HDF5 from Debian is not thread-safe: every HDF5 call of the library happens inside
-     * this one named critical section, so sweeps may run cases in parallel threads. */
-#pragma omp critical(vm_hdf5)
-    st = write_head(s, loc, &f, err);
-    if (st != VM_OK)
+    const vm_case_head head = {
+        .scene = sc,
+        .mesh = mesh,
+        .design = s->design,
+        .has_flow = s->flow != NULL,
+        .has_shape = s->shape != NULL,
+        .integrator = s->flow ? vm_integrator_name(s->flow_params.integrator) : NULL,
+        .dt = s->flow_params.dt,
+        .h = s->shape ? vm_shape_thickness(s->shape_params.eps, s->shape_params.kappa) : 0.0};
+    begun = 1;
+    if ((st = sink->ops->begin_case(sink, c, &head, err)) != VM_OK)
         goto done;
 
-    double last_flush = vm_clock_seconds();
+    /* Regression lines are fitted in the window when the scene asks for them. */
+    const int regression = s->shape && sc->analysis.curvature && sc->analysis.regression;
     int stopped = 0;
     for (int j = 0; j < T; j++) {
-        time_record rec;
+        vm_time_record rec;
         memset(&rec, 0, sizeof rec);
         rec.t = j * s->dt_out;
         double t0 = vm_clock_seconds();
@@ -589,7 +313,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
                 rec.K = K;
                 for (int v = 0; v < N; v++)
                     sum.max_abs_K = fmax(sum.max_abs_K, fabs(K[v]));
-                if (f.r_time.dset >= 0 && in_window(sc, rec.t)) {
+                if (regression && in_window(sc, rec.t)) {
                     vm_error rerr;
                     const vm_status rs2 =
                         vm_regression_fit(rec.w, K, mesh->boundary, N, work, &rec.reg, &rerr);
@@ -626,17 +350,8 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
             prog.min_gap = rec.self.min_gap;
             sum.wall_analysis += vm_clock_seconds() - t0;
         }
-        const int flush = flush_file >= 0 && vm_clock_seconds() - last_flush > 1.0;
-#pragma omp critical(vm_hdf5)
-        {
-            st = write_time(&f, &rec, err);
-            if (st == VM_OK && flush)
-                H5Fflush(flush_file, H5F_SCOPE_GLOBAL);
-        }
-        if (st != VM_OK)
+        if ((st = sink->ops->put_time(sink, c, &rec, err)) != VM_OK)
             goto done;
-        if (flush)
-            last_flush = vm_clock_seconds();
         sum.n_outputs = j + 1;
         if (rec.shape_done) {
             sum.min_gap = fmin(sum.min_gap, rec.self.min_gap);
@@ -682,9 +397,7 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
         }
     }
     sum.wall_total = vm_clock_seconds() - t_start;
-#pragma omp critical(vm_hdf5)
-    st = write_tail(s, loc, &f, &sum, fitted, err);
-    if (st != VM_OK)
+    if ((st = sink->ops->put_summary(sink, c, &sum, fitted, err)) != VM_OK)
         goto done;
     if (stopped) {
         st = vm_error_set(err, VM_ERR_INTERRUPTED,
@@ -693,11 +406,16 @@ vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_
                           times[sum.n_outputs - 1], sum.n_outputs, T);
         goto done;
     }
-#pragma omp critical(vm_hdf5)
-    st = vm_h5_attr_int(loc, "complete", 1, err);
 done:
-#pragma omp critical(vm_hdf5)
-    run_files_close(&f);
+    if (begun) {
+        /* complete = 1 only when everything above went through; after a failure the
+         * sink's own error must not hide the first one. */
+        vm_error end_err;
+        const vm_status es =
+            sink->ops->end_case(sink, c, st == VM_OK, st == VM_OK ? err : &end_err);
+        if (st == VM_OK)
+            st = es;
+    }
     free(times);
     free(mean_w);
     free(K);
@@ -733,5 +451,17 @@ vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks
             st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
     }
     vm_run_state_destroy(s);
+    return st;
+}
+
+vm_status vm_run_execute(vm_run_state *s, hid_t loc, hid_t flush_file, const vm_run_hooks *hooks,
+                         vm_run_summary *summary, vm_error *err)
+{
+    vm_sink *sink;
+    vm_status st = vm_h5_sink_create(flush_file, 1, &loc, 0, "", &sink, err);
+    if (st != VM_OK)
+        return st;
+    st = vm_run_execute_sink(s, sink, 0, hooks, summary, err);
+    vm_h5_sink_destroy(sink);
     return st;
 }

@@ -12,6 +12,8 @@
 
 #include "io/h5.h"
 #include "pipeline/run_internal.h"
+#include "pipeline/sink.h"
+#include "pipeline/sweep_internal.h"
 #include "vm_config.h"
 #include "model/clock.h"
 
@@ -22,67 +24,15 @@ typedef struct case_result {
     int resumed; /* finished by an earlier invocation: kept, not run */
 } case_result;
 
-/* What /summary needs of a case, kept on its group as attribute `sweep_summary` once the
- * case has finished, so that --resume can rebuild /summary after the sweep was killed. */
-#define SWEEP_SUMMARY_N 15
-static void summary_pack(const vm_run_summary *s, double v[SWEEP_SUMMARY_N])
-{
-    /* wall_total last: a resumed case's figures equal an uninterrupted one's but for it. */
-    const double x[SWEEP_SUMMARY_N] = {
-        s->n_outputs,   s->n_shapes,       s->n_converged, s->tau,       s->peak_r,
-        s->peak_r_time, s->peak_slope,     s->peak_intercept, s->max_abs_K, s->max_extent,
-        s->n_self_intersecting, s->self_intersection_t_first, s->self_intersection_t_last,
-        s->min_gap,     s->wall_total};
-    memcpy(v, x, sizeof x);
-}
-
-static void summary_unpack(const double v[SWEEP_SUMMARY_N], vm_run_summary *s)
-{
-    memset(s, 0, sizeof *s);
-    s->n_outputs = (int)v[0];
-    s->n_shapes = (int)v[1];
-    s->n_converged = (int)v[2];
-    s->tau = v[3];
-    s->tau_a = s->tau_B = s->tau_residual = NAN; /* on the case's /flow group */
-    s->peak_r = v[4];
-    s->peak_r_time = v[5];
-    s->peak_slope = v[6];
-    s->peak_intercept = v[7];
-    s->max_abs_K = v[8];
-    s->max_extent = v[9];
-    s->n_self_intersecting = (int)v[10];
-    s->self_intersection_t_first = v[11];
-    s->self_intersection_t_last = v[12];
-    s->min_gap = v[13];
-    s->wall_total = v[14];
-}
-
-/* Inside the HDF5 critical section. */
-static vm_status write_case_summary(hid_t g, const vm_run_summary *sum, vm_error *err)
-{
-    double v[SWEEP_SUMMARY_N];
-    summary_pack(sum, v);
-    const hsize_t dims[1] = {SWEEP_SUMMARY_N};
-    hid_t space = H5Screate_simple(1, dims, NULL), attr = H5I_INVALID_HID;
-    vm_status st = VM_OK;
-    if (space < 0 || (H5Aexists(g, "sweep_summary") > 0 && H5Adelete(g, "sweep_summary") < 0) ||
-        (attr = H5Acreate2(g, "sweep_summary", H5T_IEEE_F64LE, space, H5P_DEFAULT,
-                           H5P_DEFAULT)) < 0 ||
-        H5Awrite(attr, H5T_NATIVE_DOUBLE, v) < 0)
-        st = vm_error_set(err, VM_ERR_IO, "HDF5: cannot write attribute sweep_summary");
-    if (attr >= 0)
-        H5Aclose(attr);
-    if (space >= 0)
-        H5Sclose(space);
-    return st;
-}
-
+/* What /summary needs of a case is kept on its group as attribute `sweep_summary` once the
+ * case has finished (written by the HDF5 sink, sink_h5.c), so that --resume can rebuild
+ * /summary after the sweep was killed. */
 /* A case group left by an earlier invocation is finished when it says complete = 1 and
  * holds its sweep_summary (written after that); then *sum gets the figures. */
 static int read_finished_case(hid_t g, vm_run_summary *sum)
 {
     long long complete = 0;
-    double v[SWEEP_SUMMARY_N];
+    double v[VM_SWEEP_SUMMARY_N];
     int ok = 0;
     if (H5Aexists(g, "complete") > 0 && H5Aexists(g, "sweep_summary") > 0) {
         hid_t a = H5Aopen(g, "complete", H5P_DEFAULT);
@@ -92,7 +42,7 @@ static int read_finished_case(hid_t g, vm_run_summary *sum)
             H5Aclose(a);
         hid_t b = ok ? H5Aopen(g, "sweep_summary", H5P_DEFAULT) : H5I_INVALID_HID;
         hid_t space = b >= 0 ? H5Aget_space(b) : H5I_INVALID_HID;
-        ok = space >= 0 && H5Sget_simple_extent_npoints(space) == SWEEP_SUMMARY_N &&
+        ok = space >= 0 && H5Sget_simple_extent_npoints(space) == VM_SWEEP_SUMMARY_N &&
              H5Aread(b, H5T_NATIVE_DOUBLE, v) >= 0;
         if (space >= 0)
             H5Sclose(space);
@@ -100,7 +50,7 @@ static int read_finished_case(hid_t g, vm_run_summary *sum)
             H5Aclose(b);
     }
     if (ok)
-        summary_unpack(v, sum);
+        vm_sweep_summary_unpack(v, sum);
     return ok;
 }
 
@@ -271,9 +221,111 @@ done:
     return st;
 }
 
+struct vm_sweep_job {
+    const vm_sweep *sw;
+    vm_scene **scenes;
+    case_result *res;
+    vm_sink *sink;
+    const vm_sweep_hooks *hooks;
+    double t0;
+    int done_count;
+};
+
+int vm_sweep_job_n_cases(const vm_sweep_job *job)
+{
+    return job->sw->n_cases;
+}
+
+int vm_sweep_job_resumed(const vm_sweep_job *job, int c)
+{
+    return job->res[c].resumed;
+}
+
+const vm_scene *vm_sweep_job_scene(const vm_sweep_job *job, int c)
+{
+    return job->scenes[c];
+}
+
+vm_sink *vm_sweep_job_sink(vm_sweep_job *job)
+{
+    return job->sink;
+}
+
+volatile sig_atomic_t *vm_sweep_job_stop(const vm_sweep_job *job)
+{
+    return job->hooks ? job->hooks->stop : NULL;
+}
+
+void vm_sweep_job_case_done(vm_sweep_job *job, int c, vm_status status, const char *message,
+                            const vm_run_summary *sum)
+{
+    case_result *r = &job->res[c];
+    const vm_sweep_hooks *hooks = job->hooks;
+    if (!r->resumed) {
+        r->status = status;
+        vm_error_clear(&r->err);
+        if (status != VM_OK)
+            vm_error_set(&r->err, status, "%s", message ? message : "");
+        if (sum)
+            r->sum = *sum;
+    }
+#pragma omp critical(vm_sweep_progress)
+    {
+        job->done_count++;
+        if (hooks && hooks->case_done) {
+            const vm_sweep_progress p = {.done = job->done_count,
+                                         .n_cases = job->sw->n_cases,
+                                         .index = c,
+                                         .name = job->sw->cases[c].name,
+                                         .status = r->status,
+                                         .message = r->err.message,
+                                         .summary = &r->sum,
+                                         .elapsed = vm_clock_seconds() - job->t0,
+                                         .resumed = r->resumed};
+            hooks->case_done(hooks->user, &p);
+        }
+    }
+}
+
+vm_status vm_sweep_case_run(const vm_scene *scene, vm_sink *sink, int c,
+                            volatile sig_atomic_t *stop, vm_run_summary *sum, vm_error *err)
+{
+    vm_error_clear(err);
+    memset(sum, 0, sizeof *sum); /* a case that never ran reports zeros, as it always did */
+    if (stop && *stop)
+        return vm_error_set(err, VM_ERR_INTERRUPTED, "not started: interrupted");
+    const vm_run_hooks run_hooks = {.stop = stop};
+    vm_run_state *state = NULL;
+    vm_status st = vm_run_prepare(scene, &state, err);
+    if (st == VM_OK)
+        st = vm_run_execute_sink(state, sink, c, &run_hooks, sum, err);
+    vm_run_state_destroy(state);
+    return st;
+}
+
+/* The cases over an OpenMP loop in this process. Dynamic scheduling: cases differ a lot
+ * in cost (uniform runs to t = 500). */
+static vm_status run_cases_omp(vm_sweep_job *job, int threads)
+{
+    const int n = job->sw->n_cases;
+    volatile sig_atomic_t *stop = vm_sweep_job_stop(job);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+    for (int c = 0; c < n; c++) {
+        if (job->res[c].resumed) { /* finished before: its group and figures stand */
+            vm_sweep_job_case_done(job, c, VM_OK, "", NULL);
+            continue;
+        }
+        vm_error e;
+        vm_run_summary sum;
+        const vm_status st = vm_sweep_case_run(job->scenes[c], job->sink, c, stop, &sum, &e);
+        vm_sweep_job_case_done(job, c, st, e.message, &sum);
+    }
+    return VM_OK;
+}
+
 static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int n_overrides,
                            const char *out_path, int threads, const vm_sweep_hooks *hooks,
-                           int resume, vm_error *err)
+                           int resume, const vm_sweep_driver *driver, vm_error *err)
 {
     if (threads < 1)
         return vm_error_set(err, VM_ERR_INVALID, "-j %d: at least one thread", threads);
@@ -282,6 +334,7 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
     case_result *res = calloc((size_t)(n > 0 ? n : 1), sizeof *res);
     hid_t *groups = malloc(sizeof(hid_t) * (size_t)(n > 0 ? n : 1));
     hid_t file = H5I_INVALID_HID, old = H5I_INVALID_HID;
+    vm_sink *sink = NULL;
     char old_path[4096];
     int moved = 0; /* out_path's earlier file sits at old_path */
     vm_status st = VM_OK;
@@ -362,54 +415,25 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
             (st = vm_h5_group(file, sw->cases[c].name, &groups[c], err)) != VM_OK)
             goto done;
 
-    const double t0 = vm_clock_seconds();
-    int done_count = 0;
-    const vm_run_hooks run_hooks = {.stop = hooks ? hooks->stop : NULL};
-    /* Dynamic scheduling: cases differ a lot in cost (uniform runs to t = 500). */
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-    for (int c = 0; c < n; c++) {
-        case_result *r = &res[c];
-        vm_error_clear(&r->err);
-        if (r->resumed) {
-            r->status = VM_OK; /* finished before: its group and figures stand */
-        } else if (hooks && hooks->stop && *hooks->stop) {
-            r->status = vm_error_set(&r->err, VM_ERR_INTERRUPTED, "not started: interrupted");
-        } else {
-            vm_run_state *state = NULL;
-            r->status = vm_run_prepare(scenes[c], &state, &r->err);
-            if (r->status == VM_OK)
-                r->status = vm_run_execute(state, groups[c], file, &run_hooks, &r->sum, &r->err);
-            vm_run_state_destroy(state);
-            /* Mark it finished for --resume, and put that on disk now: a sweep killed later
-             * keeps this case. */
-            if (r->status == VM_OK) {
-#pragma omp critical(vm_hdf5)
-                {
-                    r->status = write_case_summary(groups[c], &r->sum, &r->err);
-                    if (r->status == VM_OK && H5Fflush(file, H5F_SCOPE_GLOBAL) < 0)
-                        r->status = vm_error_set(&r->err, VM_ERR_IO,
-                                                 "%s: cannot flush the file (disk full?)",
-                                                 out_path);
-                }
-            }
-        }
-#pragma omp critical(vm_sweep_progress)
-        {
-            done_count++;
-            if (hooks && hooks->case_done) {
-                const vm_sweep_progress p = {.done = done_count,
-                                             .n_cases = n,
-                                             .index = c,
-                                             .name = sw->cases[c].name,
-                                             .status = r->status,
-                                             .message = r->err.message,
-                                             .summary = &r->sum,
-                                             .elapsed = vm_clock_seconds() - t0,
-                                             .resumed = r->resumed};
-                hooks->case_done(hooks->user, &p);
-            }
-        }
-    }
+    if ((st = vm_h5_sink_create(file, n, groups, 1, out_path, &sink, err)) != VM_OK)
+        goto done;
+    vm_sweep_job job = {.sw = sw,
+                        .scenes = scenes,
+                        .res = res,
+                        .sink = sink,
+                        .hooks = hooks,
+                        .t0 = vm_clock_seconds(),
+                        .done_count = 0};
+    const double t0 = job.t0;
+    /* A case the driver never reports did not start. */
+    for (int c = 0; c < n; c++)
+        if (!res[c].resumed)
+            res[c].status = vm_error_set(&res[c].err, VM_ERR_INTERRUPTED,
+                                         "not started: interrupted");
+    const vm_status drive_st = driver ? driver->run_cases(driver->user, &job, threads, err)
+                                      : run_cases_omp(&job, threads);
+    vm_h5_sink_destroy(sink);
+    sink = NULL;
     for (int c = 0; c < n; c++) {
         if (groups[c] >= 0)
             H5Gclose(groups[c]);
@@ -418,6 +442,10 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
     if ((st = write_summary(file, sw, res, err)) != VM_OK ||
         (st = vm_h5_attr_double(file, "wall_total", vm_clock_seconds() - t0, err)) != VM_OK)
         goto done;
+    if (drive_st != VM_OK) { /* err says why; the file stays incomplete */
+        st = drive_st;
+        goto done;
+    }
     int failed = 0, first_failed = -1;
     for (int c = 0; c < n; c++)
         if (res[c].status != VM_OK) {
@@ -434,6 +462,7 @@ static vm_status sweep_run(const vm_sweep *sw, const char *const *overrides, int
     }
     st = vm_h5_attr_int(file, "complete", 1, err);
 done:
+    vm_h5_sink_destroy(sink);
     for (int c = 0; groups && c < n; c++)
         if (groups[c] >= 0)
             H5Gclose(groups[c]);
@@ -456,12 +485,19 @@ vm_status vm_sweep_run(const vm_sweep *sw, const char *const *overrides, int n_o
                        const char *out_path, int threads, const vm_sweep_hooks *hooks,
                        vm_error *err)
 {
-    return sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 0, err);
+    return sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 0, NULL, err);
 }
 
 vm_status vm_sweep_resume(const vm_sweep *sw, const char *const *overrides, int n_overrides,
                           const char *out_path, int threads, const vm_sweep_hooks *hooks,
                           vm_error *err)
 {
-    return sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 1, err);
+    return sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 1, NULL, err);
+}
+
+vm_status vm_sweep_run_driven(const vm_sweep *sw, const char *const *overrides, int n_overrides,
+                              const char *out_path, int threads, const vm_sweep_hooks *hooks,
+                              int resume, const vm_sweep_driver *driver, vm_error *err)
+{
+    return sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, resume, driver, err);
 }
