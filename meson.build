@@ -104,10 +104,20 @@ pkg.generate(libveinmorph_shared,
   description : 'Thin sheet fed by a vein network: flow, least-energy shape, curvature',
   libraries_private : deps)
 
+# MPI is the CLI's alone (src/cli/mpi_sweep.c): the library stays free of it.
+mpi_dep = dependency('mpi', language : 'c', required : get_option('mpi'))
+cli_mpi_args = []
+if mpi_dep.found()
+  cli_sources += cli_mpi_sources
+  cli_mpi_args = ['-DVM_HAVE_MPI=1']
+endif
+message('MPI sweeps: ' + (mpi_dep.found() ? 'yes' : 'no'))
+
 veinmorph_exe = executable('veinmorph', cli_sources, git_h,
   include_directories : [inc, build_inc],
   link_with : libveinmorph,
-  dependencies : deps,
+  dependencies : deps + [mpi_dep],
+  c_args : cli_mpi_args,
   install : true)
 
 subdir('tests')

@@ -103,6 +103,22 @@ int vm_cli_info(int argc, char **argv);
 int vm_cli_xdmf_beside(const char *h5, const char *case_name);
 int vm_cli_run(int argc, char **argv);
 int vm_cli_sweep(int argc, char **argv);
+
+/* MPI (src/cli/mpi_sweep.c, built with -Dmpi; VM_HAVE_MPI). vm_cli_mpi_start initialises
+ * MPI when mpirun started the process (1), leaves it alone otherwise (0), or fails (-1);
+ * vm_cli_mpi_end finalises it (or ends the job when rank 0 left workers waiting) and
+ * returns `code`. vm_cli_mpi_size is the world's size under mpirun, 0 otherwise. */
+int vm_cli_mpi_start(int *argc, char ***argv);
+int vm_cli_mpi_end(int code);
+int vm_cli_mpi_size(void);
+int vm_cli_mpi_rank(void);
+/* The sweep over the ranks: on rank 0 what vm_sweep_run (o->resume: vm_sweep_resume) returns,
+ * the cases spread over every rank's o->threads threads; on a worker VM_OK once rank 0 has
+ * no case left, or why it could not go on. */
+struct vm_sweep;
+struct vm_sweep_hooks;
+vm_status vm_cli_mpi_sweep(const struct vm_sweep *sw, const vm_cli_options *o, const char *out,
+                           const struct vm_sweep_hooks *hooks, vm_error *err);
 int vm_cli_export_spice(int argc, char **argv);
 int vm_cli_bench(int argc, char **argv);
 int vm_cli_bench_flow(int argc, char **argv);

@@ -120,6 +120,20 @@ int vm_cli_sweep(int argc, char **argv)
     if (!out)
         out = out_default = default_output(path);
     volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
+#ifdef VM_HAVE_MPI
+    /* Under mpirun: rank 0 writes the file and prints; the other ranks compute. */
+    const int ranks = vm_cli_mpi_size(), worker = ranks > 0 && vm_cli_mpi_rank() != 0;
+    if (worker) {
+        const vm_sweep_hooks hooks = {.stop = stop_requested};
+        if (vm_cli_mpi_sweep(sw, &o, out, &hooks, &err) != VM_OK)
+            code = vm_cli_fail(&err);
+        goto done;
+    }
+    if (ranks > 0 && !quiet)
+        fprintf(stderr, "sweep %s: %d cases on %d rank%s x %d thread%s -> %s\n", path,
+                sw->n_cases, ranks, ranks > 1 ? "s" : "", threads, threads > 1 ? "s" : "", out);
+    else
+#endif
     if (!quiet)
         fprintf(stderr, "sweep %s: %d cases on %d thread%s -> %s\n", path, sw->n_cases, threads,
                 threads > 1 ? "s" : "", out);
@@ -137,8 +151,14 @@ int vm_cli_sweep(int argc, char **argv)
                                   .user = &view,
                                   .stop = stop_requested,
                                   .command_line = command_line};
-    const vm_status st = (o.resume ? vm_sweep_resume : vm_sweep_run)(sw, o.sets, o.n_sets, out,
-                                                                     threads, &hooks, &err);
+    vm_status st;
+#ifdef VM_HAVE_MPI
+    if (ranks > 0)
+        st = vm_cli_mpi_sweep(sw, &o, out, &hooks, &err);
+    else
+#endif
+        st = (o.resume ? vm_sweep_resume : vm_sweep_run)(sw, o.sets, o.n_sets, out, threads,
+                                                         &hooks, &err);
     free(command_line);
     if (st == VM_OK || access(out, F_OK) == 0)
         for (int c = 0; c < sw->n_cases; c++)

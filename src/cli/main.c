@@ -130,10 +130,33 @@ int main(int argc, char **argv)
         return vm_cli_version();
     }
     vm_cli_remember_command_line(argc - 1, argv + 1);
+#ifdef VM_HAVE_MPI
+    /* Under mpirun: MPI for the commands that spread over ranks (sweep); every other
+     * command refuses more than one rank rather than run N times into one file. */
+    const int mpi = vm_cli_mpi_start(&argc, &argv);
+    if (mpi < 0)
+        return vm_cli_mpi_end(VM_EXIT_FAILED);
+    if (mpi > 0 && vm_cli_mpi_size() > 1 && strcmp(argv[1], "sweep") != 0) {
+        if (vm_cli_mpi_rank() == 0)
+            fprintf(stderr, "veinmorph %s: runs on one rank only (mpirun -n 1, or no mpirun); "
+                    "'sweep' spreads over ranks\n", argv[1]);
+        return vm_cli_mpi_end(VM_EXIT_USAGE);
+    }
+#endif
     /* Each command parses its argv as a program would, argv[0] being its name. */
     for (size_t c = 0; c < sizeof commands / sizeof commands[0]; c++)
-        if (strcmp(argv[1], commands[c].name) == 0)
-            return commands[c].run(argc - 1, argv + 1);
+        if (strcmp(argv[1], commands[c].name) == 0) {
+            const int code = commands[c].run(argc - 1, argv + 1);
+#ifdef VM_HAVE_MPI
+            return vm_cli_mpi_end(code);
+#else
+            return code;
+#endif
+        }
     fprintf(stderr, "veinmorph: unknown command '%s' (try 'veinmorph --help')\n", argv[1]);
+#ifdef VM_HAVE_MPI
+    return vm_cli_mpi_end(VM_EXIT_USAGE);
+#else
     return VM_EXIT_USAGE;
+#endif
 }
