@@ -79,6 +79,12 @@ test('install', find_program('bash'),
 test('cli_sweep', find_program('bash'), args : [files('test_cli_sweep.sh'), veinmorph_exe],
   suite : 'cli', timeout : 300)
 
+# `mpirun -n N veinmorph sweep` (N = 1, 2, 3) bit-identical to a -j 1 sweep; a failing case,
+# SIGINT to mpirun and a killed worker, each resumed (skips, exit 77, without -Dmpi).
+test('mpi_sweep', find_program('bash'),
+  args : [files('test_mpi_sweep.sh'), veinmorph_exe, mpi_dep.found() ? 'yes' : 'no'],
+  suite : 'cli', timeout : 300)
+
 # The XDMF index opened by ParaView's own readers (pvpython, headless): time steps, points,
 # triangles, arrays and values against the HDF5 file, for a run, a flow-only run and a sweep.
 # Skips (exit 77) only when pvpython is missing; CI installs paraview (.ci/packages).

@@ -620,7 +620,7 @@ static int serve(coordinator *k, buf *b)
 
 /* After a stop, how long rank 0 waits for the cases out on workers to report back (they
  * stop after their current output time) before it closes the file without them. */
-#define STOP_GRACE_SECONDS 20.0
+#define STOP_GRACE_SECONDS 0.5
 
 static void coordinate(coordinator *k)
 {

@@ -1,0 +1,192 @@
+#!/usr/bin/env bash
+# `mpirun -n N veinmorph sweep` against a single-process `-j 1` sweep of the same cases
+# (13 x 6 and 11 x 5 sheets, flow and shapes to t = 20..60):
+#   (a) N = 1, 2, 3 ranks with -j 1, 2 ranks with -j 2, and 2 ranks with rank 0 only
+#       coordinating: every dataset and attribute of every case and of /summary equals the
+#       single-process file's bit for bit, wall times and provenance excepted;
+#   (b) a case that fails at run time (on_failure = stop, max_iter = 1) is marked failed with
+#       the single-process status and message, the other cases finish: exit 1;
+#   (c) SIGINT to mpirun mid-sweep: every rank stops, the file is valid with complete = 0,
+#       and `mpirun ... --resume` completes it bit-identical to the uninterrupted sweep;
+#   (d) SIGKILL to one worker rank: mpirun ends (no hang, within 60 s), the file is valid
+#       with complete = 0 and the finished cases, and --resume completes it as in (c).
+#   tests/test_mpi_sweep.sh path/to/veinmorph MPI_BUILT(yes|no)
+# Skipped (exit 77) when veinmorph was built without MPI or mpirun / h5py are missing.
+set -u
+vm=$(readlink -f "$1")
+py=/usr/bin/python3
+if [ "${2:-no}" != yes ]; then
+    echo "skipping: veinmorph built without MPI (-Dmpi)"
+    exit 77
+fi
+if ! command -v mpirun >/dev/null || ! $py -c 'import h5py, numpy' 2>/dev/null; then
+    echo "skipping: no mpirun, or /usr/bin/python3 lacks h5py or numpy"
+    exit 77
+fi
+# CI runs as root, which Open MPI refuses unless told.
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+mpi() { mpirun --oversubscribe -n "$@"; }
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+cd "$tmp"
+passed=0
+failed=0
+ok() { passed=$((passed + 1)); }
+bad() { failed=$((failed + 1)); echo "FAIL: $*" >&2; }
+
+cat >base.ini <<'EOT'
+[mesh]
+midline = 11
+half_rows = 5
+[design]
+family = fork
+rows = 0 3
+[flow]
+t_end = 20
+[analysis]
+regression_t_min = 1
+regression_t_max = 20
+EOT
+printf '[sweep]\nbase = base.ini\n[vary]\ndesign.ratio = 10 1000 3000\nmechanics.seed = 1 2\n' >sw.ini
+sed 's/t_end = 20/t_end = 60/; s/regression_t_max = 20/regression_t_max = 60/; s/midline = 11/midline = 13/; s/half_rows = 5/half_rows = 6/' \
+    base.ini >long.ini
+printf '[sweep]\nbase = long.ini\n[vary]\ndesign.ratio = 10 100 1000 3000\nmechanics.seed = 1 2\n' >long_sw.ini
+printf '[mechanics]\non_failure = stop\n' | cat base.ini - >stop.ini
+printf '[sweep]\nbase = stop.ini\n[vary]\nmechanics.max_iter = 200 1\ndesign.ratio = 10 1000\n' >fail_sw.ini
+
+# same A B: every dataset and attribute of A equals B's (bytes; NaN equals NaN), wall times
+# and the provenance of the invocation excepted.
+cat >same.py <<'EOT'
+import sys, h5py, numpy as np
+a, b = h5py.File(sys.argv[1], 'r'), h5py.File(sys.argv[2], 'r')
+def skip(name):
+    return name.startswith('wall_') or name in ('sweep_summary', 'created', 'host',
+                                                 'command_line', 'git_commit')
+def same(x, y):
+    x, y = np.asarray(x), np.asarray(y)
+    return x.shape == y.shape and x.dtype == y.dtype and x.tobytes() == y.tobytes()
+names, other = [], []
+a.visit(names.append)
+b.visit(other.append)
+assert sorted(names) == sorted(other), 'objects differ: %s' % sorted(set(names) ^ set(other))
+n = 0
+for name in names + ['/']:
+    oa, ob = a[name], b[name]
+    if isinstance(oa, h5py.Dataset) and name != 'summary/wall_time':
+        assert same(oa[()], ob[()]), 'dataset %s differs' % name
+        n += 1
+    assert sorted(oa.attrs) == sorted(ob.attrs), '%s: attributes differ' % name
+    for k in oa.attrs:
+        if not skip(k):
+            assert same(oa.attrs[k], ob.attrs[k]), '%s: attribute %s differs' % (name, k)
+for c in a:
+    if 'sweep_summary' in a[c].attrs:
+        assert same(a[c].attrs['sweep_summary'][:-1], b[c].attrs['sweep_summary'][:-1]), c
+assert n > 0
+print(n, 'datasets equal')
+EOT
+# state FILE: "complete status..." of a sweep file, or "unreadable"
+state() {
+    $py -c 'import sys, h5py; f = h5py.File(sys.argv[1], "r"); print(int(f.attrs["complete"]), *f["summary/status"][()])' "$1" 2>/dev/null ||
+        echo unreadable
+}
+
+# (a) identical results
+if ! "$vm" sweep sw.ini -o ref.h5 -j 1 -q 2>ref.err; then
+    bad "single-process sweep: $(cat ref.err)"
+    echo "passed $passed, failed $failed"
+    exit 1
+fi
+for run in "1 -j 1" "2 -j 1" "3 -j 1" "2 -j 2"; do
+    set -- $run
+    out=n$1_j$3.h5
+    if mpi "$1" "$vm" sweep sw.ini -o "$out" "$2" "$3" -q >"$out.log" 2>&1 &&
+        $py same.py ref.h5 "$out" >/dev/null 2>"$out.cmp"; then ok; else
+        bad "(a) mpirun -n $1 -j $3: $(tail -3 "$out.log") $(tail -2 "$out.cmp")"; fi
+done
+if VEINMORPH_MPI_RANK0=coordinate mpi 2 -x VEINMORPH_MPI_RANK0 "$vm" sweep sw.ini -o coord.h5 -q \
+        >coord.log 2>&1 && $py same.py ref.h5 coord.h5 >/dev/null 2>coord.cmp; then ok; else
+    bad "(a) rank 0 coordinating only: $(tail -3 coord.log) $(tail -2 coord.cmp)"; fi
+# the progress line names the ranks
+if mpi 2 "$vm" sweep sw.ini -o lines.h5 2>&1 | grep -q "6 cases on 2 ranks x 1 thread"; then ok; else
+    bad "(a) no 'on 2 ranks' line"; fi
+
+# (b) a case failing on a rank: the same failure as in one process, the others finish
+"$vm" sweep fail_sw.ini -o fref.h5 -j 1 -q 2>/dev/null
+rc_ref=$?
+mpi 3 "$vm" sweep fail_sw.ini -o fmpi.h5 -q >fmpi.log 2>&1
+rc=$?
+st=$(state fmpi.h5)
+if [ $rc_ref -eq 1 ] && [ $rc -ne 0 ] && [ "$st" = "0 0 0 1 1" ] &&
+    $py same.py fref.h5 fmpi.h5 >/dev/null 2>fmpi.cmp; then ok; else
+    bad "(b) failing case: rc $rc_ref/$rc, state '$st' (want '0 0 0 1 1'): $(tail -2 fmpi.cmp)"; fi
+
+"$vm" sweep long_sw.ini -o long_ref.h5 -j 2 -q 2>/dev/null || bad "long single-process sweep"
+
+# start_long OUT: a 3-rank sweep of long_sw.ini in the background (pid in $pid), returned
+# once two cases are reported finished
+# (mpirun exec'd from Python with SIGINT at its default: a script's background job starts
+# with SIGINT ignored, and mpirun would keep it so)
+start_long() {
+    rm -f "$1"
+    $py -c 'import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); os.execvp(sys.argv[1], sys.argv[1:])' \
+        mpirun --oversubscribe -n 3 "$vm" sweep long_sw.ini -o "$1" >"$1.err" 2>&1 &
+    pid=$!
+    for _ in $(seq 1 1200); do
+        [ "$(grep -c '^\[[0-9]*/8\] .*converged' "$1.err" 2>/dev/null)" -ge 2 ] && break
+        kill -0 $pid 2>/dev/null || break
+        sleep 0.05
+    done
+}
+# resumed OUT WHAT: --resume completes OUT bit-identical to the uninterrupted sweep
+resumed() {
+    if mpi 2 "$vm" sweep long_sw.ini -o "$1" -q --resume >"$1.resume" 2>&1 &&
+        [ "$(state "$1")" = "1 0 0 0 0 0 0 0 0" ] &&
+        $py same.py long_ref.h5 "$1" >/dev/null 2>"$1.cmp"; then ok; else
+        bad "$2 --resume: $(tail -3 "$1.resume") $(tail -2 "$1.cmp")"; fi
+}
+
+# (c) SIGINT to mpirun
+start_long int.h5
+kill -INT $pid
+wait $pid
+st=$(state int.h5)
+case $st in
+"0 "*) ok ;;
+*) bad "(c) after SIGINT: state '$st': $(tail -5 int.h5.err)" ;;
+esac
+if echo "$st" | grep -q -- -8; then ok; else bad "(c) no case interrupted: '$st'"; fi
+resumed int.h5 "(c)"
+
+# (d) SIGKILL to a worker rank (rank 2, found by its environment)
+start_long kill.h5
+victim=
+for p in $(pgrep -f "long_sw.ini -o kill.h5"); do
+    if tr '\0' '\n' <"/proc/$p/environ" 2>/dev/null | grep -qx 'OMPI_COMM_WORLD_RANK=2'; then
+        victim=$p
+    fi
+done
+if [ -z "$victim" ]; then
+    bad "(d) no rank 2 process under mpirun $pid"
+    kill $pid
+else
+    kill -9 "$victim"
+    for _ in $(seq 1 600); do
+        kill -0 $pid 2>/dev/null || break
+        sleep 0.1
+    done
+    if kill -0 $pid 2>/dev/null; then
+        bad "(d) mpirun still running 60 s after a worker was killed"
+        kill -9 $pid
+    else ok; fi
+fi
+wait $pid
+st=$(state kill.h5)
+case $st in
+"0 "*) ok ;;
+*) bad "(d) after killing a worker: state '$st': $(tail -5 kill.h5.err)" ;;
+esac
+resumed kill.h5 "(d)"
+
+echo "passed $passed, failed $failed"
+[ "$failed" -eq 0 ]
