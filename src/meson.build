@@ -64,8 +64,8 @@ cli_sources = files(
   'cli/command_line.c',
 )
 
-# The MPI sweep driver, built into the CLI only when MPI is found (meson.build, -Dmpi).
-cli_mpi_sources = files('cli/mpi_sweep.c')
+# The MPI drivers of sweep and design, built into the CLI only when MPI is found (meson.build, -Dmpi).
+cli_mpi_sources = files('cli/mpi.c')
 
 # Built once, as position-independent objects (b_staticpic) with hidden visibility: the
 # CLI, the tests, the fuzz targets and the benchmarks link this archive (they reach internal

@@ -85,6 +85,12 @@ test('mpi_sweep', find_program('bash'),
   args : [files('test_mpi_sweep.sh'), veinmorph_exe, mpi_dep.found() ? 'yes' : 'no'],
   suite : 'cli', timeout : 300)
 
+# `mpirun -n N veinmorph design` (N = 1, 2, 3): the trial log, best layout and its forward run
+# as in a -j 1 search with the same seed (skips, exit 77, without -Dmpi).
+test('mpi_design', find_program('bash'),
+  args : [files('test_mpi_design.sh'), veinmorph_exe, mpi_dep.found() ? 'yes' : 'no'],
+  suite : 'cli', timeout : 300)
+
 # The XDMF index opened by ParaView's own readers (pvpython, headless): time steps, points,
 # triangles, arrays and values against the HDF5 file, for a run, a flow-only run and a sweep.
 # Skips (exit 77) only when pvpython is missing; CI installs paraview (.ci/packages).

@@ -104,7 +104,7 @@ int vm_cli_xdmf_beside(const char *h5, const char *case_name);
 int vm_cli_run(int argc, char **argv);
 int vm_cli_sweep(int argc, char **argv);
 
-/* MPI (src/cli/mpi_sweep.c, built with -Dmpi; VM_HAVE_MPI). vm_cli_mpi_start initialises
+/* MPI (src/cli/mpi.c, built with -Dmpi; VM_HAVE_MPI). vm_cli_mpi_start initialises
  * MPI when mpirun started the process (1), leaves it alone otherwise (0), or fails (-1);
  * vm_cli_mpi_end finalises it (or ends the job when rank 0 left workers waiting) and
  * returns `code`. vm_cli_mpi_size is the world's size under mpirun, 0 otherwise. */
@@ -119,6 +119,15 @@ struct vm_sweep;
 struct vm_sweep_hooks;
 vm_status vm_cli_mpi_sweep(const struct vm_sweep *sw, const vm_cli_options *o, const char *out,
                            const struct vm_sweep_hooks *hooks, vm_error *err);
+/* The inverse design over the ranks: on rank 0 what vm_inverse_run returns (no resume), the
+ * search's starts spread over every rank's `threads` threads, the trial log and the result
+ * written by rank 0; on a worker VM_OK (or VM_WARN_STOPPED) once rank 0 has no start left. */
+struct vm_inverse_config;
+struct vm_inverse_hooks;
+struct vm_inverse_summary;
+vm_status vm_cli_mpi_design(const struct vm_inverse_config *cfg, const char *out, int threads,
+                            const struct vm_inverse_hooks *hooks,
+                            struct vm_inverse_summary *sum, vm_error *err);
 int vm_cli_export_spice(int argc, char **argv);
 int vm_cli_bench(int argc, char **argv);
 int vm_cli_bench_flow(int argc, char **argv);

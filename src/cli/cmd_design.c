@@ -120,6 +120,25 @@ int vm_cli_design(int argc, char **argv)
         goto done;
     }
     volatile sig_atomic_t *stop_requested = vm_cli_stop_on_signals();
+#ifdef VM_HAVE_MPI
+    /* Under mpirun: rank 0 writes and prints, the other ranks run starts. */
+    const int ranks = vm_cli_mpi_size(), worker = ranks > 0 && vm_cli_mpi_rank() != 0;
+    if (ranks > 1 && resume) {
+        vm_inverse_config_destroy(cfg);
+        code = worker ? VM_EXIT_USAGE
+                      : vm_cli_usage("design", "--resume runs on one rank (no mpirun, or -n 1)");
+        goto done;
+    }
+    if (worker) {
+        const vm_inverse_hooks wh = {.stop = stop_requested};
+        vm_inverse_summary wsum;
+        const vm_status wst = vm_cli_mpi_design(cfg, out, threads, &wh, &wsum, &err);
+        if (wst < 0)
+            code = vm_cli_fail(&err);
+        vm_inverse_config_destroy(cfg);
+        goto done;
+    }
+#endif
     progress pr = {.quiet = quiet,
                    .tty = isatty(STDERR_FILENO),
                    .last = -1e300, /* a log gets the first trial's line at once */
@@ -139,7 +158,13 @@ int vm_cli_design(int argc, char **argv)
                               .stop = stop_requested,
                               .command_line = command_line};
     vm_inverse_summary sum;
-    const vm_status st = vm_inverse_run(cfg, out, threads, resume, &hooks, &sum, &err);
+    vm_status st;
+#ifdef VM_HAVE_MPI
+    if (ranks > 1)
+        st = vm_cli_mpi_design(cfg, out, threads, &hooks, &sum, &err);
+    else
+#endif
+        st = vm_inverse_run(cfg, out, threads, resume, &hooks, &sum, &err);
     free(command_line);
     if (st < 0) {
         code = vm_cli_fail(&err);

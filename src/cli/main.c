@@ -131,15 +131,16 @@ int main(int argc, char **argv)
     }
     vm_cli_remember_command_line(argc - 1, argv + 1);
 #ifdef VM_HAVE_MPI
-    /* Under mpirun: MPI for the commands that spread over ranks (sweep); every other
+    /* Under mpirun: MPI for the commands that spread over ranks (sweep, design); every other
      * command refuses more than one rank rather than run N times into one file. */
     const int mpi = vm_cli_mpi_start(&argc, &argv);
     if (mpi < 0)
         return vm_cli_mpi_end(VM_EXIT_FAILED);
-    if (mpi > 0 && vm_cli_mpi_size() > 1 && strcmp(argv[1], "sweep") != 0) {
+    if (mpi > 0 && vm_cli_mpi_size() > 1 && strcmp(argv[1], "sweep") != 0 &&
+        strcmp(argv[1], "design") != 0) {
         if (vm_cli_mpi_rank() == 0)
             fprintf(stderr, "veinmorph %s: runs on one rank only (mpirun -n 1, or no mpirun); "
-                    "'sweep' spreads over ranks\n", argv[1]);
+                    "'sweep' and 'design' spread over ranks\n", argv[1]);
         return vm_cli_mpi_end(VM_EXIT_USAGE);
     }
 #endif

@@ -10,6 +10,7 @@
 
 #include "io/h5.h"
 #include "inverse/internal.h"
+#include "inverse/search_driver.h"
 #include "pipeline/run_internal.h"
 #include "veinmorph/inverse_forward.h"
 #include "veinmorph/scene.h"
@@ -508,9 +509,13 @@ static vm_status scene_start(const vm_inverse_config *c, const vm_scene *scene,
     return VM_OK;
 }
 
-vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
-                         int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
-                         vm_error *err)
+/* vm_inverse_run with the search's starts spread by `driver` (NULL: in this process). With
+ * `worker` (the hooks of a worker's search: its trial forwarding and stop flag) only the
+ * search runs, and no file is touched: out_path, resume and hooks are unused. */
+static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
+                             int resume, const vm_inverse_hooks *hooks,
+                             const vm_search_driver *driver, const vm_search_hooks *worker,
+                             vm_inverse_summary *sum, vm_error *err)
 {
     memset(sum, 0, sizeof *sum);
     sum->forward_objective = NAN;
@@ -595,6 +600,10 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
         goto done;
     }
     sp.start_x = start_x;
+    if (worker) {
+        st = vm_search_driven(space, target, &model, &sp, worker, driver, &sum->search, err);
+        goto done;
+    }
 
     /* The output file: new, or the log of the search to resume. */
     vm_h5_quiet();
@@ -631,7 +640,7 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
                           .user = &lc,
                           .stop = hooks ? hooks->stop : NULL,
                           .replay = replay.n ? &replay : NULL};
-    search_st = vm_search(space, target, &model, &sp, &sh, &sum->search, err);
+    search_st = vm_search_driven(space, target, &model, &sp, &sh, driver, &sum->search, err);
     if (search_st < 0) {
         st = search_st;
         goto done;
@@ -704,4 +713,27 @@ done:
     vm_mesh_destroy(mesh);
     vm_scene_destroy(scene);
     return st;
+}
+
+vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n_threads,
+                         int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
+                         vm_error *err)
+{
+    return inverse_run(c, out_path, n_threads, resume, hooks, NULL, NULL, sum, err);
+}
+
+vm_status vm_inverse_run_driven(const vm_inverse_config *c, const char *out_path, int n_threads,
+                                int resume, const vm_inverse_hooks *hooks,
+                                const vm_search_driver *driver, vm_inverse_summary *sum,
+                                vm_error *err)
+{
+    return inverse_run(c, out_path, n_threads, resume, hooks, driver, NULL, sum, err);
+}
+
+vm_status vm_inverse_search_worker(const vm_inverse_config *c, int n_threads,
+                                   const vm_search_hooks *hooks, const vm_search_driver *driver,
+                                   vm_error *err)
+{
+    vm_inverse_summary sum;
+    return inverse_run(c, NULL, n_threads, 0, NULL, driver, hooks, &sum, err);
 }

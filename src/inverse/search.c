@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "veinmorph/inverse_search.h"
+#include "inverse/search_driver.h"
 #include "model/clock.h"
 
 /* What NLopt sees for a failed forward solve: finite, so that every algorithm copes, and far
@@ -607,9 +608,98 @@ vm_status vm_search_check(const vm_space *space, const vm_forward_model *model,
     return VM_OK;
 }
 
+struct vm_search_remote {
+    search_shared *sh;
+    int n_starts, next;       /* next: under critical vm_search_claim */
+    int *codes;
+    double *start_best, *start_x;
+    vm_eval_result *start_res;
+    long n_evals, n_forward, n_hits, n_replayed, n_failed;
+    int any_stopped;
+};
+
+static int search_stopping(const search_shared *sh)
+{
+    return sh->abort_all || vm_clock_seconds() > sh->deadline ||
+           (sh->hooks && sh->hooks->stop && *sh->hooks->stop);
+}
+
+int vm_search_remote_stopping(const vm_search_remote *r)
+{
+    return search_stopping(r->sh);
+}
+
+int vm_search_remote_next(vm_search_remote *r)
+{
+    int s = -1;
+#pragma omp critical(vm_search_claim)
+    {
+        if (search_stopping(r->sh)) {
+            r->any_stopped = r->next < r->n_starts;
+        } else if (r->next < r->n_starts) {
+            s = r->next++;
+        }
+    }
+    return s;
+}
+
+int vm_search_remote_dim(const vm_search_remote *r)
+{
+    return r->sh->dim;
+}
+
+int vm_search_remote_n_starts(const vm_search_remote *r)
+{
+    return r->n_starts;
+}
+
+void vm_search_remote_trial(vm_search_remote *r, const vm_trial *tr)
+{
+    search_shared *sh = r->sh;
+    if (!sh->hooks || !sh->hooks->trial)
+        return;
+#pragma omp critical(vm_hdf5)
+    {
+        if (!sh->abort_all) {
+            vm_error e;
+            vm_error_clear(&e);
+            if (sh->hooks->trial(sh->hooks->user, tr, &e) < 0) {
+                sh->abort_all = 1;
+                sh->hook_err = e;
+            }
+        }
+    }
+}
+
+void vm_search_remote_done(vm_search_remote *r, const vm_start_result *res)
+{
+    const int s = res->start;
+    if (s < 0 || s >= r->n_starts)
+        return;
+    r->codes[s] = res->code;
+    r->start_best[s] = res->best_obj;
+    memcpy(r->start_x + (size_t)s * (size_t)r->sh->dim, res->best_x,
+           sizeof(double) * (size_t)r->sh->dim);
+    r->start_res[s] = res->best_res;
+    r->n_evals += res->n_evals;
+    r->n_forward += res->n_forward;
+    r->n_hits += res->n_hits;
+    r->n_replayed += res->n_replayed;
+    r->n_failed += res->n_failed;
+    r->any_stopped |= res->stopped;
+}
+
 vm_status vm_search(const vm_space *space, const vm_target *target,
                     const vm_forward_model *model, const vm_search_params *params,
                     const vm_search_hooks *hooks, vm_search_summary *summary, vm_error *err)
+{
+    return vm_search_driven(space, target, model, params, hooks, NULL, summary, err);
+}
+
+vm_status vm_search_driven(const vm_space *space, const vm_target *target,
+                           const vm_forward_model *model, const vm_search_params *params,
+                           const vm_search_hooks *hooks, const vm_search_driver *driver,
+                           vm_search_summary *summary, vm_error *err)
 {
     if (summary)
         memset(summary, 0, sizeof *summary);
@@ -687,14 +777,26 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
     long n_evals = 0, n_forward = 0, n_hits = 0, n_replayed = 0, n_failed = 0;
     int any_stopped = 0;
     const int T = params->n_threads < S ? params->n_threads : S;
+    vm_search_remote remote = {.sh = &sh,
+                               .n_starts = S,
+                               .codes = codes,
+                               .start_best = start_best,
+                               .start_x = start_x,
+                               .start_res = start_res};
+    /* With a serving driver (rank 0 of an MPI search), thread 0 serves the other ranks. */
+    const int serving = driver && driver->serve;
 
-#pragma omp parallel num_threads(T) reduction(+ : n_evals, n_forward, n_hits, n_replayed, \
-                                                  n_failed) reduction(| : any_stopped)
+#pragma omp parallel num_threads(T + serving) reduction(+ : n_evals, n_forward, n_hits, \
+                                                          n_replayed, n_failed)               \
+    reduction(| : any_stopped)
     {
+        const int serve = serving && omp_get_thread_num() == 0;
+        const int thread = omp_get_thread_num() - serving;
         thread_state ts;
+        memset(&ts, 0, sizeof ts);
         vm_error e;
         vm_error_clear(&e);
-        const vm_status ist = thread_init(&ts, &sh, &e);
+        const vm_status ist = serve ? VM_OK : thread_init(&ts, &sh, &e);
         if (ist != VM_OK) {
 #pragma omp critical(vm_search_err)
             {
@@ -703,7 +805,46 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
             }
         }
 #pragma omp barrier
-        if (thread_status == VM_OK) {
+        if (serve) {
+            driver->serve(driver->user, &remote);
+        } else if (thread_status == VM_OK && driver) {
+            /* Starts as the driver hands them out: from rank 0's shared counter, or asked
+             * of rank 0 by a worker. */
+            for (;;) {
+                const int s = driver->claim ? driver->claim(driver->user, thread)
+                                            : vm_search_remote_next(&remote);
+                if (s < 0 || s >= S)
+                    break;
+                vm_start_result r = {
+                    .start = s, .best_obj = INFINITY, .dim = sh.dim, .best_x = ts.best_x};
+                const long e0 = ts.n_evals, f0 = ts.n_forward, h0 = ts.n_hits,
+                           r0 = ts.n_replayed, x0 = ts.n_failed;
+                if (search_stopping(&sh)) {
+                    any_stopped = 1;
+                    r.stopped = 1;
+                    memset(ts.best_x, 0, sizeof(double) * D);
+                } else {
+                    ts.best_obj = INFINITY;
+                    ts.stopped = 0;
+                    run_start(&ts, s, &r.code);
+                    r.best_obj = ts.best_obj;
+                    r.best_res = ts.best_res;
+                    r.stopped = ts.stopped;
+                    any_stopped |= ts.stopped;
+                }
+                r.n_evals = ts.n_evals - e0;
+                r.n_forward = ts.n_forward - f0;
+                r.n_hits = ts.n_hits - h0;
+                r.n_replayed = ts.n_replayed - r0;
+                r.n_failed = ts.n_failed - x0;
+                codes[s] = r.code;
+                start_best[s] = r.best_obj;
+                memcpy(start_x + (size_t)s * D, ts.best_x, sizeof(double) * D);
+                start_res[s] = r.best_res;
+                if (driver->finished)
+                    driver->finished(driver->user, thread, &r);
+            }
+        } else if (thread_status == VM_OK) {
 #pragma omp for schedule(dynamic, 1)
             for (int s = 0; s < S; s++) {
                 if (sh.abort_all || vm_clock_seconds() > sh.deadline ||
@@ -720,13 +861,21 @@ vm_status vm_search(const vm_space *space, const vm_target *target,
                 any_stopped |= ts.stopped;
             }
         }
-        n_evals += ts.n_evals;
-        n_forward += ts.n_forward;
-        n_hits += ts.n_hits;
-        n_replayed += ts.n_replayed;
-        n_failed += ts.n_failed;
-        thread_free(&ts);
+        if (!serve) {
+            n_evals += ts.n_evals;
+            n_forward += ts.n_forward;
+            n_hits += ts.n_hits;
+            n_replayed += ts.n_replayed;
+            n_failed += ts.n_failed;
+            thread_free(&ts);
+        }
     }
+    n_evals += remote.n_evals;
+    n_forward += remote.n_forward;
+    n_hits += remote.n_hits;
+    n_replayed += remote.n_replayed;
+    n_failed += remote.n_failed;
+    any_stopped |= remote.any_stopped;
     if (thread_status != VM_OK) {
         st = thread_status;
         if (err)

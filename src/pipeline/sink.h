@@ -6,7 +6,7 @@
  * handed over from several threads at once, each slot from one thread at a time.
  *
  * This is also the seam for a sweep over MPI: a worker's sink serialises these calls and
- * sends them to rank 0, which replays them into the HDF5 sink (src/cli/mpi_sweep.c). */
+ * sends them to rank 0, which replays them into the HDF5 sink (src/cli/mpi.c). */
 #ifndef VM_PIPELINE_SINK_H
 #define VM_PIPELINE_SINK_H
 

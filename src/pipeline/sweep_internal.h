@@ -1,7 +1,7 @@
 /* A sweep's case loop as a replaceable driver: vm_sweep_run_driven prepares the file (or
  * the resumed one), the HDF5 sink and the /summary rows, and hands the cases to a driver;
  * the default runs them over an OpenMP loop in this process, the CLI's MPI driver
- * (src/cli/mpi_sweep.c) spreads them over ranks. Whatever the driver, the file is laid out
+ * (src/cli/mpi.c) spreads them over ranks. Whatever the driver, the file is laid out
  * as by vm_sweep_run. */
 #ifndef VM_PIPELINE_SWEEP_INTERNAL_H
 #define VM_PIPELINE_SWEEP_INTERNAL_H

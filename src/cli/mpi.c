@@ -1,4 +1,6 @@
-/* `mpirun -n N veinmorph sweep`: a sweep's cases over MPI ranks (built with -Dmpi).
+/* `mpirun -n N veinmorph sweep` and `... design`: a sweep's cases, or an inverse design's
+ * starts, over MPI ranks (built with -Dmpi). The sweep first; the design at the end reuses
+ * its messages and its polling (see "design" below).
  *
  * Rank 0 owns the result file: it prepares it as every sweep does (vm_sweep_run_driven),
  * then hands out cases one at a time to whichever worker thread asks (dynamic balancing:
@@ -27,12 +29,16 @@
 
 #include "cli/cli.h"
 #include "model/clock.h"
+#include "inverse/search_driver.h"
 #include "pipeline/sweep_internal.h"
+#include "veinmorph/inverse_run.h"
 
 enum {
     TAG_REQUEST = 1,    /* worker -> 0: [slot] a thread's first request for a case */
     TAG_SINK = 2,       /* worker -> 0: [kind, case, ...] one sink call */
     TAG_DONE = 3,       /* worker -> 0: [slot, case, status, message, summary], and a request */
+    TAG_TRIAL = 4,      /* design, worker -> 0: one finished evaluation */
+    TAG_START = 5,      /* design, worker -> 0: [slot, a start's result], and a request */
     TAG_ASSIGN = 16     /* 0 -> worker, + slot: [case], -1 when there is none left */
 };
 enum { SINK_BEGIN = 1, SINK_TIME, SINK_SUMMARY, SINK_END };
@@ -83,6 +89,17 @@ int vm_cli_mpi_end(int code)
         fprintf(stderr, "veinmorph: %d worker thread%s did not report back; ending the MPI "
                 "job\n", unreleased, unreleased > 1 ? "s" : "");
         MPI_Abort(MPI_COMM_WORLD, code ? code : VM_EXIT_FAILED);
+    }
+    /* Every rank waits here for the others without spinning (a worker that is done must not
+     * take a core from rank 0, which may still be writing or running the best layout),
+     * then finalises. */
+    MPI_Request req;
+    if (MPI_Ibarrier(MPI_COMM_WORLD, &req) == MPI_SUCCESS) {
+        int done = 0;
+        while (MPI_Test(&req, &done, MPI_STATUS_IGNORE) == MPI_SUCCESS && !done) {
+            const struct timespec ts = {0, 2000000};
+            nanosleep(&ts, NULL);
+        }
     }
     MPI_Finalize();
     return code;
@@ -722,5 +739,210 @@ vm_status vm_cli_mpi_sweep(const vm_sweep *sw, const vm_cli_options *o, const ch
         release_all(&k);
     free(k.owner);
     free(k.replay_err);
+    return st;
+}
+
+/* ---- design: an inverse design's starts over the ranks ----
+ *
+ * The same scheme as the sweep: rank 0 runs the whole design (file, trial log, best layout,
+ * its forward run) and its search serves the other ranks from one extra thread; a worker
+ * builds the same search from the same file and runs the starts rank 0 hands it, sending
+ * each trial (logged by rank 0 as it arrives) and each start's result. */
+
+typedef struct design_worker {
+    unsigned char *asked; /* per thread: a request is out (the first, or a start's result) */
+} design_worker;
+
+static int worker_claim(void *user, int thread)
+{
+    design_worker *w = user;
+    if (!w->asked[thread]) {
+        buf b = {0};
+        vm_error e;
+        put_int(&b, thread);
+        const vm_status st = send_to_root(&b, TAG_REQUEST, &e);
+        free(b.p);
+        if (st != VM_OK)
+            return -1;
+    }
+    w->asked[thread] = 0;
+    return wait_assignment(thread);
+}
+
+static void worker_finished(void *user, int thread, const vm_start_result *r)
+{
+    design_worker *w = user;
+    buf b = {0};
+    vm_error e;
+    put_int(&b, thread);
+    put_int(&b, r->start);
+    put_int(&b, r->code);
+    put_double(&b, r->best_obj);
+    put_array(&b, r->best_x, (size_t)r->dim * sizeof(double));
+    put_bytes(&b, &r->best_res, sizeof r->best_res);
+    put_int(&b, r->n_evals);
+    put_int(&b, r->n_forward);
+    put_int(&b, r->n_hits);
+    put_int(&b, r->n_replayed);
+    put_int(&b, r->n_failed);
+    put_int(&b, r->stopped);
+    /* The result is also this thread's next request; when it cannot be sent, the next
+     * claim asks again (and fails there). */
+    w->asked[thread] = send_to_root(&b, TAG_START, &e) == VM_OK;
+    free(b.p);
+}
+
+/* The worker's trial hook: the trial to rank 0 (called in the search's critical section). */
+static vm_status worker_trial(void *user, const vm_trial *t, vm_error *err)
+{
+    (void)user;
+    buf b = {0};
+    put_int(&b, t->start);
+    put_int(&b, t->eval);
+    put_int(&b, t->dim);
+    put_int(&b, t->n_edges);
+    put_double(&b, t->elapsed);
+    put_array(&b, t->x, (size_t)t->dim * sizeof(double));
+    put_array(&b, t->grad, (size_t)t->dim * sizeof(double));
+    put_array(&b, t->mask, (size_t)t->n_edges);
+    put_bytes(&b, t->res, sizeof *t->res);
+    const vm_status st = send_to_root(&b, TAG_TRIAL, err);
+    free(b.p);
+    return st;
+}
+
+/* Rank 0's serving thread of the search. */
+typedef struct design_root {
+    int slots;
+    volatile sig_atomic_t *stop; /* the signal flag: after it, wait briefly for the workers */
+    vm_status fatal;
+    vm_error fatal_err;
+} design_root;
+
+static int design_answer(vm_search_remote *r, int rank, int slot)
+{
+    const int s = vm_search_remote_next(r);
+    const long long v = s;
+    if (s < 0)
+        unreleased--;
+    return MPI_Send(&v, 1, MPI_LONG_LONG, rank, TAG_ASSIGN + slot, MPI_COMM_WORLD);
+}
+
+static void design_message(vm_search_remote *r, int tag, int source, buf *b, int *rc)
+{
+    if (tag == TAG_REQUEST) {
+        *rc = design_answer(r, source, (int)get_int(b));
+    } else if (tag == TAG_TRIAL) {
+        vm_trial t;
+        memset(&t, 0, sizeof t);
+        t.start = (int)get_int(b);
+        t.eval = (int)get_int(b);
+        t.dim = (int)get_int(b);
+        t.n_edges = (int)get_int(b);
+        t.elapsed = get_double(b);
+        const size_t D = (size_t)(t.dim > 0 ? t.dim : 0), E = (size_t)(t.n_edges > 0 ? t.n_edges : 0);
+        t.x = get_array(b, D * sizeof(double), NULL);
+        t.grad = get_array(b, D * sizeof(double), NULL);
+        t.mask = get_array(b, E, NULL);
+        const void *res = get_bytes(b, sizeof(vm_eval_result));
+        vm_eval_result er;
+        if (!b->bad && res && t.x && t.mask && t.dim == vm_search_remote_dim(r)) {
+            memcpy(&er, res, sizeof er);
+            t.res = &er;
+            vm_search_remote_trial(r, &t);
+        }
+    } else if (tag == TAG_START) {
+        const int slot = (int)get_int(b);
+        vm_start_result res;
+        memset(&res, 0, sizeof res);
+        res.start = (int)get_int(b);
+        res.code = (int)get_int(b);
+        res.best_obj = get_double(b);
+        res.dim = vm_search_remote_dim(r);
+        res.best_x = get_array(b, (size_t)res.dim * sizeof(double), NULL);
+        const void *br = get_bytes(b, sizeof res.best_res);
+        res.n_evals = get_int(b);
+        res.n_forward = get_int(b);
+        res.n_hits = get_int(b);
+        res.n_replayed = get_int(b);
+        res.n_failed = get_int(b);
+        res.stopped = (int)get_int(b);
+        if (!b->bad && br && res.best_x) {
+            memcpy(&res.best_res, br, sizeof res.best_res);
+            vm_search_remote_done(r, &res);
+        }
+        *rc = design_answer(r, source, slot);
+    }
+}
+
+static void design_serve(void *user, vm_search_remote *r)
+{
+    design_root *d = user;
+    buf b = {0};
+    double stop_seen = -1.0;
+    while (unreleased > 0 && d->fatal == VM_OK) {
+        int flag = 0, count = 0;
+        MPI_Status st;
+        int rc = MPI_Iprobe(MPI_ANY_SOURCE, MPI_ANY_TAG, MPI_COMM_WORLD, &flag, &st);
+        if (rc == MPI_SUCCESS && flag)
+            rc = MPI_Get_count(&st, MPI_BYTE, &count);
+        if (rc == MPI_SUCCESS && flag) {
+            if (!reserve(&b, (size_t)count)) {
+                d->fatal = vm_error_set(&d->fatal_err, VM_ERR_NOMEM, "out of memory");
+                break;
+            }
+            b.len = (size_t)count;
+            b.pos = 0;
+            b.bad = 0;
+            rc = MPI_Recv(b.p, count, MPI_BYTE, st.MPI_SOURCE, st.MPI_TAG, MPI_COMM_WORLD,
+                          MPI_STATUS_IGNORE);
+            if (rc == MPI_SUCCESS)
+                design_message(r, st.MPI_TAG, st.MPI_SOURCE, &b, &rc);
+        }
+        if (rc != MPI_SUCCESS) {
+            d->fatal = vm_error_set(&d->fatal_err, VM_ERR_IO, "MPI error %d on rank 0", rc);
+            break;
+        }
+        if (flag)
+            continue;
+        /* Stopped by a signal, the workers got it too and report within an evaluation; when
+         * a rank died, Open MPI ends the job a second later, and the file must be closed by
+         * then. (After the time limit, every start in flight is waited for.) */
+        if (vm_search_remote_stopping(r) && d->stop && *d->stop) {
+            const double now = vm_clock_seconds();
+            if (stop_seen < 0)
+                stop_seen = now;
+            else if (now - stop_seen > STOP_GRACE_SECONDS)
+                break;
+        }
+        nap();
+    }
+    free(b.p);
+}
+
+vm_status vm_cli_mpi_design(const struct vm_inverse_config *cfg, const char *out, int threads,
+                            const struct vm_inverse_hooks *hooks,
+                            struct vm_inverse_summary *sum, vm_error *err)
+{
+    if (mpi_rank != 0) {
+        design_worker w = {.asked = calloc((size_t)threads, 1)};
+        if (!w.asked)
+            return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+        const vm_search_driver driver = {.user = &w,
+                                         .claim = worker_claim,
+                                         .finished = worker_finished};
+        const vm_search_hooks sh = {.trial = worker_trial, .stop = hooks->stop};
+        const vm_status st = vm_inverse_search_worker(cfg, threads, &sh, &driver, err);
+        free(w.asked);
+        return st;
+    }
+    design_root d = {.slots = (mpi_size - 1) * threads, .stop = hooks->stop, .fatal = VM_OK};
+    unreleased = d.slots;
+    const vm_search_driver driver = {.user = &d, .serve = design_serve};
+    vm_status st = vm_inverse_run_driven(cfg, out, threads, 0, hooks, &driver, sum, err);
+    if (st >= 0 && d.fatal != VM_OK) {
+        *err = d.fatal_err;
+        st = d.fatal;
+    }
     return st;
 }

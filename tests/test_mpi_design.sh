@@ -1,0 +1,126 @@
+#!/usr/bin/env bash
+# `mpirun -n N veinmorph design` against a single-process `-j 1` search with the same seed
+# (5 starts of GN_CRS2_LM over the fork family on an 11 x 4 sheet, 12 evaluations each):
+#   (a) N = 1, 2, 3 with -j 1 and N = 2 with -j 2: the trial log holds the same rows (in the
+#       order they finished; sorted by start and evaluation, every column equal bit for bit
+#       but wall times and cache hits), /best, /forward and every other dataset and attribute
+#       equal (wall times, cache counts and provenance aside), and the best layout's design
+#       file is the same file;
+#   (b) --resume with more than one rank is refused (exit 2).
+#   tests/test_mpi_design.sh path/to/veinmorph MPI_BUILT(yes|no)
+# Skipped (exit 77) when veinmorph was built without MPI or mpirun / h5py are missing.
+set -u
+vm=$(readlink -f "$1")
+py=/usr/bin/python3
+if [ "${2:-no}" != yes ]; then
+    echo "skipping: veinmorph built without MPI (-Dmpi)"
+    exit 77
+fi
+if ! command -v mpirun >/dev/null || ! $py -c 'import h5py, numpy' 2>/dev/null; then
+    echo "skipping: no mpirun, or /usr/bin/python3 lacks h5py or numpy"
+    exit 77
+fi
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+cd "$tmp"
+passed=0
+failed=0
+ok() { passed=$((passed + 1)); }
+bad() { failed=$((failed + 1)); echo "FAIL: $*" >&2; }
+
+cat >tiny.ini <<'EOT'
+[mesh]
+midline = 11
+half_rows = 4
+[flow]
+t_end = 10
+[design]
+family = fork
+spine = true
+rows = 0 2 4
+[output]
+store = relative_fluid gaussian_curvature
+EOT
+cat >fam.ini <<'EOT'
+[scene]
+file = tiny.ini
+[target]
+source = file
+file = target.h5
+times = 6
+[search]
+space = family
+family = fork
+algorithm = GN_CRS2_LM
+starts = 5
+max_evals = 12
+seed = 2
+[bounds]
+row_spacing = 3 5
+[output]
+forward = true
+EOT
+cat >same.py <<'EOT'
+import sys, h5py, numpy as np
+a, b = h5py.File(sys.argv[1], 'r'), h5py.File(sys.argv[2], 'r')
+def rows(f):
+    t = f['trials']
+    order = np.lexsort((t['eval'][()], t['start'][()]))
+    return {k: t[k][()][order] for k in t if k not in ('wall', 'elapsed', 'cached')}
+ra, rb = rows(a), rows(b)
+assert sorted(ra) == sorted(rb), 'trial columns differ'
+for k in ra:
+    assert ra[k].shape == rb[k].shape and ra[k].tobytes() == rb[k].tobytes(), 'trials/%s differs' % k
+assert len(ra['eval']) == 60, '%d trials, not 5 starts x 12' % len(ra['eval'])
+assert len(np.unique(ra['objective'])) > 3, 'a search whose objective hardly varies'
+skip = ('wall', 'created', 'host', 'command_line', 'git_commit', 'n_cache_hits', 'n_forward',
+        'evals_per_second')
+names, other = [], []
+a.visit(names.append)
+b.visit(other.append)
+assert sorted(names) == sorted(other), 'objects differ'
+for name in names + ['/']:
+    if name.startswith('trials'):
+        continue
+    oa, ob = a[name], b[name]
+    if isinstance(oa, h5py.Dataset):
+        assert oa[()].tobytes() == ob[()].tobytes(), 'dataset %s differs' % name
+    assert sorted(oa.attrs) == sorted(ob.attrs), '%s: attributes differ' % name
+    for k in oa.attrs:
+        if not k.startswith(skip):
+            assert np.asarray(oa.attrs[k]).tobytes() == np.asarray(ob.attrs[k]).tobytes(), \
+                '%s: attribute %s differs' % (name, k)
+print('equal; best', list(a['best/params'][()]))
+EOT
+if ! "$vm" run tiny.ini -o target.h5 -q 2>run.err; then
+    bad "veinmorph run tiny.ini: $(cat run.err)"
+    echo "passed $passed, failed $failed"
+    exit 1
+fi
+# Each search in its own directory with the same output name: the file names it writes
+# (the best layout's design file) are then the same.
+mkdir ref
+if ! (cd ref && "$vm" design ../fam.ini -o d.h5 -j 1 -q) 2>ref.err; then
+    bad "single-process design: $(cat ref.err)"
+    echo "passed $passed, failed $failed"
+    exit 1
+fi
+for run in "1 1" "2 1" "3 1" "2 2"; do
+    set -- $run
+    d=n$1_j$2
+    mkdir "$d"
+    if (cd "$d" && mpirun --oversubscribe -n "$1" "$vm" design ../fam.ini -o d.h5 -j "$2" -q) \
+            >"$d.log" 2>&1 && $py same.py ref/d.h5 "$d/d.h5" >/dev/null 2>"$d.cmp" &&
+        cmp -s ref/d_best.ini "$d/d_best.ini"; then ok; else
+        bad "(a) mpirun -n $1 -j $2: $(tail -3 "$d.log") $(tail -2 "$d.cmp")"; fi
+done
+
+# (b) no --resume across ranks (yet)
+mpirun --oversubscribe -n 2 "$vm" design fam.ini -o ref/d.h5 --resume -q >resume.log 2>&1
+rc=$?
+if [ $rc -ne 0 ] && grep -q -- "--resume runs on one rank" resume.log; then ok; else
+    bad "(b) --resume over 2 ranks: rc $rc: $(tail -2 resume.log)"; fi
+
+echo "passed $passed, failed $failed"
+[ "$failed" -eq 0 ]
