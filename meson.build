@@ -104,7 +104,7 @@ pkg.generate(libveinmorph_shared,
   description : 'Thin sheet fed by a vein network: flow, least-energy shape, curvature',
   libraries_private : deps)
 
-# MPI is the CLI's alone (src/cli/mpi_sweep.c): the library stays free of it.
+# MPI is the CLI's alone (src/cli/mpi.c): the library stays free of it.
 mpi_dep = dependency('mpi', language : 'c', required : get_option('mpi'))
 cli_mpi_args = []
 if mpi_dep.found()
