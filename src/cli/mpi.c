@@ -83,6 +83,11 @@ int vm_cli_mpi_end(int code)
 {
     if (!mpi_active)
         return code;
+    if (mpi_rank != 0 && code != VM_EXIT_OK) {
+        /* A worker that cannot go on (its input did not load, MPI failed): rank 0 would
+         * wait for it. */
+        MPI_Abort(MPI_COMM_WORLD, code);
+    }
     if (unreleased > 0) {
         /* Rank 0 stopped with worker threads it could not reach (stopped, or one died):
          * the file is closed; finalising would wait for them. */
@@ -936,7 +941,9 @@ vm_status vm_cli_mpi_design(const struct vm_inverse_config *cfg, const char *out
         free(w.asked);
         return st;
     }
-    design_root d = {.slots = (mpi_size - 1) * threads, .stop = hooks->stop, .fatal = VM_OK};
+    /* A worker's search runs min(threads, starts) threads, each asking for starts. */
+    const int per_rank = threads < cfg->search.n_starts ? threads : cfg->search.n_starts;
+    design_root d = {.slots = (mpi_size - 1) * per_rank, .stop = hooks->stop, .fatal = VM_OK};
     unreleased = d.slots;
     const vm_search_driver driver = {.user = &d, .serve = design_serve};
     vm_status st = vm_inverse_run_driven(cfg, out, threads, 0, hooks, &driver, sum, err);

@@ -807,9 +807,10 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
 #pragma omp barrier
         if (serve) {
             driver->serve(driver->user, &remote);
-        } else if (thread_status == VM_OK && driver) {
+        } else if (driver) {
             /* Starts as the driver hands them out: from rank 0's shared counter, or asked
-             * of rank 0 by a worker. */
+             * of rank 0 by a worker. A thread that could not start still answers every
+             * start it is given (as not run), so that rank 0 does not wait for it. */
             for (;;) {
                 const int s = driver->claim ? driver->claim(driver->user, thread)
                                             : vm_search_remote_next(&remote);
@@ -819,10 +820,11 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
                     .start = s, .best_obj = INFINITY, .dim = sh.dim, .best_x = ts.best_x};
                 const long e0 = ts.n_evals, f0 = ts.n_forward, h0 = ts.n_hits,
                            r0 = ts.n_replayed, x0 = ts.n_failed;
-                if (search_stopping(&sh)) {
+                if (thread_status != VM_OK || search_stopping(&sh)) {
                     any_stopped = 1;
                     r.stopped = 1;
-                    memset(ts.best_x, 0, sizeof(double) * D);
+                    if (ts.best_x)
+                        memset(ts.best_x, 0, sizeof(double) * D);
                 } else {
                     ts.best_obj = INFINITY;
                     ts.stopped = 0;
@@ -839,8 +841,13 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
                 r.n_failed = ts.n_failed - x0;
                 codes[s] = r.code;
                 start_best[s] = r.best_obj;
-                memcpy(start_x + (size_t)s * D, ts.best_x, sizeof(double) * D);
+                if (ts.best_x)
+                    memcpy(start_x + (size_t)s * D, ts.best_x, sizeof(double) * D);
+                else
+                    memset(start_x + (size_t)s * D, 0, sizeof(double) * D);
                 start_res[s] = r.best_res;
+                if (!ts.best_x)
+                    r.best_x = start_x + (size_t)s * D;
                 if (driver->finished)
                     driver->finished(driver->user, thread, &r);
             }
