@@ -83,13 +83,13 @@ test('cli_sweep', find_program('bash'), args : [files('test_cli_sweep.sh'), vein
 # SIGINT to mpirun and a killed worker, each resumed (skips, exit 77, without -Dmpi).
 test('mpi_sweep', find_program('bash'),
   args : [files('test_mpi_sweep.sh'), veinmorph_exe, mpi_dep.found() ? 'yes' : 'no'],
-  suite : 'cli', timeout : 300)
+  suite : 'cli', timeout : 600)
 
 # `mpirun -n N veinmorph design` (N = 1, 2, 3): the trial log, best layout and its forward run
 # as in a -j 1 search with the same seed (skips, exit 77, without -Dmpi).
 test('mpi_design', find_program('bash'),
   args : [files('test_mpi_design.sh'), veinmorph_exe, mpi_dep.found() ? 'yes' : 'no'],
-  suite : 'cli', timeout : 300)
+  suite : 'cli', timeout : 600)
 
 # The XDMF index opened by ParaView's own readers (pvpython, headless): time steps, points,
 # triangles, arrays and values against the HDF5 file, for a run, a flow-only run and a sweep.

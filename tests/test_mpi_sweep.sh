@@ -25,6 +25,13 @@ if ! command -v mpirun >/dev/null || ! $py -c 'import h5py, numpy' 2>/dev/null; 
 fi
 # CI runs as root, which Open MPI refuses unless told.
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+# In the sanitizer build (tests/run.sh sets VM_SANITIZED), leaks are not checked here: Open
+# MPI's runtime leaks in components it unloads at MPI_Finalize, frames LeakSanitizer cannot
+# name or suppress. Every other sanitizer check stands; the code a rank runs is, but for
+# src/cli/mpi.c, the single-process sweep's and search's, leak-checked by their own tests.
+if [ "${VM_SANITIZED:-0}" = 1 ]; then
+    export ASAN_OPTIONS="${ASAN_OPTIONS:-}:detect_leaks=0"
+fi
 mpi() { mpirun --oversubscribe -n "$@"; }
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
