@@ -1,6 +1,6 @@
 /* The run pipeline end to end on small scenes: the result layout, agreement with the flow
  * module called directly, stopping midway, refusing bad input before any file exists,
- * reproducibility, flow-only and prescribed-field scenes. */
+ * reproducibility, flow-only and prescribed-field scenes, and a result sink in memory. */
 #include <hdf5.h>
 #include <stdlib.h>
 #include <string.h>
@@ -13,6 +13,7 @@
 #include "veinmorph/scene.h"
 #include "vmtest.h"
 #include "describe_check.h"
+#include "pipeline/run_internal.h"
 
 static const char small_scene[] = "[mesh]\nmidline = 9\nhalf_rows = 4\n"
                                   "[design]\nfamily = fork\nrows = 0 4\n"
@@ -265,6 +266,123 @@ static void test_flow_only_and_prescribed(void)
     vm_mesh_destroy(mesh);
 }
 
+/* A result sink in memory (pipeline/sink.h): the seam that needs no file. It keeps the
+ * relative fluid and curvature of every output time, counts the calls in order, and fails
+ * put_time at output `fail_at` (-1: never). */
+typedef struct memory_sink {
+    vm_sink base;
+    int n_nodes, begins, times, summaries, ends, last_complete, order_ok, fail_at;
+    double *w, *K; /* 11 x n_nodes */
+    vm_run_summary sum;
+} memory_sink;
+
+static vm_status mem_begin(vm_sink *sink, int c, const vm_case_head *h, vm_error *err)
+{
+    memory_sink *m = (memory_sink *)sink;
+    m->order_ok &= c == 0 && m->begins == 0 && h->has_flow && h->has_shape && h->design;
+    m->begins++;
+    m->n_nodes = h->mesh->n_nodes;
+    m->w = calloc(11 * (size_t)m->n_nodes, sizeof(double));
+    m->K = calloc(11 * (size_t)m->n_nodes, sizeof(double));
+    return m->w && m->K ? VM_OK : vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+}
+
+static vm_status mem_time(vm_sink *sink, int c, const vm_time_record *r, vm_error *err)
+{
+    memory_sink *m = (memory_sink *)sink;
+    m->order_ok &= c == 0 && m->begins == 1 && m->summaries == 0 && m->times < 11;
+    if (m->times == m->fail_at)
+        return vm_error_set(err, VM_ERR_IO, "memory sink: full");
+    if (m->times < 11 && r->w && r->K) {
+        memcpy(m->w + (size_t)m->times * m->n_nodes, r->w, sizeof(double) * m->n_nodes);
+        memcpy(m->K + (size_t)m->times * m->n_nodes, r->K, sizeof(double) * m->n_nodes);
+    }
+    m->times++;
+    return VM_OK;
+}
+
+static vm_status mem_summary(vm_sink *sink, int c, const vm_run_summary *sum, int fitted,
+                             vm_error *err)
+{
+    memory_sink *m = (memory_sink *)sink;
+    (void)err;
+    m->order_ok &= c == 0 && fitted && m->summaries == 0 && m->ends == 0;
+    m->summaries++;
+    m->sum = *sum;
+    return VM_OK;
+}
+
+static vm_status mem_end(vm_sink *sink, int c, int complete, vm_error *err)
+{
+    memory_sink *m = (memory_sink *)sink;
+    (void)err;
+    m->order_ok &= c == 0 && m->ends == 0;
+    m->ends++;
+    m->last_complete = complete;
+    return VM_OK;
+}
+
+static const vm_sink_ops memory_ops = {mem_begin, mem_time, mem_summary, mem_end};
+
+/* The pipeline hands a sink exactly what the HDF5 sink writes: the same w and K, bit for
+ * bit, as the file of vm_run; one begin, 11 output times, one summary and one end, in that
+ * order. A sink that fails mid-run fails the run with its message, and the case still
+ * ends once, incomplete. */
+static void test_memory_sink(void)
+{
+    vm_test_write("small.ini", small_scene);
+    vm_scene *sc = load("small.ini", NULL, 0);
+    if (!sc)
+        return;
+    vm_error err;
+    vm_run_summary fsum;
+    const char *out = vm_test_path("sink.h5");
+    CHECK(vm_run(sc, out, NULL, &fsum, &err) == VM_OK, "%s", err.message);
+    for (int fail_at = -1; fail_at <= 3; fail_at += 4) {
+        vm_run_state *state = NULL;
+        CHECK(vm_run_prepare(sc, &state, &err) == VM_OK, "%s", err.message);
+        if (!state)
+            break;
+        memory_sink m = {.base.ops = &memory_ops, .order_ok = 1, .fail_at = fail_at};
+        vm_run_summary sum;
+        const vm_status st = vm_run_execute_sink(state, &m.base, 0, NULL, &sum, &err);
+        if (fail_at < 0) {
+            CHECK(st == VM_OK, "%s", err.message);
+            CHECK(m.order_ok && m.begins == 1 && m.times == 11 && m.summaries == 1 &&
+                      m.ends == 1 && m.last_complete == 1,
+                  "calls: order %d, %d begin, %d times, %d summaries, %d ends, complete %d",
+                  m.order_ok, m.begins, m.times, m.summaries, m.ends, m.last_complete);
+            CHECK(m.sum.tau == fsum.tau && m.sum.peak_r == fsum.peak_r &&
+                      m.sum.max_abs_K == fsum.max_abs_K && sum.tau == fsum.tau,
+                  "summary: tau %.17g vs the file's run %.17g", m.sum.tau, fsum.tau);
+            hid_t f = H5Fopen(out, H5F_ACC_RDONLY, H5P_DEFAULT);
+            double *w = NULL, *K = NULL;
+            hsize_t d[3];
+            const long nw = read_all(f, "/flow/relative_fluid", &w, d);
+            const long nk = read_all(f, "/shape/gaussian_curvature", &K, d);
+            CHECK(nw == 11L * m.n_nodes && nk == nw,
+                  "file %ld / %ld values, sink %d nodes", nw, nk, m.n_nodes);
+            CHECK(w && K && memcmp(w, m.w, sizeof(double) * (size_t)nw) == 0 &&
+                      memcmp(K, m.K, sizeof(double) * (size_t)nk) == 0,
+                  "the sink's w or K differ from the file's");
+            free(w);
+            free(K);
+            if (f >= 0)
+                H5Fclose(f);
+        } else {
+            CHECK(st == VM_ERR_IO && strstr(err.message, "memory sink: full"),
+                  "a failing sink: status %d, '%s'", st, err.message);
+            CHECK(m.times == fail_at && m.summaries == 0 && m.ends == 1 && m.last_complete == 0,
+                  "after the failure: %d times, %d summaries, %d ends, complete %d", m.times,
+                  m.summaries, m.ends, m.last_complete);
+        }
+        free(m.w);
+        free(m.K);
+        vm_run_state_destroy(state);
+    }
+    vm_scene_destroy(sc);
+}
+
 int main(void)
 {
     snprintf(vm_test_dir, sizeof vm_test_dir, "/tmp/vm_test_run_XXXXXX");
@@ -276,6 +394,7 @@ int main(void)
     test_stop_midway();
     test_refusals_leave_no_file();
     test_flow_only_and_prescribed();
+    test_memory_sink();
     const int rc = vm_test_summary("test_run");
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", vm_test_dir);
