@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # `mpirun -n N veinmorph sweep` against a single-process `-j 1` sweep of the same cases
-# (13 x 6 and 11 x 5 sheets, flow and shapes to t = 20..60):
+# (13 x 6 and 11 x 5 sheets, flow and shapes to t = 20..120):
 #   (a) N = 1, 2, 3 ranks with -j 1, 2 ranks with -j 2, and 2 ranks with rank 0 only
 #       coordinating: every dataset and attribute of every case and of /summary equals the
 #       single-process file's bit for bit, wall times and provenance excepted;
 #   (b) a case that fails at run time (on_failure = stop, max_iter = 1) is marked failed with
 #       the single-process status and message, the other cases finish: exit 1;
-#   (c) SIGINT to mpirun mid-sweep: every rank stops, the file is valid with complete = 0,
-#       and `mpirun ... --resume` completes it bit-identical to the uninterrupted sweep;
+#   (c) SIGINT to mpirun mid-sweep: every rank stops, the file is valid with complete = 0
+#       (and when /summary made it in Open MPI's 1 s window, a case is interrupted), and
+#       `mpirun ... --resume` completes it bit-identical to the uninterrupted sweep;
 #   (d) SIGKILL to one worker rank: mpirun ends (no hang, within 60 s), the file is valid
-#       with complete = 0 and the finished cases, and --resume completes it as in (c).
+#       with complete = 0, /summary and the finished cases (odls_base_sigkill_timeout 10 s),
+#       and --resume completes it as in (c).
 #   tests/test_mpi_sweep.sh path/to/veinmorph MPI_BUILT(yes|no)
 # Skipped (exit 77) when veinmorph was built without MPI or mpirun / h5py are missing.
 set -u
@@ -55,7 +57,7 @@ regression_t_min = 1
 regression_t_max = 20
 EOT
 printf '[sweep]\nbase = base.ini\n[vary]\ndesign.ratio = 10 1000 3000\nmechanics.seed = 1 2\n' >sw.ini
-sed 's/t_end = 20/t_end = 60/; s/regression_t_max = 20/regression_t_max = 60/; s/midline = 11/midline = 13/; s/half_rows = 5/half_rows = 6/' \
+sed 's/t_end = 20/t_end = 120/; s/regression_t_max = 20/regression_t_max = 120/; s/midline = 11/midline = 13/; s/half_rows = 5/half_rows = 6/' \
     base.ini >long.ini
 printf '[sweep]\nbase = long.ini\n[vary]\ndesign.ratio = 10 100 1000 3000\nmechanics.seed = 1 2\n' >long_sw.ini
 printf '[mechanics]\non_failure = stop\n' | cat base.ini - >stop.ini
@@ -130,13 +132,17 @@ if [ $rc_ref -eq 1 ] && [ $rc -ne 0 ] && [ "$st" = "0 0 0 1 1" ] &&
 
 "$vm" sweep long_sw.ini -o long_ref.h5 -j 2 -q 2>/dev/null || bad "long single-process sweep"
 
-# start_long OUT: a 3-rank sweep of long_sw.ini in the background (pid in $pid), returned
-# once two cases are reported finished
+# start_long OUT TIMEOUT: a 3-rank sweep of long_sw.ini in the background (pid in $pid),
+# returned once two cases are reported finished. On a signal, or when a rank dies, mpirun
+# sends the ranks SIGTERM after odls_base_sigkill_timeout seconds (default 1) and SIGKILL as
+# many seconds later: TIMEOUT here, so that rank 0 always has the time to finish its output
+# time in progress and write /summary on a loaded machine.
 # (mpirun exec'd from Python with SIGINT at its default: a script's background job starts
 # with SIGINT ignored, and mpirun would keep it so)
 start_long() {
     rm -f "$1"
-    $py -c 'import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); os.execvp(sys.argv[1], sys.argv[1:])' \
+    OMPI_MCA_odls_base_sigkill_timeout=$2 \
+        $py -c 'import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); os.execvp(sys.argv[1], sys.argv[1:])' \
         mpirun --oversubscribe -n 3 "$vm" sweep long_sw.ini -o "$1" >"$1.err" 2>&1 &
     pid=$!
     for _ in $(seq 1 1200); do
@@ -153,20 +159,23 @@ resumed() {
         bad "$2 --resume: $(tail -3 "$1.resume") $(tail -2 "$1.cmp")"; fi
 }
 
-# (c) SIGINT to mpirun
-start_long int.h5
+# (c) SIGINT to mpirun, at the default timeout: a 1 s window from SIGTERM to SIGKILL, in
+# which rank 0 writes /summary when it finishes in time; the file is valid with
+# complete = 0 either way
+start_long int.h5 1
 kill -INT $pid
 wait $pid
 st=$(state int.h5)
+complete=$($py -c 'import sys, h5py; print(int(h5py.File(sys.argv[1], "r").attrs["complete"]))' int.h5 2>/dev/null)
+if [ "$complete" = 0 ]; then ok; else bad "(c) after SIGINT: complete '$complete': $(tail -5 int.h5.err)"; fi
 case $st in
-"0 "*) ok ;;
-*) bad "(c) after SIGINT: state '$st': $(tail -5 int.h5.err)" ;;
+unreadable | *-8*) ok ;;
+*) bad "(c) /summary but no case interrupted: '$st'" ;;
 esac
-if echo "$st" | grep -q -- -8; then ok; else bad "(c) no case interrupted: '$st'"; fi
 resumed int.h5 "(c)"
 
 # (d) SIGKILL to a worker rank (rank 2, found by its environment)
-start_long kill.h5
+start_long kill.h5 10
 victim=
 for p in $(pgrep -f "long_sw.ini -o kill.h5"); do
     if tr '\0' '\n' <"/proc/$p/environ" 2>/dev/null | grep -qx 'OMPI_COMM_WORLD_RANK=2'; then
