@@ -10,8 +10,8 @@
 #       (and when /summary made it in Open MPI's 1 s window, a case is interrupted), and
 #       `mpirun ... --resume` completes it bit-identical to the uninterrupted sweep;
 #   (d) SIGKILL to one worker rank: mpirun ends (no hang, within 60 s), the file is valid
-#       with complete = 0, /summary and the finished cases (odls_base_sigkill_timeout 10 s),
-#       and --resume completes it as in (c).
+#       with complete = 0 (odls_base_sigkill_timeout 10 s), and --resume completes it as
+#       in (c).
 #   tests/test_mpi_sweep.sh path/to/veinmorph MPI_BUILT(yes|no)
 # Skipped (exit 77) when veinmorph was built without MPI or mpirun / h5py are missing.
 set -u
@@ -197,11 +197,11 @@ else
     else ok; fi
 fi
 wait $pid
-st=$(state kill.h5)
-case $st in
-"0 "*) ok ;;
-*) bad "(d) after killing a worker: state '$st': $(tail -5 kill.h5.err)" ;;
-esac
+# valid, complete = 0; /summary only when rank 0 finished before mpirun's SIGKILL (seen
+# both ways on this loaded machine, even at 10 s)
+complete=$($py -c 'import sys, h5py; print(int(h5py.File(sys.argv[1], "r").attrs["complete"]))' kill.h5 2>/dev/null)
+if [ "$complete" = 0 ]; then ok; else
+    bad "(d) after killing a worker: complete '$complete': $(tail -5 kill.h5.err)"; fi
 resumed kill.h5 "(d)"
 
 echo "passed $passed, failed $failed"
