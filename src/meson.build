@@ -36,6 +36,7 @@ io_sources = files(
 
 pipeline_sources = files(
   'pipeline/run.c',
+  'pipeline/sink_h5.c',
   'pipeline/sweep.c',
   'pipeline/describe.c',
 )
@@ -67,6 +68,9 @@ cli_sources = files(
   'cli/cmd_xdmf.c',
   'cli/command_line.c',
 )
+
+# The MPI drivers of sweep and design, built into the CLI only when MPI is found (meson.build, -Dmpi).
+cli_mpi_sources = files('cli/mpi.c')
 
 # Built once, as position-independent objects (b_staticpic) with hidden visibility: the
 # CLI, the tests, the fuzz targets and the benchmarks link this archive (they reach internal
