@@ -718,11 +718,7 @@ vm_status vm_inverse_run(const vm_inverse_config *c, const char *out_path, int n
                          int resume, const vm_inverse_hooks *hooks, vm_inverse_summary *sum,
                          vm_error *err)
 {
-    vm_h5_quiet_state quiet;
-    vm_h5_quiet_begin(&quiet);
-    const vm_status st = inverse_run(c, out_path, n_threads, resume, hooks, NULL, NULL, sum, err);
-    vm_h5_quiet_end(&quiet);
-    return st;
+    return vm_inverse_run_driven(c, out_path, n_threads, resume, hooks, NULL, sum, err);
 }
 
 vm_status vm_inverse_run_driven(const vm_inverse_config *c, const char *out_path, int n_threads,

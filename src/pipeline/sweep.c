@@ -484,22 +484,16 @@ vm_status vm_sweep_run(const vm_sweep *sw, const char *const *overrides, int n_o
                        const char *out_path, int threads, const vm_sweep_hooks *hooks,
                        vm_error *err)
 {
-    vm_h5_quiet_state quiet;
-    vm_h5_quiet_begin(&quiet);
-    const vm_status st = sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 0, NULL, err);
-    vm_h5_quiet_end(&quiet);
-    return st;
+    return vm_sweep_run_driven(sw, overrides, n_overrides, out_path, threads, hooks, 0, NULL,
+                               err);
 }
 
 vm_status vm_sweep_resume(const vm_sweep *sw, const char *const *overrides, int n_overrides,
                           const char *out_path, int threads, const vm_sweep_hooks *hooks,
                           vm_error *err)
 {
-    vm_h5_quiet_state quiet;
-    vm_h5_quiet_begin(&quiet);
-    const vm_status st = sweep_run(sw, overrides, n_overrides, out_path, threads, hooks, 1, NULL, err);
-    vm_h5_quiet_end(&quiet);
-    return st;
+    return vm_sweep_run_driven(sw, overrides, n_overrides, out_path, threads, hooks, 1, NULL,
+                               err);
 }
 
 vm_status vm_sweep_run_driven(const vm_sweep *sw, const char *const *overrides, int n_overrides,
