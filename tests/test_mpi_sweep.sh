@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # `mpirun -n N veinmorph sweep` against a single-process `-j 1` sweep of the same cases
-# (13 x 6 and 11 x 5 sheets, flow and shapes to t = 20..120):
+# (13 x 6 and 11 x 5 sheets, flow and shapes to t = 20..400):
 #   (a) N = 1, 2, 3 ranks with -j 1, 2 ranks with -j 2, and 2 ranks with rank 0 only
 #       coordinating: every dataset and attribute of every case and of /summary equals the
-#       single-process file's bit for bit, wall times and provenance excepted;
+#       single-process file's bit for bit, wall times and provenance excepted; a contact
+#       sweep (fork_c, fork_b to t = 8) on 2 ranks too, with the barrier's series in the file;
 #   (b) a case that fails at run time (on_failure = stop, max_iter = 1) is marked failed with
 #       the single-process status and message, the other cases finish: exit 1;
 #   (c) SIGINT to mpirun mid-sweep: every rank stops, the file is valid with complete = 0
@@ -57,7 +58,7 @@ regression_t_min = 1
 regression_t_max = 20
 EOT
 printf '[sweep]\nbase = base.ini\n[vary]\ndesign.ratio = 10 1000 3000\nmechanics.seed = 1 2\n' >sw.ini
-sed 's/t_end = 20/t_end = 120/; s/regression_t_max = 20/regression_t_max = 120/; s/midline = 11/midline = 13/; s/half_rows = 5/half_rows = 6/' \
+sed 's/t_end = 20/t_end = 400/; s/regression_t_max = 20/regression_t_max = 400/; s/midline = 11/midline = 13/; s/half_rows = 5/half_rows = 6/' \
     base.ini >long.ini
 printf '[sweep]\nbase = long.ini\n[vary]\ndesign.ratio = 10 100 1000 3000\nmechanics.seed = 1 2\n' >long_sw.ini
 printf '[mechanics]\non_failure = stop\n' | cat base.ini - >stop.ini
@@ -116,6 +117,16 @@ done
 if VEINMORPH_MPI_RANK0=coordinate mpi 2 -x VEINMORPH_MPI_RANK0 "$vm" sweep sw.ini -o coord.h5 -q \
         >coord.log 2>&1 && $py same.py ref.h5 coord.h5 >/dev/null 2>coord.cmp; then ok; else
     bad "(a) rank 0 coordinating only: $(tail -3 coord.log) $(tail -2 coord.cmp)"; fi
+# contact runs: rank 0 writes the barrier's series and attributes the workers' shapes carry
+# (fork_c comes within the gap from t = 6), bit-identical to one process
+exp=$(dirname "$(readlink -f "$0")")/../experiments
+printf '[sweep]\nscenes = %s/fork_c.ini %s/fork_b.ini\n' "$exp" "$exp" >contact_sw.ini
+cset="--set flow.t_end=8 --set mechanics.contact=barrier"
+if "$vm" sweep contact_sw.ini -o cref.h5 -j 1 -q $cset 2>cref.err &&
+    mpi 2 "$vm" sweep contact_sw.ini -o cmpi.h5 -j 1 -q $cset >cmpi.log 2>&1 &&
+    $py same.py cref.h5 cmpi.h5 >/dev/null 2>cmpi.cmp &&
+    $py -c 'import sys, h5py; f = h5py.File(sys.argv[1], "r"); assert f["fork_c/shape/contact_pairs"][()].max() > 0 and f["fork_c"].attrs["contact_times"] > 0' cmpi.h5 2>>cmpi.cmp; then ok; else
+    bad "(a) contact sweep on 2 ranks: $(tail -3 cref.err cmpi.log) $(tail -2 cmpi.cmp)"; fi
 # the progress line names the ranks
 if mpi 2 "$vm" sweep sw.ini -o lines.h5 2>&1 | grep -q "6 cases on 2 ranks x 1 thread"; then ok; else
     bad "(a) no 'on 2 ranks' line"; fi
