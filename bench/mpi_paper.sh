@@ -26,5 +26,5 @@ for r in $(seq 1 "$reps"); do
         "$root/experiments/paper.ini" -o n2.h5 -j 1 -q
     read -r e u s <t2
     printf '%-24s %11s  %9s  %5.1f\n' "mpirun -n 2 -j 1" "$(wall n2.h5)" "$e" "$(echo "$u + $s" | bc)"
-    /usr/bin/python3 "$root/bench/h5_same.py" j2.h5 n2.h5
+    /usr/bin/python3 "$root/tests/h5_same.py" j2.h5 n2.h5
 done

@@ -64,37 +64,10 @@ printf '[sweep]\nbase = long.ini\n[vary]\ndesign.ratio = 10 100 1000 3000\nmecha
 printf '[mechanics]\non_failure = stop\n' | cat base.ini - >stop.ini
 printf '[sweep]\nbase = stop.ini\n[vary]\nmechanics.max_iter = 200 1\ndesign.ratio = 10 1000\n' >fail_sw.ini
 
-# same A B: every dataset and attribute of A equals B's (bytes; NaN equals NaN), wall times
-# and the provenance of the invocation excepted.
-cat >same.py <<'EOT'
-import sys, h5py, numpy as np
-a, b = h5py.File(sys.argv[1], 'r'), h5py.File(sys.argv[2], 'r')
-def skip(name):
-    return name.startswith('wall_') or name in ('sweep_summary', 'created', 'host',
-                                                 'command_line', 'git_commit')
-def same(x, y):
-    x, y = np.asarray(x), np.asarray(y)
-    return x.shape == y.shape and x.dtype == y.dtype and x.tobytes() == y.tobytes()
-names, other = [], []
-a.visit(names.append)
-b.visit(other.append)
-assert sorted(names) == sorted(other), 'objects differ: %s' % sorted(set(names) ^ set(other))
-n = 0
-for name in names + ['/']:
-    oa, ob = a[name], b[name]
-    if isinstance(oa, h5py.Dataset) and name != 'summary/wall_time':
-        assert same(oa[()], ob[()]), 'dataset %s differs' % name
-        n += 1
-    assert sorted(oa.attrs) == sorted(ob.attrs), '%s: attributes differ' % name
-    for k in oa.attrs:
-        if not skip(k):
-            assert same(oa.attrs[k], ob.attrs[k]), '%s: attribute %s differs' % (name, k)
-for c in a:
-    if 'sweep_summary' in a[c].attrs:
-        assert same(a[c].attrs['sweep_summary'][:-1], b[c].attrs['sweep_summary'][:-1]), c
-assert n > 0
-print(n, 'datasets equal')
-EOT
+# same.py A B: every dataset and attribute of A equals B's (bytes; NaN equals NaN), wall times
+# and the provenance of the invocation excepted (the shared tests/h5_same.py).
+here=$(dirname "$(readlink -f "$0")")
+cp "$here/h5_same.py" same.py
 # state FILE: "complete status..." of a sweep file, or "unreadable"
 state() {
     $py -c 'import sys, h5py; f = h5py.File(sys.argv[1], "r"); print(int(f.attrs["complete"]), *f["summary/status"][()])' "$1" 2>/dev/null ||
@@ -119,7 +92,7 @@ if VEINMORPH_MPI_RANK0=coordinate mpi 2 -x VEINMORPH_MPI_RANK0 "$vm" sweep sw.in
     bad "(a) rank 0 coordinating only: $(tail -3 coord.log) $(tail -2 coord.cmp)"; fi
 # contact runs: rank 0 writes the barrier's series and attributes the workers' shapes carry
 # (fork_c comes within the gap from t = 6), bit-identical to one process
-exp=$(dirname "$(readlink -f "$0")")/../experiments
+exp=$here/../experiments
 printf '[sweep]\nscenes = %s/fork_c.ini %s/fork_b.ini\n' "$exp" "$exp" >contact_sw.ini
 cset="--set flow.t_end=8 --set mechanics.contact=barrier"
 if "$vm" sweep contact_sw.ini -o cref.h5 -j 1 -q $cset 2>cref.err &&

@@ -1,8 +1,8 @@
 # h5_same.py A B: every dataset and attribute of HDF5 file A equals B's bit for bit (NaN equals
 # NaN), wall times and the provenance of the invocation excepted; prints the datasets compared.
+# Used by tests/test_mpi_sweep.sh and bench/mpi_paper.sh.
 import sys, h5py, numpy as np
 a, b = h5py.File(sys.argv[1], 'r'), h5py.File(sys.argv[2], 'r')
-kept = sys.argv[3:]
 def wall(name):
     # wall times, and the provenance of the invocation that wrote the file (its time,
     # host and command line: the resumed file keeps the first invocation's)
@@ -30,4 +30,5 @@ for name in names + ['/']:
 for c in a:
     if 'sweep_summary' in a[c].attrs:
         assert same(a[c].attrs['sweep_summary'][:-1], b[c].attrs['sweep_summary'][:-1]), c
+assert n > 0, 'no dataset compared'
 print(n, 'datasets equal')
