@@ -319,6 +319,66 @@ static void test_mesh_term(void)
     }
     CHECK(hmax > 0 && herr <= 1e-5 * hmax, "H v error %.3g (largest %.3g)", herr, hmax);
 
+    /* The barrier as a term of the energy model: the sheet's energy plus the barrier's (its
+     * part in .contact), the gradients summed, the pairs within the gap counted; its pattern
+     * pairs are those within two gaps; in the mesh's pattern its node pairs are missing, in
+     * the grown one the Hessian is the sheet's plus the barrier's (H holds the barrier's). */
+    {
+        const vm_energy_term term = vm_contact_term(c);
+        const vm_energy_model sheet = vm_energy_model_uniform(m, rest, 1.0, 0.093636);
+        vm_energy_model full = sheet;
+        full.terms = &term;
+        full.n_terms = 1;
+        double *gs = malloc(sizeof(double) * n), *gf = malloc(sizeof(double) * n);
+        double *hvs = malloc(sizeof(double) * n), *hvf = malloc(sizeof(double) * n);
+        double Ec = -1;
+        memset(g, 0, sizeof(double) * n);
+        CHECK(vm_contact_energy(c, x, &Ec, g, &active, &err) == VM_OK, "%s", err.message);
+        vm_energy_parts ps, pf;
+        CHECK(vm_energy_model_eval(&sheet, x, &ps, gs, &err) == VM_OK &&
+                  vm_energy_model_eval(&full, x, &pf, gf, &err) == VM_OK,
+              "model energy: %s", err.message);
+        CHECK(pf.contact == Ec && Ec > 0 && pf.total == ps.total + Ec &&
+                  pf.stretch == ps.stretch && pf.bend == ps.bend && ps.contact == 0,
+              "model parts: total %.17g = %.17g + %.17g, contact %.17g", pf.total, ps.total,
+              Ec, pf.contact);
+        CHECK(vm_contact_active(c) == active && active > 20, "active %d against %d",
+              vm_contact_active(c), active);
+        double dg = 0;
+        for (int i = 0; i < n; i++)
+            dg = fmax(dg, fabs(gf[i] - gs[i] - g[i]));
+        CHECK(dg <= 1e-14 * vm_test_inf(gf, n), "model gradient off the sum by %.3g", dg);
+        const int *tp = NULL;
+        int tn = 0;
+        CHECK(term.type->pattern_pairs(term.state, x, &tp, &tn, &err) == VM_OK && tn == nn,
+              "term pattern pairs %d against %d within two gaps", tn, nn);
+        for (int i = 0; i < n; i++)
+            v[i] = sin(1.0 + 0.7 * i); /* not urand: the draws of the tests below stay */
+        vm_hessian_mult(H, v, hv); /* the barrier's */
+        vm_hessian *Hm = NULL, *Hg = NULL;
+        CHECK(vm_hessian_create(m, &Hm, &err) == VM_OK &&
+                  vm_hessian_create_extra(m, tp, tn, &Hg, &err) == VM_OK,
+              "%s", err.message);
+        missing = 0;
+        CHECK(vm_energy_model_hessian(&full, x, Hm, &missing, &err) == VM_OK && missing > 0,
+              "model Hessian in the mesh pattern: %d missing", missing);
+        CHECK(vm_energy_model_hessian(&sheet, x, Hg, NULL, &err) == VM_OK, "%s", err.message);
+        vm_hessian_mult(Hg, v, hvs);
+        CHECK(vm_energy_model_hessian(&full, x, Hg, &missing, &err) == VM_OK && missing == 0,
+              "model Hessian in the grown pattern: %d missing", missing);
+        vm_hessian_mult(Hg, v, hvf);
+        double dh = 0;
+        for (int i = 0; i < n; i++)
+            dh = fmax(dh, fabs(hvf[i] - hvs[i] - hv[i]));
+        CHECK(dh <= 1e-12 * vm_test_inf(hvf, n), "model H v off the sum by %.3g", dh);
+        vm_hessian_destroy(Hm);
+        vm_hessian_destroy(Hg);
+        free(gs);
+        free(gf);
+        free(hvs);
+        free(hvf);
+    }
+
     /* A smooth dent of the upper layer, 1.4 deep, passes through the lower one (0.7 below):
      * the collision check stops the step before the layers meet. (Smooth, so that no
      * triangle folds over its neighbour: the barrier leaves such pairs out.) */

@@ -1,6 +1,7 @@
 /* Energy: gradient and Hessian against central finite differences, Hessian symmetry and
  * pattern, rigid-motion invariance, the flat sheet at rest, closed forms for uniform scaling
- * and a single folded hinge, and the error paths. */
+ * and a single folded hinge, per-edge and per-hinge moduli, an optional term through the
+ * energy model, and the error paths. */
 #include "veinmorph/shape.h"
 #include "vmtest.h"
 
@@ -52,23 +53,28 @@ static double inf_norm(const double *a, int n)
     return r;
 }
 
-static void check_gradient_fd(const vm_mesh *m, double eps, double kappa, const char *label)
+/* Gradient of the model `proto` (its mesh, moduli and terms; rest lengths and positions
+ * random) against central differences of its energy. */
+static void check_gradient_fd(const vm_energy_model *proto, const char *label)
 {
+    const vm_mesh *m = proto->mesh;
     const int n = 3 * m->n_nodes;
     double *x = malloc(sizeof(double) * n), *rest = malloc(sizeof(double) * m->n_edges);
     double *g = malloc(sizeof(double) * n), *gfd = malloc(sizeof(double) * n);
     random_state(m, x, rest, 0.15);
+    vm_energy_model em = *proto;
+    em.rest = rest;
     vm_energy_parts ep;
     vm_error err;
-    CHECK(vm_energy_eval(m, x, rest, eps, kappa, &ep, g, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_energy_model_eval(&em, x, &ep, g, &err) == VM_OK, "%s", err.message);
     const double h = 1e-5;
     for (int i = 0; i < n; i++) {
         const double xi = x[i];
         vm_energy_parts ep1, ep2;
         x[i] = xi + h;
-        vm_energy_eval(m, x, rest, eps, kappa, &ep1, NULL, NULL);
+        vm_energy_model_eval(&em, x, &ep1, NULL, NULL);
         x[i] = xi - h;
-        vm_energy_eval(m, x, rest, eps, kappa, &ep2, NULL, NULL);
+        vm_energy_model_eval(&em, x, &ep2, NULL, NULL);
         x[i] = xi;
         gfd[i] = (ep1.total - ep2.total) / (2 * h);
     }
@@ -84,24 +90,36 @@ static void check_gradient_fd(const vm_mesh *m, double eps, double kappa, const 
     free(gfd);
 }
 
-static void check_hessian_fd(const vm_mesh *m, double eps, double kappa, const char *label)
+/* The model's Hessian against central differences of its gradient, the stored pattern and
+ * H v, as check_gradient_fd. */
+static void check_hessian_fd(const vm_energy_model *proto, const char *label)
 {
+    const vm_mesh *m = proto->mesh;
     const int n = 3 * m->n_nodes;
     double *x = malloc(sizeof(double) * n), *rest = malloc(sizeof(double) * m->n_edges);
     double *gp = malloc(sizeof(double) * n), *gm = malloc(sizeof(double) * n);
     double *Hfd = malloc(sizeof(double) * n * n);
     random_state(m, x, rest, 0.15);
+    vm_energy_model em = *proto;
+    em.rest = rest;
+    /* A term whose Hessian reaches beyond the mesh's pattern names its node pairs (one
+     * such term at most here). */
+    const int *extra = NULL;
+    int n_extra = 0;
+    for (int t = 0; t < em.n_terms; t++)
+        if (em.terms[t].type->pattern_pairs)
+            em.terms[t].type->pattern_pairs(em.terms[t].state, x, &extra, &n_extra, NULL);
     vm_hessian *H = NULL;
     vm_error err;
-    CHECK(vm_hessian_create(m, &H, &err) == VM_OK, "%s", err.message);
-    CHECK(vm_hessian_eval(H, x, rest, eps, kappa, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_hessian_create_extra(m, extra, n_extra, &H, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_energy_model_hessian(&em, x, H, NULL, &err) == VM_OK, "%s", err.message);
     const double h = 1e-5;
     for (int j = 0; j < n; j++) {
         const double xj = x[j];
         x[j] = xj + h;
-        vm_energy_eval(m, x, rest, eps, kappa, NULL, gp, NULL);
+        vm_energy_model_eval(&em, x, NULL, gp, NULL);
         x[j] = xj - h;
-        vm_energy_eval(m, x, rest, eps, kappa, NULL, gm, NULL);
+        vm_energy_model_eval(&em, x, NULL, gm, NULL);
         x[j] = xj;
         for (int i = 0; i < n; i++)
             Hfd[(size_t)i * n + j] = (gp[i] - gm[i]) / (2 * h);
@@ -342,6 +360,274 @@ static void check_fold(void)
     vm_mesh_destroy(m);
 }
 
+/* Per-edge and per-hinge moduli. (a) Arrays that hold the scalar give the scalar model's
+ * energy, gradient and Hessian bit for bit, with the scalars they replace set to NaN to show
+ * that they are not read. (b) Moduli spread over two decades: the stretch and bend parts
+ * against their sums written out here from the lengths and the face normals, and the
+ * gradient and Hessian against central differences. */
+static void check_per_element_moduli(const vm_mesh *m)
+{
+    const int n = 3 * m->n_nodes, E = m->n_edges, NH = m->n_hinges;
+    double *x = malloc(sizeof(double) * n), *rest = malloc(sizeof(double) * E);
+    double *g1 = malloc(sizeof(double) * n), *g2 = malloc(sizeof(double) * n);
+    double *ke = malloc(sizeof(double) * E), *kh = malloc(sizeof(double) * NH);
+    random_state(m, x, rest, 0.15);
+    vm_hessian *H1 = NULL, *H2 = NULL;
+    vm_error err;
+    CHECK(vm_hessian_create(m, &H1, &err) == VM_OK && vm_hessian_create(m, &H2, &err) == VM_OK,
+          "%s", err.message);
+    const cholmod_sparse *A1 = vm_hessian_matrix(H1), *A2 = vm_hessian_matrix(H2);
+    const size_t nnz = (size_t)((const int *)A1->p)[n];
+
+    const double moduli[2][2] = {{1.7, 0.31}, {0.9, 0.0}};
+    for (int c = 0; c < 2; c++)
+        for (int which = 1; which <= 3; which++) { /* 1: edges, 2: hinges, 3: both */
+            const double eps = moduli[c][0], kappa = moduli[c][1];
+            for (int e = 0; e < E; e++)
+                ke[e] = eps;
+            for (int h = 0; h < NH; h++)
+                kh[h] = kappa;
+            const vm_energy_model u = vm_energy_model_uniform(m, rest, eps, kappa);
+            vm_energy_model a = u;
+            if (which & 1) {
+                a.eps_edge = ke;
+                a.eps = NAN;
+            }
+            if (which & 2) {
+                a.kappa_hinge = kh;
+                a.kappa = NAN;
+            }
+            vm_energy_parts pu, pa;
+            CHECK(vm_energy_model_eval(&u, x, &pu, g1, &err) == VM_OK, "%s", err.message);
+            CHECK(vm_energy_model_eval(&a, x, &pa, g2, &err) == VM_OK, "%s", err.message);
+            CHECK(memcmp(&pu, &pa, sizeof pu) == 0 &&
+                      memcmp(g1, g2, sizeof(double) * (size_t)n) == 0,
+                  "arrays %d of eps %g, kappa %g: energy %.17g against %.17g, or the gradient, "
+                  "differs",
+                  which, eps, kappa, pa.total, pu.total);
+            CHECK(vm_energy_model_hessian(&u, x, H1, NULL, &err) == VM_OK, "%s", err.message);
+            CHECK(vm_energy_model_hessian(&a, x, H2, NULL, &err) == VM_OK, "%s", err.message);
+            CHECK(memcmp(A1->x, A2->x, sizeof(double) * nnz) == 0,
+                  "arrays %d of eps %g, kappa %g: the Hessian differs", which, eps, kappa);
+        }
+
+    /* (b) Varying moduli. */
+    for (int e = 0; e < E; e++)
+        ke[e] = 0.1 * pow(100.0, urand());
+    for (int h = 0; h < NH; h++)
+        kh[h] = 0.01 * pow(100.0, urand());
+    vm_energy_model v = vm_energy_model_uniform(m, rest, NAN, NAN);
+    v.eps_edge = ke;
+    v.kappa_hinge = kh;
+    vm_energy_parts pv;
+    CHECK(vm_energy_model_eval(&v, x, &pv, NULL, &err) == VM_OK, "%s", err.message);
+    double es = 0;
+    for (int e = 0; e < E; e++) {
+        const double *p = x + 3 * m->edges[2 * e], *q = x + 3 * m->edges[2 * e + 1];
+        const double L = sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) +
+                              (p[2] - q[2]) * (p[2] - q[2]));
+        es += 0.5 * ke[e] * (L - rest[e]) * (L - rest[e]);
+    }
+    CHECK_NEAR(pv.stretch, es, 1e-13 * es);
+    double eb = 0;
+    for (int h = 0; h < NH; h++) {
+        /* Faces (a, b, c) and (b, a, d), normals (x1 - x0) x (x2 - x0): kappa (1 - n . n). */
+        const int *q = m->hinges + 4 * h;
+        const int tri[2][3] = {{q[0], q[1], q[2]}, {q[1], q[0], q[3]}};
+        double nrm[2][3];
+        for (int f = 0; f < 2; f++) {
+            const double *p0 = x + 3 * tri[f][0], *p1 = x + 3 * tri[f][1], *p2 = x + 3 * tri[f][2];
+            const double u[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
+            const double w[3] = {p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]};
+            const double c[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
+                                 u[0] * w[1] - u[1] * w[0]};
+            const double l = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+            for (int k = 0; k < 3; k++)
+                nrm[f][k] = c[k] / l;
+        }
+        eb += kh[h] * (1.0 - (nrm[0][0] * nrm[1][0] + nrm[0][1] * nrm[1][1] +
+                              nrm[0][2] * nrm[1][2]));
+    }
+    CHECK_NEAR(pv.bend, eb, 1e-12 * eb);
+    CHECK(pv.bend > 1e-3 && pv.stretch > 1e-3, "trivial state: %g %g", pv.bend, pv.stretch);
+    v.rest = NULL; /* the checks draw their own state */
+    check_gradient_fd(&v, "per-edge and per-hinge moduli");
+    check_hessian_fd(&v, "per-edge and per-hinge moduli");
+
+    /* Bad moduli, named. */
+    v.rest = rest;
+    ke[3] = -1.0;
+    CHECK(vm_energy_model_eval(&v, x, &pv, NULL, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "eps_edge[3]"),
+          "negative edge modulus: %s", err.message);
+    CHECK(vm_energy_model_hessian(&v, x, H1, NULL, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "eps_edge[3]"),
+          "negative edge modulus (Hessian): %s", err.message);
+    ke[3] = 1.0;
+    kh[2] = NAN;
+    CHECK(vm_energy_model_eval(&v, x, &pv, NULL, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "kappa_hinge[2]"),
+          "NaN hinge modulus: %s", err.message);
+    kh[2] = 1.0;
+    v.kappa_hinge = NULL; /* back to the scalar, which is NaN */
+    CHECK(vm_energy_model_eval(&v, x, &pv, NULL, &err) == VM_ERR_INVALID,
+          "NaN scalar kappa accepted");
+    vm_hessian_destroy(H1);
+    vm_hessian_destroy(H2);
+    free(x);
+    free(rest);
+    free(g1);
+    free(g2);
+    free(ke);
+    free(kh);
+}
+
+/* A hinge of modulus 0 is left out: a face of zero area there is no error, as with kappa = 0,
+ * while a positive modulus on it is. */
+static void check_zero_hinge_modulus(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(2, 1, &m, NULL);
+    CHECK(m && m->n_hinges == 1, "two-triangle mesh");
+    if (!m)
+        return;
+    double x[12], rest[5], kh[1] = {0.0};
+    flat(m, x);
+    for (int e = 0; e < m->n_edges; e++)
+        rest[e] = 1;
+    const int *q = m->hinges; /* face (a, b, c): c to the middle of a-b */
+    for (int c = 0; c < 3; c++)
+        x[3 * q[2] + c] = 0.5 * (x[3 * q[0] + c] + x[3 * q[1] + c]);
+    vm_energy_model mm = vm_energy_model_uniform(m, rest, 1.0, 0.5);
+    mm.kappa_hinge = kh;
+    vm_energy_parts ep;
+    vm_error err;
+    CHECK(vm_energy_model_eval(&mm, x, &ep, NULL, &err) == VM_OK && ep.bend == 0,
+          "zero modulus on a degenerate hinge: %s", err.message);
+    kh[0] = 0.5;
+    CHECK(vm_energy_model_eval(&mm, x, &ep, NULL, &err) == VM_ERR_NUMERIC,
+          "degenerate hinge of modulus 0.5 accepted");
+    vm_mesh_destroy(m);
+}
+
+/* A test term: a zero-length spring of stiffness k between nodes p and q, which the mesh
+ * does not join, so its Hessian lies outside the mesh's pattern. */
+typedef struct tether {
+    int pq[2];
+    double k;
+} tether;
+
+static vm_status tether_energy(void *state, const double *x, vm_energy_parts *e, double *grad,
+                               vm_error *err)
+{
+    (void)err;
+    const tether *t = state;
+    const double *a = x + 3 * t->pq[0], *b = x + 3 * t->pq[1];
+    double d2 = 0;
+    for (int c = 0; c < 3; c++) {
+        d2 += (a[c] - b[c]) * (a[c] - b[c]);
+        if (grad) {
+            grad[3 * t->pq[0] + c] += t->k * (a[c] - b[c]);
+            grad[3 * t->pq[1] + c] -= t->k * (a[c] - b[c]);
+        }
+    }
+    e->total += 0.5 * t->k * d2;
+    return VM_OK;
+}
+
+static vm_status tether_hessian(void *state, const double *x, vm_hessian *h, int *missing,
+                                vm_error *err)
+{
+    (void)x;
+    (void)err;
+    const tether *t = state;
+    *missing = !vm_hessian_has_pair(h, t->pq[0], t->pq[1]);
+    if (*missing)
+        return VM_OK;
+    const double B[9] = {t->k, 0, 0, 0, t->k, 0, 0, 0, t->k};
+    const double M[9] = {-t->k, 0, 0, 0, -t->k, 0, 0, 0, -t->k};
+    vm_hessian_add_pair_block(h, t->pq[0], t->pq[0], B, 3);
+    vm_hessian_add_pair_block(h, t->pq[1], t->pq[1], B, 3);
+    vm_hessian_add_pair_block(h, t->pq[0], t->pq[1], M, 3);
+    return VM_OK;
+}
+
+static vm_status tether_pairs(void *state, const double *x, const int **pairs, int *n,
+                              vm_error *err)
+{
+    (void)x;
+    (void)err;
+    const tether *t = state;
+    *pairs = t->pq;
+    *n = 1;
+    return VM_OK;
+}
+
+static const vm_energy_term_type tether_type = {"tether", tether_energy, tether_hessian,
+                                                tether_pairs};
+
+/* An optional term through the model: its energy adds to the total, the gradient and
+ * Hessian with it pass the finite-difference checks, its pairs outside the pattern are
+ * reported as missing (or refused with missing = NULL), and a term without its methods is
+ * refused. */
+static void check_term(const vm_mesh *m)
+{
+    tether t = {{0, m->n_nodes - 1}, 0.7};
+    const vm_energy_term term = {&tether_type, &t};
+    vm_energy_model mm = vm_energy_model_uniform(m, NULL, 1.0, 0.093636);
+    mm.terms = &term;
+    mm.n_terms = 1;
+    check_gradient_fd(&mm, "with a tether term");
+    check_hessian_fd(&mm, "with a tether term");
+
+    const int n = 3 * m->n_nodes;
+    double *x = malloc(sizeof(double) * n), *rest = malloc(sizeof(double) * m->n_edges);
+    random_state(m, x, rest, 0.15);
+    mm.rest = rest;
+    vm_energy_model sheet = mm;
+    sheet.n_terms = 0;
+    vm_energy_parts pt, ps;
+    vm_error err;
+    CHECK(vm_energy_model_eval(&mm, x, &pt, NULL, &err) == VM_OK &&
+              vm_energy_model_eval(&sheet, x, &ps, NULL, &err) == VM_OK,
+          "%s", err.message);
+    double d2 = 0;
+    for (int c = 0; c < 3; c++)
+        d2 += (x[c] - x[n - 3 + c]) * (x[c] - x[n - 3 + c]);
+    CHECK(pt.stretch == ps.stretch && pt.bend == ps.bend && pt.contact == 0 && d2 > 1,
+          "the term changed the sheet's parts");
+    CHECK_NEAR(pt.total, ps.total + 0.35 * d2, 1e-13 * pt.total);
+    vm_hessian *H = NULL;
+    CHECK(vm_hessian_create(m, &H, &err) == VM_OK, "%s", err.message);
+    int missing = -1;
+    CHECK(vm_energy_model_hessian(&mm, x, H, &missing, &err) == VM_OK && missing == 1,
+          "pair outside the pattern: missing %d", missing);
+    CHECK(vm_energy_model_hessian(&mm, x, H, NULL, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "tether"),
+          "pair outside the pattern without missing: %s", err.message);
+    const vm_energy_term_type broken = {"broken", tether_energy, NULL, NULL};
+    const vm_energy_term bad = {&broken, &t};
+    mm.terms = &bad;
+    CHECK(vm_energy_model_eval(&mm, x, &pt, NULL, &err) == VM_ERR_INVALID &&
+              strstr(err.message, "broken"),
+          "a term without a Hessian: %s", err.message);
+    mm.terms = NULL;
+    CHECK(vm_energy_model_eval(&mm, x, &pt, NULL, &err) == VM_ERR_INVALID,
+          "one term and no array accepted");
+    /* A Hessian of another mesh. */
+    vm_mesh *small = NULL;
+    vm_hessian *Hs = NULL;
+    CHECK(vm_mesh_create(2, 1, &small, &err) == VM_OK && vm_hessian_create(small, &Hs, &err) == VM_OK,
+          "%s", err.message);
+    CHECK(vm_energy_model_hessian(&sheet, x, Hs, NULL, &err) == VM_ERR_INVALID,
+          "a Hessian of another mesh accepted");
+    vm_hessian_destroy(Hs);
+    vm_mesh_destroy(small);
+    vm_hessian_destroy(H);
+    free(x);
+    free(rest);
+}
+
 int main(void)
 {
     vm_init();
@@ -350,15 +636,22 @@ int main(void)
     CHECK(vm_mesh_create(7, 3, &m, &err) == VM_OK, "%s", err.message);
     if (!m)
         return vm_test_summary("energy");
-    check_gradient_fd(m, 1.0, 0.093636, "eps 1, kappa 0.094");
-    check_gradient_fd(m, 1.0, 5.0, "eps 1, kappa 5");
-    check_gradient_fd(m, 0.0, 1.0, "bend only");
-    check_hessian_fd(m, 1.0, 0.093636, "eps 1, kappa 0.094");
-    check_hessian_fd(m, 0.0, 1.0, "bend only");
-    check_hessian_fd(m, 1.0, 0.0, "stretch only");
+    const vm_energy_model paper = vm_energy_model_uniform(m, NULL, 1.0, 0.093636);
+    const vm_energy_model stiff = vm_energy_model_uniform(m, NULL, 1.0, 5.0);
+    const vm_energy_model bend = vm_energy_model_uniform(m, NULL, 0.0, 1.0);
+    const vm_energy_model stretch = vm_energy_model_uniform(m, NULL, 1.0, 0.0);
+    check_gradient_fd(&paper, "eps 1, kappa 0.094");
+    check_gradient_fd(&stiff, "eps 1, kappa 5");
+    check_gradient_fd(&bend, "bend only");
+    check_hessian_fd(&paper, "eps 1, kappa 0.094");
+    check_hessian_fd(&bend, "bend only");
+    check_hessian_fd(&stretch, "stretch only");
     check_rigid(m);
     check_flat_and_scaling(m);
     check_fold();
+    check_per_element_moduli(m);
+    check_zero_hinge_modulus();
+    check_term(m);
     vm_mesh_destroy(m);
     return vm_test_summary("energy");
 }

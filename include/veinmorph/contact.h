@@ -82,6 +82,14 @@ VM_API vm_status vm_contact_hessian(vm_contact *c, const double *x, vm_hessian *
  * call) that the barrier's Hessian joins for every pair closer than r at x. */
 VM_API vm_status vm_contact_pattern_pairs(vm_contact *c, const double *x, double r,
                                           const int **pairs, int *n, vm_error *err);
+/* The barrier as an optional term of an energy model (vm_energy_model.terms): its energy
+ * goes to vm_energy_parts.contact, its Hessian's node pairs outside the pattern are
+ * reported as missing, and its pattern_pairs are those within two gaps of x. c must
+ * outlive the model. */
+VM_API vm_energy_term vm_contact_term(vm_contact *c);
+/* The pairs within the gap at the last energy evaluated through vm_contact_term (0 before
+ * the first, and after an evaluation that failed). */
+VM_API int vm_contact_active(const vm_contact *c);
 /* The largest tau in [0, 1] such that no two elements the barrier acts on meet anywhere on
  * the straight step from x to x + tau p (a continuous collision check): conservative
  * advancement per candidate pair, each advance keeping 10 % of the distance, with the

@@ -7,8 +7,10 @@
  * mesh edge order.
  *
  * Two layers:
- * - pure functions on plain arrays (vm_energy_eval, vm_rest_lengths), and a Hessian object
- *   whose sparse pattern is built once per mesh and whose values are refilled per call;
+ * - the energy model (vm_energy_model: rest lengths, moduli, optional terms) and the pure
+ *   functions on it and plain arrays (vm_energy_model_eval, vm_rest_lengths), and a Hessian
+ *   object whose sparse pattern is built once per mesh and whose values are refilled per
+ *   call (vm_energy_model_hessian);
  * - a solver workspace (vm_shape, opaque) holding the positions, the rest lengths, the
  *   factorisation and the minimiser state. One workspace per thread; workspaces share
  *   nothing, so several can run side by side. */
@@ -34,11 +36,8 @@ typedef struct vm_energy_parts {
 VM_API vm_status vm_rest_lengths(const vm_mesh *mesh, const double *w, double rho0, double m,
                                  double *rest, vm_error *err);
 
-/* Energy of positions x (3 n_nodes) for rest lengths `rest` (n_edges), stretching modulus
- * eps >= 0 and bending modulus kappa >= 0. Writes the parts to *out (may be NULL) and, when
- * grad is not NULL, the gradient dE/dx (3 n_nodes) to grad. Returns VM_ERR_NUMERIC when an
- * edge has zero length or a hinge face zero area (the energy has no derivative there) or a
- * value is not finite; nothing is allocated. */
+/* vm_energy_model_eval of vm_energy_model_uniform(mesh, rest, eps, kappa) (below); kept
+ * until its callers have moved to the model. */
 VM_API vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *rest,
                                 double eps, double kappa, vm_energy_parts *out, double *grad,
                                 vm_error *err);
@@ -62,6 +61,8 @@ VM_API int vm_hessian_add_pair_block(vm_hessian *h, int p, int q, const double *
 /* 1 when node pair (p, q) is in the pattern. */
 VM_API int vm_hessian_has_pair(const vm_hessian *h, int p, int q);
 VM_API void vm_hessian_destroy(vm_hessian *h);
+/* vm_energy_model_hessian of the uniform model on h's mesh; kept until its callers have
+ * moved to the model. */
 VM_API vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, double eps,
                                  double kappa, vm_error *err);
 /* The matrix as a `cholmod_sparse *` (void * so that this header needs no CHOLMOD include);
@@ -72,6 +73,74 @@ VM_API void vm_hessian_mult(const vm_hessian *h, const double *v, double *out);
 /* Entry (i, j) of the last evaluated Hessian (either triangle), 0 outside the pattern. For
  * tests and diagnostics: it searches a column. */
 VM_API double vm_hessian_entry(const vm_hessian *h, int i, int j);
+
+/* ---------- the energy model ---------- */
+
+/* An optional term of the energy beyond the sheet's springs and hinges: a method table
+ * (below) and the term's own object. The contact barrier is one (vm_contact_term,
+ * veinmorph/contact.h); a new term is a table of its own and needs no change to the model's
+ * callers. */
+typedef struct vm_energy_term_type vm_energy_term_type;
+typedef struct vm_energy_term {
+    const vm_energy_term_type *type;
+    void *state; /* the term's object, passed to each method; owned by the caller */
+} vm_energy_term;
+
+struct vm_energy_term_type {
+    const char *name; /* for messages ("contact") */
+    /* Adds the term's energy at x (3 n_nodes) to e->total and to the term's own part of e,
+     * and, when grad is not NULL, its gradient to grad. Required. */
+    vm_status (*energy)(void *state, const double *x, vm_energy_parts *e, double *grad,
+                        vm_error *err);
+    /* Adds the term's Hessian at x to h's values. When it would join node pairs outside h's
+     * pattern it adds nothing and sets *missing to their number (else 0). Required. */
+    vm_status (*hessian)(void *state, const double *x, vm_hessian *h, int *missing,
+                         vm_error *err);
+    /* The node pairs its Hessian may join near x (p < q, sorted, no repeats; *n of them in
+     * *pairs, owned by the term until its next call), for a larger pattern
+     * (vm_hessian_create_extra). NULL for a term that stays inside the mesh's pattern. */
+    vm_status (*pattern_pairs)(void *state, const double *x, const int **pairs, int *n,
+                               vm_error *err);
+};
+
+/* Everything the energy depends on besides the positions. A moduli array, when not NULL,
+ * replaces its scalar (which is then not read): eps_edge[e] is the stretching modulus of
+ * edge e, kappa_hinge[h] the bending modulus of hinge h (mesh order), each finite and >= 0.
+ * A hinge of modulus 0 is left out (a face of zero area there is no error), as with
+ * kappa = 0. The model points at the caller's arrays and copies nothing; every pointer must
+ * stay valid while the model is used. */
+typedef struct vm_energy_model {
+    const vm_mesh *mesh;
+    const double *rest;          /* rest lengths, n_edges */
+    double eps;                  /* stretching modulus of every edge, when eps_edge is NULL */
+    double kappa;                /* bending modulus of every hinge, when kappa_hinge is NULL */
+    const double *eps_edge;      /* n_edges per-edge moduli, or NULL */
+    const double *kappa_hinge;   /* n_hinges per-hinge moduli, or NULL */
+    const vm_energy_term *terms; /* n_terms optional terms, added in this order after the
+                                    sheet's energy */
+    int n_terms;
+} vm_energy_model;
+
+/* The model of uniform moduli eps, kappa and no optional term. */
+VM_API vm_energy_model vm_energy_model_uniform(const vm_mesh *mesh, const double *rest,
+                                               double eps, double kappa);
+
+/* The model's energy at positions x (3 n_nodes): the springs' and hinges' parts, then every
+ * optional term's. Writes the parts to *out (may be NULL) and, when grad is not NULL, the
+ * gradient dE/dx (3 n_nodes) to grad. VM_ERR_INVALID for a NULL argument, a negative or
+ * non-finite modulus or a term without its methods; VM_ERR_NUMERIC when an edge has zero
+ * length or a hinge face zero area (the energy has no derivative there) or a value is not
+ * finite, or a term's error. Nothing is allocated; *out is written only on success. */
+VM_API vm_status vm_energy_model_eval(const vm_energy_model *model, const double *x,
+                                      vm_energy_parts *out, double *grad, vm_error *err);
+
+/* Fills h's values with the model's Hessian at x: the springs' and hinges', then every
+ * optional term's. h must be built for model->mesh. When a term's Hessian joins node pairs
+ * outside h's pattern, that term adds nothing and *missing counts those pairs (build a
+ * larger pattern from the terms' pattern_pairs and call again); with missing NULL that is a
+ * VM_ERR_INVALID error. Errors as vm_energy_model_eval's; nothing is allocated. */
+VM_API vm_status vm_energy_model_hessian(const vm_energy_model *model, const double *x,
+                                         vm_hessian *h, int *missing, vm_error *err);
 
 /* ---------- minimisers ---------- */
 

@@ -378,6 +378,7 @@ struct vm_contact {
      * out: skip[skip_ptr[f] .. skip_ptr[f + 1]). Near in space and in the mesh, they are
      * most of what a walk meets. */
     int *skip_ptr, *skip;
+    int active; /* pairs within the gap at the last evaluation through the energy term */
 };
 
 /* The cache's margin, in gaps: a walk costs more with a larger radius but is redone less
@@ -947,3 +948,51 @@ vm_status vm_contact_step(vm_contact *c, const double *x, const double *p, doubl
     *tau = t_all;
     return VM_OK;
 }
+
+/* ---------- the barrier as a term of the energy model ---------- */
+
+/* Node pairs of the contact pairs within this many gaps join a grown Hessian pattern, so
+ * that pairs about to enter the gap find their entries there. */
+#define PATTERN_REACH 2.0
+
+static vm_status term_energy(void *state, const double *x, vm_energy_parts *e, double *grad,
+                             vm_error *err)
+{
+    vm_contact *c = state;
+    double ec = 0.0;
+    c->active = 0;
+    vm_status st = vm_contact_energy(c, x, &ec, grad, &c->active, err);
+    if (st != VM_OK)
+        return st;
+    e->contact += ec;
+    e->total += ec;
+    return VM_OK;
+}
+
+static vm_status term_hessian(void *state, const double *x, vm_hessian *h, int *missing,
+                              vm_error *err)
+{
+    return vm_contact_hessian(state, x, h, missing, err);
+}
+
+static vm_status term_pattern_pairs(void *state, const double *x, const int **pairs, int *n,
+                                    vm_error *err)
+{
+    vm_contact *c = state;
+    return vm_contact_pattern_pairs(c, x, PATTERN_REACH * c->gap, pairs, n, err);
+}
+
+static const vm_energy_term_type contact_term_type = {
+    .name = "contact",
+    .energy = term_energy,
+    .hessian = term_hessian,
+    .pattern_pairs = term_pattern_pairs,
+};
+
+vm_energy_term vm_contact_term(vm_contact *c)
+{
+    const vm_energy_term t = {&contact_term_type, c};
+    return t;
+}
+
+int vm_contact_active(const vm_contact *c) { return c ? c->active : 0; }

@@ -252,28 +252,76 @@ static int hinge(const double *p[4], double kappa, double *energy, double g[12],
 
 /* ---------- energy and gradient ---------- */
 
-static vm_status check_moduli(double eps, double kappa, vm_error *err)
+vm_energy_model vm_energy_model_uniform(const vm_mesh *mesh, const double *rest, double eps,
+                                        double kappa)
 {
-    if (!(eps >= 0) || !isfinite(eps) || !(kappa >= 0) || !isfinite(kappa))
+    vm_energy_model m;
+    memset(&m, 0, sizeof m);
+    m.mesh = mesh;
+    m.rest = rest;
+    m.eps = eps;
+    m.kappa = kappa;
+    return m;
+}
+
+static int bad_modulus(double k) { return !(k >= 0) || !isfinite(k); }
+
+/* The model's arguments: pointers, moduli (the scalars where no array replaces them, every
+ * entry of an array) and the terms' methods. */
+static vm_status check_model(const vm_energy_model *m, const char *who, vm_error *err)
+{
+    if (!m || !m->mesh || !m->rest)
+        return vm_error_set(err, VM_ERR_INVALID, "%s: NULL argument", who);
+    if ((!m->eps_edge && bad_modulus(m->eps)) || (!m->kappa_hinge && bad_modulus(m->kappa)))
         return vm_error_set(err, VM_ERR_INVALID,
-                            "moduli eps = %g, kappa = %g: both must be finite and >= 0", eps,
-                            kappa);
+                            "moduli eps = %g, kappa = %g: both must be finite and >= 0", m->eps,
+                            m->kappa);
+    const vm_mesh *mesh = m->mesh;
+    if (m->eps_edge)
+        for (int e = 0; e < mesh->n_edges; e++)
+            if (bad_modulus(m->eps_edge[e]))
+                return vm_error_set(err, VM_ERR_INVALID,
+                                    "stretching modulus eps_edge[%d] (nodes %d, %d) = %g: it must "
+                                    "be finite and >= 0",
+                                    e, mesh->edges[2 * e], mesh->edges[2 * e + 1], m->eps_edge[e]);
+    if (m->kappa_hinge)
+        for (int h = 0; h < mesh->n_hinges; h++)
+            if (bad_modulus(m->kappa_hinge[h]))
+                return vm_error_set(err, VM_ERR_INVALID,
+                                    "bending modulus kappa_hinge[%d] (hinge nodes %d, %d) = %g: it "
+                                    "must be finite and >= 0",
+                                    h, mesh->hinges[4 * h], mesh->hinges[4 * h + 1],
+                                    m->kappa_hinge[h]);
+    if (m->n_terms < 0 || (m->n_terms > 0 && !m->terms))
+        return vm_error_set(err, VM_ERR_INVALID, "%s: %d energy terms and no array of them", who,
+                            m->n_terms);
+    for (int t = 0; t < m->n_terms; t++) {
+        const vm_energy_term_type *type = m->terms[t].type;
+        if (!type || !type->energy || !type->hessian)
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "%s: energy term %d (%s) lacks its energy or Hessian method", who,
+                                t, type && type->name ? type->name : "no type");
+    }
     return VM_OK;
 }
 
-vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *rest, double eps,
-                         double kappa, vm_energy_parts *out, double *grad, vm_error *err)
+vm_status vm_energy_model_eval(const vm_energy_model *model, const double *x,
+                               vm_energy_parts *out, double *grad, vm_error *err)
 {
-    if (!mesh || !x || !rest)
-        return vm_error_set(err, VM_ERR_INVALID, "vm_energy_eval: NULL argument");
-    vm_status st = check_moduli(eps, kappa, err);
+    vm_status st = check_model(model, "vm_energy_model_eval", err);
     if (st != VM_OK)
         return st;
+    if (!x)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_energy_model_eval: NULL argument");
+    const vm_mesh *mesh = model->mesh;
+    const double *rest = model->rest, *eps_edge = model->eps_edge;
+    const double *kappa_hinge = model->kappa_hinge;
     if (grad)
         memset(grad, 0, sizeof(double) * 3 * (size_t)mesh->n_nodes);
     double es = 0, eb = 0;
     for (int e = 0; e < mesh->n_edges; e++) {
         const int j = mesh->edges[2 * e], k = mesh->edges[2 * e + 1];
+        const double eps = eps_edge ? eps_edge[e] : model->eps;
         double en, g[3];
         if (!spring(x + 3 * j, x + 3 * k, rest[e], eps, &en, grad ? g : NULL, NULL))
             return vm_error_set(err, VM_ERR_NUMERIC,
@@ -287,8 +335,11 @@ vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *res
                 grad[3 * k + c] -= g[c];
             }
     }
-    if (kappa > 0)
+    if (kappa_hinge || model->kappa > 0)
         for (int h = 0; h < mesh->n_hinges; h++) {
+            const double kappa = kappa_hinge ? kappa_hinge[h] : model->kappa;
+            if (kappa == 0)
+                continue;
             const int *q = mesh->hinges + 4 * h;
             const double *p[4] = {x + 3 * q[0], x + 3 * q[1], x + 3 * q[2], x + 3 * q[3]};
             double en, g[12];
@@ -307,13 +358,22 @@ vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *res
                             "energy is not finite (stretch %g, bend %g): positions or rest "
                             "lengths hold a NaN or infinity",
                             es, eb);
-    if (out) {
-        out->stretch = es;
-        out->bend = eb;
-        out->contact = 0.0;
-        out->total = es + eb;
+    vm_energy_parts parts = {.total = es + eb, .stretch = es, .bend = eb, .contact = 0.0};
+    for (int t = 0; t < model->n_terms; t++) {
+        const vm_energy_term *term = model->terms + t;
+        if ((st = term->type->energy(term->state, x, &parts, grad, err)) != VM_OK)
+            return st;
     }
+    if (out)
+        *out = parts;
     return VM_OK;
+}
+
+vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *rest, double eps,
+                         double kappa, vm_energy_parts *out, double *grad, vm_error *err)
+{
+    const vm_energy_model m = vm_energy_model_uniform(mesh, rest, eps, kappa);
+    return vm_energy_model_eval(&m, x, out, grad, err);
 }
 
 /* ---------- Hessian ---------- */
@@ -524,18 +584,26 @@ static inline void add_block(vm_hessian *h, int q, int off, const double *B, int
     }
 }
 
-vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, double eps,
-                          double kappa, vm_error *err)
+vm_status vm_energy_model_hessian(const vm_energy_model *model, const double *x,
+                                  vm_hessian *h, int *missing, vm_error *err)
 {
-    if (!h || !x || !rest)
-        return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_eval: NULL argument");
-    vm_status st = check_moduli(eps, kappa, err);
+    vm_status st = check_model(model, "vm_energy_model_hessian", err);
     if (st != VM_OK)
         return st;
+    if (!h || !x)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_energy_model_hessian: NULL argument");
+    if (h->mesh != model->mesh)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "vm_energy_model_hessian: the Hessian was built for another mesh");
+    if (missing)
+        *missing = 0;
     const vm_mesh *mesh = h->mesh;
+    const double *rest = model->rest, *eps_edge = model->eps_edge;
+    const double *kappa_hinge = model->kappa_hinge;
     memset(h->val, 0, sizeof(double) * (size_t)h->colp[h->n]);
     for (int e = 0; e < mesh->n_edges; e++) {
         const int j = mesh->edges[2 * e], k = mesh->edges[2 * e + 1];
+        const double eps = eps_edge ? eps_edge[e] : model->eps;
         double en, B[9];
         if (!spring(x + 3 * j, x + 3 * k, rest[e], eps, &en, NULL, B))
             return vm_error_set(err, VM_ERR_NUMERIC, "edge %d (nodes %d, %d) has zero length",
@@ -547,8 +615,11 @@ vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, do
             M[t] = -B[t];
         add_block(h, k, h->edge_off[e], M, 3, 0);
     }
-    if (kappa > 0)
+    if (kappa_hinge || model->kappa > 0)
         for (int k = 0; k < mesh->n_hinges; k++) {
+            const double kappa = kappa_hinge ? kappa_hinge[k] : model->kappa;
+            if (kappa == 0)
+                continue;
             const int *q = mesh->hinges + 4 * k;
             const double *p[4] = {x + 3 * q[0], x + 3 * q[1], x + 3 * q[2], x + 3 * q[3]};
             double en, Hl[144];
@@ -577,7 +648,29 @@ vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, do
     for (int t = 0; t < h->colp[h->n]; t++)
         if (!isfinite(h->val[t]))
             return vm_error_set(err, VM_ERR_NUMERIC, "Hessian entry %d is not finite", t);
+    for (int t = 0; t < model->n_terms; t++) {
+        const vm_energy_term *term = model->terms + t;
+        int miss = 0;
+        if ((st = term->type->hessian(term->state, x, h, &miss, err)) != VM_OK)
+            return st;
+        if (miss && !missing)
+            return vm_error_set(err, VM_ERR_INVALID,
+                                "the Hessian of energy term %d (%s) joins %d node pairs outside "
+                                "the Hessian's pattern",
+                                t, term->type->name ? term->type->name : "unnamed", miss);
+        if (missing)
+            *missing += miss;
+    }
     return VM_OK;
+}
+
+vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, double eps,
+                          double kappa, vm_error *err)
+{
+    if (!h)
+        return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_eval: NULL argument");
+    const vm_energy_model m = vm_energy_model_uniform(h->mesh, rest, eps, kappa);
+    return vm_energy_model_hessian(&m, x, h, NULL, err);
 }
 
 int vm_hessian_add_pair_block(vm_hessian *h, int p, int q, const double *B, int ld)
