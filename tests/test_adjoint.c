@@ -481,7 +481,8 @@ static void hessian_spectrum(const vm_mesh *m, const vm_shape *s, const vm_shape
     const int n = 3 * m->n_nodes;
     vm_hessian *H = NULL;
     vm_hessian_create(m, &H, NULL);
-    vm_hessian_eval(H, vm_shape_positions(s), vm_shape_rest(s), p->eps, p->kappa, NULL);
+    const vm_energy_model em = vm_energy_model_uniform(m, vm_shape_rest(s), p->eps, p->kappa);
+    vm_energy_model_hessian(&em, vm_shape_positions(s), H, NULL, NULL);
     gsl_matrix *A = gsl_matrix_alloc(n, n);
     gsl_vector *ev = gsl_vector_alloc(n);
     gsl_eigen_symm_workspace *ws = gsl_eigen_symm_alloc(n);

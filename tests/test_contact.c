@@ -286,7 +286,8 @@ static void test_mesh_term(void)
     double *rest = malloc(sizeof(double) * m->n_edges);
     for (int e = 0; e < m->n_edges; e++)
         rest[e] = 1.0;
-    CHECK(vm_hessian_eval(H, x, rest, 0.0, 0.0, &err) == VM_OK, "eval: %s", err.message);
+    const vm_energy_model none = vm_energy_model_uniform(m, rest, 0.0, 0.0); /* zero moduli */
+    CHECK(vm_energy_model_hessian(&none, x, H, NULL, &err) == VM_OK, "eval: %s", err.message);
     CHECK(vm_contact_hessian(c, x, H, &missing, &err) == VM_OK && missing > 0,
           "the mesh pattern lacks the contact pairs (%d missing)", missing);
     const int *np = NULL;
@@ -296,7 +297,7 @@ static void test_mesh_term(void)
     vm_hessian_destroy(H);
     H = NULL;
     CHECK(vm_hessian_create_extra(m, np, nn, &H, &err) == VM_OK, "grown: %s", err.message);
-    CHECK(vm_hessian_eval(H, x, rest, 0.0, 0.0, &err) == VM_OK, "eval: %s", err.message);
+    CHECK(vm_energy_model_hessian(&none, x, H, NULL, &err) == VM_OK, "eval: %s", err.message);
     CHECK(vm_contact_hessian(c, x, H, &missing, &err) == VM_OK && missing == 0,
           "grown pattern: %d missing", missing);
     double herr = 0, hmax = 0;

@@ -220,8 +220,9 @@ static void check_rigid(const vm_mesh *m)
                        R[2] * (R[3] * R[7] - R[4] * R[6]);
     CHECK(orth < 1e-14 && fabs(det - 1) < 1e-14, "rotation not proper: %g %g", orth, det);
     vm_energy_parts ex, ey;
-    vm_energy_eval(m, x, rest, 1.0, 0.3, &ex, gx, NULL);
-    vm_energy_eval(m, y, rest, 1.0, 0.3, &ey, gy, NULL);
+    const vm_energy_model em = vm_energy_model_uniform(m, rest, 1.0, 0.3);
+    vm_energy_model_eval(&em, x, &ex, gx, NULL);
+    vm_energy_model_eval(&em, y, &ey, gy, NULL);
     CHECK_NEAR(ey.stretch, ex.stretch, 1e-12 * ex.stretch);
     CHECK_NEAR(ey.bend, ex.bend, 1e-12 * ex.bend);
     CHECK(ex.bend > 1e-3 && ex.stretch > 1e-3, "trivial state: %g %g", ex.bend, ex.stretch);
@@ -262,8 +263,16 @@ static void check_flat_and_scaling(const vm_mesh *m)
         w[v] = 0;
     vm_error err;
     CHECK(vm_rest_lengths(m, w, 1.0, 1.0, rest, &err) == VM_OK, "%s", err.message);
+    /* One model per pair of moduli; they read the rest lengths as they are at each call. */
+    const vm_energy_model paper = vm_energy_model_uniform(m, rest, 1.0, 0.093636);
+    const vm_energy_model two = vm_energy_model_uniform(m, rest, 2.0, 0.5);
+    const vm_energy_model flat_k = vm_energy_model_uniform(m, rest, 1.0, 0.0);
+    const vm_energy_model bent = vm_energy_model_uniform(m, rest, 1.0, 0.7);
+    const vm_energy_model soft = vm_energy_model_uniform(m, rest, 0.0, 0.7);
+    const vm_energy_model negative = vm_energy_model_uniform(m, rest, -1.0, 0.1);
+    const vm_energy_model plain = vm_energy_model_uniform(m, rest, 1.0, 0.1);
     vm_energy_parts ep;
-    CHECK(vm_energy_eval(m, x, rest, 1.0, 0.093636, &ep, g, &err) == VM_OK, "%s", err.message);
+    CHECK(vm_energy_model_eval(&paper, x, &ep, g, &err) == VM_OK, "%s", err.message);
     CHECK(fabs(ep.total) < 1e-28, "flat sheet at rest: energy %g", ep.total);
     CHECK(inf_norm(g, n) < 1e-14, "flat sheet at rest: gradient %g", inf_norm(g, n));
 
@@ -272,27 +281,27 @@ static void check_flat_and_scaling(const vm_mesh *m)
         w[v] = 0.3;
     vm_rest_lengths(m, w, 1.0, 1.0, rest, NULL);
     CHECK_NEAR(rest[0], 1.3, 1e-15);
-    vm_energy_eval(m, x, rest, 2.0, 0.5, &ep, g, NULL);
+    vm_energy_model_eval(&two, x, &ep, g, NULL);
     CHECK_NEAR(ep.stretch, 0.5 * 2.0 * m->n_edges * 0.09, 1e-12);
     CHECK(ep.bend == 0.0, "flat sheet: bend %g", ep.bend);
     CHECK_NEAR(ep.total, ep.stretch + ep.bend, 0);
     /* The scaled flat sheet is at rest. */
     for (int i = 0; i < n; i++)
         x[i] *= 1.3;
-    vm_energy_eval(m, x, rest, 2.0, 0.5, &ep, g, NULL);
+    vm_energy_model_eval(&two, x, &ep, g, NULL);
     CHECK(ep.total < 1e-26 && inf_norm(g, n) < 1e-13, "scaled flat sheet: E %g, |g| %g",
           ep.total, inf_norm(g, n));
 
     /* kappa = 0: bend part is 0 on a deformed sheet, stretch unchanged. */
     random_state(m, x, rest, 0.2);
     vm_energy_parts e0, e1;
-    vm_energy_eval(m, x, rest, 1.0, 0.0, &e0, NULL, NULL);
-    vm_energy_eval(m, x, rest, 1.0, 0.7, &e1, NULL, NULL);
+    vm_energy_model_eval(&flat_k, x, &e0, NULL, NULL);
+    vm_energy_model_eval(&bent, x, &e1, NULL, NULL);
     CHECK(e0.bend == 0.0 && e1.bend > 0, "kappa = 0 gives bend %g (kappa 0.7: %g)", e0.bend,
           e1.bend);
     CHECK_NEAR(e0.stretch, e1.stretch, 0);
     /* eps = 0: stretch part is 0. */
-    vm_energy_eval(m, x, rest, 0.0, 0.7, &e0, NULL, NULL);
+    vm_energy_model_eval(&soft, x, &e0, NULL, NULL);
     CHECK(e0.stretch == 0.0, "eps = 0 gives stretch %g", e0.stretch);
     CHECK_NEAR(e0.bend, e1.bend, 0);
 
@@ -303,19 +312,19 @@ static void check_flat_and_scaling(const vm_mesh *m)
     w[3] = -5;
     CHECK(vm_rest_lengths(m, w, 1.0, 1.0, rest, &err) == VM_ERR_INVALID,
           "negative rest length accepted");
-    CHECK(vm_energy_eval(m, x, rest, -1.0, 0.1, &ep, NULL, &err) == VM_ERR_INVALID,
+    CHECK(vm_energy_model_eval(&negative, x, &ep, NULL, &err) == VM_ERR_INVALID,
           "negative eps accepted");
     for (int e = 0; e < m->n_edges; e++)
         rest[e] = 1;
     x[0] = NAN;
-    CHECK(vm_energy_eval(m, x, rest, 1.0, 0.1, &ep, g, &err) == VM_ERR_NUMERIC,
+    CHECK(vm_energy_model_eval(&plain, x, &ep, g, &err) == VM_ERR_NUMERIC,
           "NaN position accepted");
     /* Two nodes on top of each other. */
     flat(m, x);
     const int a = m->edges[0], b = m->edges[1];
     for (int c = 0; c < 3; c++)
         x[3 * b + c] = x[3 * a + c];
-    CHECK(vm_energy_eval(m, x, rest, 1.0, 0.1, &ep, g, &err) == VM_ERR_NUMERIC,
+    CHECK(vm_energy_model_eval(&plain, x, &ep, g, &err) == VM_ERR_NUMERIC,
           "zero-length edge accepted");
     free(x);
     free(g);
@@ -354,7 +363,8 @@ static void check_fold(void)
     pd[2] = sin(th) * pl;
     vm_energy_parts ep;
     vm_error err;
-    CHECK(vm_energy_eval(m, x, rest, 1.0, 0.25, &ep, NULL, &err) == VM_OK, "%s", err.message);
+    const vm_energy_model em = vm_energy_model_uniform(m, rest, 1.0, 0.25);
+    CHECK(vm_energy_model_eval(&em, x, &ep, NULL, &err) == VM_OK, "%s", err.message);
     CHECK_NEAR(ep.bend, 0.25 * (1 - cos(th)), 1e-14);
     CHECK(ep.stretch < 1e-28, "fold keeps lengths: stretch %g", ep.stretch);
     vm_mesh_destroy(m);

@@ -100,7 +100,8 @@ static void test_buckling_newton(const vm_mesh *m)
      * curvature (compressed springs push sideways). */
     vm_hessian *H = NULL;
     vm_hessian_create(m, &H, NULL);
-    vm_hessian_eval(H, vm_shape_positions(s), vm_shape_rest(s), p.eps, p.kappa, NULL);
+    const vm_energy_model em = vm_energy_model_uniform(m, vm_shape_rest(s), p.eps, p.kappa);
+    vm_energy_model_hessian(&em, vm_shape_positions(s), H, NULL, NULL);
     double min_diag = HUGE_VAL;
     for (int i = 0; i < 3 * m->n_nodes; i++)
         min_diag = fmin(min_diag, vm_hessian_entry(H, i, i));
@@ -459,7 +460,8 @@ static int honest(const vm_mesh *m, const vm_shape *s, const vm_shape_params *p,
 {
     double *g = malloc(sizeof(double) * 3 * m->n_nodes);
     vm_energy_parts e;
-    vm_energy_eval(m, vm_shape_positions(s), vm_shape_rest(s), p->eps, p->kappa, &e, g, NULL);
+    const vm_energy_model em = vm_energy_model_uniform(m, vm_shape_rest(s), p->eps, p->kappa);
+    vm_energy_model_eval(&em, vm_shape_positions(s), &e, g, NULL);
     double gi = 0;
     for (int i = 0; i < 3 * m->n_nodes; i++)
         gi = fmax(gi, fabs(g[i]));

@@ -73,9 +73,9 @@ VM_API vm_status vm_contact_energy(vm_contact *c, const double *x, double *energ
  * the gap; +inf otherwise. */
 VM_API vm_status vm_contact_min_distance(vm_contact *c, const double *x, double *d,
                                          vm_error *err);
-/* Adds the barrier's Hessian at x to H's values (after vm_hessian_eval). When a pair within
- * the gap joins nodes outside H's pattern nothing is added and *missing counts those node
- * pairs: the caller builds a larger pattern (vm_contact_pattern_pairs) and calls again. */
+/* Adds the barrier's Hessian at x to H's values (after the sheet's). When a pair within the
+ * gap joins nodes outside H's pattern nothing is added and *missing counts those node pairs:
+ * the caller builds a larger pattern (vm_contact_pattern_pairs) and calls again. */
 VM_API vm_status vm_contact_hessian(vm_contact *c, const double *x, vm_hessian *H, int *missing,
                                     vm_error *err);
 /* The node pairs (p < q, sorted, no repeats; *n of them in *pairs, owned by c until its next

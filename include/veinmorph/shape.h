@@ -36,16 +36,10 @@ typedef struct vm_energy_parts {
 VM_API vm_status vm_rest_lengths(const vm_mesh *mesh, const double *w, double rho0, double m,
                                  double *rest, vm_error *err);
 
-/* vm_energy_model_eval of vm_energy_model_uniform(mesh, rest, eps, kappa) (below); kept
- * until its callers have moved to the model. */
-VM_API vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *rest,
-                                double eps, double kappa, vm_energy_parts *out, double *grad,
-                                vm_error *err);
-
 /* The sparse Hessian of the energy: a symmetric 3N x 3N matrix stored as its upper triangle
  * in compressed columns (CHOLMOD's stype = 1). The pattern (node pairs joined by an edge or
- * sharing a hinge) is built once by vm_hessian_create; vm_hessian_eval refills the values
- * without allocating. The object owns the matrix. */
+ * sharing a hinge) is built once by vm_hessian_create; vm_energy_model_hessian (below)
+ * refills the values without allocating. The object owns the matrix. */
 typedef struct vm_hessian vm_hessian;
 
 VM_API vm_status vm_hessian_create(const vm_mesh *mesh, vm_hessian **out, vm_error *err);
@@ -56,17 +50,13 @@ VM_API vm_status vm_hessian_create_extra(const vm_mesh *mesh, const int *extra, 
                                          vm_hessian **out, vm_error *err);
 /* Adds the 3x3 block B (row-major, leading dimension ld) of rows of node p and columns of
  * node q (p == q: its upper part to the diagonal block) to the values, for a term added
- * after vm_hessian_eval. Returns 0, changing nothing, when the pair is not in the pattern. */
+ * after the sheet's. Returns 0, changing nothing, when the pair is not in the pattern. */
 VM_API int vm_hessian_add_pair_block(vm_hessian *h, int p, int q, const double *B, int ld);
 /* 1 when node pair (p, q) is in the pattern. */
 VM_API int vm_hessian_has_pair(const vm_hessian *h, int p, int q);
 VM_API void vm_hessian_destroy(vm_hessian *h);
-/* vm_energy_model_hessian of the uniform model on h's mesh; kept until its callers have
- * moved to the model. */
-VM_API vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, double eps,
-                                 double kappa, vm_error *err);
 /* The matrix as a `cholmod_sparse *` (void * so that this header needs no CHOLMOD include);
- * owned by h, valid until vm_hessian_destroy, values as of the last vm_hessian_eval. */
+ * owned by h, valid until vm_hessian_destroy, values as of the last evaluation. */
 VM_API void *vm_hessian_matrix(vm_hessian *h);
 /* out = H v for the last evaluated Hessian (v, out: 3 n_nodes, distinct). */
 VM_API void vm_hessian_mult(const vm_hessian *h, const double *v, double *out);

@@ -369,13 +369,6 @@ vm_status vm_energy_model_eval(const vm_energy_model *model, const double *x,
     return VM_OK;
 }
 
-vm_status vm_energy_eval(const vm_mesh *mesh, const double *x, const double *rest, double eps,
-                         double kappa, vm_energy_parts *out, double *grad, vm_error *err)
-{
-    const vm_energy_model m = vm_energy_model_uniform(mesh, rest, eps, kappa);
-    return vm_energy_model_eval(&m, x, out, grad, err);
-}
-
 /* ---------- Hessian ---------- */
 
 struct vm_hessian {
@@ -662,15 +655,6 @@ vm_status vm_energy_model_hessian(const vm_energy_model *model, const double *x,
             *missing += miss;
     }
     return VM_OK;
-}
-
-vm_status vm_hessian_eval(vm_hessian *h, const double *x, const double *rest, double eps,
-                          double kappa, vm_error *err)
-{
-    if (!h)
-        return vm_error_set(err, VM_ERR_INVALID, "vm_hessian_eval: NULL argument");
-    const vm_energy_model m = vm_energy_model_uniform(h->mesh, rest, eps, kappa);
-    return vm_energy_model_hessian(&m, x, h, NULL, err);
 }
 
 int vm_hessian_add_pair_block(vm_hessian *h, int p, int q, const double *B, int ld)

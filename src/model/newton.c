@@ -352,36 +352,56 @@ static double first_step(vm_shape *s, const double *p)
     return alpha * tau;
 }
 
-/* Node pairs of the contact pairs within this many gaps join the pattern when it grows, so
- * that pairs about to enter the gap find their entries there. */
-#define PATTERN_REACH 2.0
-
-/* The Hessian pattern grows to hold the contact pairs near x (the union with the pairs it
- * holds): a new vm_hessian, a new symbolic analysis (not shared: it belongs to this shape)
- * and no held factor. */
-static vm_status grow_pattern(vm_shape *s, vm_error *err)
+/* Merges the sorted node-pair lists a (na pairs) and b (nb) into u, without repeats;
+ * returns the number of pairs in u. */
+static int merge_pairs(const int *a, int na, const int *b, int nb, int *u)
 {
-    const int *np = NULL;
-    int n = 0;
-    vm_status st = vm_contact_pattern_pairs(s->contact, s->x, PATTERN_REACH * s->p.contact_gap,
-                                            &np, &n, err);
-    if (st != VM_OK)
-        return st;
-    int *u = malloc(sizeof(int) * 2 * (size_t)(s->n_extra + n + 1));
-    if (!u)
-        return vm_error_set(err, VM_ERR_NOMEM, "out of memory growing the Hessian pattern");
     int i = 0, j = 0, m = 0;
-    while (i < s->n_extra || j < n) {
-        const int *a = i < s->n_extra ? s->extra + 2 * i : NULL, *b = j < n ? np + 2 * j : NULL;
-        const int c = !a ? 1 : !b ? -1 : a[0] != b[0] ? (a[0] < b[0] ? -1 : 1)
-                                                      : (a[1] > b[1]) - (a[1] < b[1]);
-        const int *t = c <= 0 ? a : b;
+    while (i < na || j < nb) {
+        const int *p = i < na ? a + 2 * i : NULL, *q = j < nb ? b + 2 * j : NULL;
+        const int c = !p ? 1 : !q ? -1 : p[0] != q[0] ? (p[0] < q[0] ? -1 : 1)
+                                                      : (p[1] > q[1]) - (p[1] < q[1]);
+        const int *t = c <= 0 ? p : q;
         u[2 * m] = t[0];
         u[2 * m + 1] = t[1];
         m++;
         i += c <= 0;
         j += c >= 0;
     }
+    return m;
+}
+
+/* The Hessian pattern grows to hold the node pairs the energy's optional terms name near x
+ * (their pattern_pairs, the contact term's within two gaps), united with the pairs it
+ * holds: a new vm_hessian, a new symbolic analysis (not shared: it belongs to this shape)
+ * and no held factor. */
+static vm_status grow_pattern(vm_shape *s, vm_error *err)
+{
+    vm_status st = VM_OK;
+    int *u = NULL, m = s->n_extra;
+    const int *have = s->extra;
+    for (int t = 0; t < s->model.n_terms; t++) {
+        const vm_energy_term *term = s->model.terms + t;
+        if (!term->type->pattern_pairs)
+            continue;
+        const int *np = NULL;
+        int n = 0;
+        if ((st = term->type->pattern_pairs(term->state, s->x, &np, &n, err)) != VM_OK) {
+            free(u);
+            return st;
+        }
+        int *v = malloc(sizeof(int) * 2 * (size_t)(m + n + 1));
+        if (!v) {
+            free(u);
+            return vm_error_set(err, VM_ERR_NOMEM, "out of memory growing the Hessian pattern");
+        }
+        m = merge_pairs(have, m, np, n, v);
+        free(u);
+        have = u = v;
+    }
+    if (!u)
+        return vm_error_set(err, VM_ERR_INTERNAL,
+                            "the Hessian pattern must grow, but no energy term names its pairs");
     vm_hessian *H = NULL;
     if ((st = vm_hessian_create_extra(s->mesh, u, m, &H, err)) != VM_OK) {
         free(u);
@@ -411,25 +431,21 @@ static vm_status grow_pattern(vm_shape *s, vm_error *err)
     return VM_OK;
 }
 
-/* The Hessian at x into s->H: the sheet's, plus the contact barrier's when it is on
- * (growing the pattern when a contact pair joins nodes outside it). */
+/* The Hessian of s->model at x into s->H: the sheet's and its terms' (growing the pattern
+ * when a term, the contact barrier, joins node pairs outside it). */
 static vm_status hessian_at_x(vm_shape *s, vm_error *err)
 {
-    vm_status st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
-    if (st != VM_OK || !s->contact)
-        return st;
     int missing = 0;
-    if ((st = vm_contact_hessian(s->contact, s->x, s->H, &missing, err)) != VM_OK)
+    vm_status st = vm_energy_model_hessian(&s->model, s->x, s->H, &missing, err);
+    if (st != VM_OK || !missing)
         return st;
-    if (!missing)
-        return VM_OK;
     if ((st = grow_pattern(s, err)) != VM_OK ||
-        (st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err)) != VM_OK ||
-        (st = vm_contact_hessian(s->contact, s->x, s->H, &missing, err)) != VM_OK)
+        (st = vm_energy_model_hessian(&s->model, s->x, s->H, &missing, err)) != VM_OK)
         return st;
     if (missing)
         return vm_error_set(err, VM_ERR_INTERNAL,
-                            "the grown Hessian pattern still lacks %d contact node pairs",
+                            "the grown Hessian pattern still lacks %d node pairs of the energy's "
+                            "terms",
                             missing);
     return VM_OK;
 }

@@ -273,6 +273,12 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
             goto fail;
         }
     }
+    s->model = vm_energy_model_uniform(mesh, s->rest, p.eps, p.kappa);
+    if (s->contact) {
+        s->terms[0] = vm_contact_term(s->contact);
+        s->model.terms = s->terms;
+        s->model.n_terms = 1;
+    }
     vm_shape_reset(s);
     st = p.minimizer == VM_MIN_NEWTON ? vm_newton_init(s, err) : vm_lbfgs_init(s, err);
     if (st != VM_OK)
@@ -346,18 +352,10 @@ vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *err)
 vm_status vm_shape_energy(vm_shape *s, const double *x, vm_energy_parts *e, double *grad,
                           int *active, vm_error *err)
 {
-    vm_status st = vm_energy_eval(s->mesh, x, s->rest, s->p.eps, s->p.kappa, e, grad, err);
+    vm_status st = vm_energy_model_eval(&s->model, x, e, grad, err);
     if (active)
-        *active = 0;
-    if (st != VM_OK || !s->contact)
-        return st;
-    double ec = 0.0;
-    st = vm_contact_energy(s->contact, x, &ec, grad, active, err);
-    if (st != VM_OK)
-        return st;
-    e->contact = ec;
-    e->total = e->stretch + e->bend + ec;
-    return VM_OK;
+        *active = st == VM_OK && s->contact ? vm_contact_active(s->contact) : 0;
+    return st;
 }
 
 vm_status vm_shape_eval_current(vm_shape *s, vm_error *err)

@@ -54,6 +54,17 @@ struct vm_adjoint_ws {
     vm_shape_adjoint_report rep;
 };
 
+/* The sheet's energy alone, s->model without its optional terms: this workspace's Hessian
+ * has the mesh's pattern, and vm_shape_adjoint refuses the contact term (vm_shape_lowest_mode
+ * tests the sheet's Hessian, without the barrier's). */
+static vm_energy_model sheet_model(const vm_shape *s)
+{
+    vm_energy_model m = s->model;
+    m.terms = NULL;
+    m.n_terms = 0;
+    return m;
+}
+
 static vm_status adj_cholmod_failure(struct vm_adjoint_ws *w, const char *what, vm_error *err)
 {
     return vm_error_set(err, w->cc.status == CHOLMOD_OUT_OF_MEMORY ? VM_ERR_NOMEM : VM_ERR_SOLVER,
@@ -228,7 +239,8 @@ static vm_status factor_at(vm_shape *s, vm_error *err)
     struct vm_adjoint_ws *w = s->adj;
     const int n = s->n;
     w->have = 0;
-    vm_status st = vm_hessian_eval(w->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
+    const vm_energy_model sheet = sheet_model(s);
+    vm_status st = vm_energy_model_hessian(&sheet, s->x, w->H, NULL, err);
     if (st != VM_OK)
         return st;
     const double scale = fmax(s->p.eps, s->p.kappa);
@@ -303,7 +315,8 @@ vm_status vm_shape_lowest_mode(vm_shape *s, int max_iter, double tol, int skip_d
     const double scale = fmax(s->p.eps, s->p.kappa);
     w->have = 0;
     w->nq = rigid_basis(s->x, n, w->Q);
-    if ((st = vm_hessian_eval(w->H, s->x, s->rest, s->p.eps, s->p.kappa, err)) != VM_OK)
+    const vm_energy_model sheet = sheet_model(s);
+    if ((st = vm_energy_model_hessian(&sheet, s->x, w->H, NULL, err)) != VM_OK)
         return st;
     double curv = 0;
     for (int k = 3; k < w->nq; k++) {
@@ -479,7 +492,7 @@ vm_status vm_shape_adjoint(vm_shape *s, const double *dJ_dx, double *dJ_drest, v
     memset(&w->rep, 0, sizeof w->rep);
 
     /* The positions must be an equilibrium of the current rest lengths. */
-    st = vm_energy_eval(mesh, s->x, s->rest, s->p.eps, s->p.kappa, NULL, w->g, err);
+    st = vm_energy_model_eval(&s->model, s->x, NULL, w->g, err);
     if (st != VM_OK)
         return st;
     w->rep.grad_inf = vm_inf_norm(w->g, n);

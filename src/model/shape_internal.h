@@ -25,8 +25,13 @@ struct vm_shape {
     int hist;              /* how many of them are valid (0..3) */
     int untouched;         /* positions unchanged since the last converged solve */
 
-    /* The contact term (NULL without it), its node pairs added to the Hessian pattern
-     * (sorted, p < q; only ever grows), and the start of the pre-phase. */
+    /* The energy the minimisers see: the rest lengths, moduli and optional terms (the
+     * contact term when it is on), set up by vm_shape_create. */
+    vm_energy_model model;
+    vm_energy_term terms[1];
+
+    /* The contact term (NULL without it), the node pairs its terms added to the Hessian
+     * pattern (sorted, p < q; only ever grows), and the start of the pre-phase. */
     vm_contact *contact;
     int *extra, n_extra;
     double *xpre;
@@ -65,8 +70,8 @@ struct vm_shape {
 
 double vm_inf_norm(const double *a, int n);
 
-/* The shape's energy at x: vm_energy_eval plus the contact term when it is on (*active, may
- * be NULL, its pairs within the gap). grad may be NULL. */
+/* The shape's energy at x: vm_energy_model_eval of s->model (*active, may be NULL: the
+ * contact term's pairs within the gap). grad may be NULL. */
 vm_status vm_shape_energy(vm_shape *s, const double *x, vm_energy_parts *e, double *grad,
                           int *active, vm_error *err);
 
