@@ -620,6 +620,17 @@ static void test_names(void)
     CHECK(vm_minimizer_from_name("bfgs", &m, &err) == VM_ERR_INVALID &&
               strstr(err.message, "newton, lbfgs"),
           "unknown name accepted: %s", err.message);
+    /* Every minimiser the parameter table names has a complete method table of that name. */
+    int v = 0;
+    for (; vm_minimizer_name((vm_minimizer)v); v++) {
+        const vm_minimizer_type *t = vm_minimizer_type_of((vm_minimizer)v);
+        CHECK(t && strcmp(t->name, vm_minimizer_name((vm_minimizer)v)) == 0 && t->budget_unit &&
+                  t->spent && t->budget && t->init && t->free && t->begin && t->iterate,
+              "minimizer %d (%s): no complete method table", v, vm_minimizer_name((vm_minimizer)v));
+    }
+    CHECK(v == 2 && !vm_minimizer_type_of((vm_minimizer)v) &&
+              !vm_minimizer_type_of((vm_minimizer)-1),
+          "%d minimisers named; a value without a name has a table", v);
 }
 
 /* The L-BFGS pre-phase of a Newton solve (params.pre_gtol): from the indefinite, perturbed

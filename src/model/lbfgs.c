@@ -108,3 +108,19 @@ vm_status vm_lbfgs_iterate(vm_shape *s, vm_error *err)
     }
     return VM_OK;
 }
+
+static int lbfgs_spent(const vm_shape *s) { return s->evals; }
+static int lbfgs_budget(const vm_shape *s) { return s->p.max_eval; }
+
+const vm_minimizer_type vm_minimizer_lbfgs = {
+    .name = "lbfgs",
+    .budget_unit = "evaluations",
+    .spent = lbfgs_spent,
+    .budget = lbfgs_budget,
+    .bounded_steps = 0, /* NLopt's line search cannot be cut by the collision check */
+    .pre_phase = 0,
+    .init = vm_lbfgs_init,
+    .free = vm_lbfgs_free,
+    .begin = vm_lbfgs_begin,
+    .iterate = vm_lbfgs_iterate,
+};

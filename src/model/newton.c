@@ -760,3 +760,19 @@ int vm_newton_factorize(cholmod_sparse *A, double beta[2], cholmod_factor *L,
 {
     return factorize(A, beta, L, cc);
 }
+
+static int newton_spent(const vm_shape *s) { return s->rep.iterations; }
+static int newton_budget(const vm_shape *s) { return s->p.max_iter; }
+
+const vm_minimizer_type vm_minimizer_newton = {
+    .name = "newton",
+    .budget_unit = "iterations",
+    .spent = newton_spent,
+    .budget = newton_budget,
+    .bounded_steps = 1,
+    .pre_phase = 1,
+    .init = vm_newton_init,
+    .free = vm_newton_free,
+    .begin = vm_newton_begin,
+    .iterate = vm_newton_iterate,
+};

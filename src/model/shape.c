@@ -25,7 +25,14 @@ double vm_inf_norm(const double *a, int n)
 
 double vm_shape_thickness(double eps, double kappa) { return 2.0 * sqrt(2.0 * kappa / eps); }
 
+/* The minimisers: their names by value of vm_minimizer (the parameter table's list), and
+ * their method tables, found by those names. A new minimiser is its file with its
+ * vm_minimizer_type, one row in minimizer_types, its name here and its value in
+ * vm_minimizer (shape.h); the driver below is unchanged. */
 static const char *const minimizer_names[] = {"newton", "lbfgs", NULL};
+static const vm_minimizer_type *const minimizer_types[] = {&vm_minimizer_newton,
+                                                           &vm_minimizer_lbfgs};
+#define N_MINIMIZER_TYPES ((int)(sizeof minimizer_types / sizeof minimizer_types[0]))
 static const char *const contact_names[] = {"none", "barrier", NULL};
 
 #define SP(field) offsetof(vm_shape_params, field)
@@ -103,6 +110,15 @@ vm_status vm_minimizer_from_name(const char *name, vm_minimizer *out, vm_error *
                         name ? name : "(null)", list);
 }
 
+const vm_minimizer_type *vm_minimizer_type_of(vm_minimizer m)
+{
+    const char *name = vm_minimizer_name(m);
+    for (int i = 0; name && i < N_MINIMIZER_TYPES; i++)
+        if (strcmp(minimizer_types[i]->name, name) == 0)
+            return minimizer_types[i];
+    return NULL;
+}
+
 static const vm_param_def *contact_def(void)
 {
     return vm_param_find(vm_shape_param_defs, vm_shape_n_param_defs, "contact");
@@ -129,6 +145,10 @@ static vm_status check_params(const vm_shape_params *p, vm_error *err)
     vm_status st = vm_params_check(vm_shape_param_defs, vm_shape_n_param_defs, "mechanics", p, err);
     if (st != VM_OK)
         return st;
+    const vm_minimizer_type *min = vm_minimizer_type_of(p->minimizer);
+    if (!min)
+        return vm_error_set(err, VM_ERR_INTERNAL, "minimizer %s has no method table",
+                            vm_minimizer_name(p->minimizer));
     if (p->max_eval < 1)
         return vm_error_set(err, VM_ERR_INVALID, "max_eval = %d must be >= 1", p->max_eval);
     if (!(p->pre_gtol >= 0) || !isfinite(p->pre_gtol))
@@ -144,11 +164,20 @@ static vm_status check_params(const vm_shape_params *p, vm_error *err)
         return vm_error_set(err, VM_ERR_INVALID, "contact %d is unknown (none, barrier)",
                             (int)p->contact);
     if (p->contact == VM_CONTACT_BARRIER) {
-        if (p->minimizer != VM_MIN_NEWTON)
+        if (!min->bounded_steps) {
+            char list[128];
+            size_t len = 0;
+            list[0] = '\0';
+            for (int i = 0; i < N_MINIMIZER_TYPES && len + 2 < sizeof list; i++)
+                if (minimizer_types[i]->bounded_steps)
+                    len += (size_t)snprintf(list + len, sizeof list - len, "%s%s",
+                                            len ? " or " : "", minimizer_types[i]->name);
             return vm_error_set(err, VM_ERR_INVALID,
-                                "mechanics.contact = barrier needs minimizer = newton: L-BFGS "
-                                "takes steps that the collision check cannot bound, so it could "
-                                "step through the sheet");
+                                "mechanics.contact = barrier needs minimizer = %s: %s takes "
+                                "steps that the collision check cannot bound, so it could step "
+                                "through the sheet",
+                                list, min->name);
+        }
         if (!(p->contact_gap > 0) || !isfinite(p->contact_gap))
             return vm_error_set(err, VM_ERR_INVALID,
                                 "mechanics.contact_gap = %g: the contact gap must be finite and "
@@ -169,8 +198,8 @@ void vm_shape_destroy(vm_shape *s)
 {
     if (!s)
         return;
-    vm_newton_free(s);
-    vm_lbfgs_free(s);
+    for (int i = 0; i < N_MINIMIZER_TYPES; i++) /* Newton's pre-phase makes L-BFGS state */
+        minimizer_types[i]->free(s);
     vm_adjoint_free(s);
     vm_contact_destroy(s->contact);
     free(s->extra);
@@ -240,6 +269,7 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory creating the shape workspace");
     s->mesh = mesh;
     s->p = p;
+    s->min = vm_minimizer_type_of(p.minimizer);
     s->n = 3 * mesh->n_nodes;
     const size_t n = (size_t)s->n;
     s->x = malloc(sizeof(double) * n);
@@ -280,7 +310,7 @@ vm_status vm_shape_create(const vm_mesh *mesh, const vm_shape_params *params, vm
         s->model.n_terms = 1;
     }
     vm_shape_reset(s);
-    st = p.minimizer == VM_MIN_NEWTON ? vm_newton_init(s, err) : vm_lbfgs_init(s, err);
+    st = s->min->init(s, err);
     if (st != VM_OK)
         goto fail;
     *out = s;
@@ -423,10 +453,7 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
         vm_error_prefix(err, "at the start of the shape solve: ");
         return st;
     }
-    if (s->p.minimizer == VM_MIN_NEWTON)
-        vm_newton_begin(s);
-    else
-        vm_lbfgs_begin(s);
+    s->min->begin(s);
     s->started = 1;
     fill_report(s);
     return VM_OK;
@@ -441,8 +468,7 @@ vm_status vm_shape_iterate(vm_shape *s, vm_error *err)
         if (st != VM_OK)
             return st;
     }
-    vm_status st = s->p.minimizer == VM_MIN_NEWTON ? vm_newton_iterate(s, err)
-                                                   : vm_lbfgs_iterate(s, err);
+    vm_status st = s->min->iterate(s, err);
     fill_report(s);
     return st;
 }
@@ -481,7 +507,7 @@ static vm_status pre_phase(vm_shape *s, vm_error *err)
      * Newton's shifted steps (measured: with it fork_b's shape at t = 1 and loop_a's at
      * t = 1..2 were other buckled states, 1.8e-5 and 6.9e-3 away in energy, before
      * rejoining the old path); there the old Newton path is kept. */
-    if (s->p.minimizer != VM_MIN_NEWTON || !(s->p.pre_gtol > s->p.gtol) ||
+    if (!s->min->pre_phase || !(s->p.pre_gtol > s->p.gtol) ||
         !(s->ginf > PRE_TRIGGER * s->p.pre_gtol) || !(s->e.bend > PRE_FLAT * s->e.total))
         return VM_OK;
     vm_status st = VM_OK;
@@ -524,7 +550,7 @@ static vm_status pre_phase(vm_shape *s, vm_error *err)
                 return st;
         }
     }
-    vm_newton_begin(s); /* the positions moved */
+    s->min->begin(s); /* the positions moved */
     fill_report(s);
     return VM_OK;
 }
@@ -539,22 +565,20 @@ static vm_status relax_core(vm_shape *s, int *early, vm_error *err)
     if (st != VM_OK)
         return st;
     while (vm_shape_test(s) != VM_OK) {
-        const int spent = s->p.minimizer == VM_MIN_NEWTON ? s->rep.iterations : s->evals;
-        const int budget = s->p.minimizer == VM_MIN_NEWTON ? s->p.max_iter : s->p.max_eval;
-        if (spent >= budget) {
+        const int budget = s->min->budget(s);
+        if (s->min->spent(s) >= budget) {
             st = vm_error_set(err, VM_WARN_NOT_CONVERGED,
                               "%s did not converge in %d %s: gradient inf-norm %.3g > gtol %.3g "
                               "(energy %.10g); raise max_iter/max_eval or gtol",
-                              vm_minimizer_name(s->p.minimizer), budget,
-                              s->p.minimizer == VM_MIN_NEWTON ? "iterations" : "evaluations",
-                              s->ginf, s->p.gtol, s->e.total);
+                              s->min->name, budget, s->min->budget_unit, s->ginf, s->p.gtol,
+                              s->e.total);
             break;
         }
         st = vm_shape_iterate(s, err);
         if (st == VM_WARN_STOPPED) {
             vm_error_prefix(err, "%s stopped without converging (gradient inf-norm %.3g > gtol "
                                  "%.3g): ",
-                            vm_minimizer_name(s->p.minimizer), s->ginf, s->p.gtol);
+                            s->min->name, s->ginf, s->p.gtol);
             st = VM_WARN_NOT_CONVERGED;
             if (err)
                 err->status = st;
@@ -564,8 +588,7 @@ static vm_status relax_core(vm_shape *s, int *early, vm_error *err)
             break;
         st = VM_OK;
     }
-    if (s->p.minimizer == VM_MIN_LBFGS)
-        s->rep.iterations = s->evals;
+    s->rep.iterations = s->min->spent(s);
     return st;
 }
 

@@ -9,9 +9,12 @@
 #include <cholmod.h>
 #include <nlopt.h>
 
+typedef struct vm_minimizer_type vm_minimizer_type;
+
 struct vm_shape {
     const vm_mesh *mesh;
     vm_shape_params p;
+    const vm_minimizer_type *min; /* the minimiser of p.minimizer */
     int n;                 /* 3 n_nodes */
     double *x, *g;         /* current positions and gradient */
     double *rest;          /* rest lengths, n_edges */
@@ -77,6 +80,31 @@ vm_status vm_shape_energy(vm_shape *s, const double *x, vm_energy_parts *e, doub
 
 /* Evaluates energy and gradient at s->x into s->e, s->g, s->ginf. */
 vm_status vm_shape_eval_current(vm_shape *s, vm_error *err);
+
+/* A minimiser as a method table (GSL's gsl_multimin_fdfminimizer_type): the driver in shape.c
+ * calls these and names no minimiser. Its state lives in vm_shape (the fields above). The
+ * minimisers, by name, are the table in shape.c beside the parameter table's names. */
+struct vm_minimizer_type {
+    const char *name;        /* its name in the parameter table ("newton") */
+    const char *budget_unit; /* what its budget counts, for messages ("iterations") */
+    int (*spent)(const vm_shape *s);  /* of the budget in the current solve; also what the
+                                         report's iterations count at the end of a solve */
+    int (*budget)(const vm_shape *s); /* per solve (params.max_iter or max_eval) */
+    int bounded_steps;       /* its steps are cut by the collision check: it may run with
+                                contact = barrier */
+    int pre_phase;           /* a far start first runs the L-BFGS pre-phase (pre_gtol) */
+    vm_status (*init)(vm_shape *s, vm_error *err); /* its state, once, at vm_shape_create */
+    void (*free)(vm_shape *s);  /* its state; safe on a state never made, and twice */
+    void (*begin)(vm_shape *s); /* a new solve from s->x (s->e, s->g evaluated there) */
+    vm_status (*iterate)(vm_shape *s, vm_error *err); /* one step (VM_WARN_STOPPED: stuck) */
+};
+
+extern const vm_minimizer_type vm_minimizer_newton; /* newton.c */
+extern const vm_minimizer_type vm_minimizer_lbfgs;  /* lbfgs.c */
+
+/* The method table of minimiser m, found by its name in the parameter table; NULL for a
+ * value with no name or no table. */
+const vm_minimizer_type *vm_minimizer_type_of(vm_minimizer m);
 
 vm_status vm_newton_init(vm_shape *s, vm_error *err);
 void vm_newton_free(vm_shape *s);
