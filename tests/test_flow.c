@@ -3,6 +3,7 @@
  * docs/model.md §6 reference figures, stiff scenes, and refused parameters. */
 #include "veinmorph/flow.h"
 #include "veinmorph/mesh.h"
+#include "model/flow_internal.h"
 #include "vmtest.h"
 
 #include <stdlib.h>
@@ -129,7 +130,18 @@ static void test_names(void)
         CHECK(vm_integrator_from_name(vm_integrator_name((vm_integrator)k), &g) == VM_OK &&
                   (int)g == k,
               "integrator %d round trip", k);
+        /* Its method table, of the same name: fixed-step integrators (dt) step. */
+        const vm_flow_integrator_type *t = vm_flow_integrator_type_of((vm_integrator)k);
+        const int fixed = k == VM_INTEGRATOR_EULER || k == VM_INTEGRATOR_BACKWARD_EULER ||
+                          k == VM_INTEGRATOR_CRANK_NICOLSON || k == VM_INTEGRATOR_BDF2;
+        CHECK(t && strcmp(t->name, vm_integrator_name((vm_integrator)k)) == 0 && t->setup &&
+                  t->advance && !t->step == !fixed,
+              "integrator %d (%s): no complete method table", k,
+              vm_integrator_name((vm_integrator)k));
     }
+    CHECK(!vm_flow_integrator_type_of((vm_integrator)VM_INTEGRATOR_COUNT) &&
+              !vm_flow_integrator_type_of((vm_integrator)-1),
+          "a value without a name has a method table");
     vm_integrator g;
     CHECK(vm_integrator_from_name("rk4", &g) == VM_ERR_INVALID, "unknown integrator accepted");
     vm_initial in;

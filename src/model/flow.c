@@ -11,9 +11,17 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* The integrators by scene name: "auto" (the default below), then by enum value. */
+/* The integrators: their scene names, "auto" (the default below) and then by value of
+ * vm_integrator (the parameter table's list), and their method tables, found by those
+ * names. A new integrator is its stepper and vm_flow_integrator_type in
+ * flow_integrators.c, one row in integrator_types, its name here and its value in
+ * vm_integrator (flow.h); the driver below is unchanged. */
 static const char *const integrator_names[] = {
     "auto", "euler", "backward_euler", "crank_nicolson", "bdf2", "exact", "chebyshev", NULL,
+};
+static const vm_flow_integrator_type *const integrator_types[] = {
+    &vm_flow_euler, &vm_flow_backward_euler, &vm_flow_crank_nicolson,
+    &vm_flow_bdf2,  &vm_flow_exact,          &vm_flow_chebyshev,
 };
 static const char *const initial_names[] = {"empty", "zero_pressure", NULL};
 
@@ -65,6 +73,15 @@ vm_status vm_integrator_from_name(const char *name, vm_integrator *integrator)
         return VM_ERR_INVALID;
     *integrator = (vm_integrator)v;
     return VM_OK;
+}
+
+const vm_flow_integrator_type *vm_flow_integrator_type_of(vm_integrator integrator)
+{
+    const char *name = vm_integrator_name(integrator);
+    for (size_t i = 0; name && i < sizeof integrator_types / sizeof integrator_types[0]; i++)
+        if (strcmp(integrator_types[i]->name, name) == 0)
+            return integrator_types[i];
+    return NULL;
 }
 
 const char *vm_initial_name(vm_initial initial)
@@ -262,7 +279,7 @@ static vm_status update_outputs(vm_flow *f, vm_error *err)
                                 "flow: non-finite capacitor voltage at node %d at t = %g "
                                 "(integrator %s, dt = %g); use an implicit integrator "
                                 "(bdf2) or the default chebyshev",
-                                i, f->t, vm_integrator_name(f->p.integrator), f->p.dt);
+                                i, f->t, f->type->name, f->p.dt);
     vm_status s = vm_flow_solve(f, f->fa, f->v, f->P, err);
     if (s)
         return s;
@@ -300,23 +317,17 @@ vm_status vm_flow_create(const vm_mesh *mesh, const double *resistance,
     if ((s = vm_flow_params_check(params, err)) || (s = check_network(mesh, resistance, err)))
         return s;
 
+    const vm_flow_integrator_type *type = vm_flow_integrator_type_of(params->integrator);
+    if (!type)
+        return vm_error_set(err, VM_ERR_INTERNAL, "flow: integrator %s has no method table",
+                            vm_integrator_name(params->integrator));
     const double lambda_g = gershgorin(mesh, resistance, params->Rp);
-    if (params->integrator == VM_INTEGRATOR_EULER) {
-        const double bound = euler_bound(lambda_g, params);
-        if (!(params->dt < bound))
-            return vm_error_set(err, VM_ERR_UNSTABLE,
-                                "flow: explicit euler with dt = %g is unstable on this network: "
-                                "it needs dt < %.6g (2 C (1 + Rc lambda) / lambda with lambda = "
-                                "%.6g, the Gershgorin bound on L's largest eigenvalue; the safe "
-                                "bound 2 C Rc = %.6g). Lower dt or use integrator = bdf2 "
-                                "(implicit) or chebyshev (default, exact)",
-                                params->dt, bound, lambda_g, 2 * params->C * params->Rc);
-    }
 
     f = calloc(1, sizeof *f);
     if (!f)
         return vm_error_set(err, VM_ERR_NOMEM, "flow: out of memory");
     f->p = *params;
+    f->type = type;
     f->n = mesh->n_nodes;
     f->source = mesh->source;
     f->lambda_g = lambda_g;
@@ -414,7 +425,7 @@ vm_status vm_flow_create(const vm_mesh *mesh, const double *resistance,
     f->t = 0;
     f->step = 0;
 
-    if ((s = vm_flow_setup_integrator(f, err)))
+    if ((s = f->type->setup(f, err)))
         goto fail;
     if ((s = update_outputs(f, err)))
         goto fail;
@@ -434,7 +445,7 @@ vm_status vm_flow_advance(vm_flow *f, double t, vm_error *err)
                             "flow: cannot advance to t = %g from t = %g (time only moves "
                             "forward)",
                             t, f->t);
-    vm_status s = vm_flow_advance_state(f, t, err);
+    vm_status s = f->type->advance(f, t, err);
     if (s)
         return s;
     return update_outputs(f, err);

@@ -31,12 +31,6 @@
 #define VM_CHEB_MAX_TERMS 1024
 #define VM_CHEB_MAX_SOLVES_PER_OUTPUT 4096.0
 
-static int is_fixed_step(vm_integrator k)
-{
-    return k == VM_INTEGRATOR_EULER || k == VM_INTEGRATOR_BACKWARD_EULER ||
-           k == VM_INTEGRATOR_CRANK_NICOLSON || k == VM_INTEGRATOR_BDF2;
-}
-
 /* ---- exact ---------------------------------------------------------------------- */
 
 static vm_status setup_exact(vm_flow *f, vm_error *err)
@@ -97,8 +91,9 @@ done:
     return s;
 }
 
-static void advance_exact(vm_flow *f, double t)
+static vm_status advance_exact(vm_flow *f, double t, vm_error *err)
 {
+    (void)err;
     const int n = f->n;
     for (int j = 0; j < n; j++)
         f->ework_exact[j] = f->c[j] * exp(-f->mu[j] * t);
@@ -110,6 +105,7 @@ static void advance_exact(vm_flow *f, double t)
         f->v[r] = s;
     }
     f->t = t;
+    return VM_OK;
 }
 
 /* ---- chebyshev ------------------------------------------------------------------ */
@@ -299,49 +295,48 @@ static void apply_shifted(vm_flow *f, double alpha, const double *x, double *rhs
         rhs[i] = x[i] + alpha * rhs[i];
 }
 
-static vm_status fixed_step(vm_flow *f, vm_error *err)
+static vm_status step_euler(vm_flow *f, vm_error *err)
 {
-    const double dt = f->p.dt, C = f->p.C, Rc = f->p.Rc;
+    const double dt = f->p.dt, C = f->p.C;
     const int n = f->n;
-    vm_status s = VM_OK;
-    switch (f->p.integrator) {
-    case VM_INTEGRATOR_EULER:
-        if ((s = vm_flow_solve(f, f->fa, f->v, f->tmp, err)))
-            return s;
-        vm_flow_matvec(f, f->tmp, f->tmp2);
-        for (int i = 0; i < n; i++)
-            f->v[i] -= dt / C * f->tmp2[i];
-        break;
-    case VM_INTEGRATOR_BACKWARD_EULER:
-        apply_shifted(f, Rc, f->v, f->tmp);
-        s = vm_flow_solve(f, f->fk, f->tmp, f->v, err);
-        break;
-    case VM_INTEGRATOR_CRANK_NICOLSON:
-        apply_shifted(f, Rc - dt / (2 * C), f->v, f->tmp);
-        s = vm_flow_solve(f, f->fk, f->tmp, f->v, err);
-        break;
-    case VM_INTEGRATOR_BDF2:
-        if (f->step == 0) {
-            memcpy(f->v_prev, f->v, sizeof(double) * (size_t)n);
-            apply_shifted(f, Rc, f->v, f->tmp);
-            s = vm_flow_solve(f, f->fk1, f->tmp, f->v, err);
-        } else {
-            for (int i = 0; i < n; i++) {
-                const double vi = f->v[i];
-                f->tmp2[i] = (4 * vi - f->v_prev[i]) / 3;
-                f->v_prev[i] = vi;
-            }
-            apply_shifted(f, Rc, f->tmp2, f->tmp);
-            s = vm_flow_solve(f, f->fk, f->tmp, f->v, err);
-        }
-        break;
-    default:
-        return vm_error_set(err, VM_ERR_INTERNAL, "flow: not a fixed-step integrator");
-    }
+    vm_status s = vm_flow_solve(f, f->fa, f->v, f->tmp, err);
     if (s)
         return s;
-    f->step++;
+    vm_flow_matvec(f, f->tmp, f->tmp2);
+    for (int i = 0; i < n; i++)
+        f->v[i] -= dt / C * f->tmp2[i];
     return VM_OK;
+}
+
+static vm_status step_backward_euler(vm_flow *f, vm_error *err)
+{
+    apply_shifted(f, f->p.Rc, f->v, f->tmp);
+    return vm_flow_solve(f, f->fk, f->tmp, f->v, err);
+}
+
+static vm_status step_crank_nicolson(vm_flow *f, vm_error *err)
+{
+    const double dt = f->p.dt, C = f->p.C, Rc = f->p.Rc;
+    apply_shifted(f, Rc - dt / (2 * C), f->v, f->tmp);
+    return vm_flow_solve(f, f->fk, f->tmp, f->v, err);
+}
+
+static vm_status step_bdf2(vm_flow *f, vm_error *err)
+{
+    const double Rc = f->p.Rc;
+    const int n = f->n;
+    if (f->step == 0) {
+        memcpy(f->v_prev, f->v, sizeof(double) * (size_t)n);
+        apply_shifted(f, Rc, f->v, f->tmp);
+        return vm_flow_solve(f, f->fk1, f->tmp, f->v, err);
+    }
+    for (int i = 0; i < n; i++) {
+        const double vi = f->v[i];
+        f->tmp2[i] = (4 * vi - f->v_prev[i]) / 3;
+        f->v_prev[i] = vi;
+    }
+    apply_shifted(f, Rc, f->tmp2, f->tmp);
+    return vm_flow_solve(f, f->fk, f->tmp, f->v, err);
 }
 
 static vm_status advance_fixed(vm_flow *f, double t, vm_error *err)
@@ -356,52 +351,64 @@ static vm_status advance_fixed(vm_flow *f, double t, vm_error *err)
     const long target = (long)steps;
     vm_status s;
     while (f->step < target) {
-        if ((s = fixed_step(f, err)))
+        if ((s = f->type->step(f, err)))
             return s;
+        f->step++;
         /* A blow-up shows as inf/nan long before the output time: stop early. */
         if ((f->step & 1023) == 0 && !isfinite(f->v[f->source])) {
             f->t = f->step * dt;
             return vm_error_set(err, VM_ERR_NUMERIC,
                                 "flow: non-finite state at the source at t = %g (integrator "
                                 "%s, dt = %g)",
-                                f->t, vm_integrator_name(f->p.integrator), dt);
+                                f->t, f->type->name, dt);
         }
     }
     f->t = t;
     return VM_OK;
 }
 
-/* ---- dispatch ------------------------------------------------------------------- */
+/* ---- set-up of the fixed-step integrators ---------------------------------------- */
 
-vm_status vm_flow_setup_integrator(vm_flow *f, vm_error *err)
+static vm_status setup_euler(vm_flow *f, vm_error *err)
+{
+    const vm_flow_params *params = &f->p;
+    const double bound = vm_flow_stability_bound(f);
+    if (!(params->dt < bound))
+        return vm_error_set(err, VM_ERR_UNSTABLE,
+                            "flow: explicit euler with dt = %g is unstable on this network: "
+                            "it needs dt < %.6g (2 C (1 + Rc lambda) / lambda with lambda = "
+                            "%.6g, the Gershgorin bound on L's largest eigenvalue; the safe "
+                            "bound 2 C Rc = %.6g). Lower dt or use integrator = bdf2 "
+                            "(implicit) or chebyshev (default, exact)",
+                            params->dt, bound, f->lambda_g, 2 * params->C * params->Rc);
+    return VM_OK;
+}
+
+static vm_status setup_backward_euler(vm_flow *f, vm_error *err)
+{
+    return vm_flow_factor(f, f->p.Rc + f->p.dt / f->p.C, &f->fk, err);
+}
+
+static vm_status setup_crank_nicolson(vm_flow *f, vm_error *err)
+{
+    return vm_flow_factor(f, f->p.Rc + f->p.dt / (2 * f->p.C), &f->fk, err);
+}
+
+static vm_status setup_bdf2(vm_flow *f, vm_error *err)
 {
     const double dt = f->p.dt, C = f->p.C, Rc = f->p.Rc;
-    switch (f->p.integrator) {
-    case VM_INTEGRATOR_EULER:
-        return VM_OK;
-    case VM_INTEGRATOR_BACKWARD_EULER:
-        return vm_flow_factor(f, Rc + dt / C, &f->fk, err);
-    case VM_INTEGRATOR_CRANK_NICOLSON:
-        return vm_flow_factor(f, Rc + dt / (2 * C), &f->fk, err);
-    case VM_INTEGRATOR_BDF2: {
-        vm_status s = vm_flow_factor(f, Rc + dt / C, &f->fk1, err);
-        return s ? s : vm_flow_factor(f, Rc + 2 * dt / (3 * C), &f->fk, err);
-    }
-    case VM_INTEGRATOR_EXACT:
-        return setup_exact(f, err);
-    case VM_INTEGRATOR_CHEBYSHEV:
-        return setup_chebyshev(f, err);
-    }
-    return vm_error_set(err, VM_ERR_INTERNAL, "flow: unknown integrator");
+    vm_status s = vm_flow_factor(f, Rc + dt / C, &f->fk1, err);
+    return s ? s : vm_flow_factor(f, Rc + 2 * dt / (3 * C), &f->fk, err);
 }
 
-vm_status vm_flow_advance_state(vm_flow *f, double t, vm_error *err)
-{
-    if (is_fixed_step(f->p.integrator))
-        return advance_fixed(f, t, err);
-    if (f->p.integrator == VM_INTEGRATOR_EXACT) {
-        advance_exact(f, t);
-        return VM_OK;
-    }
-    return advance_chebyshev(f, t, err);
-}
+/* ---- the method tables ----------------------------------------------------------- */
+
+const vm_flow_integrator_type vm_flow_euler = {"euler", setup_euler, advance_fixed, step_euler};
+const vm_flow_integrator_type vm_flow_backward_euler = {"backward_euler", setup_backward_euler,
+                                                        advance_fixed, step_backward_euler};
+const vm_flow_integrator_type vm_flow_crank_nicolson = {"crank_nicolson", setup_crank_nicolson,
+                                                        advance_fixed, step_crank_nicolson};
+const vm_flow_integrator_type vm_flow_bdf2 = {"bdf2", setup_bdf2, advance_fixed, step_bdf2};
+const vm_flow_integrator_type vm_flow_exact = {"exact", setup_exact, advance_exact, NULL};
+const vm_flow_integrator_type vm_flow_chebyshev = {"chebyshev", setup_chebyshev,
+                                                   advance_chebyshev, NULL};

@@ -7,8 +7,11 @@
 
 #include <cholmod.h>
 
+typedef struct vm_flow_integrator_type vm_flow_integrator_type;
+
 struct vm_flow {
     vm_flow_params p;
+    const vm_flow_integrator_type *type; /* the integrator of p.integrator */
     int n, source;
     /* L in CSR, both triangles, diagonal included. */
     int *lp, *li;
@@ -52,9 +55,27 @@ void vm_flow_matvec(vm_flow *f, const double *x, double *y);
 vm_status vm_flow_solve(vm_flow *f, cholmod_factor *factor, const double *x, double *y,
                         vm_error *err);
 
-/* Integrator set-up (after the common part of create) and advance. */
-vm_status vm_flow_setup_integrator(vm_flow *f, vm_error *err);
-vm_status vm_flow_advance_state(vm_flow *f, double t, vm_error *err);
+/* A time integrator as a method table (GSL's gsl_odeiv2_step_type): vm_flow_create and
+ * vm_flow_advance call these and name no integrator. The integrators, by name, are the table
+ * in flow.c beside the parameter table's names; each is defined in flow_integrators.c. */
+struct vm_flow_integrator_type {
+    const char *name; /* its name in the parameter table ("bdf2") */
+    /* Its checks against the network and its factorisations and state, after the common
+     * part of vm_flow_create (f->v holds v(0), f->lambda_g the Gershgorin bound). */
+    vm_status (*setup)(vm_flow *f, vm_error *err);
+    /* The state to time t >= f->t, into f->v and f->t. */
+    vm_status (*advance)(vm_flow *f, double t, vm_error *err);
+    /* A fixed-step integrator's step of dt (its advance takes whole steps of it, counted in
+     * f->step); NULL for one that advances to any t. */
+    vm_status (*step)(vm_flow *f, vm_error *err);
+};
+
+extern const vm_flow_integrator_type vm_flow_euler, vm_flow_backward_euler,
+    vm_flow_crank_nicolson, vm_flow_bdf2, vm_flow_exact, vm_flow_chebyshev;
+
+/* The method table of integrator i, found by its name in the parameter table; NULL for a
+ * value with no name or no table. */
+const vm_flow_integrator_type *vm_flow_integrator_type_of(vm_integrator i);
 
 /* Chebyshev coefficients e^{-z} I_k(z), k = 0..kmax, into c; returns the degree m whose
  * series tail 2 sum_{k>m} c_k is below tail_tol, or -1 when m > kmax - VM_CHEB_GUARD. */
