@@ -255,16 +255,20 @@ static int hinge(const double *p[4], double kappa, double *energy, double g[12],
 vm_energy_model vm_energy_model_uniform(const vm_mesh *mesh, const double *rest, double eps,
                                         double kappa)
 {
-    vm_energy_model m;
-    memset(&m, 0, sizeof m);
-    m.mesh = mesh;
-    m.rest = rest;
-    m.eps = eps;
-    m.kappa = kappa;
+    const vm_energy_model m = {.mesh = mesh, .rest = rest, .eps = eps, .kappa = kappa};
     return m;
 }
 
 static int bad_modulus(double k) { return !(k >= 0) || !isfinite(k); }
+
+/* The first of n moduli that is negative or not finite, or -1. */
+static int first_bad_modulus(const double *k, int n)
+{
+    for (int i = 0; i < n; i++)
+        if (bad_modulus(k[i]))
+            return i;
+    return -1;
+}
 
 /* The model's arguments: pointers, moduli (the scalars where no array replaces them, every
  * entry of an array) and the terms' methods. */
@@ -277,21 +281,18 @@ static vm_status check_model(const vm_energy_model *m, const char *who, vm_error
                             "moduli eps = %g, kappa = %g: both must be finite and >= 0", m->eps,
                             m->kappa);
     const vm_mesh *mesh = m->mesh;
-    if (m->eps_edge)
-        for (int e = 0; e < mesh->n_edges; e++)
-            if (bad_modulus(m->eps_edge[e]))
-                return vm_error_set(err, VM_ERR_INVALID,
-                                    "stretching modulus eps_edge[%d] (nodes %d, %d) = %g: it must "
-                                    "be finite and >= 0",
-                                    e, mesh->edges[2 * e], mesh->edges[2 * e + 1], m->eps_edge[e]);
-    if (m->kappa_hinge)
-        for (int h = 0; h < mesh->n_hinges; h++)
-            if (bad_modulus(m->kappa_hinge[h]))
-                return vm_error_set(err, VM_ERR_INVALID,
-                                    "bending modulus kappa_hinge[%d] (hinge nodes %d, %d) = %g: it "
-                                    "must be finite and >= 0",
-                                    h, mesh->hinges[4 * h], mesh->hinges[4 * h + 1],
-                                    m->kappa_hinge[h]);
+    const int e = m->eps_edge ? first_bad_modulus(m->eps_edge, mesh->n_edges) : -1;
+    if (e >= 0)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "stretching modulus eps_edge[%d] (nodes %d, %d) = %g: it must be "
+                            "finite and >= 0",
+                            e, mesh->edges[2 * e], mesh->edges[2 * e + 1], m->eps_edge[e]);
+    const int h = m->kappa_hinge ? first_bad_modulus(m->kappa_hinge, mesh->n_hinges) : -1;
+    if (h >= 0)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "bending modulus kappa_hinge[%d] (hinge nodes %d, %d) = %g: it must "
+                            "be finite and >= 0",
+                            h, mesh->hinges[4 * h], mesh->hinges[4 * h + 1], m->kappa_hinge[h]);
     if (m->n_terms < 0 || (m->n_terms > 0 && !m->terms))
         return vm_error_set(err, VM_ERR_INVALID, "%s: %d energy terms and no array of them", who,
                             m->n_terms);
