@@ -6,7 +6,9 @@
 #include "veinmorph/analysis.h"
 #include "veinmorph/design.h"
 #include "veinmorph/flow.h"
+#include "veinmorph/selfcheck.h"
 #include "veinmorph/shape.h"
+#include "model/shape_internal.h"
 #include "vmtest.h"
 
 #include <gsl/gsl_eigen.h>
@@ -613,6 +615,11 @@ static void test_escape(void)
             CHECK(vm_shape_relax(on, &r1, &err) == VM_OK, "case %d t = %d: %s", cs, t,
                   err.message);
             CHECK(r1.converged, "case %d t = %d: escape solve not converged", cs, t);
+            /* The stability test runs whatever escape says. */
+            CHECK(r0.stable == (t < 4) && r0.unstable == (t == 4) && r1.stable == 1 &&
+                      !r1.unstable,
+                  "case %d t = %d: stable %d (escape off), %d (on)", cs, t, r0.stable,
+                  r1.stable);
             if (t < 4) {
                 CHECK(r1.escapes == 0 && !r1.unstable, "case %d t = %d: %d escapes", cs, t,
                       r1.escapes);
@@ -627,6 +634,12 @@ static void test_escape(void)
             CHECK(ev[0] < -1e-4, "case %d: Newton alone did not stop at a saddle (lowest "
                                  "eigenvalue %g, max |z| %g)",
                   cs, ev[0], z0);
+            /* The escape-off solve reports the saddle's eigenvalue (inverse iteration to
+             * the test's 1e-3). */
+            CHECK(r0.lowest_eigenvalue < 0 &&
+                      fabs(r0.lowest_eigenvalue - ev[0]) <= 1e-2 * fabs(ev[0]),
+                  "case %d: reported lowest eigenvalue %.6g, dense spectrum %.6g", cs,
+                  r0.lowest_eigenvalue, ev[0]);
             vm_shape_mode_report mr;
             CHECK(vm_shape_lowest_mode(off, 500, 1e-8, 0, NULL, &mr, &err) == VM_OK, "%s",
                   err.message);
@@ -692,7 +705,6 @@ static void test_minimiser_untouched(void)
     random_weights(m, &seed, c);
     const vm_surface surf = vm_surface_from_mesh(m);
     vm_shape_params p = vm_shape_params_default();
-    p.escape = 0; /* its stability test would leave the factor the adjoint then reuses */
     vm_shape *a = NULL, *b = NULL;
     vm_shape_create(m, &p, &a, NULL);
     vm_shape_create(m, &p, &b, NULL);
@@ -712,10 +724,12 @@ static void test_minimiser_untouched(void)
         vm_shape_adjoint(b, gx, gr, NULL);
         vm_shape_adjoint_report ar;
         vm_shape_adjoint_get_report(b, &ar);
-        factored += ar.n_factorizations;
+        /* The stability test of every converged solve factors in the adjoint's workspace
+         * and leaves a stable factor for the adjoint: between them, at least one per time. */
+        factored += ar.n_factorizations + rb.stability_factorizations;
     }
     CHECK(same, "an adjoint call changed the next solve");
-    CHECK(factored >= 4, "only %d adjoint factorisations", factored);
+    CHECK(factored >= 4, "only %d adjoint and stability-test factorisations", factored);
     vm_shape_destroy(a);
     vm_shape_destroy(b);
     free(w);
@@ -775,6 +789,223 @@ static void test_adjoint_default(int T)
     vm_mesh_destroy(m);
 }
 
+/* The escape with the other minimiser and with contact, on case (b) of test_escape (the
+ * growth path whose t = 4 shape is a nearly flat saddle for Newton alone): with
+ * minimizer = lbfgs (supported: the test is inverse iteration in the adjoint's workspace,
+ * the escape's new solves L-BFGS's) and with contact = barrier (the mode's step is cut by the
+ * collision check, the barrier's Hessian is in the test), the t = 4 shape is a stable
+ * converged state below the saddle's energy, and with contact it does not pass through
+ * itself and keeps every pair apart. */
+static void test_escape_variants(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(11, 4, &m, NULL);
+    const int N = m->n_nodes;
+    double *w = malloc(sizeof(double) * N);
+    vm_error err;
+    double E_saddle = NAN;
+    for (int variant = 0; variant < 3; variant++) {
+        vm_shape_params p = vm_shape_params_default();
+        p.pre_gtol = 0;
+        p.escape = variant > 0;
+        if (variant == 1)
+            p.minimizer = VM_MIN_LBFGS;
+        if (variant == 2)
+            p.contact = VM_CONTACT_BARRIER;
+        vm_shape *s = NULL;
+        CHECK(vm_shape_create(m, &p, &s, &err) == VM_OK, "variant %d: %s", variant,
+              err.message);
+        if (!s)
+            continue;
+        vm_shape_report r = {0};
+        for (int t = 1; t <= 4; t++) {
+            source_field(m, 0.3 * t, 5.0, w);
+            vm_shape_set_fluid(s, w, NULL);
+            CHECK(vm_shape_relax(s, &r, &err) == VM_OK && r.converged,
+                  "variant %d t = %d: %s", variant, t, err.message);
+        }
+        printf("escape variant %d (%s%s): E = %.10g, stable %d, %d escapes, %d stability "
+               "factorisations, lowest eigenvalue %.3g\n",
+               variant, vm_minimizer_name(p.minimizer), variant == 2 ? ", contact" : "",
+               r.energy, r.stable, r.escapes, r.stability_factorizations, r.lowest_eigenvalue);
+        if (variant == 0) {
+            CHECK(r.stable == 0 && r.unstable, "the saddle was not flagged");
+            E_saddle = r.energy;
+        } else {
+            CHECK(r.stable == 1 && !r.unstable && r.escapes >= 1,
+                  "variant %d: stable %d, escapes %d", variant, r.stable, r.escapes);
+            CHECK(r.energy < E_saddle - 1e-6 * fabs(E_saddle),
+                  "variant %d: energy %.12g not below the saddle's %.12g", variant, r.energy,
+                  E_saddle);
+        }
+        if (variant == 2) {
+            vm_selfcheck_report sr;
+            CHECK(vm_self_intersections(m, vm_shape_positions(s), &sr, &err) == VM_OK &&
+                      sr.crossings == 0 && sr.min_gap > 0,
+                  "contact escape: %d crossings, gap %g", sr.crossings, sr.min_gap);
+            CHECK(r.contact_distance > 0, "contact distance %g", r.contact_distance);
+        }
+        vm_shape_destroy(s);
+    }
+    free(w);
+    vm_mesh_destroy(m);
+}
+
+/* The escape's step with contact is bounded (vm_shape_escape_start): a 25 x 5 sheet rolled
+ * into a spiral of radius 3 about the y axis, over a turn and a quarter, so the outer turn
+ * lies 0.3 outside the inner one (less the chords' sag, 0.04); a step that moves the inner
+ * turn 0.45 outwards carries it through the outer turn: edges cross triangles on the way
+ * (from 0.6 of the step), though not at its end. The start is cut by the collision
+ * check to a tau in (0, 1) before the first crossing, where no element crosses another and
+ * the barrier is finite; without contact the whole step is taken. */
+static void test_escape_contact_bound(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(25, 2, &m, NULL);
+    const int N = m->n_nodes, n = 3 * N;
+    double *x0 = malloc(sizeof(double) * n), *step = malloc(sizeof(double) * n);
+    double *x = malloc(sizeof(double) * n);
+    double xmin = INFINITY, xmax = -INFINITY;
+    for (int v = 0; v < N; v++) {
+        xmin = fmin(xmin, m->xy[2 * v]);
+        xmax = fmax(xmax, m->xy[2 * v]);
+    }
+    const double r0 = 3.0, d = 0.3, two_pi = 6.283185307179586, th_max = (xmax - xmin) / r0;
+    CHECK(th_max > two_pi + 1.0 / r0, "the sheet (%g long) does not overlap itself", xmax - xmin);
+    int inner = 0;
+    for (int v = 0; v < N; v++) {
+        const double th = (m->xy[2 * v] - xmin) / r0, r = r0 + d * th / two_pi;
+        x0[3 * v] = r * sin(th);
+        x0[3 * v + 1] = m->xy[2 * v + 1];
+        x0[3 * v + 2] = r * cos(th);
+        const int in = th < th_max - two_pi; /* covered by the outer turn */
+        inner += in;
+        step[3 * v] = in ? 0.45 * sin(th) : 0.0;
+        step[3 * v + 1] = 0.0;
+        step[3 * v + 2] = in ? 0.45 * cos(th) : 0.0;
+    }
+    vm_error err;
+    vm_selfcheck_report sr;
+    CHECK(vm_self_intersections(m, x0, &sr, &err) == VM_OK && sr.crossings == 0,
+          "the spiral itself crosses (%d)", sr.crossings);
+    /* The whole step carries the covered patch rigidly outside the outer turn: its end has
+     * no crossing, but the straight path to it passes through the sheet. */
+    double f_cross = NAN;
+    for (int k = 1; k <= 100 && isnan(f_cross); k++) {
+        for (int i = 0; i < n; i++)
+            x[i] = x0[i] + 0.01 * k * step[i];
+        if (vm_self_intersections(m, x, &sr, &err) == VM_OK && sr.crossings > 0)
+            f_cross = 0.01 * k;
+    }
+    CHECK(f_cross > 0 && f_cross < 1, "the straight step does not pass through the sheet");
+    for (int i = 0; i < n; i++)
+        x[i] = x0[i] + step[i];
+    CHECK(vm_self_intersections(m, x, &sr, &err) == VM_OK, "%s", err.message);
+    const int through = sr.crossings;
+    for (int contact = 0; contact < 2; contact++) {
+        vm_shape_params p = vm_shape_params_default();
+        p.contact = contact ? VM_CONTACT_BARRIER : VM_CONTACT_NONE;
+        vm_shape *s = NULL;
+        CHECK(vm_shape_create(m, &p, &s, &err) == VM_OK, "%s", err.message);
+        if (!s)
+            continue;
+        double tau = -1;
+        CHECK(vm_shape_escape_start(s, x0, step, x, &tau, &err) == VM_OK, "%s", err.message);
+        CHECK(vm_self_intersections(m, x, &sr, &err) == VM_OK, "%s", err.message);
+        printf("escape start on the spiral (%d inner nodes), contact %d: tau = %.4g, "
+               "%d crossings (the whole step: %d; its path first crosses at %.2g of it)\n",
+               inner, contact, tau, sr.crossings, through, f_cross);
+        if (!contact) {
+            CHECK(tau == 1.0 && sr.crossings == through, "without contact tau = %g", tau);
+        } else {
+            CHECK(tau > 0 && tau < f_cross && sr.crossings == 0,
+                  "with contact: tau = %g, %d crossings", tau, sr.crossings);
+            vm_energy_parts e;
+            CHECK(vm_shape_energy(s, x, &e, NULL, NULL, &err) == VM_OK && isfinite(e.contact) &&
+                      e.contact > 0,
+                  "the barrier at the cut start: %s", err.message);
+            double dist = 0;
+            CHECK(vm_contact_min_distance(s->contact, x, &dist, &err) == VM_OK && dist > 0,
+                  "closest pair %g", dist);
+        }
+        vm_shape_destroy(s);
+    }
+    free(x0);
+    free(step);
+    free(x);
+    vm_mesh_destroy(m);
+}
+
+/* The stability test's shortcut (vm_newton_known_stable: no factorisation when Newton's last
+ * positive definite factorisation H_f + mu_f I bounds every eigenvalue of H from below by
+ * -(mu_f + |H - H_f|_inf) >= -1e-9) against the full test (vm_shape_lowest_mode) on the states
+ * of test_escape's case (b), t = 1..4. With reuse_factor = 0 (a factorisation every step),
+ * gtol = 1e-12 and two more Newton steps at the floor shift after the solve, the last
+ * factorisation is of the converged shape, so the shortcut applies on the stable states, and
+ * there the full test must say stable; at the saddle it must not apply (the full test says
+ * unstable). On the default path, every time a report says the shortcut decided, the full
+ * test agrees. */
+static void test_stability_shortcut(void)
+{
+    vm_mesh *m = NULL;
+    vm_mesh_create(11, 4, &m, NULL);
+    const int N = m->n_nodes;
+    double *w = malloc(sizeof(double) * N);
+    vm_error err;
+    const double bound = 1e-9; /* the stability test's, of the modulus max(eps, kappa) = 1 */
+    for (int mode = 0; mode < 2; mode++) {
+        vm_shape_params p = vm_shape_params_default();
+        p.pre_gtol = 0;
+        p.escape = 0;
+        if (mode == 0) {
+            p.reuse_factor = 0;
+            p.gtol = 1e-12;
+        }
+        vm_shape *s = NULL;
+        vm_shape_create(m, &p, &s, NULL);
+        int fired = 0;
+        for (int t = 1; t <= 4; t++) {
+            source_field(m, 0.3 * t, 5.0, w);
+            vm_shape_set_fluid(s, w, NULL);
+            vm_shape_report r;
+            CHECK(vm_shape_relax(s, &r, &err) == VM_OK && r.converged, "t = %d: %s", t,
+                  err.message);
+            int known = r.stability_shortcut;
+            if (mode == 0) {
+                /* Newton's converged shift is 1e-8 .. 1e-5 here, above the test's 1e-9:
+                 * two more steps at the floor shift (the first factorisation at the
+                 * converged shape, the second at the next, 1e-12 away). */
+                for (int k = 0; k < 2; k++) {
+                    s->mu = s->mu_floor;
+                    CHECK(vm_shape_iterate(s, &err) == VM_OK, "t = %d: extra step: %s", t,
+                          err.message);
+                }
+                CHECK(vm_newton_known_stable(s, bound, &known, &err) == VM_OK, "%s",
+                      err.message);
+            }
+            vm_shape_mode_report mr;
+            CHECK(vm_shape_lowest_mode(s, 500, 1e-8, 0, NULL, &mr, &err) == VM_OK, "%s",
+                  err.message);
+            const int full_stable = mr.definite || mr.lambda >= -bound;
+            printf("shortcut (reuse %d) t = %d: shortcut %s, full test %s (lowest eigenvalue "
+                   "%.4g, definite %d)\n",
+                   p.reuse_factor, t, known ? "stable" : "undecided",
+                   full_stable ? "stable" : "UNSTABLE", mr.lambda, mr.definite);
+            CHECK(!known || full_stable, "t = %d: the shortcut called a saddle stable", t);
+            CHECK(full_stable == (t < 4), "t = %d: the full test says %d", t, full_stable);
+            if (mode == 0 && t < 4)
+                CHECK(known, "t = %d: the shortcut did not apply after a step at the "
+                             "factored state", t);
+            fired += known;
+        }
+        if (mode == 0)
+            CHECK(fired == 3, "the shortcut applied %d times of 3", fired);
+        vm_shape_destroy(s);
+    }
+    free(w);
+    vm_mesh_destroy(m);
+}
+
 int main(void)
 {
     vm_init();
@@ -783,6 +1014,9 @@ int main(void)
     test_adjoint_stability();
     test_minimiser_untouched();
     test_escape();
+    test_escape_variants();
+    test_escape_contact_bound();
+    test_stability_shortcut();
     test_adjoint_default(6);
     return vm_test_summary("adjoint");
 }

@@ -81,7 +81,7 @@ static void test_layout_and_flow_agreement(void)
     }
     CHECK(root_int(f, "complete") == 1, "complete = %lld", root_int(f, "complete"));
     /* Every dataset says its units and what it holds; the root says where it came from. */
-    CHECK(vm_test_check_described(f) == 25, "a shape run writes 25 datasets");
+    CHECK(vm_test_check_described(f) == 27, "a shape run writes 27 datasets");
     vm_test_check_provenance(f, hooks.command_line, t_start);
     char text[256];
     CHECK(vm_test_text_attr(f, "flow/time", text, sizeof text) == -1, "no stray attribute");

@@ -63,7 +63,7 @@ int main(void)
     CHECK(vm_sweep_run(sw, NULL, 0, out2, 2, NULL, &err) == VM_OK, "%s", err.message);
     /* Every dataset of every case and of /summary is described; the root has provenance. */
     hid_t p = H5Fopen(out1, H5F_ACC_RDONLY, H5P_DEFAULT);
-    CHECK(vm_test_check_described(p) == 4 * 25 + 14, "4 cases of 25 datasets and 14 summary "
+    CHECK(vm_test_check_described(p) == 4 * 27 + 16, "4 cases of 27 datasets and 16 summary "
                                                      "columns");
     vm_test_check_provenance(p, hooks.command_line, t_start);
     H5Fclose(p);

@@ -23,6 +23,11 @@ typedef struct vm_run_progress {
     int iterations;       /* its iterations */
     int self_intersections; /* that shape's self-intersections (veinmorph/selfcheck.h) */
     double min_gap;       /* its smallest gap between non-adjacent elements */
+    int stable;           /* that shape's stability test (vm_shape_report.stable): 1 stable,
+                             0 an unstable equilibrium (no real sheet stays there), -1 not
+                             tested (not converged) */
+    double lowest_eigenvalue; /* its lowest Hessian eigenvalue off the rigid motions when
+                             computed (vm_shape_report.lowest_eigenvalue), NaN otherwise */
     double elapsed;       /* wall seconds since the run started */
 } vm_run_progress;
 
@@ -59,6 +64,13 @@ typedef struct vm_run_summary {
      * largest contact energy over the shapes (0 and 0 without contact). */
     int n_contact_times;
     double max_energy_contact;
+    /* Stability (vm_shape_report.stable): output times whose shape is an unstable
+     * equilibrium, the first and last of them (NaN when none); the stability tests'
+     * factorisations, the tests that needed none (Newton's factor proved them), and the
+     * saddles left by mechanics.escape. */
+    int n_unstable;
+    double unstable_t_first, unstable_t_last;
+    int stability_factorizations, stability_shortcuts, escapes;
 } vm_run_summary;
 
 /* Runs `scene` and writes the result to `out_path` (the layout of docs/file-format.md). hooks and

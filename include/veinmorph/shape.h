@@ -133,16 +133,18 @@ typedef struct vm_shape_params {
                             t = 0..100: 197 instead of 241). From a flat start (the first
                             buckling, where the branch is chosen) Newton alone runs, as
                             before. 1e-3 by default; 0 turns it off */
-    int escape;          /* after a solve converges, test that the shape is a stable
-                            equilibrium and leave a saddle: one factorisation of H + mu I at
-                            a shift of 1e-10 of the modulus (kept for a vm_shape_adjoint call
-                            at the same state); when it is not positive definite, the lowest
-                            eigenvector off the rigid motions by inverse iteration and, if its
-                            eigenvalue is below -1e-9 of the modulus, a step of 0.05 rho0 along
-                            it (both signs) and a new solve, keeping the lower energy; up to 3
-                            times. 0 (off) by default: on the paper's sweep it changes
-                            uniform_a..c, fork_d, leaf_a and loop_a (their paths pass
-                            saddles), docs/inverse.md */
+    int escape;          /* leave a saddle. After every converged solve the shape is tested
+                            for stability whatever escape says (vm_shape_report.stable): no
+                            factorisation when Newton's last one proves it (stability_shortcut),
+                            else one of H + mu I at a shift of 1e-10 of the modulus (kept for
+                            a vm_shape_adjoint call at the same state); when that is not
+                            positive definite, the lowest eigenvector off the rigid motions by
+                            inverse iteration. With escape = 1, an eigenvalue below -1e-9 of
+                            the modulus is left: a step of 0.05 rho0 along the mode (both
+                            signs; with contact cut by the collision check) and a new solve,
+                            keeping the lower converged energy; up to 3 times. 0 (off) by
+                            default: on the paper's sweep it changes uniform_a..c, fork_d,
+                            leaf_a and loop_a (their paths pass saddles, now flagged) */
     vm_contact_model contact; /* VM_CONTACT_NONE by default */
     double contact_gap;  /* the barrier's reach, > 0 and below sqrt(3) rho0 (default 0.8655,
                             the thickness h of the default moduli; the scene sets h of its
@@ -176,13 +178,25 @@ typedef struct vm_shape_report {
     int escapes;            /* saddles left (params.escape); the counts above include the
                                solves after each escape */
     int unstable;           /* 1 when the returned shape still has an eigenvalue below -1e-9
-                               of the modulus off the rigid motions (no escape lowered the
-                               energy, or 3 did not suffice): not a state a real sheet keeps */
-    double lowest_eigenvalue; /* the last test's lowest eigenvalue off the rigid motions when
-                               it was not definite at the smallest shift; NaN otherwise (or
-                               with escape off) */
+                               of the modulus off the rigid motions (escape off, no escape
+                               lowered the energy, or 3 did not suffice): not a state a real
+                               sheet keeps */
+    int stable;             /* the stability test of every converged vm_shape_relax: 1 stable
+                               (no eigenvalue below -1e-9 of the modulus off the rigid
+                               motions), 0 unstable (then unstable = 1), -1 not tested (the
+                               solve did not converge) */
+    double lowest_eigenvalue; /* the last test's lowest eigenvalue off the rigid motions, by
+                               inverse iteration, when H + mu I was not positive definite at
+                               the smallest shift; NaN when it was not computed: the test
+                               found no eigenvalue below about -1e-10 of the modulus (first
+                               shift positive definite, or stability_shortcut), or the solve
+                               did not converge */
     int stability_factorizations; /* factorisations of the stability tests (not counted in
                                n_factorizations) */
+    int stability_shortcut; /* 1 when the last test needed no factorisation: Newton's last
+                               positive definite factorisation H_f + mu_f I bounds every
+                               eigenvalue of H here from below by -(mu_f + |H - H_f|), and that
+                               bound is above -1e-9 of the modulus (Weyl's inequality) */
     double energy_contact;  /* the contact barrier's part of energy (0 without contact) */
     int contact_pairs;      /* pairs within the gap at the returned positions */
     double contact_distance; /* vm_shape_relax with contact: the smallest distance between

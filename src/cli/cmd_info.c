@@ -300,6 +300,19 @@ int vm_cli_info(int argc, char **argv)
         printf("%s: SELF-INTERSECTING: the sheet passes through itself at %lld output times "
                "(/shape/self_intersections): not a physical shape\n",
                path, n_self);
+    /* And one whose shapes are unstable equilibria. */
+    long long n_unstable = 0;
+    if (H5Aexists(file, "unstable_times") > 0) {
+        hid_t a = H5Aopen(file, "unstable_times", H5P_DEFAULT);
+        if (a >= 0) {
+            H5Aread(a, H5T_NATIVE_LLONG, &n_unstable);
+            H5Aclose(a);
+        }
+    }
+    if (n_unstable > 0)
+        printf("%s: UNSTABLE: the shape is an unstable equilibrium (a saddle) at %lld output "
+               "times (/shape/stable = 0): not a state a real sheet keeps\n",
+               path, n_unstable);
     /* With the contact barrier: how much it did, beside stretch and bend. */
     if (H5Aexists(file, "contact_times") > 0 && H5Aexists(file, "max_energy_contact") > 0) {
         long long n_contact = 0;

@@ -1,5 +1,6 @@
 /* veinmorph run: one scene to one result file, with progress on stderr and a clean stop on
  * SIGINT/SIGTERM (a second signal ends the process at once). */
+#include <math.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -58,6 +59,12 @@ static void print_progress(void *user, const vm_run_progress *p)
     vm_cli_eta(clock, sizeof clock, p->elapsed, p->index + 1, p->n_outputs, 0);
     if (p->shape_done && p->self_intersections > 0)
         fprintf(stderr, "  SELF-INTERSECTING (%d crossings)", p->self_intersections);
+    if (p->shape_done && p->stable == 0) {
+        if (isnan(p->lowest_eigenvalue))
+            fprintf(stderr, "  UNSTABLE");
+        else
+            fprintf(stderr, "  UNSTABLE (lowest eigenvalue %.3g)", p->lowest_eigenvalue);
+    }
     fprintf(stderr, "  %s%s", clock, ps->tty && !last ? "   " : "\n");
 }
 
@@ -135,6 +142,13 @@ int vm_cli_run(int argc, char **argv)
                 "physical shape\n",
                 sum.n_self_intersecting, sum.self_intersection_t_first,
                 sum.self_intersection_t_last);
+    if (sum.n_unstable > 0)
+        fprintf(stderr,
+                "warning: the shape is an unstable equilibrium (a saddle) at %d output times "
+                "(t = %g..%g, /shape/stable = 0): not a state a real sheet keeps%s\n",
+                sum.n_unstable, sum.unstable_t_first, sum.unstable_t_last,
+                scene->mechanics.params.escape ? ""
+                                               : "; mechanics.escape = true leaves saddles");
     vm_scene_destroy(scene);
 done:
     vm_cli_options_free(&o);

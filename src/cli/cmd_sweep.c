@@ -75,6 +75,10 @@ static void print_case(void *user, const vm_sweep_progress *p)
             fprintf(stderr, "        %-14s SELF-INTERSECTING at %d output times (t = %g..%g): not "
                     "a physical shape\n", p->name, s->n_self_intersecting,
                     s->self_intersection_t_first, s->self_intersection_t_last);
+        if (s->n_unstable > 0)
+            fprintf(stderr, "        %-14s UNSTABLE at %d output times (t = %g..%g): saddles, "
+                    "not states a real sheet keeps\n", p->name, s->n_unstable,
+                    s->unstable_t_first, s->unstable_t_last);
     } else
         fprintf(stderr, "[%d/%d] %-14s FAILED: %s  (sweep %s)\n", p->done, p->n_cases, p->name,
                 p->message, clock);

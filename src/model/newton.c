@@ -250,6 +250,9 @@ void vm_newton_free(vm_shape *s)
     s->H = NULL;
     free(s->rigid);
     s->rigid = NULL;
+    free(s->hf);
+    s->hf = NULL;
+    s->have_hf = 0;
 }
 
 void vm_newton_begin(vm_shape *s)
@@ -407,6 +410,7 @@ static vm_status grow_pattern(vm_shape *s, vm_error *err)
     s->extra = u;
     s->n_extra = m;
     s->have_factor = 0;
+    s->have_hf = 0;
     s->rep.n_analyses++;
     return VM_OK;
 }
@@ -597,6 +601,61 @@ static int pcg_direction(vm_shape *s, double mu, int *iters, vm_status *st, vm_e
     return 0;
 }
 
+/* Shifts up to this (relative to the larger modulus) are kept for the stability shortcut:
+ * above the stability test's -1e-9 no bound could pass. */
+#define HF_MU_MAX_REL 1e-9
+
+/* After a positive definite factorisation of A + mu I: keep A's values for the stability
+ * shortcut when mu is small enough to prove anything, else forget the older ones (a copy
+ * of nnz values, well under 1 % of a factorisation; without memory, no shortcut). */
+static void keep_factored(vm_shape *s, const cholmod_sparse *A, double mu)
+{
+    const int nnz = ((const int *)A->p)[A->ncol];
+    s->have_hf = 0;
+    if (!(mu <= HF_MU_MAX_REL * modulus_scale(s)))
+        return;
+    if (!s->hf || s->hf_nnz != nnz) {
+        free(s->hf);
+        s->hf_nnz = 0;
+        if (!(s->hf = malloc(sizeof(double) * (size_t)nnz)))
+            return;
+        s->hf_nnz = nnz;
+    }
+    memcpy(s->hf, A->x, sizeof(double) * (size_t)nnz);
+    s->mu_hf = mu;
+    s->have_hf = 1;
+}
+
+vm_status vm_newton_hessian(vm_shape *s, vm_error *err) { return hessian_at_x(s, err); }
+
+vm_status vm_newton_known_stable(vm_shape *s, double bound, int *known, vm_error *err)
+{
+    *known = 0;
+    if (!s->H || !s->have_hf || !(s->mu_hf < bound))
+        return VM_OK;
+    vm_status st = hessian_at_x(s, err);
+    if (st != VM_OK)
+        return st;
+    const cholmod_sparse *A = vm_hessian_matrix(s->H);
+    const int n = s->n, *colp = A->p, *rowi = A->i;
+    if (!s->have_hf || colp[n] != s->hf_nnz) /* the contact pattern grew */
+        return VM_OK;
+    /* Largest absolute row sum of H - H_f (upper triangle stored): a bound on its 2-norm. */
+    const double *val = A->x;
+    double *row = s->hp; /* Newton scratch, free between solves */
+    for (int i = 0; i < n; i++)
+        row[i] = 0.0;
+    for (int j = 0; j < n; j++)
+        for (int k = colp[j]; k < colp[j + 1]; k++) {
+            const double d = fabs(val[k] - s->hf[k]);
+            row[rowi[k]] += d;
+            if (rowi[k] != j)
+                row[j] += d;
+        }
+    *known = s->mu_hf + vm_inf_norm(row, n) <= bound;
+    return VM_OK;
+}
+
 vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
 {
     vm_status st;
@@ -708,6 +767,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             continue;
         }
         s->have_factor = 1;
+        keep_factored(s, A, mu);
         if (s->first_factor) {
             s->mu_first = mu;
             s->first_factor = 0;

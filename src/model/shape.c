@@ -385,6 +385,7 @@ vm_status vm_shape_start(vm_shape *s, vm_error *err)
         return vm_error_set(err, VM_ERR_INVALID, "vm_shape_start: NULL workspace");
     memset(&s->rep, 0, sizeof s->rep);
     s->rep.lowest_eigenvalue = NAN;
+    s->rep.stable = -1;
     vm_status st = vm_shape_eval_current(s, err);
     /* Predictors along the solution path, linear 2 x_k - x_{k-1} and, with three shapes,
      * quadratic 3 x_k - 3 x_{k-1} + x_{k-2}: the start is whichever of them and the current
@@ -594,36 +595,71 @@ static void add_counts(vm_shape_report *acc, const vm_shape_report *r)
     acc->pre_evals += r->pre_evals;
 }
 
-/* After a converged solve: the stability test (vm_shape_lowest_mode with skip_definite) and,
- * on negative curvature, steps of ESC_STEP_RHO0 along the lowest mode in both directions,
- * each solved again; the lower converged energy below the saddle's wins. A state that no
- * escape lowers is returned as it is, flagged unstable. */
-static vm_status escape_saddles(vm_shape *s, vm_error *err)
+vm_status vm_shape_escape_start(vm_shape *s, const double *x0, const double *step, double *x,
+                                double *tau, vm_error *err)
+{
+    *tau = 1.0;
+    if (s->contact) {
+        const vm_status st = vm_contact_step(s->contact, x0, step, tau, err);
+        if (st != VM_OK)
+            return st;
+    }
+    for (int i = 0; i < s->n; i++)
+        x[i] = x0[i] + *tau * step[i];
+    return VM_OK;
+}
+
+/* After a converged solve: the stability test and, with params.escape, the escape. The
+ * test is the shortcut (vm_newton_known_stable: no factorisation) when Newton's last
+ * factorisation proves it, else vm_shape_lowest_mode with skip_definite (one factorisation
+ * when H + mu I is positive definite at the smallest shift). On negative curvature, with
+ * escape, steps of ESC_STEP_RHO0 along the lowest mode in both directions (with contact,
+ * cut by the continuous collision check so that the start of the new solve is reached from
+ * the saddle without two elements meeting, inside the barrier's domain), each solved again;
+ * the lower converged energy below the saddle's wins. A state that no escape lowers, or any
+ * saddle with escape off, is returned as it is, flagged unstable. */
+static vm_status stability_and_escape(vm_shape *s, vm_error *err)
 {
     vm_shape_report acc = s->rep;
     acc.lowest_eigenvalue = NAN;
+    acc.stable = -1;
+    acc.unstable = 0;
+    acc.stability_shortcut = 0;
     const int n = s->n;
     const double scale = fmax(s->p.eps, s->p.kappa);
     double *x0 = NULL, *xb = NULL;
     vm_status st = VM_OK;
     for (int k = 0;; k++) {
+        acc.lowest_eigenvalue = NAN;
+        acc.stability_shortcut = 0;
+        if (s->p.minimizer == VM_MIN_NEWTON) {
+            int known = 0;
+            if ((st = vm_newton_known_stable(s, ESC_LAMBDA_REL * scale, &known, err)) != VM_OK)
+                break;
+            if (known) {
+                acc.stability_shortcut = 1;
+                acc.stable = 1;
+                acc.unstable = 0;
+                break;
+            }
+        }
         vm_shape_mode_report mr;
         /* s->step is the Newton scratch, free between solves. */
         st = vm_shape_lowest_mode(s, ESC_ITERS, ESC_TOL, 1, s->step, &mr, err);
         acc.stability_factorizations += mr.n_factorizations;
         if (st != VM_OK)
             break;
-        if (mr.definite) {
+        if (mr.definite || !(mr.lambda < -ESC_LAMBDA_REL * scale)) {
+            if (!mr.definite)
+                acc.lowest_eigenvalue = mr.lambda;
+            acc.stable = 1;
             acc.unstable = 0;
             break;
         }
         acc.lowest_eigenvalue = mr.lambda;
-        if (!(mr.lambda < -ESC_LAMBDA_REL * scale)) {
-            acc.unstable = 0;
-            break;
-        }
+        acc.stable = 0;
         acc.unstable = 1;
-        if (k == ESC_MAX)
+        if (!s->p.escape || k == ESC_MAX)
             break;
         if (!x0) {
             x0 = malloc(sizeof(double) * (size_t)n);
@@ -648,7 +684,14 @@ static vm_status escape_saddles(vm_shape *s, vm_error *err)
         }
         for (int sign = 1; sign >= -1; sign -= 2) {
             for (int i = 0; i < n; i++)
-                s->x[i] = x0[i] + sign * a * mode[i];
+                s->gt[i] = sign * a * mode[i];
+            double tau = 1.0;
+            if ((st = vm_shape_escape_start(s, x0, s->gt, s->x, &tau, err)) != VM_OK)
+                break;
+            if (tau < 1.0)
+                acc.n_step_cut++;
+            if (!(tau > 0))
+                continue; /* no room on this side */
             s->started = 0;
             s->untouched = 0;
             vm_error e2;
@@ -676,6 +719,7 @@ static vm_status escape_saddles(vm_shape *s, vm_error *err)
         free(xs);
         if ((st = vm_shape_eval_current(s, err)) != VM_OK)
             break;
+        acc.contact_pairs = s->rep.contact_pairs;
         s->started = 1;
         if (!have)
             break; /* no lower state found: returned as it is, flagged */
@@ -694,8 +738,9 @@ vm_status vm_shape_relax(vm_shape *s, vm_shape_report *rep, vm_error *err)
     if (early)
         return st;
     s->rep.lowest_eigenvalue = NAN;
-    if (st == VM_OK && s->p.escape && s->ginf <= s->p.gtol)
-        st = escape_saddles(s, err);
+    s->rep.stable = -1;
+    if (st == VM_OK && s->ginf <= s->p.gtol)
+        st = stability_and_escape(s, err);
     fill_report(s);
     s->rep.contact_distance = INFINITY;
     if (s->contact && st >= 0) {

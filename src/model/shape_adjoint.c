@@ -41,6 +41,7 @@
 
 struct vm_adjoint_ws {
     vm_hessian *H;
+    int n_extra;                  /* with contact: the size of Newton's pattern H copies */
     cholmod_common cc;
     int cc_started;
     cholmod_factor *L;
@@ -98,7 +99,11 @@ static vm_status adj_init(vm_shape *s, vm_error *err)
     if (!w)
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory for the shape adjoint");
     s->adj = w;
-    vm_status st = vm_hessian_create(s->mesh, &w->H, err);
+    /* With contact, Newton's pattern (the mesh's and the contact pairs it has met), whose
+     * values vm_shape_lowest_mode copies. */
+    w->n_extra = s->contact ? s->n_extra : 0;
+    vm_status st = w->n_extra ? vm_hessian_create_extra(s->mesh, s->extra, s->n_extra, &w->H, err)
+                              : vm_hessian_create(s->mesh, &w->H, err);
     if (st != VM_OK)
         return st;
     w->xf = malloc(sizeof(double) * n);
@@ -295,6 +300,12 @@ vm_status vm_shape_lowest_mode(vm_shape *s, int max_iter, double tol, int skip_d
     rep->lambda = NAN;
     const int n = s->n;
     vm_status st;
+    /* With contact the Hessian is Newton's, the barrier's included (vm_newton_hessian grows
+     * its pattern when a pair within the gap needs it); this workspace follows that pattern. */
+    if (s->contact && (st = vm_newton_hessian(s, err)) != VM_OK)
+        return st;
+    if (s->adj && s->contact && s->adj->n_extra != s->n_extra)
+        vm_adjoint_free(s);
     if (!s->adj && (st = adj_init(s, err)) != VM_OK) {
         vm_adjoint_free(s);
         return st;
@@ -303,8 +314,18 @@ vm_status vm_shape_lowest_mode(vm_shape *s, int max_iter, double tol, int skip_d
     const double scale = fmax(s->p.eps, s->p.kappa);
     w->have = 0;
     w->nq = rigid_basis(s->x, n, w->Q);
-    if ((st = vm_hessian_eval(w->H, s->x, s->rest, s->p.eps, s->p.kappa, err)) != VM_OK)
+    if (s->contact) {
+        const cholmod_sparse *Hn = vm_hessian_matrix(s->H);
+        cholmod_sparse *Hw = vm_hessian_matrix(w->H);
+        const size_t nnz = (size_t)((const int *)Hn->p)[n];
+        if (nnz != (size_t)((const int *)Hw->p)[n])
+            return vm_error_set(err, VM_ERR_INTERNAL,
+                                "lowest mode: the contact Hessian pattern does not match");
+        memcpy(Hw->x, Hn->x, sizeof(double) * nnz);
+    } else if ((st = vm_hessian_eval(w->H, s->x, s->rest, s->p.eps, s->p.kappa, err)) !=
+               VM_OK) {
         return st;
+    }
     double curv = 0;
     for (int k = 3; k < w->nq; k++) {
         const double *q = w->Q + (size_t)k * n;

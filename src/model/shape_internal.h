@@ -48,6 +48,11 @@ struct vm_shape {
     double *rigid;         /* 6 x n: orthonormal basis of the rigid motions at x */
     int n_rigid;           /* its size (6, fewer for a degenerate mesh) */
     int rigid_ok;          /* rigid holds the basis at the current x */
+    double *hf;            /* the values of the last positive definite factorisation's H_f
+                              when its shift mu_hf was small enough for the stability
+                              shortcut (vm_newton_known_stable); hf_nnz of them */
+    int hf_nnz, have_hf;
+    double mu_hf;
 
     /* L-BFGS (NLopt) */
     nlopt_opt opt;
@@ -85,6 +90,23 @@ int vm_newton_analyses(void);
  * Newton solver's own factorisation call); returns cholmod_factorize_p's result. */
 int vm_newton_factorize(cholmod_sparse *A, double beta[2], cholmod_factor *L,
                         cholmod_common *cc);
+
+/* The Hessian at s->x into Newton's s->H, the contact barrier's included (its pattern
+ * grown when a pair within the gap joins nodes outside it); Newton's next step evaluates it
+ * again, so this changes nothing of its path. */
+vm_status vm_newton_hessian(vm_shape *s, vm_error *err);
+/* The stability shortcut: *known = 1 when the last positive definite factorisation of
+ * H_f + mu_f I (have_hf) proves every eigenvalue of H at s->x, s->rest (and the contact
+ * barrier) >= -bound, by Weyl's inequality lambda_min(H) >= -mu_f - |H - H_f|_2 with the
+ * 2-norm bounded by the largest absolute row sum; no factorisation. Leaves H at x in s->H. */
+vm_status vm_newton_known_stable(vm_shape *s, double bound, int *known, vm_error *err);
+
+/* The start of a new solve after a saddle: x = x0 + tau step (3 n_nodes each), tau = 1
+ * without contact; with it the largest tau <= 1 of the continuous collision check
+ * (vm_contact_step), so that no two elements meet on the way from x0 and every pair keeps a
+ * part of its distance (the barrier stays finite). tau may be 0 (no room). */
+vm_status vm_shape_escape_start(vm_shape *s, const double *x0, const double *step, double *x,
+                                double *tau, vm_error *err);
 
 void vm_adjoint_free(vm_shape *s);
 

@@ -68,6 +68,17 @@ static const described datasets[] = {
      "itself where > 0, a shape no real sheet can take"},
     {"shape/min_gap", LEN, "smallest node-triangle or edge-edge distance between elements "
                            "sharing no node; 0 when the sheet crosses itself"},
+    {"shape/stable", "1",
+     "stability test of the shape: 1 a stable equilibrium (no Hessian eigenvalue below -1e-9 "
+     "of the larger modulus off the six rigid motions); 0 an unstable one, a saddle no real "
+     "sheet stays at (mechanics.escape = false, or no escape lowered the energy); -1 not "
+     "tested (the solve did not converge)"},
+    {"shape/lowest_eigenvalue", "eps (energy per length^2)",
+     "lowest Hessian eigenvalue off the rigid motions, by inverse iteration, when H + mu I "
+     "was not positive definite at the smallest shift (1e-10 of the modulus); NaN when not "
+     "computed: the test found no eigenvalue below about -1e-10 of the modulus without it "
+     "(that factorisation, or Newton's last one with the bound of Weyl's inequality), or "
+     "the solve did not converge"},
     /* /regression: one row per output time in the regression window */
     {"regression/time", TIME, "output times of the regression window"},
     {"regression/slope", CURV, "slope of the least-squares line K = slope w + intercept over "
@@ -93,6 +104,10 @@ static const described datasets[] = {
                                              "itself"},
     {"summary/min_gap", LEN, "smallest gap between non-adjacent elements over the case's "
                              "output times"},
+    {"summary/unstable_times", "1", "output times at which the case's shape is an unstable "
+                                    "equilibrium (/shape/stable = 0)"},
+    {"summary/stability_factorizations", "1", "factorisations of the case's stability tests "
+                                              "(beside the minimiser's own)"},
     /* a design search (veinmorph design): docs/inverse.md#outputs */
     {"target/time", TIME, "target times"},
     {"target/weight", "1", "weight of each target time in the objective"},

@@ -194,6 +194,7 @@ vm_status vm_run_execute_sink(vm_run_state *s, vm_sink *sink, int c, const vm_ru
     sum.tau = sum.tau_a = sum.tau_B = sum.tau_residual = NAN;
     sum.peak_r = sum.peak_r_time = sum.peak_slope = sum.peak_intercept = NAN;
     sum.self_intersection_t_first = sum.self_intersection_t_last = NAN;
+    sum.unstable_t_first = sum.unstable_t_last = NAN;
     sum.min_gap = INFINITY;
     const double t_start = vm_clock_seconds();
 
@@ -268,6 +269,16 @@ vm_status vm_run_execute_sink(vm_run_state *s, vm_sink *sink, int c, const vm_ru
             prog.shape_done = 1;
             prog.converged = rec.rep.converged;
             prog.iterations = rec.rep.iterations;
+            prog.stable = rec.rep.stable;
+            prog.lowest_eigenvalue = rec.rep.lowest_eigenvalue;
+            sum.stability_factorizations += rec.rep.stability_factorizations;
+            sum.stability_shortcuts += rec.rep.stability_shortcut;
+            sum.escapes += rec.rep.escapes;
+            if (rec.rep.stable == 0) {
+                if (sum.n_unstable++ == 0)
+                    sum.unstable_t_first = rec.t;
+                sum.unstable_t_last = rec.t;
+            }
             sum.max_extent = fmax(sum.max_extent, out_of_plane_extent(rec.positions, N));
             sum.wall_shape += vm_clock_seconds() - t0;
             give_up = !rec.rep.converged && s->stop_on_failure;
@@ -401,6 +412,7 @@ vm_status vm_run(const vm_scene *scene, const char *out_path, const vm_run_hooks
         summary->tau = summary->tau_a = summary->tau_B = summary->tau_residual = NAN;
         summary->peak_r = summary->peak_r_time = NAN;
         summary->self_intersection_t_first = summary->self_intersection_t_last = NAN;
+        summary->unstable_t_first = summary->unstable_t_last = NAN;
         summary->min_gap = INFINITY;
     }
     vm_h5_quiet_state quiet;

@@ -81,7 +81,7 @@ vm_status vm_h5_sink_create(hid_t file, int n_cases, const hid_t *locs, int swee
 void vm_h5_sink_destroy(vm_sink *sink);
 
 /* What /summary needs of a sweep's case: the `sweep_summary` attribute's entries. */
-#define VM_SWEEP_SUMMARY_N 15
+#define VM_SWEEP_SUMMARY_N 21
 void vm_sweep_summary_pack(const vm_run_summary *s, double v[VM_SWEEP_SUMMARY_N]);
 void vm_sweep_summary_unpack(const double v[VM_SWEEP_SUMMARY_N], vm_run_summary *s);
 

@@ -102,7 +102,7 @@ typedef struct run_files {
     hid_t g_flow, g_shape, g_reg;
     vm_h5_series time, pressure, fluid, relative;
     vm_h5_series positions, energy, e_stretch, e_bend, gnorm, iters, converged, curvature;
-    vm_h5_series self_x, min_gap, e_contact, contact_pairs, contact_dist;
+    vm_h5_series self_x, min_gap, e_contact, contact_pairs, contact_dist, lowest_ev, stable;
     vm_h5_series r_time, r_slope, r_intercept, r_r;
 } run_files;
 
@@ -112,7 +112,7 @@ static void run_files_close(run_files *f)
                            &f->energy, &f->e_stretch, &f->e_bend,    &f->gnorm,    &f->iters,
                            &f->converged, &f->curvature, &f->r_time, &f->r_slope, &f->r_intercept,
                            &f->r_r, &f->self_x, &f->min_gap, &f->e_contact,
-                           &f->contact_pairs, &f->contact_dist};
+                           &f->contact_pairs, &f->contact_dist, &f->lowest_ev, &f->stable};
     for (size_t j = 0; j < sizeof all / sizeof all[0]; j++)
         vm_h5_series_close(all[j]);
     if (f->g_flow >= 0)
@@ -131,6 +131,7 @@ static void run_files_init(run_files *f)
     f->positions = f->energy = f->e_stretch = f->e_bend = f->gnorm = none;
     f->iters = f->converged = f->curvature = none;
     f->self_x = f->min_gap = f->e_contact = f->contact_pairs = f->contact_dist = none;
+    f->lowest_ev = f->stable = none;
     f->r_time = f->r_slope = f->r_intercept = f->r_r = none;
 }
 
@@ -186,6 +187,9 @@ static vm_status open_series(const vm_case_head *head, hid_t loc, run_files *f, 
         /* Always: a shape that passes through itself must never read as a prediction. */
         SERIES(f->g_shape, "self_intersections", H5T_NATIVE_INT32, 0, NULL, &f->self_x);
         SERIES(f->g_shape, "min_gap", H5T_NATIVE_DOUBLE, 0, NULL, &f->min_gap);
+        /* Always: an unstable equilibrium must never read as a prediction either. */
+        SERIES(f->g_shape, "stable", H5T_NATIVE_INT32, 0, NULL, &f->stable);
+        SERIES(f->g_shape, "lowest_eigenvalue", H5T_NATIVE_DOUBLE, 0, NULL, &f->lowest_ev);
         if (sc->analysis.curvature && (store & VM_STORE_GAUSSIAN_CURVATURE))
             SERIES(f->g_shape, "gaussian_curvature", H5T_NATIVE_DOUBLE, 1, &N, &f->curvature);
         if ((st = vm_h5_attr_double(f->g_shape, "h", head->h, err)) != VM_OK)
@@ -234,7 +238,9 @@ static vm_status write_time(run_files *f, const vm_time_record *r, vm_error *err
             (st = put(&f->iters, &iters, err)) != VM_OK ||
             (st = put(&f->converged, &conv, err)) != VM_OK ||
             (st = put(&f->self_x, &r->self.crossings, err)) != VM_OK ||
-            (st = put(&f->min_gap, &r->self.min_gap, err)) != VM_OK)
+            (st = put(&f->min_gap, &r->self.min_gap, err)) != VM_OK ||
+            (st = put(&f->stable, &r->rep.stable, err)) != VM_OK ||
+            (st = put(&f->lowest_ev, &r->rep.lowest_eigenvalue, err)) != VM_OK)
             return st;
     }
     if (r->K && (st = put(&f->curvature, r->K, err)) != VM_OK)
@@ -293,7 +299,18 @@ static vm_status write_tail(hid_t loc, const run_files *f, int has_shape, int co
                                               sum->self_intersection_t_first, err)) != VM_OK ||
                       (st = vm_h5_attr_double(loc, "self_intersection_t_last",
                                               sum->self_intersection_t_last, err)) != VM_OK ||
-                      (st = vm_h5_attr_double(loc, "min_gap", sum->min_gap, err)) != VM_OK))
+                      (st = vm_h5_attr_double(loc, "min_gap", sum->min_gap, err)) != VM_OK ||
+                      (st = vm_h5_attr_int(loc, "unstable_times", sum->n_unstable, err)) !=
+                          VM_OK ||
+                      (st = vm_h5_attr_double(loc, "unstable_t_first", sum->unstable_t_first,
+                                              err)) != VM_OK ||
+                      (st = vm_h5_attr_double(loc, "unstable_t_last", sum->unstable_t_last,
+                                              err)) != VM_OK ||
+                      (st = vm_h5_attr_int(loc, "stability_factorizations",
+                                           sum->stability_factorizations, err)) != VM_OK ||
+                      (st = vm_h5_attr_int(loc, "stability_shortcuts", sum->stability_shortcuts,
+                                           err)) != VM_OK ||
+                      (st = vm_h5_attr_int(loc, "escapes", sum->escapes, err)) != VM_OK))
         return st;
     if (contact &&
         ((st = vm_h5_attr_int(loc, "contact_times", sum->n_contact_times, err)) != VM_OK ||
@@ -312,7 +329,8 @@ void vm_sweep_summary_pack(const vm_run_summary *s, double v[VM_SWEEP_SUMMARY_N]
         s->n_outputs,   s->n_shapes,       s->n_converged, s->tau,       s->peak_r,
         s->peak_r_time, s->peak_slope,     s->peak_intercept, s->max_abs_K, s->max_extent,
         s->n_self_intersecting, s->self_intersection_t_first, s->self_intersection_t_last,
-        s->min_gap,     s->wall_total};
+        s->min_gap,     s->n_unstable,     s->unstable_t_first, s->unstable_t_last,
+        s->stability_factorizations, s->stability_shortcuts, s->escapes, s->wall_total};
     memcpy(v, x, sizeof x);
 }
 
@@ -334,7 +352,13 @@ void vm_sweep_summary_unpack(const double v[VM_SWEEP_SUMMARY_N], vm_run_summary 
     s->self_intersection_t_first = v[11];
     s->self_intersection_t_last = v[12];
     s->min_gap = v[13];
-    s->wall_total = v[14];
+    s->n_unstable = (int)v[14];
+    s->unstable_t_first = v[15];
+    s->unstable_t_last = v[16];
+    s->stability_factorizations = (int)v[17];
+    s->stability_shortcuts = (int)v[18];
+    s->escapes = (int)v[19];
+    s->wall_total = v[20];
 }
 
 /* A sweep case's `sweep_summary` attribute. Inside the HDF5 critical section. */

@@ -204,13 +204,17 @@ static vm_status write_summary(hid_t file, const vm_sweep *sw, const case_result
     /* Output times whose shape passes through itself, and the smallest gap (selfcheck.h). */
     COLUMN("self_intersecting_times", s->n_shapes ? (double)s->n_self_intersecting : NAN);
     COLUMN("min_gap", s->n_shapes ? s->min_gap : NAN);
+    /* Output times whose shape is an unstable equilibrium, and what the tests cost. */
+    COLUMN("unstable_times", s->n_shapes ? (double)s->n_unstable : NAN);
+    COLUMN("stability_factorizations", s->n_shapes ? (double)s->stability_factorizations : NAN);
 #undef COLUMN
     if ((st = vm_run_describe(file, err)) != VM_OK)
         goto done;
     st = vm_h5_attr_string(g, "columns",
                            "name status message tau peak_r peak_r_time peak_slope "
                            "peak_intercept max_abs_K max_extent converged_fraction wall_time "
-                           "self_intersecting_times min_gap",
+                           "self_intersecting_times min_gap unstable_times "
+                           "stability_factorizations",
                            err);
 done:
     free(col);
