@@ -9,6 +9,8 @@ All panels share one box (the largest extent over the chosen times), so sizes co
 A shape that passes through itself (/shape/self_intersections > 0 at that time) is no
 physical shape: its panel title says so and red markers sit on the triangles involved
 (those crossed by an edge that shares no node with them, and those holding such an edge).
+A shape that is an unstable equilibrium (/shape/stable = 0: a saddle, with
+mechanics.escape = false) is no state a real sheet keeps either: its title says UNSTABLE.
 
   plot_shapes.py RESULT.h5 OUT_PREFIX [--case fork_c] [--times 5 10 25 50]
 writes OUT_PREFIX.png and OUT_PREFIX.pdf.
@@ -162,6 +164,10 @@ def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=S
     for c, (j, p) in enumerate(zip(idx, shapes)):
         v = field(j)
         n_self = run.self_intersections(j)
+        unstable = run.stable(j) == 0
+        if unstable:
+            print("warning: t = %g: the shape is an unstable equilibrium (/shape/stable = 0)"
+                  % run.times[j], file=sys.stderr)
         marked = None
         if n_self:
             marked, found = vr.crossing_faces(p, run.edges, run.faces)
@@ -176,11 +182,12 @@ def plot_shapes(run, times, prefix, dpi=120, wlim=None, front=FRONT_VIEW, side=S
                 draw_scale_bar(ax, limits, run.rho0, sz["tick"])
             if r == 0:
                 conv = run.converged(j)
-                ax.set_title("t = %g%s%s" % (run.times[j], "" if conv in (None, True)
-                                             else " (not converged)",
-                                             "\nSELF-INTERSECTING" if n_self else ""),
+                ax.set_title("t = %g%s%s%s" % (run.times[j], "" if conv in (None, True)
+                                               else " (not converged)",
+                                               "\nSELF-INTERSECTING" if n_self else "",
+                                               "\nUNSTABLE" if unstable else ""),
                              fontsize=sz["title"], pad=0,
-                             color=CROSSING_COLOUR if n_self else "black")
+                             color=CROSSING_COLOUR if n_self or unstable else "black")
     fig.text(0.06 / figw, 0.65, "front", rotation=90, fontsize=sz["label"], va="center")
     fig.text(0.06 / figw, 0.2, "side", rotation=90, fontsize=sz["label"], va="center")
     cax = fig.add_axes([right + 0.2 / figw, 0.15, 0.16 / figw, 0.6])

@@ -140,6 +140,15 @@ class Run:
     def curvature(self, j):
         return self._series("shape/gaussian_curvature")[j, :]
 
+    def stable(self, j):
+        """The stability test of output j (/shape/stable: 1 stable, 0 an unstable
+        equilibrium, -1 not tested), or None when the file predates that dataset or holds
+        no row j."""
+        d = "shape/stable"
+        if d not in self.g or j >= self.g[d].shape[0]:
+            return None
+        return int(self.g[d][j])
+
     def self_intersections(self, j):
         """Self-intersections the run found at output j (/shape/self_intersections), or
         None when the file predates that dataset or holds no row j."""

@@ -45,6 +45,10 @@ test('cli_design', find_program('bash'), args : [files('test_cli_design.sh'), ve
 # (fork_c to t = 14; needs /usr/bin/python3 with h5py).
 test('cli_selfcheck', find_program('bash'), args : [files('test_cli_selfcheck.sh'), veinmorph_exe],
   suite : 'cli', timeout : 300, env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
+# Stability test and saddle escape end to end: uniform_a to t = 6 with escape off (a saddle,
+# flagged in the file, on stderr and by info) and on (needs /usr/bin/python3 with h5py).
+test('cli_stable', find_program('bash'), args : [files('test_cli_stable.sh'), veinmorph_exe],
+  suite : 'cli', timeout : 300, env : ['VM_SOURCE_DIR=' + meson.project_source_root()])
 # [mechanics] contact = barrier: fork_c to t = 14 with and without it, and its bad input.
 test('cli_contact', find_program('bash'), args : [files('test_cli_contact.sh'), veinmorph_exe],
   suite : 'cli', timeout : 600, env : ['VM_SOURCE_DIR=' + meson.project_source_root()])

@@ -221,7 +221,7 @@ static void test_every_key_by_set(void)
         {"mechanics.max_iter", NULL, "50", NULL, 0},
         {"mechanics.seed", NULL, "42", NULL, 0},
         {"mechanics.perturbation", NULL, "0.01", NULL, 0},
-        {"mechanics.escape", NULL, "true", NULL, 0},
+        {"mechanics.escape", NULL, "false", NULL, 0},
         {"mechanics.fluid_field", a_csv, csv, NULL, 0},
         {"mechanics.on_failure", NULL, "stop", NULL, 0},
         {"mechanics.contact", NULL, "barrier", NULL, 0},

@@ -142,9 +142,10 @@ typedef struct vm_shape_params {
                             inverse iteration. With escape = 1, an eigenvalue below -1e-9 of
                             the modulus is left: a step of 0.05 rho0 along the mode (both
                             signs; with contact cut by the collision check) and a new solve,
-                            keeping the lower converged energy; up to 3 times. 0 (off) by
-                            default: on the paper's sweep it changes uniform_a..c, fork_d,
-                            leaf_a and loop_a (their paths pass saddles, now flagged) */
+                            keeping the lower converged energy; up to 3 times. 1 (on) by
+                            default, so that every shape returned is a minimum or flagged;
+                            0 keeps the old paths (which pass saddles on uniform_a..c, fork_d,
+                            leaf_a and loop_a of the paper's sweep) and flags them */
     vm_contact_model contact; /* VM_CONTACT_NONE by default */
     double contact_gap;  /* the barrier's reach, > 0 and below sqrt(3) rho0 (default 0.8655,
                             the thickness h of the default moduli; the scene sets h of its

@@ -100,8 +100,9 @@ key_def vm_scene_keys[] = {
      "reach of the contact barrier (default: the thickness h = 2 sqrt(2 kappa / eps))"},
     SHAPE("seed"),
     SHAPE("perturbation"),
-    {"mechanics", "escape", T_BOOL, "false", 0, 0, NULL, OFF(mechanics.params.escape),
-     "after each solve, test stability and leave a saddle along its negative mode"},
+    {"mechanics", "escape", T_BOOL, "true", 0, 0, NULL, OFF(mechanics.params.escape),
+     "leave a saddle along its negative mode (every converged shape is tested for "
+     "stability either way; false keeps the old paths, their saddles flagged)"},
     {"mechanics", "fluid_field", T_FIELD, NULL, NONE, NULL, 0,
      "prescribed relative fluid per node (no flow network then)"},
     {"mechanics", "on_failure", T_NAME, "continue", 0, 0, on_failure_names, OFF(mechanics.on_failure),

@@ -70,7 +70,7 @@ vm_shape_params vm_shape_params_default(void)
     p.reuse_factor = 2;
     p.extrapolate = 1;
     p.pre_gtol = 1e-3;
-    p.escape = 0;
+    p.escape = 1;
     p.contact = VM_CONTACT_NONE;
     p.contact_gap = vm_shape_thickness(p.eps, p.kappa);
     p.contact_stiffness = 1.0;
