@@ -185,7 +185,7 @@ typedef struct vm_shape_report {
     int stable;             /* the stability test of every converged vm_shape_relax: 1 stable
                                (no eigenvalue below -1e-9 of the modulus off the rigid
                                motions), 0 unstable (then unstable = 1), -1 not tested (the
-                               solve did not converge) */
+                               solve did not converge, or the test broke down numerically) */
     double lowest_eigenvalue; /* the last test's lowest eigenvalue off the rigid motions, by
                                inverse iteration, when H + mu I was not positive definite at
                                the smallest shift; NaN when it was not computed: the test

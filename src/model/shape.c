@@ -645,10 +645,23 @@ static vm_status stability_and_escape(vm_shape *s, vm_error *err)
         }
         vm_shape_mode_report mr;
         /* s->step is the Newton scratch, free between solves. */
-        st = vm_shape_lowest_mode(s, ESC_ITERS, ESC_TOL, 1, s->step, &mr, err);
+        vm_error e3;
+        vm_error_clear(&e3);
+        st = vm_shape_lowest_mode(s, ESC_ITERS, ESC_TOL, 1, s->step, &mr, &e3);
         acc.stability_factorizations += mr.n_factorizations;
-        if (st != VM_OK)
+        if (st == VM_ERR_NUMERIC) {
+            /* The test itself broke down (no shift up to 1e4 of the modulus factors, or the
+             * inverse iteration failed): the shape stays, marked not tested, and the run
+             * goes on, as it did before every shape was tested. */
+            acc.stable = -1;
+            st = VM_OK;
             break;
+        }
+        if (st != VM_OK) {
+            if (err)
+                *err = e3;
+            break;
+        }
         if (mr.definite || !(mr.lambda < -ESC_LAMBDA_REL * scale)) {
             if (!mr.definite)
                 acc.lowest_eigenvalue = mr.lambda;

@@ -72,7 +72,7 @@ static const described datasets[] = {
      "stability test of the shape: 1 a stable equilibrium (no Hessian eigenvalue below -1e-9 "
      "of the larger modulus off the six rigid motions); 0 an unstable one, a saddle no real "
      "sheet stays at (mechanics.escape = false, or no escape lowered the energy); -1 not "
-     "tested (the solve did not converge)"},
+     "tested (the solve did not converge, or the test broke down numerically)"},
     {"shape/lowest_eigenvalue", "eps (energy per length^2)",
      "lowest Hessian eigenvalue off the rigid motions, by inverse iteration, when H + mu I "
      "was not positive definite at the smallest shift (1e-10 of the modulus); NaN when not "
