@@ -41,6 +41,15 @@ def main():
     print("\nconverged: %d of %d shapes" % (
         sum(int(f[n]["shape/converged"][:].sum()) for n in names),
         sum(len(f[n]["shape/converged"]) for n in names)))
+    # The stability test of every converged shape (/shape/stable; files before it lack it).
+    if all("shape/stable" in f[n] for n in names):
+        unstable = ["%s t = %s" % (n, ", ".join("%g" % t for t in
+                                                 f[n]["flow/time"][:][f[n]["shape/stable"][:] == 0]))
+                    for n in names if (f[n]["shape/stable"][:] == 0).any()]
+        print("stable: %d of %d shapes%s" % (
+            sum(int((f[n]["shape/stable"][:] == 1).sum()) for n in names),
+            sum(len(f[n]["shape/stable"]) for n in names),
+            "; unstable: " + "; ".join(unstable) if unstable else ""))
     print()
     for n in names:
         g = f[n]
