@@ -193,6 +193,11 @@ typedef struct vm_shape_report {
     int pre_rejected;       /* 1 when the pre-phase's result was dropped: the straight path
                                to it was not free of contact (the solve went on from its
                                start) */
+    int n_solves;           /* Newton: triangular solve pairs with a factor (one per step
+                               factored, one per CG iteration and PCG start) */
+    int n_hessians;         /* Newton: Hessian assemblies */
+    int n_energy;           /* energy and gradient evaluations (line searches, predictor,
+                               pre-phase, L-BFGS) */
 } vm_shape_report;
 
 typedef struct vm_shape vm_shape;

@@ -102,6 +102,7 @@ static vm_status bench_fluid(const vm_mesh *m, double t, double *w, vm_error *er
 typedef struct whole_stats {
     double seconds, flow_seconds, shape_seconds, analysis_seconds, factor_seconds;
     int factorizations, iterations, reused, cg, not_converged, pre_evals;
+    int solves, hessians, energies;
     double it_median, it_max;
     double time_median, time_max; /* wall seconds per output time t >= 1: flow + shape +
                                      analysis */
@@ -177,6 +178,9 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         out->reused += r.n_reused;
         out->cg += r.cg_iterations;
         out->pre_evals += r.pre_evals;
+        out->solves += r.n_solves;
+        out->hessians += r.n_hessians;
+        out->energies += r.n_energy;
         out->factor_seconds += r.factor_seconds;
         out->analyses += r.n_analyses;
         out->step_cuts += r.n_step_cut;
@@ -193,9 +197,11 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         }
         if (per_time)
             printf("    t %3d: iterations %3d  factorisations %3d  PCG steps %3d (%4d CG its)  "
-                   "max shift %.3g  predictor %d  L-BFGS pre-phase %3d evals  E %.15g\n",
+                   "max shift %.3g  predictor %d  L-BFGS pre-phase %3d evals  solves %3d  "
+                   "Hessians %3d  energies %4d  E %.15g\n",
                    t, r.iterations, r.n_factorizations, r.n_reused, r.cg_iterations,
-                   r.max_shift, r.extrapolated, r.pre_evals, r.energy);
+                   r.max_shift, r.extrapolated, r.pre_evals, r.n_solves, r.n_hessians,
+                   r.n_energy, r.energy);
         if (E_all)
             E_all[t] = r.energy;
         t0 = vm_clock_seconds();
@@ -241,11 +247,13 @@ static void print_whole(const char *label, const whole_stats *st, double spread)
 {
     printf("  %-8s total %7.3f s (spread %.3f s)  flow %.3f  shapes %.3f  analysis %.3f  "
            "iterations %d, per time median %.0f max %.0f  factorisations %d (%.2f ms each)  "
-           "PCG steps %d (%d CG its)  L-BFGS pre-phase %d evals  unconverged %d  tau %.3f\n",
+           "PCG steps %d (%d CG its)  L-BFGS pre-phase %d evals  solves %d  Hessians %d  "
+           "energies %d  unconverged %d  tau %.3f\n",
            label, st->seconds, spread, st->flow_seconds, st->shape_seconds, st->analysis_seconds,
            st->iterations, st->it_median, st->it_max, st->factorizations,
            st->factorizations ? 1e3 * st->factor_seconds / st->factorizations : 0.0, st->reused,
-           st->cg, st->pre_evals, st->not_converged, st->tau);
+           st->cg, st->pre_evals, st->solves, st->hessians, st->energies, st->not_converged,
+           st->tau);
     fflush(stdout);
 }
 

@@ -102,6 +102,7 @@ static int factorize(cholmod_sparse *A, double beta[2], cholmod_factor *L, cholm
 /* cholmod_solve2 into s->X from s->B with the held factor, serial like factorize. */
 static int solve_held(vm_shape *s)
 {
+    s->rep.n_solves++;
     const vm_serial one = vm_serial_enter();
     const int ok =
         cholmod_solve2(CHOLMOD_A, s->L, s->B, NULL, &s->X, NULL, &s->Y, &s->Ew, &s->cc);
@@ -415,6 +416,7 @@ static vm_status grow_pattern(vm_shape *s, vm_error *err)
  * (growing the pattern when a contact pair joins nodes outside it). */
 static vm_status hessian_at_x(vm_shape *s, vm_error *err)
 {
+    s->rep.n_hessians++;
     vm_status st = vm_hessian_eval(s->H, s->x, s->rest, s->p.eps, s->p.kappa, err);
     if (st != VM_OK || !s->contact)
         return st;

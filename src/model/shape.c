@@ -346,6 +346,7 @@ vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *err)
 vm_status vm_shape_energy(vm_shape *s, const double *x, vm_energy_parts *e, double *grad,
                           int *active, vm_error *err)
 {
+    s->rep.n_energy++;
     vm_status st = vm_energy_eval(s->mesh, x, s->rest, s->p.eps, s->p.kappa, e, grad, err);
     if (active)
         *active = 0;
@@ -592,6 +593,9 @@ static void add_counts(vm_shape_report *acc, const vm_shape_report *r)
     acc->factor_seconds += r->factor_seconds;
     acc->max_shift = fmax(acc->max_shift, r->max_shift);
     acc->pre_evals += r->pre_evals;
+    acc->n_solves += r->n_solves;
+    acc->n_hessians += r->n_hessians;
+    acc->n_energy += r->n_energy;
 }
 
 /* After a converged solve: the stability test (vm_shape_lowest_mode with skip_definite) and,
