@@ -261,8 +261,6 @@ void vm_newton_begin(vm_shape *s)
      * start a little below the shift the last solve's first factorisation needed. */
     s->mu = fmax(s->mu_floor, s->mu_first / MU_GROW);
     s->first_factor = 1;
-    s->factor_stale = s->have_factor;
-    s->stale_tried = 0;
 }
 
 /* Orthonormal basis of the six infinitesimal rigid motions at s->x (translations, and
@@ -627,15 +625,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             }
         }
     } else if (s->p.reuse_factor == 2 && s->have_factor &&
-               s->mu <= PCG_MU_MAX_REL * modulus_scale(s) &&
-               !(s->factor_stale && s->stale_tried)) {
-        /* A factor held from an earlier solve (other rest lengths) gets one PCG step per
-         * solve: after it, whether it succeeded or not, the next step factors. Measured on
-         * fork_c t = 0..100: a second PCG step with it failed at 45 output times in 50 (its
-         * CG residual grows: the old factor fits the shape it came from, not the one its
-         * first step reached), 7 solves each for nothing; with the rule 1,830 solves
-         * instead of 2,163, 201 factorisations instead of 200, energies equal to 2.6e-12. */
-        s->stale_tried = s->factor_stale;
+               s->mu <= PCG_MU_MAX_REL * modulus_scale(s)) {
         st = hessian_at_x(s, err);
         if (st != VM_OK)
             return st;
@@ -720,7 +710,6 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             continue;
         }
         s->have_factor = 1;
-        s->factor_stale = 0;
         if (s->first_factor) {
             s->mu_first = mu;
             s->first_factor = 0;

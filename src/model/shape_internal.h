@@ -43,8 +43,6 @@ struct vm_shape {
     double mu_first;       /* shift of the first good factorisation of the last solve */
     int first_factor;      /* no factorisation has succeeded yet in this solve */
     int have_factor;       /* L holds a positive definite factorisation (of an older H) */
-    int factor_stale;      /* that factorisation was made in an earlier solve */
-    int stale_tried;       /* a PCG step with that stale factor was tried in this solve */
     double *hp;            /* H p, for the predicted decrease; H d in PCG */
     double *pr, *pz, *pd;  /* PCG residual, preconditioned residual, search direction */
     double *rigid;         /* 6 x n: orthonormal basis of the rigid motions at x */
