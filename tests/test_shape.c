@@ -1,9 +1,9 @@
 /* Shape minimisers: known minima (a spring chain, a rhombus of two triangles, uniform
  * growth), Newton from an indefinite buckled start (monotone energy, gtol reached), Newton
  * and L-BFGS agreeing, bit-identical results for one seed (serial and from two OpenMP
- * threads), Newton steps free of rigid motion, the L-BFGS pre-phase, one symbolic analysis
- * per mesh, honest non-convergence, a conformal growth field of constant curvature, and bad
- * or extreme input. */
+ * threads), Newton steps free of rigid motion, the solver's work counters, the L-BFGS
+ * pre-phase, one symbolic analysis per mesh, honest non-convergence, a conformal growth
+ * field of constant curvature, and bad or extreme input. */
 #include "veinmorph/analysis.h"
 #include "veinmorph/shape.h"
 #include "model/shape_internal.h"
@@ -187,6 +187,44 @@ static void test_extrapolation(const vm_mesh *m)
           extrap[0], extrap[1], extrap[2], extrap[3]);
     for (int t = 0; t < 4; t++)
         CHECK_NEAR(E[1][t], E[0][t], 1e-10 * E[0][t]);
+    free(w0);
+    free(w);
+}
+
+/* The report's work counters against what the solver must have done: one Hessian assembly
+ * per Newton step (PCG steps included), at least one solve per CG iteration and per step
+ * taken with a fresh factorisation and at most one more per PCG start and factorisation,
+ * and an energy evaluation for the start and every accepted step (the pre-phase's too), over
+ * a cold buckling solve and warm ones that take PCG steps. */
+static void test_counters(const vm_mesh *m)
+{
+    double *w0 = malloc(sizeof(double) * m->n_nodes), *w = malloc(sizeof(double) * m->n_nodes);
+    source_field(m, 5.0, w0);
+    vm_shape_params p = vm_shape_params_default();
+    vm_shape *s = NULL;
+    vm_error err;
+    CHECK(vm_shape_create(m, &p, &s, &err) == VM_OK, "%s", err.message);
+    int pcg = 0;
+    for (int t = 0; t < 5; t++) {
+        for (int v = 0; v < m->n_nodes; v++)
+            w[v] = w0[v] * (1 + 0.2 * t);
+        vm_shape_set_fluid(s, w, NULL);
+        vm_shape_report r;
+        CHECK(vm_shape_relax(s, &r, &err) == VM_OK && r.converged, "t %d: %s", t, err.message);
+        CHECK(r.n_hessians == r.iterations, "t %d: %d Hessians for %d steps", t, r.n_hessians,
+              r.iterations);
+        const int fresh = r.iterations - r.n_reused;
+        CHECK(r.n_solves >= r.cg_iterations + fresh &&
+                  r.n_solves <= r.cg_iterations + r.iterations + r.n_factorizations,
+              "t %d: %d solves for %d CG iterations, %d steps (%d PCG), %d factorisations", t,
+              r.n_solves, r.cg_iterations, r.iterations, r.n_reused, r.n_factorizations);
+        CHECK(r.n_energy >= 1 + r.iterations + r.pre_evals,
+              "t %d: %d energy evaluations for %d steps and %d pre-phase evaluations", t,
+              r.n_energy, r.iterations, r.pre_evals);
+        pcg += r.n_reused > 0 && r.cg_iterations > 0;
+    }
+    CHECK(pcg > 0, "no solve of the series took a PCG step");
+    vm_shape_destroy(s);
     free(w0);
     free(w);
 }
@@ -784,6 +822,7 @@ int main(void)
     test_shared_analysis();
     test_newton_vs_lbfgs(m);
     test_extrapolation(m);
+    test_counters(m);
     test_rigid_projection(m);
     test_reproducible(m);
     test_uniform_growth(m);
