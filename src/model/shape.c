@@ -382,6 +382,7 @@ vm_status vm_shape_set_positions(vm_shape *s, const double *x, vm_error *err)
 vm_status vm_shape_energy(vm_shape *s, const double *x, vm_energy_parts *e, double *grad,
                           int *active, vm_error *err)
 {
+    s->rep.n_energy++;
     vm_status st = vm_energy_model_eval(&s->model, x, e, grad, err);
     if (active)
         *active = st == VM_OK && s->contact ? vm_contact_active(s->contact) : 0;
@@ -614,6 +615,9 @@ static void add_counts(vm_shape_report *acc, const vm_shape_report *r)
     acc->factor_seconds += r->factor_seconds;
     acc->max_shift = fmax(acc->max_shift, r->max_shift);
     acc->pre_evals += r->pre_evals;
+    acc->n_solves += r->n_solves;
+    acc->n_hessians += r->n_hessians;
+    acc->n_energy += r->n_energy;
 }
 
 vm_status vm_shape_escape_start(vm_shape *s, const double *x0, const double *step, double *x,
