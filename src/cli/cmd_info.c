@@ -24,6 +24,19 @@ static const char info_help[] =
     "  -V, --version   the program version\n";
 
 /* Prints one attribute's value as text: numbers, strings and short numeric arrays. */
+/* A root attribute read as `type` into out, left as it is when the file has none (older
+ * files lack the newer ones) or it cannot be read. */
+static void root_attr(hid_t file, const char *name, hid_t type, void *out)
+{
+    if (H5Aexists(file, name) <= 0)
+        return;
+    hid_t a = H5Aopen(file, name, H5P_DEFAULT);
+    if (a >= 0) {
+        H5Aread(a, type, out);
+        H5Aclose(a);
+    }
+}
+
 static herr_t print_attr(hid_t loc, const char *name, const H5A_info_t *info, void *indent)
 {
     (void)info;
@@ -273,13 +286,7 @@ int vm_cli_info(int argc, char **argv)
         return vm_cli_fail_input(&err);
     }
     long long complete = 0;
-    if (H5Aexists(file, "complete") > 0) {
-        hid_t a = H5Aopen(file, "complete", H5P_DEFAULT);
-        if (a >= 0) {
-            H5Aread(a, H5T_NATIVE_LLONG, &complete);
-            H5Aclose(a);
-        }
-    }
+    root_attr(file, "complete", H5T_NATIVE_LLONG, &complete);
     if (json) {
         print_json(path, file, complete);
         H5Fclose(file);
@@ -289,26 +296,14 @@ int vm_cli_info(int argc, char **argv)
            complete ? "complete run" : "INCOMPLETE: the run did not finish; data are partial");
     /* A run whose shapes pass through themselves says so before anything else. */
     long long n_self = 0;
-    if (H5Aexists(file, "self_intersecting_times") > 0) {
-        hid_t a = H5Aopen(file, "self_intersecting_times", H5P_DEFAULT);
-        if (a >= 0) {
-            H5Aread(a, H5T_NATIVE_LLONG, &n_self);
-            H5Aclose(a);
-        }
-    }
+    root_attr(file, "self_intersecting_times", H5T_NATIVE_LLONG, &n_self);
     if (n_self > 0)
         printf("%s: SELF-INTERSECTING: the sheet passes through itself at %lld output times "
                "(/shape/self_intersections): not a physical shape\n",
                path, n_self);
     /* And one whose shapes are unstable equilibria. */
     long long n_unstable = 0;
-    if (H5Aexists(file, "unstable_times") > 0) {
-        hid_t a = H5Aopen(file, "unstable_times", H5P_DEFAULT);
-        if (a >= 0) {
-            H5Aread(a, H5T_NATIVE_LLONG, &n_unstable);
-            H5Aclose(a);
-        }
-    }
+    root_attr(file, "unstable_times", H5T_NATIVE_LLONG, &n_unstable);
     if (n_unstable > 0)
         printf("%s: UNSTABLE: the shape is an unstable equilibrium (a saddle) at %lld output "
                "times (/shape/stable = 0): not a state a real sheet keeps\n",
@@ -317,16 +312,8 @@ int vm_cli_info(int argc, char **argv)
     if (H5Aexists(file, "contact_times") > 0 && H5Aexists(file, "max_energy_contact") > 0) {
         long long n_contact = 0;
         double e_contact = 0;
-        hid_t a = H5Aopen(file, "contact_times", H5P_DEFAULT);
-        if (a >= 0) {
-            H5Aread(a, H5T_NATIVE_LLONG, &n_contact);
-            H5Aclose(a);
-        }
-        a = H5Aopen(file, "max_energy_contact", H5P_DEFAULT);
-        if (a >= 0) {
-            H5Aread(a, H5T_NATIVE_DOUBLE, &e_contact);
-            H5Aclose(a);
-        }
+        root_attr(file, "contact_times", H5T_NATIVE_LLONG, &n_contact);
+        root_attr(file, "max_energy_contact", H5T_NATIVE_DOUBLE, &e_contact);
         printf("%s: contact = barrier: pairs within the gap at %lld output times, contact "
                "energy at most %.4g (/shape/energy_contact, beside energy_stretch and "
                "energy_bend)\n",
