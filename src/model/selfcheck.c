@@ -35,6 +35,12 @@ struct vm_selfcheck {
     int n_tree;
     int *child, *first, *count, *order;
     double *tbox;     /* n_tree x 6 */
+    /* The check's lists (vm_selfcheck_eval): the sides and corners each face owns, packed
+     * first (own_edge[3 f .. 3 f + n_own_edge[f]), likewise nodes); each edge's direction
+     * q - p and its squared length, per call. */
+    unsigned char *n_own_edge, *n_own_node;
+    int *own_edge, *own_node;
+    double *edir;     /* n_edges x 4 */
 };
 
 /* ---------- geometric tests ---------- */
@@ -144,16 +150,14 @@ static inline double clamp01(double x)
 
 /* The squared distances: the search compares these and takes one square root per
  * improvement; the public functions are their square roots, so both give the same bits. */
-static inline double segment_dist2(const double *p0, const double *p1, const double *q0,
-                                   const double *q1)
+static inline double segment_dist2_dir(const double *p0, const double *d1, double a,
+                                       const double *q0, const double *d2, double e)
 {
     /* Closest points p0 + s d1 and q0 + t d2 with s, t in [0, 1]: minimise over s for the
      * unconstrained t, clamp, and recompute the other parameter after each clamp. */
-    double d1[3], d2[3], r[3];
-    sub3(p1, p0, d1);
-    sub3(q1, q0, d2);
+    double r[3];
     sub3(p0, q0, r);
-    const double a = dot3(d1, d1), e = dot3(d2, d2), f = dot3(d2, r);
+    const double f = dot3(d2, r);
     double s, t;
     if (a <= 0 && e <= 0)
         return dot3(r, r);
@@ -185,6 +189,17 @@ static inline double segment_dist2(const double *p0, const double *p1, const dou
         cq[k] = q0[k] + t * d2[k];
     }
     return dist2(cp, cq);
+}
+
+/* The same from the end points (the search passes each edge's direction and squared length,
+ * computed once per call with the same operations, so both give the same bits). */
+static inline double segment_dist2(const double *p0, const double *p1, const double *q0,
+                                   const double *q1)
+{
+    double d1[3], d2[3];
+    sub3(p1, p0, d1);
+    sub3(q1, q0, d2);
+    return segment_dist2_dir(p0, d1, dot3(d1, d1), q0, d2, dot3(d2, d2));
 }
 
 double vm_segment_distance(const double *p0, const double *p1, const double *q0,
@@ -271,6 +286,11 @@ void vm_selfcheck_destroy(vm_selfcheck *w)
     free(w->count);
     free(w->order);
     free(w->tbox);
+    free(w->n_own_edge);
+    free(w->n_own_node);
+    free(w->own_edge);
+    free(w->own_node);
+    free(w->edir);
     free(w);
 }
 
@@ -364,10 +384,16 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
     w->count = malloc(sizeof(int) * nt);
     w->order = malloc(sizeof(int) * nf);
     w->tbox = malloc(sizeof(double) * 6 * nt);
+    w->n_own_edge = calloc(nf, 1);
+    w->n_own_node = calloc(nf, 1);
+    w->own_edge = malloc(sizeof(int) * 3 * nf);
+    w->own_node = malloc(sizeof(int) * 3 * nf);
+    w->edir = malloc(sizeof(double) * 4 * ne);
     double *c = malloc(sizeof(double) * 2 * nf), *key = malloc(sizeof(double) * nf);
     if (!w->face_edges || !w->edge_faces || !w->owns || !w->fbox || !w->ebox || !w->fsph ||
         !w->esph || !w->child || !w->first ||
-        !w->count || !w->order || !w->tbox || !c || !key) {
+        !w->count || !w->order || !w->tbox || !w->n_own_edge || !w->n_own_node ||
+        !w->own_edge || !w->own_node || !w->edir || !c || !key) {
         free(c);
         free(key);
         vm_selfcheck_destroy(w);
@@ -402,6 +428,13 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
             if (mesh->node_face_ptr[v] < mesh->node_face_ptr[v + 1] &&
                 mesh->node_faces[mesh->node_face_ptr[v]] == f)
                 w->owns[f] |= (unsigned char)(8u << k);
+        }
+    for (int f = 0; f < F; f++)
+        for (int k = 0; k < 3; k++) {
+            if (w->owns[f] & (1u << k))
+                w->own_edge[3 * f + w->n_own_edge[f]++] = w->face_edges[3 * f + k];
+            if (w->owns[f] & (8u << k))
+                w->own_node[3 * f + w->n_own_node[f]++] = mesh->faces[3 * f + k];
         }
     if (F > 0)
         build_tree(w, c, key, 0, F);
@@ -710,6 +743,192 @@ static void walk_self(walk *k, int a)
     walk_pair(k, w->child[2 * a], w->child[2 * a + 1]);
 }
 
+/* ---------- the check (vm_selfcheck_eval) ---------- */
+
+/* One check's state. The pruning radius r is the gap so far, and 0 once a crossing is
+ * found: min_gap is 0 then, and only pairs whose boxes meet can cross. */
+typedef struct check_walk {
+    const vm_selfcheck *w;
+    const double *x;
+    unsigned char *involved;
+    gap_state gs;
+    double r, tol, r2; /* r2 = (r + tol)^2: r widened by the rounding of coordinates */
+    int crossings, first_e, first_f;
+    long tests;
+} check_walk;
+
+/* The squared distance between boxes a and b (lo xyz, hi xyz). */
+static inline double box_dist2(const double *a, const double *b)
+{
+    const double g0 = max2(0.0, max2(a[0] - b[3], b[0] - a[3])),
+                 g1 = max2(0.0, max2(a[1] - b[4], b[1] - a[4])),
+                 g2 = max2(0.0, max2(a[2] - b[5], b[2] - a[5]));
+    return g0 * g0 + g1 * g1 + g2 * g2;
+}
+
+/* The squared distance from point p to box b. */
+static inline double point_box_dist2(const double *p, const double *b)
+{
+    const double g0 = max2(0.0, max2(b[0] - p[0], p[0] - b[3])),
+                 g1 = max2(0.0, max2(b[1] - p[1], p[1] - b[4])),
+                 g2 = max2(0.0, max2(b[2] - p[2], p[2] - b[5]));
+    return g0 * g0 + g1 * g1 + g2 * g2;
+}
+
+/* Offers a squared distance; of equal ones the smallest (kind, a, b) is kept, so the pair
+ * reported does not depend on the order of the walk. */
+static inline void check_offer(check_walk *k, double d2, vm_gap_kind kind, int a, int b)
+{
+    gap_state *g = &k->gs;
+    if (d2 < g->best2 ||
+        (d2 == g->best2 &&
+         (kind < g->kind || (kind == g->kind && (a < g->a || (a == g->a && b < g->b)))))) {
+        g->best2 = d2;
+        g->best = sqrt(d2);
+        g->kind = kind;
+        g->a = a;
+        g->b = b;
+        k->r = k->crossings ? 0.0 : g->best;
+        k->r2 = (k->r + k->tol) * (k->r + k->tol);
+    }
+}
+
+/* Edge e against face g: the crossing, when they share no node. */
+static void check_edge_face(check_walk *k, int e, int g)
+{
+    const vm_selfcheck *w = k->w;
+    const vm_mesh *m = w->mesh;
+    const double *x = k->x;
+    const int p = m->edges[2 * e], q = m->edges[2 * e + 1];
+    const int *gc = m->faces + 3 * g;
+    if (face_has(gc, p) || face_has(gc, q))
+        return;
+    if (!boxes_near(w->ebox + 6 * e, w->fbox + 6 * g, 0.0) ||
+        !balls_near(w->esph + 4 * e, w->fsph + 4 * g, 0.0))
+        return;
+    k->tests++;
+    if (!vm_segment_crosses_triangle(x + 3 * p, x + 3 * q, x + 3 * gc[0], x + 3 * gc[1],
+                                     x + 3 * gc[2]))
+        return;
+    if (k->crossings++ == 0 || e < k->first_e || (e == k->first_e && g < k->first_f)) {
+        k->first_e = e;
+        k->first_f = g;
+    }
+    k->r = 0.0;
+    k->r2 = k->tol * k->tol;
+    if (k->involved) {
+        k->involved[g] = 1;
+        for (int s = 0; s < 2; s++)
+            if (w->edge_faces[2 * e + s] >= 0)
+                k->involved[w->edge_faces[2 * e + s]] = 1;
+    }
+}
+
+/* Node v against face g, when g does not hold it. */
+static void check_node_face(check_walk *k, int v, int g)
+{
+    const vm_selfcheck *w = k->w;
+    const int *gc = w->mesh->faces + 3 * g;
+    if (face_has(gc, v))
+        return;
+    const double *xv = k->x + 3 * v;
+    const double vs[4] = {xv[0], xv[1], xv[2], 0.0};
+    if (point_box_dist2(xv, w->fbox + 6 * g) > k->r2 || !balls_near(vs, w->fsph + 4 * g, k->r))
+        return;
+    k->tests++;
+    check_offer(k,
+                point_triangle_dist2(xv, k->x + 3 * gc[0], k->x + 3 * gc[1], k->x + 3 * gc[2]),
+                VM_GAP_POINT_TRIANGLE, v, g);
+}
+
+/* Edges e1 < e2, when they share no node. */
+static void check_edge_edge(check_walk *k, int e1, int e2)
+{
+    const vm_selfcheck *w = k->w;
+    const int *E = w->mesh->edges;
+    const int p = E[2 * e1], q = E[2 * e1 + 1], u = E[2 * e2], v = E[2 * e2 + 1];
+    if (u == p || u == q || v == p || v == q)
+        return;
+    if (box_dist2(w->ebox + 6 * e1, w->ebox + 6 * e2) > k->r2 ||
+        !balls_near(w->esph + 4 * e1, w->esph + 4 * e2, k->r))
+        return;
+    k->tests++;
+    const double *d1 = w->edir + 4 * e1, *d2 = w->edir + 4 * e2;
+    check_offer(k, segment_dist2_dir(k->x + 3 * p, d1, d1[3], k->x + 3 * u, d2, d2[3]),
+                VM_GAP_EDGE_EDGE, e1, e2);
+}
+
+/* Faces f != g whose boxes are near: every element pair they own (face_pair's rule). */
+static void check_faces(check_walk *k, int f, int g)
+{
+    const vm_selfcheck *w = k->w;
+    const double *bf = w->fbox + 6 * f, *bg = w->fbox + 6 * g;
+    if (box_dist2(bf, bg) > k->r2 || !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
+        return;
+    /* An edge's box lies in its face's: only faces whose boxes meet can hold a crossing. */
+    if (boxes_near(bf, bg, 0.0)) {
+        for (int i = 0; i < w->n_own_edge[f]; i++)
+            check_edge_face(k, w->own_edge[3 * f + i], g);
+        for (int i = 0; i < w->n_own_edge[g]; i++)
+            check_edge_face(k, w->own_edge[3 * g + i], f);
+    }
+    if (k->crossings)
+        return;
+    for (int i = 0; i < w->n_own_node[f]; i++)
+        check_node_face(k, w->own_node[3 * f + i], g);
+    for (int i = 0; i < w->n_own_node[g]; i++)
+        check_node_face(k, w->own_node[3 * g + i], f);
+    for (int i = 0; i < w->n_own_edge[f]; i++)
+        for (int j = 0; j < w->n_own_edge[g]; j++) {
+            const int e1 = w->own_edge[3 * f + i], e2 = w->own_edge[3 * g + j];
+            if (e1 < e2)
+                check_edge_edge(k, e1, e2);
+            else
+                check_edge_edge(k, e2, e1);
+        }
+}
+
+/* Every face pair under tree nodes a != b whose boxes are near. */
+static void check_pair(check_walk *k, int a, int b)
+{
+    const vm_selfcheck *w = k->w;
+    if (box_dist2(w->tbox + 6 * a, w->tbox + 6 * b) > k->r2)
+        return;
+    const int la = w->child[2 * a] < 0, lb = w->child[2 * b] < 0;
+    if (la && lb) {
+        for (int i = 0; i < w->count[a]; i++) {
+            const int f = w->order[w->first[a] + i];
+            for (int j = 0; j < w->count[b]; j++) {
+                const int g = w->order[w->first[b] + j];
+                check_faces(k, f, g);
+            }
+        }
+        return;
+    }
+    if (lb || (!la && w->count[a] >= w->count[b])) {
+        check_pair(k, w->child[2 * a], b);
+        check_pair(k, w->child[2 * a + 1], b);
+    } else {
+        check_pair(k, a, w->child[2 * b]);
+        check_pair(k, a, w->child[2 * b + 1]);
+    }
+}
+
+/* Every face pair within the subtree of node a. */
+static void check_self(check_walk *k, int a)
+{
+    const vm_selfcheck *w = k->w;
+    if (w->child[2 * a] < 0) {
+        for (int i = 0; i < w->count[a]; i++)
+            for (int j = i + 1; j < w->count[a]; j++)
+                check_faces(k, w->order[w->first[a] + i], w->order[w->first[a] + j]);
+        return;
+    }
+    check_self(k, w->child[2 * a]);
+    check_self(k, w->child[2 * a + 1]);
+    check_pair(k, w->child[2 * a], w->child[2 * a + 1]);
+}
+
 vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *involved,
                             vm_selfcheck_report *rep, vm_error *err)
 {
@@ -717,10 +936,13 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
         return vm_error_set(err, VM_ERR_INVALID, "vm_selfcheck_eval: NULL argument");
     const vm_mesh *m = w->mesh;
     const int N = m->n_nodes, F = m->n_faces;
-    for (int i = 0; i < 3 * N; i++)
+    double xmax = 0.0;
+    for (int i = 0; i < 3 * N; i++) {
         if (!isfinite(x[i]))
             return vm_error_set(err, VM_ERR_NUMERIC,
                                 "self-check: coordinate %d of node %d is %g", i % 3, i / 3, x[i]);
+        xmax = max2(xmax, fabs(x[i]));
+    }
     memset(rep, 0, sizeof *rep);
     rep->gap_a = rep->gap_b = -1;
     if (involved)
@@ -729,11 +951,19 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
         rep->min_gap = INFINITY;
         return VM_OK;
     }
-    walk k = {w, x, involved, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, 0, -1, -1, 0,
-              NULL, NULL, NULL, 0.0, NULL};
     refit(w, x);
+    for (int e = 0; e < m->n_edges; e++) {
+        double *d = w->edir + 4 * e;
+        sub3(x + 3 * m->edges[2 * e + 1], x + 3 * m->edges[2 * e], d);
+        d[3] = dot3(d, d);
+    }
+    /* Bounds are compared with a margin for the rounding of coordinates of size xmax (a few
+     * ulps of them), so that no pair is dropped whose computed distance would set the gap. */
+    const double tol = 1e-12 * (1.0 + xmax);
+    check_walk k = {w, x, involved, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, INFINITY, tol,
+                    INFINITY, 0, -1, -1, 0};
     /* Pairs of distinct faces only: the elements of one face all share nodes. */
-    walk_self(&k, 0);
+    check_self(&k, 0);
     rep->crossings = k.crossings;
     rep->n_tests = k.tests;
     if (k.crossings > 0) {
