@@ -41,6 +41,11 @@ struct vm_selfcheck {
     unsigned char *n_own_edge, *n_own_node;
     int *own_edge, *own_node;
     double *edir;     /* n_edges x 4 */
+    /* The element pairs of faces that share a node (touching faces, always within any gap of
+     * each other), listed once per mesh without the adjacent ones: edge-face (crossings),
+     * node-face and edge-edge (lower edge first), 2 ints each. The walk skips such faces. */
+    int n_tef, n_tnf, n_tee;
+    int *tef, *tnf, *tee;
 };
 
 /* ---------- geometric tests ---------- */
@@ -291,6 +296,9 @@ void vm_selfcheck_destroy(vm_selfcheck *w)
     free(w->own_edge);
     free(w->own_node);
     free(w->edir);
+    free(w->tef);
+    free(w->tnf);
+    free(w->tee);
     free(w);
 }
 
@@ -354,6 +362,66 @@ static int build_tree(vm_selfcheck *w, const double *c, double *key, int lo, int
     w->child[2 * id] = build_tree(w, c, key, lo, mid);
     w->child[2 * id + 1] = build_tree(w, c, key, mid, hi);
     return id;
+}
+
+static inline int face_has(const int *f, int v);
+
+/* The touching lists (see struct vm_selfcheck): each pair of faces sharing a node once (at
+ * the lowest node they share), the element pairs it owns (face_pair's rule) that share no
+ * node. Counts on the first pass (lists NULL), fills on the second. */
+static void touching_lists(vm_selfcheck *w, int fill)
+{
+    const vm_mesh *m = w->mesh;
+    w->n_tef = w->n_tnf = w->n_tee = 0;
+    for (int v = 0; v < m->n_nodes; v++)
+        for (int i = m->node_face_ptr[v]; i < m->node_face_ptr[v + 1]; i++)
+            for (int j = i + 1; j < m->node_face_ptr[v + 1]; j++) {
+                int f = m->node_faces[i], g = m->node_faces[j];
+                const int *fc = m->faces + 3 * f, *gc = m->faces + 3 * g;
+                int low = v;
+                for (int s = 0; s < 3; s++)
+                    if (face_has(gc, fc[s]) && fc[s] < low)
+                        low = fc[s];
+                if (low != v)
+                    continue;
+                for (int side = 0; side < 2; side++) {
+                    const int a = side ? g : f, b = side ? f : g;
+                    const int *bc = m->faces + 3 * b;
+                    for (int s = 0; s < w->n_own_edge[a]; s++) {
+                        const int e = w->own_edge[3 * a + s];
+                        if (face_has(bc, m->edges[2 * e]) || face_has(bc, m->edges[2 * e + 1]))
+                            continue;
+                        if (fill) {
+                            w->tef[2 * w->n_tef] = e;
+                            w->tef[2 * w->n_tef + 1] = b;
+                        }
+                        w->n_tef++;
+                    }
+                    for (int s = 0; s < w->n_own_node[a]; s++) {
+                        const int u = w->own_node[3 * a + s];
+                        if (face_has(bc, u))
+                            continue;
+                        if (fill) {
+                            w->tnf[2 * w->n_tnf] = u;
+                            w->tnf[2 * w->n_tnf + 1] = b;
+                        }
+                        w->n_tnf++;
+                    }
+                }
+                for (int s = 0; s < w->n_own_edge[f]; s++)
+                    for (int t = 0; t < w->n_own_edge[g]; t++) {
+                        const int e1 = w->own_edge[3 * f + s], e2 = w->own_edge[3 * g + t];
+                        const int p = m->edges[2 * e1], q = m->edges[2 * e1 + 1],
+                                  x = m->edges[2 * e2], y = m->edges[2 * e2 + 1];
+                        if (x == p || x == q || y == p || y == q)
+                            continue;
+                        if (fill) {
+                            w->tee[2 * w->n_tee] = e1 < e2 ? e1 : e2;
+                            w->tee[2 * w->n_tee + 1] = e1 < e2 ? e2 : e1;
+                        }
+                        w->n_tee++;
+                    }
+            }
 }
 
 vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error *err)
@@ -440,6 +508,15 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
         build_tree(w, c, key, 0, F);
     free(c);
     free(key);
+    touching_lists(w, 0);
+    w->tef = malloc(sizeof(int) * 2 * (size_t)(w->n_tef > 0 ? w->n_tef : 1));
+    w->tnf = malloc(sizeof(int) * 2 * (size_t)(w->n_tnf > 0 ? w->n_tnf : 1));
+    w->tee = malloc(sizeof(int) * 2 * (size_t)(w->n_tee > 0 ? w->n_tee : 1));
+    if (!w->tef || !w->tnf || !w->tee) {
+        vm_selfcheck_destroy(w);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
+    touching_lists(w, 1);
     *out = w;
     return VM_OK;
 }
@@ -745,6 +822,10 @@ static void walk_self(walk *k, int a)
 
 /* ---------- the check (vm_selfcheck_eval) ---------- */
 
+#ifndef CHECK_LEAF
+#define CHECK_LEAF 4
+#endif
+
 /* One check's state. The pruning radius r is the gap so far, and 0 once a crossing is
  * found: min_gap is 0 then, and only pairs whose boxes meet can cross. */
 typedef struct check_walk {
@@ -862,6 +943,11 @@ static void check_edge_edge(check_walk *k, int e1, int e2)
 static void check_faces(check_walk *k, int f, int g)
 {
     const vm_selfcheck *w = k->w;
+    const int *fc = w->mesh->faces + 3 * f, *gc = w->mesh->faces + 3 * g;
+    const int f0 = fc[0], f1 = fc[1], f2 = fc[2], g0 = gc[0], g1 = gc[1], g2 = gc[2];
+    if ((f0 == g0) | (f0 == g1) | (f0 == g2) | (f1 == g0) | (f1 == g1) | (f1 == g2) | (f2 == g0) |
+        (f2 == g1) | (f2 == g2))
+        return; /* touching: from the lists */
     const double *bf = w->fbox + 6 * f, *bg = w->fbox + 6 * g;
     if (box_dist2(bf, bg) > k->r2 || !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
         return;
@@ -894,10 +980,16 @@ static void check_pair(check_walk *k, int a, int b)
     const vm_selfcheck *w = k->w;
     if (box_dist2(w->tbox + 6 * a, w->tbox + 6 * b) > k->r2)
         return;
-    const int la = w->child[2 * a] < 0, lb = w->child[2 * b] < 0;
+    /* Nodes of up to CHECK_LEAF faces are met face by face (their faces are consecutive in
+     * order[]); the face boxes do the pruning there. */
+    const int la = w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF,
+              lb = w->child[2 * b] < 0 || w->count[b] <= CHECK_LEAF;
     if (la && lb) {
+        const double *tb = w->tbox + 6 * b;
         for (int i = 0; i < w->count[a]; i++) {
             const int f = w->order[w->first[a] + i];
+            if (box_dist2(w->fbox + 6 * f, tb) > k->r2)
+                continue; /* f is far from all of b */
             for (int j = 0; j < w->count[b]; j++) {
                 const int g = w->order[w->first[b] + j];
                 check_faces(k, f, g);
@@ -918,7 +1010,7 @@ static void check_pair(check_walk *k, int a, int b)
 static void check_self(check_walk *k, int a)
 {
     const vm_selfcheck *w = k->w;
-    if (w->child[2 * a] < 0) {
+    if (w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF) {
         for (int i = 0; i < w->count[a]; i++)
             for (int j = i + 1; j < w->count[a]; j++)
                 check_faces(k, w->order[w->first[a] + i], w->order[w->first[a] + j]);
@@ -962,7 +1054,15 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
     const double tol = 1e-12 * (1.0 + xmax);
     check_walk k = {w, x, involved, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, INFINITY, tol,
                     INFINITY, 0, -1, -1, 0};
-    /* Pairs of distinct faces only: the elements of one face all share nodes. */
+    /* Touching faces from their lists (crossings first: the gap is 0 once one is found),
+     * then the walk for the other pairs of distinct faces (the elements of one face all
+     * share nodes). */
+    for (int i = 0; i < w->n_tef; i++)
+        check_edge_face(&k, w->tef[2 * i], w->tef[2 * i + 1]);
+    for (int i = 0; i < w->n_tnf && !k.crossings; i++)
+        check_node_face(&k, w->tnf[2 * i], w->tnf[2 * i + 1]);
+    for (int i = 0; i < w->n_tee && !k.crossings; i++)
+        check_edge_edge(&k, w->tee[2 * i], w->tee[2 * i + 1]);
     check_self(&k, 0);
     rep->crossings = k.crossings;
     rep->n_tests = k.tests;
