@@ -822,9 +822,8 @@ static void walk_self(walk *k, int a)
 
 /* ---------- the check (vm_selfcheck_eval) ---------- */
 
-#ifndef CHECK_LEAF
-#define CHECK_LEAF 4
-#endif
+/* The check's walk meets nodes of up to this many faces face by face. */
+#define CHECK_LEAF 8
 
 /* One check's state. The pruning radius r is the gap so far, and 0 once a crossing is
  * found: min_gap is 0 then, and only pairs whose boxes meet can cross. */
@@ -845,6 +844,14 @@ static inline double box_dist2(const double *a, const double *b)
                  g1 = max2(0.0, max2(a[1] - b[4], b[1] - a[4])),
                  g2 = max2(0.0, max2(a[2] - b[5], b[2] - a[5]));
     return g0 * g0 + g1 * g1 + g2 * g2;
+}
+
+/* Boxes a and b apart by more than r along some axis (a quick test before box_dist2: its
+ * comparisons are independent of each other). */
+static inline int boxes_apart(const double *a, const double *b, double r)
+{
+    return (a[0] - b[3] > r) | (b[0] - a[3] > r) | (a[1] - b[4] > r) | (b[1] - a[4] > r) |
+           (a[2] - b[5] > r) | (b[2] - a[5] > r);
 }
 
 /* The squared distance from point p to box b. */
@@ -949,7 +956,8 @@ static void check_faces(check_walk *k, int f, int g)
         (f2 == g1) | (f2 == g2))
         return; /* touching: from the lists */
     const double *bf = w->fbox + 6 * f, *bg = w->fbox + 6 * g;
-    if (box_dist2(bf, bg) > k->r2 || !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
+    if (boxes_apart(bf, bg, k->r + k->tol) || box_dist2(bf, bg) > k->r2 ||
+        !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
         return;
     /* An edge's box lies in its face's: only faces whose boxes meet can hold a crossing. */
     if (boxes_near(bf, bg, 0.0)) {
@@ -978,22 +986,21 @@ static void check_faces(check_walk *k, int f, int g)
 static void check_pair(check_walk *k, int a, int b)
 {
     const vm_selfcheck *w = k->w;
-    if (box_dist2(w->tbox + 6 * a, w->tbox + 6 * b) > k->r2)
+    const double *ta = w->tbox + 6 * a, *tb = w->tbox + 6 * b;
+    if (boxes_apart(ta, tb, k->r + k->tol) || box_dist2(ta, tb) > k->r2)
         return;
     /* Nodes of up to CHECK_LEAF faces are met face by face (their faces are consecutive in
      * order[]); the face boxes do the pruning there. */
     const int la = w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF,
               lb = w->child[2 * b] < 0 || w->count[b] <= CHECK_LEAF;
     if (la && lb) {
-        const double *tb = w->tbox + 6 * b;
         for (int i = 0; i < w->count[a]; i++) {
             const int f = w->order[w->first[a] + i];
-            if (box_dist2(w->fbox + 6 * f, tb) > k->r2)
+            if (boxes_apart(w->fbox + 6 * f, tb, k->r + k->tol) ||
+                box_dist2(w->fbox + 6 * f, tb) > k->r2)
                 continue; /* f is far from all of b */
-            for (int j = 0; j < w->count[b]; j++) {
-                const int g = w->order[w->first[b] + j];
-                check_faces(k, f, g);
-            }
+            for (int j = 0; j < w->count[b]; j++)
+                check_faces(k, f, w->order[w->first[b] + j]);
         }
         return;
     }
