@@ -3,8 +3,9 @@
  * (known gap); the flat lattice (0 crossings, gap sqrt(3)/2 rho0); a sheet folded so that its
  * flap passes through the rest (a count derived below) and one folded onto a parallel layer
  * at a known height; invariance under rigid motions; the tree search against all pairs on
- * random crumpled sheets; and the fork_c run end to end, whose stored counts must be what all
- * pairs find on the stored positions. The all-pairs count exists only here. */
+ * random crumpled sheets; and the fork_c run end to end (t = 0..100, the benchmark's path),
+ * whose stored counts and gaps must be what all pairs find on the stored positions, bit for
+ * bit. The all-pairs count exists only here. */
 #include <hdf5.h>
 #include <stdlib.h>
 #include <string.h>
@@ -539,7 +540,7 @@ static void test_fork_c(void)
     const char *src = getenv("VM_SOURCE_DIR");
     char scene_path[1024];
     snprintf(scene_path, sizeof scene_path, "%s/experiments/fork_c.ini", src ? src : ".");
-    const char *sets[] = {"flow.t_end=14"};
+    const char *sets[] = {"flow.t_end=100"};
     vm_scene *sc = NULL;
     vm_error err;
     if (vm_scene_load(scene_path, sets, 1, &sc, &err) != VM_OK) {
@@ -559,7 +560,7 @@ static void test_fork_c(void)
     CHECK(file >= 0, "open %s", out);
     if (file < 0)
         return;
-    const int N = m->n_nodes, T = 15;
+    const int N = m->n_nodes, T = 101;
     double *X = malloc(sizeof(double) * 3 * (size_t)N * T), *gap = malloc(sizeof(double) * T),
            *t = malloc(sizeof(double) * T);
     int *cnt = malloc(sizeof(int) * T);
@@ -590,24 +591,33 @@ static void test_fork_c(void)
     H5Aclose(a);
     H5Fclose(file);
 
-    int n_bad = 0, n_times = 0;
+    /* All pairs at every time to t = 20 (the crossings are at t = 7..14) and every 4th after
+     * (about 0.1 s each); the counts of times use the stored series, checked there. */
+    int n_bad = 0, n_checked = 0, n_times = 0, n_seen = 0;
     double b_first = NAN, b_last = NAN;
-    printf("fork_c, t = 0..14, crossings per time (all pairs):");
+    printf("fork_c, t = 0..100, crossings per time (all pairs at t <= 20 and every 4th):");
     for (int k = 0; k < T; k++) {
-        const brute b = brute_force(m, X + (size_t)3 * N * k);
-        printf(" %d", b.crossings);
-        n_bad += b.crossings != cnt[k] || b.min_gap != gap[k];
-        if (b.crossings > 0) {
+        if (k <= 20 || k % 4 == 0) {
+            const brute b = brute_force(m, X + (size_t)3 * N * k);
+            printf(" %d", b.crossings);
+            n_bad += b.crossings != cnt[k] || b.min_gap != gap[k];
+            n_checked++;
+            n_seen += b.crossings > 0;
+        }
+        if (cnt[k] > 0) {
             if (n_times++ == 0)
                 b_first = t[k];
             b_last = t[k];
         }
     }
     printf("\n");
+    CHECK(n_checked == 41 && n_seen == n_times,
+          "%d times checked; %d with crossings there, %d in the stored series", n_checked, n_seen,
+          n_times);
     CHECK(n_bad == 0, "%d output times where the stored figures differ from all pairs", n_bad);
-    CHECK(n_times > 0, "fork_c to t = 14 passes through itself (issue 12): all pairs find it");
+    CHECK(n_times > 0, "fork_c passes through itself (issue 12): all pairs find it");
     CHECK(n_attr == n_times && first == b_first && last == b_last,
-          "root attributes: %lld times, t = %g..%g; all pairs: %d, %g..%g", n_attr, first, last,
+          "root attributes: %lld times, t = %g..%g; stored series: %d, %g..%g", n_attr, first, last,
           n_times, b_first, b_last);
     CHECK(sum.n_self_intersecting == n_times, "summary: %d", sum.n_self_intersecting);
     CHECK(s.n == T && s.nonzero == n_times, "progress: %d calls, %d nonzero", s.n, s.nonzero);
