@@ -46,6 +46,13 @@ struct vm_selfcheck {
      * node-face and edge-edge (lower edge first), 2 ints each. The walk skips such faces. */
     int n_tef, n_tnf, n_tee;
     int *tef, *tnf, *tee;
+    /* The check's faces in tree order (position i holds face order[i], so a node's faces are
+     * consecutive in memory): pos[face], their corners (3 per position, in the face's
+     * order), the sides and corners each owns, and per call their boxes and balls. The lists
+     * above name faces by position. */
+    int *pos, *pcorner, *pown_edge, *pown_node;
+    unsigned char *pn_own_edge, *pn_own_node;
+    double *pbox, *psph;
 };
 
 /* ---------- geometric tests ---------- */
@@ -299,6 +306,14 @@ void vm_selfcheck_destroy(vm_selfcheck *w)
     free(w->tef);
     free(w->tnf);
     free(w->tee);
+    free(w->pos);
+    free(w->pcorner);
+    free(w->pown_edge);
+    free(w->pown_node);
+    free(w->pn_own_edge);
+    free(w->pn_own_node);
+    free(w->pbox);
+    free(w->psph);
     free(w);
 }
 
@@ -517,6 +532,34 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
     }
     touching_lists(w, 1);
+    w->pos = malloc(sizeof(int) * nf);
+    w->pcorner = malloc(sizeof(int) * 3 * nf);
+    w->pown_edge = malloc(sizeof(int) * 3 * nf);
+    w->pown_node = malloc(sizeof(int) * 3 * nf);
+    w->pn_own_edge = malloc(nf);
+    w->pn_own_node = malloc(nf);
+    w->pbox = malloc(sizeof(double) * 6 * nf);
+    w->psph = malloc(sizeof(double) * 4 * nf);
+    if (!w->pos || !w->pcorner || !w->pown_edge || !w->pown_node || !w->pn_own_edge ||
+        !w->pn_own_node || !w->pbox || !w->psph) {
+        vm_selfcheck_destroy(w);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
+    for (int i = 0; i < F; i++) {
+        const int f = w->order[i];
+        w->pos[f] = i;
+        w->pn_own_edge[i] = w->n_own_edge[f];
+        w->pn_own_node[i] = w->n_own_node[f];
+        for (int k = 0; k < 3; k++) {
+            w->pcorner[3 * i + k] = mesh->faces[3 * f + k];
+            w->pown_edge[3 * i + k] = w->own_edge[3 * f + k];
+            w->pown_node[3 * i + k] = w->own_node[3 * f + k];
+        }
+    }
+    for (int i = 0; i < w->n_tef; i++)
+        w->tef[2 * i + 1] = w->pos[w->tef[2 * i + 1]];
+    for (int i = 0; i < w->n_tnf; i++)
+        w->tnf[2 * i + 1] = w->pos[w->tnf[2 * i + 1]];
     *out = w;
     return VM_OK;
 }
@@ -868,6 +911,8 @@ static inline double point_box_dist2(const double *p, const double *b)
 static inline void check_offer(check_walk *k, double d2, vm_gap_kind kind, int a, int b)
 {
     gap_state *g = &k->gs;
+    if (kind == VM_GAP_POINT_TRIANGLE)
+        b = k->w->order[b]; /* the face, not its position */
     if (d2 < g->best2 ||
         (d2 == g->best2 &&
          (kind < g->kind || (kind == g->kind && (a < g->a || (a == g->a && b < g->b)))))) {
@@ -888,24 +933,25 @@ static void check_edge_face(check_walk *k, int e, int g)
     const vm_mesh *m = w->mesh;
     const double *x = k->x;
     const int p = m->edges[2 * e], q = m->edges[2 * e + 1];
-    const int *gc = m->faces + 3 * g;
+    const int *gc = w->pcorner + 3 * g;
     if (face_has(gc, p) || face_has(gc, q))
         return;
-    if (!boxes_near(w->ebox + 6 * e, w->fbox + 6 * g, 0.0) ||
-        !balls_near(w->esph + 4 * e, w->fsph + 4 * g, 0.0))
+    if (!boxes_near(w->ebox + 6 * e, w->pbox + 6 * g, 0.0) ||
+        !balls_near(w->esph + 4 * e, w->psph + 4 * g, 0.0))
         return;
     k->tests++;
     if (!vm_segment_crosses_triangle(x + 3 * p, x + 3 * q, x + 3 * gc[0], x + 3 * gc[1],
                                      x + 3 * gc[2]))
         return;
-    if (k->crossings++ == 0 || e < k->first_e || (e == k->first_e && g < k->first_f)) {
+    const int face = w->order[g];
+    if (k->crossings++ == 0 || e < k->first_e || (e == k->first_e && face < k->first_f)) {
         k->first_e = e;
-        k->first_f = g;
+        k->first_f = face;
     }
     k->r = 0.0;
     k->r2 = k->tol * k->tol;
     if (k->involved) {
-        k->involved[g] = 1;
+        k->involved[face] = 1;
         for (int s = 0; s < 2; s++)
             if (w->edge_faces[2 * e + s] >= 0)
                 k->involved[w->edge_faces[2 * e + s]] = 1;
@@ -916,12 +962,12 @@ static void check_edge_face(check_walk *k, int e, int g)
 static void check_node_face(check_walk *k, int v, int g)
 {
     const vm_selfcheck *w = k->w;
-    const int *gc = w->mesh->faces + 3 * g;
+    const int *gc = w->pcorner + 3 * g;
     if (face_has(gc, v))
         return;
     const double *xv = k->x + 3 * v;
     const double vs[4] = {xv[0], xv[1], xv[2], 0.0};
-    if (point_box_dist2(xv, w->fbox + 6 * g) > k->r2 || !balls_near(vs, w->fsph + 4 * g, k->r))
+    if (point_box_dist2(xv, w->pbox + 6 * g) > k->r2 || !balls_near(vs, w->psph + 4 * g, k->r))
         return;
     k->tests++;
     check_offer(k,
@@ -950,31 +996,31 @@ static void check_edge_edge(check_walk *k, int e1, int e2)
 static void check_faces(check_walk *k, int f, int g)
 {
     const vm_selfcheck *w = k->w;
-    const int *fc = w->mesh->faces + 3 * f, *gc = w->mesh->faces + 3 * g;
+    const int *fc = w->pcorner + 3 * f, *gc = w->pcorner + 3 * g;
     const int f0 = fc[0], f1 = fc[1], f2 = fc[2], g0 = gc[0], g1 = gc[1], g2 = gc[2];
     if ((f0 == g0) | (f0 == g1) | (f0 == g2) | (f1 == g0) | (f1 == g1) | (f1 == g2) | (f2 == g0) |
         (f2 == g1) | (f2 == g2))
         return; /* touching: from the lists */
-    const double *bf = w->fbox + 6 * f, *bg = w->fbox + 6 * g;
+    const double *bf = w->pbox + 6 * f, *bg = w->pbox + 6 * g;
     if (boxes_apart(bf, bg, k->r + k->tol) || box_dist2(bf, bg) > k->r2 ||
-        !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
+        !balls_near(w->psph + 4 * f, w->psph + 4 * g, k->r))
         return;
     /* An edge's box lies in its face's: only faces whose boxes meet can hold a crossing. */
     if (boxes_near(bf, bg, 0.0)) {
-        for (int i = 0; i < w->n_own_edge[f]; i++)
-            check_edge_face(k, w->own_edge[3 * f + i], g);
-        for (int i = 0; i < w->n_own_edge[g]; i++)
-            check_edge_face(k, w->own_edge[3 * g + i], f);
+        for (int i = 0; i < w->pn_own_edge[f]; i++)
+            check_edge_face(k, w->pown_edge[3 * f + i], g);
+        for (int i = 0; i < w->pn_own_edge[g]; i++)
+            check_edge_face(k, w->pown_edge[3 * g + i], f);
     }
     if (k->crossings)
         return;
-    for (int i = 0; i < w->n_own_node[f]; i++)
-        check_node_face(k, w->own_node[3 * f + i], g);
-    for (int i = 0; i < w->n_own_node[g]; i++)
-        check_node_face(k, w->own_node[3 * g + i], f);
-    for (int i = 0; i < w->n_own_edge[f]; i++)
-        for (int j = 0; j < w->n_own_edge[g]; j++) {
-            const int e1 = w->own_edge[3 * f + i], e2 = w->own_edge[3 * g + j];
+    for (int i = 0; i < w->pn_own_node[f]; i++)
+        check_node_face(k, w->pown_node[3 * f + i], g);
+    for (int i = 0; i < w->pn_own_node[g]; i++)
+        check_node_face(k, w->pown_node[3 * g + i], f);
+    for (int i = 0; i < w->pn_own_edge[f]; i++)
+        for (int j = 0; j < w->pn_own_edge[g]; j++) {
+            const int e1 = w->pown_edge[3 * f + i], e2 = w->pown_edge[3 * g + j];
             if (e1 < e2)
                 check_edge_edge(k, e1, e2);
             else
@@ -994,13 +1040,12 @@ static void check_pair(check_walk *k, int a, int b)
     const int la = w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF,
               lb = w->child[2 * b] < 0 || w->count[b] <= CHECK_LEAF;
     if (la && lb) {
-        for (int i = 0; i < w->count[a]; i++) {
-            const int f = w->order[w->first[a] + i];
-            if (boxes_apart(w->fbox + 6 * f, tb, k->r + k->tol) ||
-                box_dist2(w->fbox + 6 * f, tb) > k->r2)
+        for (int f = w->first[a]; f < w->first[a] + w->count[a]; f++) {
+            if (boxes_apart(w->pbox + 6 * f, tb, k->r + k->tol) ||
+                box_dist2(w->pbox + 6 * f, tb) > k->r2)
                 continue; /* f is far from all of b */
-            for (int j = 0; j < w->count[b]; j++)
-                check_faces(k, f, w->order[w->first[b] + j]);
+            for (int g = w->first[b]; g < w->first[b] + w->count[b]; g++)
+                check_faces(k, f, g);
         }
         return;
     }
@@ -1018,14 +1063,60 @@ static void check_self(check_walk *k, int a)
 {
     const vm_selfcheck *w = k->w;
     if (w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF) {
-        for (int i = 0; i < w->count[a]; i++)
-            for (int j = i + 1; j < w->count[a]; j++)
-                check_faces(k, w->order[w->first[a] + i], w->order[w->first[a] + j]);
+        for (int f = w->first[a]; f < w->first[a] + w->count[a]; f++)
+            for (int g = f + 1; g < w->first[a] + w->count[a]; g++)
+                check_faces(k, f, g);
         return;
     }
     check_self(k, w->child[2 * a]);
     check_self(k, w->child[2 * a + 1]);
     check_pair(k, w->child[2 * a], w->child[2 * a + 1]);
+}
+
+/* refit for the check: the edges as there, the faces by position, the tree from those. */
+static void check_refit(vm_selfcheck *w, const double *x)
+{
+    const vm_mesh *m = w->mesh;
+    for (int e = 0; e < m->n_edges; e++) {
+        const double *p = x + 3 * m->edges[2 * e], *q = x + 3 * m->edges[2 * e + 1];
+        seg_box(p, q, w->ebox + 6 * e);
+        double *b = w->esph + 4 * e;
+        for (int a = 0; a < 3; a++)
+            b[a] = 0.5 * (p[a] + q[a]);
+        b[3] = 0.5 * dist3(p, q) * (1 + 1e-12);
+    }
+    for (int i = 0; i < m->n_faces; i++) {
+        const int *fc = w->pcorner + 3 * i;
+        double *b = w->psph + 4 * i, *bx = w->pbox + 6 * i;
+        for (int a = 0; a < 3; a++)
+            b[a] = (x[3 * fc[0] + a] + x[3 * fc[1] + a] + x[3 * fc[2] + a]) / 3;
+        b[3] = max2(dist3(b, x + 3 * fc[0]), max2(dist3(b, x + 3 * fc[1]), dist3(b, x + 3 * fc[2]))) *
+               (1 + 1e-12);
+        for (int a = 0; a < 3; a++) {
+            const double p = x[3 * fc[0] + a], q = x[3 * fc[1] + a], r = x[3 * fc[2] + a];
+            bx[a] = min2(p, min2(q, r));
+            bx[3 + a] = max2(p, max2(q, r));
+        }
+    }
+    for (int i = w->n_tree - 1; i >= 0; i--) {
+        double *tb = w->tbox + 6 * i;
+        if (w->child[2 * i] < 0) {
+            memcpy(tb, w->pbox + 6 * w->first[i], sizeof(double) * 6);
+            for (int j = 1; j < w->count[i]; j++) {
+                const double *bj = w->pbox + 6 * (w->first[i] + j);
+                for (int a = 0; a < 3; a++) {
+                    tb[a] = min2(tb[a], bj[a]);
+                    tb[3 + a] = max2(tb[3 + a], bj[3 + a]);
+                }
+            }
+        } else {
+            const double *l = w->tbox + 6 * w->child[2 * i], *r = w->tbox + 6 * w->child[2 * i + 1];
+            for (int a = 0; a < 3; a++) {
+                tb[a] = min2(l[a], r[a]);
+                tb[3 + a] = max2(l[3 + a], r[3 + a]);
+            }
+        }
+    }
 }
 
 vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *involved,
@@ -1050,7 +1141,7 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
         rep->min_gap = INFINITY;
         return VM_OK;
     }
-    refit(w, x);
+    check_refit(w, x);
     for (int e = 0; e < m->n_edges; e++) {
         double *d = w->edir + 4 * e;
         sub3(x + 3 * m->edges[2 * e + 1], x + 3 * m->edges[2 * e], d);
