@@ -20,6 +20,11 @@
 /* Leaves hold up to this many faces. */
 #define LEAF_SIZE 2
 
+/* The check's walk meets nodes of up to this many faces (its blocks) face by face; at most
+ * 8, so that a 64-bit mask covers the face pairs of two blocks. */
+#define CHECK_LEAF 8
+_Static_assert(LEAF_SIZE <= CHECK_LEAF && CHECK_LEAF <= 8, "block masks hold 8 x 8 pairs");
+
 struct vm_selfcheck {
     const vm_mesh *mesh;
     int *face_edges;  /* n_faces x 3: edge indices of each face's sides */
@@ -53,6 +58,17 @@ struct vm_selfcheck {
     int *pos, *pcorner, *pown_edge, *pown_node;
     unsigned char *pn_own_edge, *pn_own_node;
     double *pbox, *psph;
+    /* Local face pairs: faces that share a node or have nodes joined by an edge. Those that
+     * do not touch are listed once (positions, near[2 i], near[2 i + 1]) and measured from
+     * the list like the touching ones; the walk skips all local pairs: block bid[node] >= 0
+     * (a node the walk meets face by face) keeps, for each block holding faces local to its
+     * own, a mask of those pairs (bit 8 i + j: its i-th face and the other's j-th),
+     * mblk/mmask[mptr[b] .. mptr[b + 1]). */
+    int n_near;
+    int *near;
+    int n_block;
+    int *bid, *mptr, *mblk;
+    uint64_t *mmask;
 };
 
 /* ---------- geometric tests ---------- */
@@ -314,6 +330,11 @@ void vm_selfcheck_destroy(vm_selfcheck *w)
     free(w->pn_own_node);
     free(w->pbox);
     free(w->psph);
+    free(w->near);
+    free(w->bid);
+    free(w->mptr);
+    free(w->mblk);
+    free(w->mmask);
     free(w);
 }
 
@@ -439,6 +460,122 @@ static void touching_lists(vm_selfcheck *w, int fill)
             }
 }
 
+/* One bit of a block-pair mask while they are collected. */
+typedef struct mask_bit {
+    int a, b, bit;
+} mask_bit;
+
+static int cmp_mask_bit(const void *p, const void *q)
+{
+    const mask_bit *x = p, *y = q;
+    if (x->a != y->a)
+        return x->a < y->a ? -1 : 1;
+    return (x->b > y->b) - (x->b < y->b);
+}
+
+/* The local pairs and the blocks' masks (see struct vm_selfcheck); VM_ERR_NOMEM or VM_OK. */
+static vm_status local_pairs(vm_selfcheck *w)
+{
+    const vm_mesh *m = w->mesh;
+    const int F = m->n_faces;
+    vm_status st = VM_ERR_NOMEM;
+    int *parent = malloc(sizeof(int) * (size_t)(w->n_tree > 0 ? w->n_tree : 1));
+    int *blk = malloc(sizeof(int) * (size_t)(F > 0 ? F : 1)); /* the block of each position */
+    int *seen = malloc(sizeof(int) * (size_t)(F > 0 ? F : 1));
+    w->bid = malloc(sizeof(int) * (size_t)(w->n_tree > 0 ? w->n_tree : 1));
+    int *bnode = malloc(sizeof(int) * (size_t)(w->n_tree > 0 ? w->n_tree : 1));
+    mask_bit *bits = NULL;
+    size_t n_bits = 0, cap_bits = 0;
+    int cap_near = 0;
+    if (!parent || !blk || !seen || !w->bid || !bnode)
+        goto done;
+    for (int i = 0; i < w->n_tree; i++)
+        parent[i] = -1;
+    for (int i = 0; i < w->n_tree; i++)
+        if (w->child[2 * i] >= 0)
+            parent[w->child[2 * i]] = parent[w->child[2 * i + 1]] = i;
+    w->n_block = 0;
+    for (int i = 0; i < w->n_tree; i++) {
+        const int meet = w->child[2 * i] < 0 || w->count[i] <= CHECK_LEAF;
+        const int above = parent[i] < 0 || !(w->count[parent[i]] <= CHECK_LEAF);
+        w->bid[i] = meet && above ? w->n_block++ : -1;
+        if (w->bid[i] >= 0) {
+            bnode[w->bid[i]] = i;
+            for (int j = 0; j < w->count[i]; j++)
+                blk[w->first[i] + j] = w->bid[i];
+        }
+    }
+    for (int f = 0; f < F; f++)
+        seen[f] = -1;
+    for (int f = 0; f < F; f++) {
+        const int *fc = m->faces + 3 * f;
+        for (int c = 0; c < 3; c++) {
+            const int v = fc[c];
+            for (int t = m->adj_ptr[v] - 1; t < m->adj_ptr[v + 1]; t++) {
+                const int u = t < m->adj_ptr[v] ? v : m->adj[t];
+                for (int h = m->node_face_ptr[u]; h < m->node_face_ptr[u + 1]; h++) {
+                    const int g = m->node_faces[h];
+                    if (g <= f || seen[g] == f)
+                        continue;
+                    seen[g] = f;
+                    const int pf = w->pos[f], pg = w->pos[g];
+                    const int *gc = m->faces + 3 * g;
+                    if (!(face_has(gc, fc[0]) || face_has(gc, fc[1]) || face_has(gc, fc[2]))) {
+                        if (w->n_near == cap_near) {
+                            cap_near = cap_near ? 2 * cap_near : 4096;
+                            int *q = realloc(w->near, sizeof(int) * 2 * (size_t)cap_near);
+                            if (!q)
+                                goto done;
+                            w->near = q;
+                        }
+                        w->near[2 * w->n_near] = pf;
+                        w->near[2 * w->n_near + 1] = pg;
+                        w->n_near++;
+                    }
+                    if (n_bits + 2 > cap_bits) {
+                        cap_bits = cap_bits ? 2 * cap_bits : 8192;
+                        mask_bit *q = realloc(bits, sizeof *q * cap_bits);
+                        if (!q)
+                            goto done;
+                        bits = q;
+                    }
+                    const int A = blk[pf], B = blk[pg];
+                    const int i = pf - w->first[bnode[A]], j = pg - w->first[bnode[B]];
+                    bits[n_bits++] = (mask_bit){A, B, 8 * i + j};
+                    bits[n_bits++] = (mask_bit){B, A, 8 * j + i};
+                }
+            }
+        }
+    }
+    if (n_bits > 0)
+        qsort(bits, n_bits, sizeof *bits, cmp_mask_bit);
+    w->mptr = calloc((size_t)w->n_block + 1, sizeof(int));
+    w->mblk = malloc(sizeof(int) * (n_bits > 0 ? n_bits : 1));
+    w->mmask = malloc(sizeof(uint64_t) * (n_bits > 0 ? n_bits : 1));
+    if (!w->mptr || !w->mblk || !w->mmask)
+        goto done;
+    int n = 0;
+    for (size_t i = 0; i < n_bits; i++) {
+        if (i == 0 || bits[i].a != bits[i - 1].a || bits[i].b != bits[i - 1].b) {
+            w->mblk[n] = bits[i].b;
+            w->mmask[n] = 0;
+            w->mptr[bits[i].a + 1] = ++n;
+        }
+        w->mmask[n - 1] |= (uint64_t)1 << bits[i].bit;
+    }
+    for (int b = 0; b < w->n_block; b++)
+        if (w->mptr[b + 1] < w->mptr[b])
+            w->mptr[b + 1] = w->mptr[b]; /* blocks without local pairs elsewhere */
+    st = VM_OK;
+done:
+    free(parent);
+    free(blk);
+    free(seen);
+    free(bnode);
+    free(bits);
+    return st;
+}
+
 vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error *err)
 {
     if (!out)
@@ -560,6 +697,10 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
         w->tef[2 * i + 1] = w->pos[w->tef[2 * i + 1]];
     for (int i = 0; i < w->n_tnf; i++)
         w->tnf[2 * i + 1] = w->pos[w->tnf[2 * i + 1]];
+    if (local_pairs(w) != VM_OK) {
+        vm_selfcheck_destroy(w);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
     *out = w;
     return VM_OK;
 }
@@ -865,8 +1006,6 @@ static void walk_self(walk *k, int a)
 
 /* ---------- the check (vm_selfcheck_eval) ---------- */
 
-/* The check's walk meets nodes of up to this many faces face by face. */
-#define CHECK_LEAF 8
 
 /* One check's state. The pruning radius r is the gap so far, and 0 once a crossing is
  * found: min_gap is 0 then, and only pairs whose boxes meet can cross. */
@@ -996,11 +1135,6 @@ static void check_edge_edge(check_walk *k, int e1, int e2)
 static void check_faces(check_walk *k, int f, int g)
 {
     const vm_selfcheck *w = k->w;
-    const int *fc = w->pcorner + 3 * f, *gc = w->pcorner + 3 * g;
-    const int f0 = fc[0], f1 = fc[1], f2 = fc[2], g0 = gc[0], g1 = gc[1], g2 = gc[2];
-    if ((f0 == g0) | (f0 == g1) | (f0 == g2) | (f1 == g0) | (f1 == g1) | (f1 == g2) | (f2 == g0) |
-        (f2 == g1) | (f2 == g2))
-        return; /* touching: from the lists */
     const double *bf = w->pbox + 6 * f, *bg = w->pbox + 6 * g;
     if (boxes_apart(bf, bg, k->r + k->tol) || box_dist2(bf, bg) > k->r2 ||
         !balls_near(w->psph + 4 * f, w->psph + 4 * g, k->r))
@@ -1028,6 +1162,16 @@ static void check_faces(check_walk *k, int f, int g)
         }
 }
 
+/* The mask of local face pairs between blocks (tree nodes) a and b. */
+static inline uint64_t block_mask(const vm_selfcheck *w, int a, int b)
+{
+    const int A = w->bid[a], B = w->bid[b];
+    for (int i = w->mptr[A]; i < w->mptr[A + 1]; i++)
+        if (w->mblk[i] == B)
+            return w->mmask[i];
+    return 0;
+}
+
 /* Every face pair under tree nodes a != b whose boxes are near. */
 static void check_pair(check_walk *k, int a, int b)
 {
@@ -1040,12 +1184,15 @@ static void check_pair(check_walk *k, int a, int b)
     const int la = w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF,
               lb = w->child[2 * b] < 0 || w->count[b] <= CHECK_LEAF;
     if (la && lb) {
-        for (int f = w->first[a]; f < w->first[a] + w->count[a]; f++) {
+        const uint64_t mask = block_mask(w, a, b);
+        for (int i = 0; i < w->count[a]; i++) {
+            const int f = w->first[a] + i;
             if (boxes_apart(w->pbox + 6 * f, tb, k->r + k->tol) ||
                 box_dist2(w->pbox + 6 * f, tb) > k->r2)
                 continue; /* f is far from all of b */
-            for (int g = w->first[b]; g < w->first[b] + w->count[b]; g++)
-                check_faces(k, f, g);
+            for (int j = 0; j < w->count[b]; j++)
+                if (!((mask >> (8 * i + j)) & 1))
+                    check_faces(k, f, w->first[b] + j);
         }
         return;
     }
@@ -1063,9 +1210,11 @@ static void check_self(check_walk *k, int a)
 {
     const vm_selfcheck *w = k->w;
     if (w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF) {
-        for (int f = w->first[a]; f < w->first[a] + w->count[a]; f++)
-            for (int g = f + 1; g < w->first[a] + w->count[a]; g++)
-                check_faces(k, f, g);
+        const uint64_t mask = block_mask(w, a, a);
+        for (int i = 0; i < w->count[a]; i++)
+            for (int j = i + 1; j < w->count[a]; j++)
+                if (!((mask >> (8 * i + j)) & 1))
+                    check_faces(k, w->first[a] + i, w->first[a] + j);
         return;
     }
     check_self(k, w->child[2 * a]);
@@ -1161,6 +1310,8 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
         check_node_face(&k, w->tnf[2 * i], w->tnf[2 * i + 1]);
     for (int i = 0; i < w->n_tee && !k.crossings; i++)
         check_edge_edge(&k, w->tee[2 * i], w->tee[2 * i + 1]);
+    for (int i = 0; i < w->n_near; i++)
+        check_faces(&k, w->near[2 * i], w->near[2 * i + 1]);
     check_self(&k, 0);
     rep->crossings = k.crossings;
     rep->n_tests = k.tests;
