@@ -512,7 +512,7 @@ static vm_status local_pairs(vm_selfcheck *w)
         for (int c = 0; c < 3; c++) {
             const int v = fc[c];
             for (int t = m->adj_ptr[v] - 1; t < m->adj_ptr[v + 1]; t++) {
-                const int u = t < m->adj_ptr[v] ? v : m->adj[t];
+                const int u = t < m->adj_ptr[v] ? v : m->adj[t]; /* v, then its neighbours */
                 for (int h = m->node_face_ptr[u]; h < m->node_face_ptr[u + 1]; h++) {
                     const int g = m->node_faces[h];
                     if (g <= f || seen[g] == f)
@@ -1065,7 +1065,10 @@ static inline void check_offer(check_walk *k, double d2, vm_gap_kind kind, int a
     }
 }
 
-/* Edge e against face g: the crossing, when they share no node. */
+/* The element tests of the check, on pairs that share no node (every list and every face
+ * pair the check meets has only such pairs: its faces share no node or come from the
+ * touching lists, which leave the others out); faces by position. Edge e against face g:
+ * the crossing. */
 static void check_edge_face(check_walk *k, int e, int g)
 {
     const vm_selfcheck *w = k->w;
@@ -1073,8 +1076,6 @@ static void check_edge_face(check_walk *k, int e, int g)
     const double *x = k->x;
     const int p = m->edges[2 * e], q = m->edges[2 * e + 1];
     const int *gc = w->pcorner + 3 * g;
-    if (face_has(gc, p) || face_has(gc, q))
-        return;
     if (!boxes_near(w->ebox + 6 * e, w->pbox + 6 * g, 0.0) ||
         !balls_near(w->esph + 4 * e, w->psph + 4 * g, 0.0))
         return;
@@ -1097,13 +1098,11 @@ static void check_edge_face(check_walk *k, int e, int g)
     }
 }
 
-/* Node v against face g, when g does not hold it. */
+/* Node v against face g. */
 static void check_node_face(check_walk *k, int v, int g)
 {
     const vm_selfcheck *w = k->w;
     const int *gc = w->pcorner + 3 * g;
-    if (face_has(gc, v))
-        return;
     const double *xv = k->x + 3 * v;
     const double vs[4] = {xv[0], xv[1], xv[2], 0.0};
     if (point_box_dist2(xv, w->pbox + 6 * g) > k->r2 || !balls_near(vs, w->psph + 4 * g, k->r))
@@ -1114,14 +1113,12 @@ static void check_node_face(check_walk *k, int v, int g)
                 VM_GAP_POINT_TRIANGLE, v, g);
 }
 
-/* Edges e1 < e2, when they share no node. */
+/* Edges e1 < e2. */
 static void check_edge_edge(check_walk *k, int e1, int e2)
 {
     const vm_selfcheck *w = k->w;
     const int *E = w->mesh->edges;
-    const int p = E[2 * e1], q = E[2 * e1 + 1], u = E[2 * e2], v = E[2 * e2 + 1];
-    if (u == p || u == q || v == p || v == q)
-        return;
+    const int p = E[2 * e1], u = E[2 * e2];
     if (box_dist2(w->ebox + 6 * e1, w->ebox + 6 * e2) > k->r2 ||
         !balls_near(w->esph + 4 * e1, w->esph + 4 * e2, k->r))
         return;
