@@ -31,12 +31,18 @@
  *   meets both;
  * - a triangle of zero area is crossed by nothing; distances to it are those to its sides.
  *
- * The search walks a bounding-volume hierarchy of the triangles against itself (the tree
- * built once per mesh from the flat sheet, its boxes refitted to the positions at every
- * call), so a call costs about O(elements log elements) instead of O(edges x triangles):
- * on the default 949-node mesh some 2e4 exact tests instead of 1e7. The workspace holds
- * every array the search needs; it is built once per mesh and a call allocates nothing.
- * One workspace per thread. */
+ * The search: pairs of triangles that share a node or have nodes joined by an edge (local
+ * pairs, the ones that set the gap of a sheet without folds) are listed once per mesh and
+ * measured from the lists; a bounding-volume hierarchy of the triangles (built once per
+ * mesh from the flat sheet, its boxes refitted to the positions at every call) is walked
+ * against itself for the other pairs, which only a fold brings close. A call costs about
+ * O(elements log elements) instead of O(edges x triangles): on the default 949-node mesh
+ * some 1.6e4 exact tests instead of 1e7. The result does not depend on the order of the
+ * search: bounds drop a pair only when, with a margin for rounding, it cannot set the gap,
+ * and of equal distances the pair with the smallest (kind, gap_a, gap_b) is reported (of
+ * crossings, the smallest (edge, face)). The workspace holds every array the search
+ * needs; it is built once per mesh and a call allocates nothing. One workspace per
+ * thread. */
 #ifndef VEINMORPH_SELFCHECK_H
 #define VEINMORPH_SELFCHECK_H
 
@@ -48,7 +54,7 @@ typedef enum vm_gap_kind {
     VM_GAP_NONE = 0,           /* no non-adjacent pair: a mesh without two such elements */
     VM_GAP_POINT_TRIANGLE = 1, /* gap_a a node, gap_b a face */
     VM_GAP_EDGE_EDGE = 2,      /* gap_a, gap_b edges */
-    VM_GAP_CROSSING = 3        /* gap_a an edge crossing face gap_b (the first found) */
+    VM_GAP_CROSSING = 3        /* gap_a an edge crossing face gap_b (the smallest such pair) */
 } vm_gap_kind;
 
 typedef struct vm_selfcheck_report {
@@ -56,7 +62,8 @@ typedef struct vm_selfcheck_report {
     double min_gap;     /* smallest non-adjacent distance (0 when crossings > 0); +inf when
                            the mesh has no non-adjacent pair */
     vm_gap_kind gap_kind;
-    int gap_a, gap_b;   /* the pair that sets min_gap (see vm_gap_kind), -1 for none */
+    int gap_a, gap_b;   /* the pair that sets min_gap (see vm_gap_kind; of equal ones the
+                           smallest), -1 for none */
     long n_tests;       /* exact pair tests made (crossing tests and distances): the cost,
                            against n_edges x n_faces for all pairs */
 } vm_selfcheck_report;

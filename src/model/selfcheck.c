@@ -1,15 +1,26 @@
 /* Self-intersections and the smallest gap of the sheet (see veinmorph/selfcheck.h).
  *
- * The search: a bounding-volume hierarchy of the triangles, whose tree is built once per
- * mesh by median splits of the flat sheet and whose boxes are refitted to the positions at
- * every call (any tree is correct once refitted; the flat sheet's makes it quick, because
- * mesh neighbours stay neighbours however the sheet deforms). The tree is walked against
- * itself: every pair of distinct triangles whose boxes come within the gap found so far
- * (within 0 for crossings) is met once, and the element pairs they own are tested. Each
- * edge belongs to its first face and each node to its first face, so every (edge,
- * triangle), (node, triangle) and (edge, edge) pair is tested in exactly one face pair. The
- * walk reaches leaves depth first, so the gap bound is tight (a lattice spacing or less)
- * before any large subtree pair is compared. */
+ * The tree: a bounding-volume hierarchy of the triangles, built once per mesh by median
+ * splits of the flat sheet, its boxes refitted to the positions at every call (any tree is
+ * correct once refitted; the flat sheet's makes it quick, because mesh neighbours stay
+ * neighbours however the sheet deforms). Each edge belongs to its first face and each node
+ * to its first face, so every (edge, triangle), (node, triangle) and (edge, edge) pair
+ * belongs to exactly one pair of faces (face_pair's rule).
+ *
+ * The contact candidates (vm_selfcheck_candidates) walk the tree against itself, face pair
+ * by face pair.
+ *
+ * The check (vm_selfcheck_eval) splits the face pairs in two. Local pairs (faces that share
+ * a node, or whose nodes are joined by an edge) are listed once per mesh: for faces that
+ * share a node, their element pairs that share no node; for the others, the face pairs.
+ * These set the gap on a sheet without folds (a node and the triangles across its
+ * opposite edges, an edge and its nearest non-adjacent edges), and are measured first from
+ * the lists, crossings first. Then the tree is walked for the other face pairs, with the
+ * gap found so far as the radius; its blocks (nodes of up to CHECK_LEAF faces) are met face
+ * by face, skipping the local pairs by a mask per pair of blocks. Bounds (boxes apart along
+ * an axis, box and ball distances) drop a pair only when it cannot come within the gap,
+ * with a margin for the rounding of coordinates, so the crossings and the gap are those of
+ * all pairs, bit for bit, whatever the order. */
 #include "selfcheck_internal.h"
 
 #include <math.h>
@@ -753,18 +764,6 @@ typedef struct gap_state {
     int a, b;
 } gap_state;
 
-/* Offers a squared distance. */
-static inline void gap_offer(gap_state *g, double d2, vm_gap_kind kind, int a, int b)
-{
-    if (d2 < g->best2) {
-        g->best2 = d2;
-        g->best = sqrt(d2);
-        g->kind = kind;
-        g->a = a;
-        g->b = b;
-    }
-}
-
 static void refit_tree(vm_selfcheck *w);
 
 /* Edge and face boxes, then the tree's boxes. */
@@ -825,57 +824,18 @@ static void refit_tree(vm_selfcheck *w)
     }
 }
 
-/* One call's state while the tree is walked. */
+/* The candidate walk's state (vm_selfcheck_candidates): every pair whose boxes come within
+ * r is handed to cb; x2, when not NULL, is a second position whose boxes are joined to
+ * those at x (a swept step). */
 typedef struct walk {
     vm_selfcheck *w;
     const double *x;
-    unsigned char *involved;
-    gap_state gs;
-    int crossings, first_e, first_f;
-    long tests;
-    /* Candidate mode (vm_selfcheck_candidates): every pair whose boxes come within r is
-     * handed to cb instead of being measured; x2, when not NULL, is a second position
-     * whose boxes are joined to those at x (a swept step). */
     vm_candidate_fn cb;
     vm_face_skip_fn skip;
     void *cb_data;
     double r;
     const double *x2;
 } walk;
-
-/* The pruning radius: the current gap, or the candidate radius. */
-static inline double reach(const walk *k)
-{
-    return k->cb ? k->r : k->gs.best;
-}
-
-/* Edge e (nodes p, q; box eb) against face g: the crossing, when they share no node. */
-static void edge_face(walk *k, int e, int g)
-{
-    const vm_mesh *m = k->w->mesh;
-    const double *x = k->x;
-    const int p = m->edges[2 * e], q = m->edges[2 * e + 1];
-    const int *gc = m->faces + 3 * g;
-    if (face_has(gc, p) || face_has(gc, q))
-        return;
-    if (!boxes_near(k->w->ebox + 6 * e, k->w->fbox + 6 * g, 0.0) ||
-        !balls_near(k->w->esph + 4 * e, k->w->fsph + 4 * g, 0.0))
-        return;
-    k->tests++;
-    if (!vm_segment_crosses_triangle(x + 3 * p, x + 3 * q, x + 3 * gc[0], x + 3 * gc[1],
-                                     x + 3 * gc[2]))
-        return;
-    if (k->crossings++ == 0) {
-        k->first_e = e;
-        k->first_f = g;
-    }
-    if (k->involved) {
-        k->involved[g] = 1;
-        for (int s = 0; s < 2; s++)
-            if (k->w->edge_faces[2 * e + s] >= 0)
-                k->involved[k->w->edge_faces[2 * e + s]] = 1;
-    }
-}
 
 /* Node v against face g, when g does not hold it. */
 static void node_face(walk *k, int v, int g)
@@ -884,23 +844,11 @@ static void node_face(walk *k, int v, int g)
     if (face_has(gc, v))
         return;
     const double *xv = k->x + 3 * v;
-    if (k->cb) {
-        const double *yv = k->x2 ? k->x2 + 3 * v : xv;
-        const double vb[6] = {min2(xv[0], yv[0]), min2(xv[1], yv[1]), min2(xv[2], yv[2]),
-                              max2(xv[0], yv[0]), max2(xv[1], yv[1]), max2(xv[2], yv[2])};
-        if (boxes_near(vb, k->w->fbox + 6 * g, k->r))
-            k->cb(k->cb_data, VM_GAP_POINT_TRIANGLE, v, g);
-        return;
-    }
-    const double vb[6] = {xv[0], xv[1], xv[2], xv[0], xv[1], xv[2]};
-    const double vs[4] = {xv[0], xv[1], xv[2], 0.0};
-    if (!boxes_near(vb, k->w->fbox + 6 * g, k->gs.best) ||
-        !balls_near(vs, k->w->fsph + 4 * g, k->gs.best))
-        return;
-    k->tests++;
-    gap_offer(&k->gs,
-              point_triangle_dist2(xv, k->x + 3 * gc[0], k->x + 3 * gc[1], k->x + 3 * gc[2]),
-              VM_GAP_POINT_TRIANGLE, v, g);
+    const double *yv = k->x2 ? k->x2 + 3 * v : xv;
+    const double vb[6] = {min2(xv[0], yv[0]), min2(xv[1], yv[1]), min2(xv[2], yv[2]),
+                          max2(xv[0], yv[0]), max2(xv[1], yv[1]), max2(xv[2], yv[2])};
+    if (boxes_near(vb, k->w->fbox + 6 * g, k->r))
+        k->cb(k->cb_data, VM_GAP_POINT_TRIANGLE, v, g);
 }
 
 /* Edges e1 and e2, when they share no node. */
@@ -910,20 +858,8 @@ static void edge_edge(walk *k, int e1, int e2)
     const int p = E[2 * e1], q = E[2 * e1 + 1], u = E[2 * e2], v = E[2 * e2 + 1];
     if (u == p || u == q || v == p || v == q)
         return;
-    const double *x = k->x;
-    if (k->cb) {
-        if (boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->r))
-            k->cb(k->cb_data, VM_GAP_EDGE_EDGE, e1 < e2 ? e1 : e2, e1 < e2 ? e2 : e1);
-        return;
-    }
-    if (!boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->gs.best) ||
-        !balls_near(k->w->esph + 4 * e1, k->w->esph + 4 * e2, k->gs.best))
-        return;
-    k->tests++;
-    /* The lower edge index first, so the number does not depend on the walk. */
-    const double d = e1 < e2 ? segment_dist2(x + 3 * p, x + 3 * q, x + 3 * u, x + 3 * v)
-                             : segment_dist2(x + 3 * u, x + 3 * v, x + 3 * p, x + 3 * q);
-    gap_offer(&k->gs, d, VM_GAP_EDGE_EDGE, e1 < e2 ? e1 : e2, e1 < e2 ? e2 : e1);
+    if (boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->r))
+        k->cb(k->cb_data, VM_GAP_EDGE_EDGE, e1 < e2 ? e1 : e2, e1 < e2 ? e2 : e1);
 }
 
 /* Faces f != g whose boxes are near: every element pair they own, once. Each edge is owned
@@ -933,18 +869,10 @@ static void face_pair(walk *k, int f, int g)
 {
     const vm_selfcheck *w = k->w;
     const unsigned char of = w->owns[f], og = w->owns[g];
-    if (!k->cb && !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->gs.best))
-        return;
-    if (k->cb && !k->x2 && !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
+    if (!k->x2 && !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
         return;
     if (k->skip && k->skip(k->cb_data, f, g))
         return;
-    for (int s = 0; s < 3 && !k->cb; s++) {
-        if (of & (1u << s))
-            edge_face(k, w->face_edges[3 * f + s], g);
-        if (og & (1u << s))
-            edge_face(k, w->face_edges[3 * g + s], f);
-    }
     for (int s = 0; s < 3; s++) {
         if (of & (8u << s))
             node_face(k, w->mesh->faces[3 * f + s], g);
@@ -962,7 +890,7 @@ static void face_pair(walk *k, int f, int g)
 static void walk_pair(walk *k, int a, int b)
 {
     const vm_selfcheck *w = k->w;
-    if (!boxes_near(w->tbox + 6 * a, w->tbox + 6 * b, reach(k)))
+    if (!boxes_near(w->tbox + 6 * a, w->tbox + 6 * b, k->r))
         return;
     const int la = w->child[2 * a] < 0, lb = w->child[2 * b] < 0;
     if (la && lb) {
@@ -970,7 +898,7 @@ static void walk_pair(walk *k, int a, int b)
             const int f = w->order[w->first[a] + i];
             for (int j = 0; j < w->count[b]; j++) {
                 const int g = w->order[w->first[b] + j];
-                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, reach(k)))
+                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, k->r))
                     face_pair(k, f, g);
             }
         }
@@ -994,7 +922,7 @@ static void walk_self(walk *k, int a)
         for (int i = 0; i < w->count[a]; i++)
             for (int j = i + 1; j < w->count[a]; j++) {
                 const int f = w->order[w->first[a] + i], g = w->order[w->first[a] + j];
-                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, reach(k)))
+                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, k->r))
                     face_pair(k, f, g);
             }
         return;
@@ -1371,8 +1299,7 @@ vm_status vm_selfcheck_candidates(vm_selfcheck *w, const double *x, const double
         }
         refit_tree(w);
     }
-    walk k = {w, x, NULL, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, 0, -1, -1, 0,
-              cb, skip, data, r, x2};
+    walk k = {w, x, cb, skip, data, r, x2};
     walk_self(&k, 0);
     return VM_OK;
 }
