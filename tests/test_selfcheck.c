@@ -3,9 +3,10 @@
  * (known gap); the flat lattice (0 crossings, gap sqrt(3)/2 rho0); a sheet folded so that its
  * flap passes through the rest (a count derived below) and one folded onto a parallel layer
  * at a known height; invariance under rigid motions; the tree search against all pairs on
- * random crumpled sheets; and the fork_c run end to end (t = 0..100, the benchmark's path),
- * whose stored counts and gaps must be what all pairs find on the stored positions, bit for
- * bit. The all-pairs count exists only here. */
+ * random crumpled sheets; and the fork_c run end to end (t = 0..100, the benchmark's path;
+ * t = 0..20 under VM_TEST_LIGHT, as in the sanitizer build), whose stored counts and gaps
+ * must be what all pairs find on the stored positions, bit for bit. The all-pairs count
+ * exists only here. */
 #include <hdf5.h>
 #include <stdlib.h>
 #include <string.h>
@@ -540,7 +541,9 @@ static void test_fork_c(void)
     const char *src = getenv("VM_SOURCE_DIR");
     char scene_path[1024];
     snprintf(scene_path, sizeof scene_path, "%s/experiments/fork_c.ini", src ? src : ".");
-    const char *sets[] = {"flow.t_end=100"};
+    const int light = getenv("VM_TEST_LIGHT") && atoi(getenv("VM_TEST_LIGHT"));
+    const int T = light ? 21 : 101;
+    const char *sets[] = {light ? "flow.t_end=20" : "flow.t_end=100"};
     vm_scene *sc = NULL;
     vm_error err;
     if (vm_scene_load(scene_path, sets, 1, &sc, &err) != VM_OK) {
@@ -560,7 +563,7 @@ static void test_fork_c(void)
     CHECK(file >= 0, "open %s", out);
     if (file < 0)
         return;
-    const int N = m->n_nodes, T = 101;
+    const int N = m->n_nodes;
     double *X = malloc(sizeof(double) * 3 * (size_t)N * T), *gap = malloc(sizeof(double) * T),
            *t = malloc(sizeof(double) * T);
     int *cnt = malloc(sizeof(int) * T);
@@ -595,7 +598,7 @@ static void test_fork_c(void)
      * (about 0.1 s each); the counts of times use the stored series, checked there. */
     int n_bad = 0, n_checked = 0, n_times = 0, n_seen = 0;
     double b_first = NAN, b_last = NAN;
-    printf("fork_c, t = 0..100, crossings per time (all pairs at t <= 20 and every 4th):");
+    printf("fork_c, t = 0..%d, crossings per time (all pairs at t <= 20 and every 4th):", T - 1);
     for (int k = 0; k < T; k++) {
         if (k <= 20 || k % 4 == 0) {
             const brute b = brute_force(m, X + (size_t)3 * N * k);
@@ -611,7 +614,7 @@ static void test_fork_c(void)
         }
     }
     printf("\n");
-    CHECK(n_checked == 41 && n_seen == n_times,
+    CHECK(n_checked == (light ? 21 : 41) && n_seen == n_times,
           "%d times checked; %d with crossings there, %d in the stored series", n_checked, n_seen,
           n_times);
     CHECK(n_bad == 0, "%d output times where the stored figures differ from all pairs", n_bad);
