@@ -423,7 +423,7 @@ static void touching_lists(vm_selfcheck *w, int fill)
     for (int v = 0; v < m->n_nodes; v++)
         for (int i = m->node_face_ptr[v]; i < m->node_face_ptr[v + 1]; i++)
             for (int j = i + 1; j < m->node_face_ptr[v + 1]; j++) {
-                int f = m->node_faces[i], g = m->node_faces[j];
+                const int f = m->node_faces[i], g = m->node_faces[j];
                 const int *fc = m->faces + 3 * f, *gc = m->faces + 3 * g;
                 int low = v;
                 for (int s = 0; s < 3; s++)
@@ -617,8 +617,8 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
     w->tbox = malloc(sizeof(double) * 6 * nt);
     w->n_own_edge = calloc(nf, 1);
     w->n_own_node = calloc(nf, 1);
-    w->own_edge = malloc(sizeof(int) * 3 * nf);
-    w->own_node = malloc(sizeof(int) * 3 * nf);
+    w->own_edge = calloc(3 * nf, sizeof(int)); /* unused slots 0: copied, never read */
+    w->own_node = calloc(3 * nf, sizeof(int));
     w->edir = malloc(sizeof(double) * 4 * ne);
     double *c = malloc(sizeof(double) * 2 * nf), *key = malloc(sizeof(double) * nf);
     if (!w->face_edges || !w->edge_faces || !w->owns || !w->fbox || !w->ebox || !w->fsph ||
