@@ -1,15 +1,26 @@
 /* Self-intersections and the smallest gap of the sheet (see veinmorph/selfcheck.h).
  *
- * The search: a bounding-volume hierarchy of the triangles, whose tree is built once per
- * mesh by median splits of the flat sheet and whose boxes are refitted to the positions at
- * every call (any tree is correct once refitted; the flat sheet's makes it quick, because
- * mesh neighbours stay neighbours however the sheet deforms). The tree is walked against
- * itself: every pair of distinct triangles whose boxes come within the gap found so far
- * (within 0 for crossings) is met once, and the element pairs they own are tested. Each
- * edge belongs to its first face and each node to its first face, so every (edge,
- * triangle), (node, triangle) and (edge, edge) pair is tested in exactly one face pair. The
- * walk reaches leaves depth first, so the gap bound is tight (a lattice spacing or less)
- * before any large subtree pair is compared. */
+ * The tree: a bounding-volume hierarchy of the triangles, built once per mesh by median
+ * splits of the flat sheet, its boxes refitted to the positions at every call (any tree is
+ * correct once refitted; the flat sheet's makes it quick, because mesh neighbours stay
+ * neighbours however the sheet deforms). Each edge belongs to its first face and each node
+ * to its first face, so every (edge, triangle), (node, triangle) and (edge, edge) pair
+ * belongs to exactly one pair of faces (face_pair's rule).
+ *
+ * The contact candidates (vm_selfcheck_candidates) walk the tree against itself, face pair
+ * by face pair.
+ *
+ * The check (vm_selfcheck_eval) splits the face pairs in two. Local pairs (faces that share
+ * a node, or whose nodes are joined by an edge) are listed once per mesh: for faces that
+ * share a node, their element pairs that share no node; for the others, the face pairs.
+ * These set the gap on a sheet without folds (a node and the triangles across its
+ * opposite edges, an edge and its nearest non-adjacent edges), and are measured first from
+ * the lists, crossings first. Then the tree is walked for the other face pairs, with the
+ * gap found so far as the radius; its blocks (nodes of up to CHECK_LEAF faces) are met face
+ * by face, skipping the local pairs by a mask per pair of blocks. Bounds (boxes apart along
+ * an axis, box and ball distances) drop a pair only when it cannot come within the gap,
+ * with a margin for the rounding of coordinates, so the crossings and the gap are those of
+ * all pairs, bit for bit, whatever the order. */
 #include "selfcheck_internal.h"
 
 #include <math.h>
@@ -19,6 +30,11 @@
 
 /* Leaves hold up to this many faces. */
 #define LEAF_SIZE 2
+
+/* The check's walk meets nodes of up to this many faces (its blocks) face by face; at most
+ * 8, so that a 64-bit mask covers the face pairs of two blocks. */
+#define CHECK_LEAF 8
+_Static_assert(LEAF_SIZE <= CHECK_LEAF && CHECK_LEAF <= 8, "block masks hold 8 x 8 pairs");
 
 struct vm_selfcheck {
     const vm_mesh *mesh;
@@ -35,6 +51,35 @@ struct vm_selfcheck {
     int n_tree;
     int *child, *first, *count, *order;
     double *tbox;     /* n_tree x 6 */
+    /* The check's lists (vm_selfcheck_eval): the sides and corners each face owns, packed
+     * first (own_edge[3 f .. 3 f + n_own_edge[f]), likewise nodes); each edge's direction
+     * q - p and its squared length, per call. */
+    unsigned char *n_own_edge, *n_own_node;
+    int *own_edge, *own_node;
+    double *edir;     /* n_edges x 4 */
+    /* The element pairs of faces that share a node (touching faces, always within any gap of
+     * each other), listed once per mesh without the adjacent ones: edge-face (crossings),
+     * node-face and edge-edge (lower edge first), 2 ints each. The walk skips such faces. */
+    int n_tef, n_tnf, n_tee;
+    int *tef, *tnf, *tee;
+    /* The check's faces in tree order (position i holds face order[i], so a node's faces are
+     * consecutive in memory): pos[face], their corners (3 per position, in the face's
+     * order), the sides and corners each owns, and per call their boxes and balls. The lists
+     * above name faces by position. */
+    int *pos, *pcorner, *pown_edge, *pown_node;
+    unsigned char *pn_own_edge, *pn_own_node;
+    double *pbox, *psph;
+    /* Local face pairs: faces that share a node or have nodes joined by an edge. Those that
+     * do not touch are listed once (positions, near[2 i], near[2 i + 1]) and measured from
+     * the list like the touching ones; the walk skips all local pairs: block bid[node] >= 0
+     * (a node the walk meets face by face) keeps, for each block holding faces local to its
+     * own, a mask of those pairs (bit 8 i + j: its i-th face and the other's j-th),
+     * mblk/mmask[mptr[b] .. mptr[b + 1]). */
+    int n_near;
+    int *near;
+    int n_block;
+    int *bid, *mptr, *mblk;
+    uint64_t *mmask;
 };
 
 /* ---------- geometric tests ---------- */
@@ -144,16 +189,14 @@ static inline double clamp01(double x)
 
 /* The squared distances: the search compares these and takes one square root per
  * improvement; the public functions are their square roots, so both give the same bits. */
-static inline double segment_dist2(const double *p0, const double *p1, const double *q0,
-                                   const double *q1)
+static inline double segment_dist2_dir(const double *p0, const double *d1, double a,
+                                       const double *q0, const double *d2, double e)
 {
     /* Closest points p0 + s d1 and q0 + t d2 with s, t in [0, 1]: minimise over s for the
      * unconstrained t, clamp, and recompute the other parameter after each clamp. */
-    double d1[3], d2[3], r[3];
-    sub3(p1, p0, d1);
-    sub3(q1, q0, d2);
+    double r[3];
     sub3(p0, q0, r);
-    const double a = dot3(d1, d1), e = dot3(d2, d2), f = dot3(d2, r);
+    const double f = dot3(d2, r);
     double s, t;
     if (a <= 0 && e <= 0)
         return dot3(r, r);
@@ -185,6 +228,17 @@ static inline double segment_dist2(const double *p0, const double *p1, const dou
         cq[k] = q0[k] + t * d2[k];
     }
     return dist2(cp, cq);
+}
+
+/* The same from the end points (the search passes each edge's direction and squared length,
+ * computed once per call with the same operations, so both give the same bits). */
+static inline double segment_dist2(const double *p0, const double *p1, const double *q0,
+                                   const double *q1)
+{
+    double d1[3], d2[3];
+    sub3(p1, p0, d1);
+    sub3(q1, q0, d2);
+    return segment_dist2_dir(p0, d1, dot3(d1, d1), q0, d2, dot3(d2, d2));
 }
 
 double vm_segment_distance(const double *p0, const double *p1, const double *q0,
@@ -271,6 +325,27 @@ void vm_selfcheck_destroy(vm_selfcheck *w)
     free(w->count);
     free(w->order);
     free(w->tbox);
+    free(w->n_own_edge);
+    free(w->n_own_node);
+    free(w->own_edge);
+    free(w->own_node);
+    free(w->edir);
+    free(w->tef);
+    free(w->tnf);
+    free(w->tee);
+    free(w->pos);
+    free(w->pcorner);
+    free(w->pown_edge);
+    free(w->pown_node);
+    free(w->pn_own_edge);
+    free(w->pn_own_node);
+    free(w->pbox);
+    free(w->psph);
+    free(w->near);
+    free(w->bid);
+    free(w->mptr);
+    free(w->mblk);
+    free(w->mmask);
     free(w);
 }
 
@@ -336,6 +411,182 @@ static int build_tree(vm_selfcheck *w, const double *c, double *key, int lo, int
     return id;
 }
 
+static inline int face_has(const int *f, int v);
+
+/* The touching lists (see struct vm_selfcheck): each pair of faces sharing a node once (at
+ * the lowest node they share), the element pairs it owns (face_pair's rule) that share no
+ * node. Counts on the first pass (lists NULL), fills on the second. */
+static void touching_lists(vm_selfcheck *w, int fill)
+{
+    const vm_mesh *m = w->mesh;
+    w->n_tef = w->n_tnf = w->n_tee = 0;
+    for (int v = 0; v < m->n_nodes; v++)
+        for (int i = m->node_face_ptr[v]; i < m->node_face_ptr[v + 1]; i++)
+            for (int j = i + 1; j < m->node_face_ptr[v + 1]; j++) {
+                const int f = m->node_faces[i], g = m->node_faces[j];
+                const int *fc = m->faces + 3 * f, *gc = m->faces + 3 * g;
+                int low = v;
+                for (int s = 0; s < 3; s++)
+                    if (face_has(gc, fc[s]) && fc[s] < low)
+                        low = fc[s];
+                if (low != v)
+                    continue;
+                for (int side = 0; side < 2; side++) {
+                    const int a = side ? g : f, b = side ? f : g;
+                    const int *bc = m->faces + 3 * b;
+                    for (int s = 0; s < w->n_own_edge[a]; s++) {
+                        const int e = w->own_edge[3 * a + s];
+                        if (face_has(bc, m->edges[2 * e]) || face_has(bc, m->edges[2 * e + 1]))
+                            continue;
+                        if (fill) {
+                            w->tef[2 * w->n_tef] = e;
+                            w->tef[2 * w->n_tef + 1] = b;
+                        }
+                        w->n_tef++;
+                    }
+                    for (int s = 0; s < w->n_own_node[a]; s++) {
+                        const int u = w->own_node[3 * a + s];
+                        if (face_has(bc, u))
+                            continue;
+                        if (fill) {
+                            w->tnf[2 * w->n_tnf] = u;
+                            w->tnf[2 * w->n_tnf + 1] = b;
+                        }
+                        w->n_tnf++;
+                    }
+                }
+                for (int s = 0; s < w->n_own_edge[f]; s++)
+                    for (int t = 0; t < w->n_own_edge[g]; t++) {
+                        const int e1 = w->own_edge[3 * f + s], e2 = w->own_edge[3 * g + t];
+                        const int p = m->edges[2 * e1], q = m->edges[2 * e1 + 1],
+                                  x = m->edges[2 * e2], y = m->edges[2 * e2 + 1];
+                        if (x == p || x == q || y == p || y == q)
+                            continue;
+                        if (fill) {
+                            w->tee[2 * w->n_tee] = e1 < e2 ? e1 : e2;
+                            w->tee[2 * w->n_tee + 1] = e1 < e2 ? e2 : e1;
+                        }
+                        w->n_tee++;
+                    }
+            }
+}
+
+/* One bit of a block-pair mask while they are collected. */
+typedef struct mask_bit {
+    int a, b, bit;
+} mask_bit;
+
+static int cmp_mask_bit(const void *p, const void *q)
+{
+    const mask_bit *x = p, *y = q;
+    if (x->a != y->a)
+        return x->a < y->a ? -1 : 1;
+    return (x->b > y->b) - (x->b < y->b);
+}
+
+/* The local pairs and the blocks' masks (see struct vm_selfcheck); VM_ERR_NOMEM or VM_OK. */
+static vm_status local_pairs(vm_selfcheck *w)
+{
+    const vm_mesh *m = w->mesh;
+    const int F = m->n_faces;
+    vm_status st = VM_ERR_NOMEM;
+    int *parent = malloc(sizeof(int) * (size_t)(w->n_tree > 0 ? w->n_tree : 1));
+    int *blk = malloc(sizeof(int) * (size_t)(F > 0 ? F : 1)); /* the block of each position */
+    int *seen = malloc(sizeof(int) * (size_t)(F > 0 ? F : 1));
+    w->bid = malloc(sizeof(int) * (size_t)(w->n_tree > 0 ? w->n_tree : 1));
+    int *bnode = malloc(sizeof(int) * (size_t)(w->n_tree > 0 ? w->n_tree : 1));
+    mask_bit *bits = NULL;
+    size_t n_bits = 0, cap_bits = 0;
+    int cap_near = 0;
+    if (!parent || !blk || !seen || !w->bid || !bnode)
+        goto done;
+    for (int i = 0; i < w->n_tree; i++)
+        parent[i] = -1;
+    for (int i = 0; i < w->n_tree; i++)
+        if (w->child[2 * i] >= 0)
+            parent[w->child[2 * i]] = parent[w->child[2 * i + 1]] = i;
+    w->n_block = 0;
+    for (int i = 0; i < w->n_tree; i++) {
+        const int meet = w->child[2 * i] < 0 || w->count[i] <= CHECK_LEAF;
+        const int above = parent[i] < 0 || !(w->count[parent[i]] <= CHECK_LEAF);
+        w->bid[i] = meet && above ? w->n_block++ : -1;
+        if (w->bid[i] >= 0) {
+            bnode[w->bid[i]] = i;
+            for (int j = 0; j < w->count[i]; j++)
+                blk[w->first[i] + j] = w->bid[i];
+        }
+    }
+    for (int f = 0; f < F; f++)
+        seen[f] = -1;
+    for (int f = 0; f < F; f++) {
+        const int *fc = m->faces + 3 * f;
+        for (int c = 0; c < 3; c++) {
+            const int v = fc[c];
+            for (int t = m->adj_ptr[v] - 1; t < m->adj_ptr[v + 1]; t++) {
+                const int u = t < m->adj_ptr[v] ? v : m->adj[t]; /* v, then its neighbours */
+                for (int h = m->node_face_ptr[u]; h < m->node_face_ptr[u + 1]; h++) {
+                    const int g = m->node_faces[h];
+                    if (g <= f || seen[g] == f)
+                        continue;
+                    seen[g] = f;
+                    const int pf = w->pos[f], pg = w->pos[g];
+                    const int *gc = m->faces + 3 * g;
+                    if (!(face_has(gc, fc[0]) || face_has(gc, fc[1]) || face_has(gc, fc[2]))) {
+                        if (w->n_near == cap_near) {
+                            cap_near = cap_near ? 2 * cap_near : 4096;
+                            int *q = realloc(w->near, sizeof(int) * 2 * (size_t)cap_near);
+                            if (!q)
+                                goto done;
+                            w->near = q;
+                        }
+                        w->near[2 * w->n_near] = pf;
+                        w->near[2 * w->n_near + 1] = pg;
+                        w->n_near++;
+                    }
+                    if (n_bits + 2 > cap_bits) {
+                        cap_bits = cap_bits ? 2 * cap_bits : 8192;
+                        mask_bit *q = realloc(bits, sizeof *q * cap_bits);
+                        if (!q)
+                            goto done;
+                        bits = q;
+                    }
+                    const int A = blk[pf], B = blk[pg];
+                    const int i = pf - w->first[bnode[A]], j = pg - w->first[bnode[B]];
+                    bits[n_bits++] = (mask_bit){A, B, 8 * i + j};
+                    bits[n_bits++] = (mask_bit){B, A, 8 * j + i};
+                }
+            }
+        }
+    }
+    if (n_bits > 0)
+        qsort(bits, n_bits, sizeof *bits, cmp_mask_bit);
+    w->mptr = calloc((size_t)w->n_block + 1, sizeof(int));
+    w->mblk = malloc(sizeof(int) * (n_bits > 0 ? n_bits : 1));
+    w->mmask = malloc(sizeof(uint64_t) * (n_bits > 0 ? n_bits : 1));
+    if (!w->mptr || !w->mblk || !w->mmask)
+        goto done;
+    int n = 0;
+    for (size_t i = 0; i < n_bits; i++) {
+        if (i == 0 || bits[i].a != bits[i - 1].a || bits[i].b != bits[i - 1].b) {
+            w->mblk[n] = bits[i].b;
+            w->mmask[n] = 0;
+            w->mptr[bits[i].a + 1] = ++n;
+        }
+        w->mmask[n - 1] |= (uint64_t)1 << bits[i].bit;
+    }
+    for (int b = 0; b < w->n_block; b++)
+        if (w->mptr[b + 1] < w->mptr[b])
+            w->mptr[b + 1] = w->mptr[b]; /* blocks without local pairs elsewhere */
+    st = VM_OK;
+done:
+    free(parent);
+    free(blk);
+    free(seen);
+    free(bnode);
+    free(bits);
+    return st;
+}
+
 vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error *err)
 {
     if (!out)
@@ -364,10 +615,16 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
     w->count = malloc(sizeof(int) * nt);
     w->order = malloc(sizeof(int) * nf);
     w->tbox = malloc(sizeof(double) * 6 * nt);
+    w->n_own_edge = calloc(nf, 1);
+    w->n_own_node = calloc(nf, 1);
+    w->own_edge = calloc(3 * nf, sizeof(int)); /* unused slots 0: copied, never read */
+    w->own_node = calloc(3 * nf, sizeof(int));
+    w->edir = malloc(sizeof(double) * 4 * ne);
     double *c = malloc(sizeof(double) * 2 * nf), *key = malloc(sizeof(double) * nf);
     if (!w->face_edges || !w->edge_faces || !w->owns || !w->fbox || !w->ebox || !w->fsph ||
         !w->esph || !w->child || !w->first ||
-        !w->count || !w->order || !w->tbox || !c || !key) {
+        !w->count || !w->order || !w->tbox || !w->n_own_edge || !w->n_own_node ||
+        !w->own_edge || !w->own_node || !w->edir || !c || !key) {
         free(c);
         free(key);
         vm_selfcheck_destroy(w);
@@ -403,10 +660,58 @@ vm_status vm_selfcheck_create(const vm_mesh *mesh, vm_selfcheck **out, vm_error 
                 mesh->node_faces[mesh->node_face_ptr[v]] == f)
                 w->owns[f] |= (unsigned char)(8u << k);
         }
+    for (int f = 0; f < F; f++)
+        for (int k = 0; k < 3; k++) {
+            if (w->owns[f] & (1u << k))
+                w->own_edge[3 * f + w->n_own_edge[f]++] = w->face_edges[3 * f + k];
+            if (w->owns[f] & (8u << k))
+                w->own_node[3 * f + w->n_own_node[f]++] = mesh->faces[3 * f + k];
+        }
     if (F > 0)
         build_tree(w, c, key, 0, F);
     free(c);
     free(key);
+    touching_lists(w, 0);
+    w->tef = malloc(sizeof(int) * 2 * (size_t)(w->n_tef > 0 ? w->n_tef : 1));
+    w->tnf = malloc(sizeof(int) * 2 * (size_t)(w->n_tnf > 0 ? w->n_tnf : 1));
+    w->tee = malloc(sizeof(int) * 2 * (size_t)(w->n_tee > 0 ? w->n_tee : 1));
+    if (!w->tef || !w->tnf || !w->tee) {
+        vm_selfcheck_destroy(w);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
+    touching_lists(w, 1);
+    w->pos = malloc(sizeof(int) * nf);
+    w->pcorner = malloc(sizeof(int) * 3 * nf);
+    w->pown_edge = malloc(sizeof(int) * 3 * nf);
+    w->pown_node = malloc(sizeof(int) * 3 * nf);
+    w->pn_own_edge = malloc(nf);
+    w->pn_own_node = malloc(nf);
+    w->pbox = malloc(sizeof(double) * 6 * nf);
+    w->psph = malloc(sizeof(double) * 4 * nf);
+    if (!w->pos || !w->pcorner || !w->pown_edge || !w->pown_node || !w->pn_own_edge ||
+        !w->pn_own_node || !w->pbox || !w->psph) {
+        vm_selfcheck_destroy(w);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
+    for (int i = 0; i < F; i++) {
+        const int f = w->order[i];
+        w->pos[f] = i;
+        w->pn_own_edge[i] = w->n_own_edge[f];
+        w->pn_own_node[i] = w->n_own_node[f];
+        for (int k = 0; k < 3; k++) {
+            w->pcorner[3 * i + k] = mesh->faces[3 * f + k];
+            w->pown_edge[3 * i + k] = w->own_edge[3 * f + k];
+            w->pown_node[3 * i + k] = w->own_node[3 * f + k];
+        }
+    }
+    for (int i = 0; i < w->n_tef; i++)
+        w->tef[2 * i + 1] = w->pos[w->tef[2 * i + 1]];
+    for (int i = 0; i < w->n_tnf; i++)
+        w->tnf[2 * i + 1] = w->pos[w->tnf[2 * i + 1]];
+    if (local_pairs(w) != VM_OK) {
+        vm_selfcheck_destroy(w);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
     *out = w;
     return VM_OK;
 }
@@ -458,18 +763,6 @@ typedef struct gap_state {
     vm_gap_kind kind;
     int a, b;
 } gap_state;
-
-/* Offers a squared distance. */
-static inline void gap_offer(gap_state *g, double d2, vm_gap_kind kind, int a, int b)
-{
-    if (d2 < g->best2) {
-        g->best2 = d2;
-        g->best = sqrt(d2);
-        g->kind = kind;
-        g->a = a;
-        g->b = b;
-    }
-}
 
 static void refit_tree(vm_selfcheck *w);
 
@@ -531,57 +824,18 @@ static void refit_tree(vm_selfcheck *w)
     }
 }
 
-/* One call's state while the tree is walked. */
+/* The candidate walk's state (vm_selfcheck_candidates): every pair whose boxes come within
+ * r is handed to cb; x2, when not NULL, is a second position whose boxes are joined to
+ * those at x (a swept step). */
 typedef struct walk {
     vm_selfcheck *w;
     const double *x;
-    unsigned char *involved;
-    gap_state gs;
-    int crossings, first_e, first_f;
-    long tests;
-    /* Candidate mode (vm_selfcheck_candidates): every pair whose boxes come within r is
-     * handed to cb instead of being measured; x2, when not NULL, is a second position
-     * whose boxes are joined to those at x (a swept step). */
     vm_candidate_fn cb;
     vm_face_skip_fn skip;
     void *cb_data;
     double r;
     const double *x2;
 } walk;
-
-/* The pruning radius: the current gap, or the candidate radius. */
-static inline double reach(const walk *k)
-{
-    return k->cb ? k->r : k->gs.best;
-}
-
-/* Edge e (nodes p, q; box eb) against face g: the crossing, when they share no node. */
-static void edge_face(walk *k, int e, int g)
-{
-    const vm_mesh *m = k->w->mesh;
-    const double *x = k->x;
-    const int p = m->edges[2 * e], q = m->edges[2 * e + 1];
-    const int *gc = m->faces + 3 * g;
-    if (face_has(gc, p) || face_has(gc, q))
-        return;
-    if (!boxes_near(k->w->ebox + 6 * e, k->w->fbox + 6 * g, 0.0) ||
-        !balls_near(k->w->esph + 4 * e, k->w->fsph + 4 * g, 0.0))
-        return;
-    k->tests++;
-    if (!vm_segment_crosses_triangle(x + 3 * p, x + 3 * q, x + 3 * gc[0], x + 3 * gc[1],
-                                     x + 3 * gc[2]))
-        return;
-    if (k->crossings++ == 0) {
-        k->first_e = e;
-        k->first_f = g;
-    }
-    if (k->involved) {
-        k->involved[g] = 1;
-        for (int s = 0; s < 2; s++)
-            if (k->w->edge_faces[2 * e + s] >= 0)
-                k->involved[k->w->edge_faces[2 * e + s]] = 1;
-    }
-}
 
 /* Node v against face g, when g does not hold it. */
 static void node_face(walk *k, int v, int g)
@@ -590,23 +844,11 @@ static void node_face(walk *k, int v, int g)
     if (face_has(gc, v))
         return;
     const double *xv = k->x + 3 * v;
-    if (k->cb) {
-        const double *yv = k->x2 ? k->x2 + 3 * v : xv;
-        const double vb[6] = {min2(xv[0], yv[0]), min2(xv[1], yv[1]), min2(xv[2], yv[2]),
-                              max2(xv[0], yv[0]), max2(xv[1], yv[1]), max2(xv[2], yv[2])};
-        if (boxes_near(vb, k->w->fbox + 6 * g, k->r))
-            k->cb(k->cb_data, VM_GAP_POINT_TRIANGLE, v, g);
-        return;
-    }
-    const double vb[6] = {xv[0], xv[1], xv[2], xv[0], xv[1], xv[2]};
-    const double vs[4] = {xv[0], xv[1], xv[2], 0.0};
-    if (!boxes_near(vb, k->w->fbox + 6 * g, k->gs.best) ||
-        !balls_near(vs, k->w->fsph + 4 * g, k->gs.best))
-        return;
-    k->tests++;
-    gap_offer(&k->gs,
-              point_triangle_dist2(xv, k->x + 3 * gc[0], k->x + 3 * gc[1], k->x + 3 * gc[2]),
-              VM_GAP_POINT_TRIANGLE, v, g);
+    const double *yv = k->x2 ? k->x2 + 3 * v : xv;
+    const double vb[6] = {min2(xv[0], yv[0]), min2(xv[1], yv[1]), min2(xv[2], yv[2]),
+                          max2(xv[0], yv[0]), max2(xv[1], yv[1]), max2(xv[2], yv[2])};
+    if (boxes_near(vb, k->w->fbox + 6 * g, k->r))
+        k->cb(k->cb_data, VM_GAP_POINT_TRIANGLE, v, g);
 }
 
 /* Edges e1 and e2, when they share no node. */
@@ -616,20 +858,8 @@ static void edge_edge(walk *k, int e1, int e2)
     const int p = E[2 * e1], q = E[2 * e1 + 1], u = E[2 * e2], v = E[2 * e2 + 1];
     if (u == p || u == q || v == p || v == q)
         return;
-    const double *x = k->x;
-    if (k->cb) {
-        if (boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->r))
-            k->cb(k->cb_data, VM_GAP_EDGE_EDGE, e1 < e2 ? e1 : e2, e1 < e2 ? e2 : e1);
-        return;
-    }
-    if (!boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->gs.best) ||
-        !balls_near(k->w->esph + 4 * e1, k->w->esph + 4 * e2, k->gs.best))
-        return;
-    k->tests++;
-    /* The lower edge index first, so the number does not depend on the walk. */
-    const double d = e1 < e2 ? segment_dist2(x + 3 * p, x + 3 * q, x + 3 * u, x + 3 * v)
-                             : segment_dist2(x + 3 * u, x + 3 * v, x + 3 * p, x + 3 * q);
-    gap_offer(&k->gs, d, VM_GAP_EDGE_EDGE, e1 < e2 ? e1 : e2, e1 < e2 ? e2 : e1);
+    if (boxes_near(k->w->ebox + 6 * e1, k->w->ebox + 6 * e2, k->r))
+        k->cb(k->cb_data, VM_GAP_EDGE_EDGE, e1 < e2 ? e1 : e2, e1 < e2 ? e2 : e1);
 }
 
 /* Faces f != g whose boxes are near: every element pair they own, once. Each edge is owned
@@ -639,18 +869,10 @@ static void face_pair(walk *k, int f, int g)
 {
     const vm_selfcheck *w = k->w;
     const unsigned char of = w->owns[f], og = w->owns[g];
-    if (!k->cb && !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->gs.best))
-        return;
-    if (k->cb && !k->x2 && !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
+    if (!k->x2 && !balls_near(w->fsph + 4 * f, w->fsph + 4 * g, k->r))
         return;
     if (k->skip && k->skip(k->cb_data, f, g))
         return;
-    for (int s = 0; s < 3 && !k->cb; s++) {
-        if (of & (1u << s))
-            edge_face(k, w->face_edges[3 * f + s], g);
-        if (og & (1u << s))
-            edge_face(k, w->face_edges[3 * g + s], f);
-    }
     for (int s = 0; s < 3; s++) {
         if (of & (8u << s))
             node_face(k, w->mesh->faces[3 * f + s], g);
@@ -668,7 +890,7 @@ static void face_pair(walk *k, int f, int g)
 static void walk_pair(walk *k, int a, int b)
 {
     const vm_selfcheck *w = k->w;
-    if (!boxes_near(w->tbox + 6 * a, w->tbox + 6 * b, reach(k)))
+    if (!boxes_near(w->tbox + 6 * a, w->tbox + 6 * b, k->r))
         return;
     const int la = w->child[2 * a] < 0, lb = w->child[2 * b] < 0;
     if (la && lb) {
@@ -676,7 +898,7 @@ static void walk_pair(walk *k, int a, int b)
             const int f = w->order[w->first[a] + i];
             for (int j = 0; j < w->count[b]; j++) {
                 const int g = w->order[w->first[b] + j];
-                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, reach(k)))
+                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, k->r))
                     face_pair(k, f, g);
             }
         }
@@ -700,7 +922,7 @@ static void walk_self(walk *k, int a)
         for (int i = 0; i < w->count[a]; i++)
             for (int j = i + 1; j < w->count[a]; j++) {
                 const int f = w->order[w->first[a] + i], g = w->order[w->first[a] + j];
-                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, reach(k)))
+                if (boxes_near(w->fbox + 6 * f, w->fbox + 6 * g, k->r))
                     face_pair(k, f, g);
             }
         return;
@@ -710,6 +932,267 @@ static void walk_self(walk *k, int a)
     walk_pair(k, w->child[2 * a], w->child[2 * a + 1]);
 }
 
+/* ---------- the check (vm_selfcheck_eval) ---------- */
+
+
+/* One check's state. The pruning radius r is the gap so far, and 0 once a crossing is
+ * found: min_gap is 0 then, and only pairs whose boxes meet can cross. */
+typedef struct check_walk {
+    const vm_selfcheck *w;
+    const double *x;
+    unsigned char *involved;
+    gap_state gs;
+    double r, tol, r2; /* r2 = (r + tol)^2: r widened by the rounding of coordinates */
+    int crossings, first_e, first_f;
+    long tests;
+} check_walk;
+
+/* The squared distance between boxes a and b (lo xyz, hi xyz). */
+static inline double box_dist2(const double *a, const double *b)
+{
+    const double g0 = max2(0.0, max2(a[0] - b[3], b[0] - a[3])),
+                 g1 = max2(0.0, max2(a[1] - b[4], b[1] - a[4])),
+                 g2 = max2(0.0, max2(a[2] - b[5], b[2] - a[5]));
+    return g0 * g0 + g1 * g1 + g2 * g2;
+}
+
+/* Boxes a and b apart by more than r along some axis (a quick test before box_dist2: its
+ * comparisons are independent of each other). */
+static inline int boxes_apart(const double *a, const double *b, double r)
+{
+    return (a[0] - b[3] > r) | (b[0] - a[3] > r) | (a[1] - b[4] > r) | (b[1] - a[4] > r) |
+           (a[2] - b[5] > r) | (b[2] - a[5] > r);
+}
+
+/* The squared distance from point p to box b. */
+static inline double point_box_dist2(const double *p, const double *b)
+{
+    const double g0 = max2(0.0, max2(b[0] - p[0], p[0] - b[3])),
+                 g1 = max2(0.0, max2(b[1] - p[1], p[1] - b[4])),
+                 g2 = max2(0.0, max2(b[2] - p[2], p[2] - b[5]));
+    return g0 * g0 + g1 * g1 + g2 * g2;
+}
+
+/* Offers a squared distance; of equal ones the smallest (kind, a, b) is kept, so the pair
+ * reported does not depend on the order of the walk. */
+static inline void check_offer(check_walk *k, double d2, vm_gap_kind kind, int a, int b)
+{
+    gap_state *g = &k->gs;
+    if (kind == VM_GAP_POINT_TRIANGLE)
+        b = k->w->order[b]; /* the face, not its position */
+    if (d2 < g->best2 ||
+        (d2 == g->best2 &&
+         (kind < g->kind || (kind == g->kind && (a < g->a || (a == g->a && b < g->b)))))) {
+        g->best2 = d2;
+        g->best = sqrt(d2);
+        g->kind = kind;
+        g->a = a;
+        g->b = b;
+        k->r = k->crossings ? 0.0 : g->best;
+        k->r2 = (k->r + k->tol) * (k->r + k->tol);
+    }
+}
+
+/* The element tests of the check, on pairs that share no node (every list and every face
+ * pair the check meets has only such pairs: its faces share no node or come from the
+ * touching lists, which leave the others out); faces by position. Edge e against face g:
+ * the crossing. */
+static void check_edge_face(check_walk *k, int e, int g)
+{
+    const vm_selfcheck *w = k->w;
+    const vm_mesh *m = w->mesh;
+    const double *x = k->x;
+    const int p = m->edges[2 * e], q = m->edges[2 * e + 1];
+    const int *gc = w->pcorner + 3 * g;
+    if (!boxes_near(w->ebox + 6 * e, w->pbox + 6 * g, 0.0) ||
+        !balls_near(w->esph + 4 * e, w->psph + 4 * g, 0.0))
+        return;
+    k->tests++;
+    if (!vm_segment_crosses_triangle(x + 3 * p, x + 3 * q, x + 3 * gc[0], x + 3 * gc[1],
+                                     x + 3 * gc[2]))
+        return;
+    const int face = w->order[g];
+    if (k->crossings++ == 0 || e < k->first_e || (e == k->first_e && face < k->first_f)) {
+        k->first_e = e;
+        k->first_f = face;
+    }
+    k->r = 0.0;
+    k->r2 = k->tol * k->tol;
+    if (k->involved) {
+        k->involved[face] = 1;
+        for (int s = 0; s < 2; s++)
+            if (w->edge_faces[2 * e + s] >= 0)
+                k->involved[w->edge_faces[2 * e + s]] = 1;
+    }
+}
+
+/* Node v against face g. */
+static void check_node_face(check_walk *k, int v, int g)
+{
+    const vm_selfcheck *w = k->w;
+    const int *gc = w->pcorner + 3 * g;
+    const double *xv = k->x + 3 * v;
+    const double vs[4] = {xv[0], xv[1], xv[2], 0.0};
+    if (point_box_dist2(xv, w->pbox + 6 * g) > k->r2 || !balls_near(vs, w->psph + 4 * g, k->r))
+        return;
+    k->tests++;
+    check_offer(k,
+                point_triangle_dist2(xv, k->x + 3 * gc[0], k->x + 3 * gc[1], k->x + 3 * gc[2]),
+                VM_GAP_POINT_TRIANGLE, v, g);
+}
+
+/* Edges e1 < e2. */
+static void check_edge_edge(check_walk *k, int e1, int e2)
+{
+    const vm_selfcheck *w = k->w;
+    const int *E = w->mesh->edges;
+    const int p = E[2 * e1], u = E[2 * e2];
+    if (box_dist2(w->ebox + 6 * e1, w->ebox + 6 * e2) > k->r2 ||
+        !balls_near(w->esph + 4 * e1, w->esph + 4 * e2, k->r))
+        return;
+    k->tests++;
+    const double *d1 = w->edir + 4 * e1, *d2 = w->edir + 4 * e2;
+    check_offer(k, segment_dist2_dir(k->x + 3 * p, d1, d1[3], k->x + 3 * u, d2, d2[3]),
+                VM_GAP_EDGE_EDGE, e1, e2);
+}
+
+/* Faces f != g whose boxes are near: every element pair they own (face_pair's rule). */
+static void check_faces(check_walk *k, int f, int g)
+{
+    const vm_selfcheck *w = k->w;
+    const double *bf = w->pbox + 6 * f, *bg = w->pbox + 6 * g;
+    if (boxes_apart(bf, bg, k->r + k->tol) || box_dist2(bf, bg) > k->r2 ||
+        !balls_near(w->psph + 4 * f, w->psph + 4 * g, k->r))
+        return;
+    /* An edge's box lies in its face's: only faces whose boxes meet can hold a crossing. */
+    if (boxes_near(bf, bg, 0.0)) {
+        for (int i = 0; i < w->pn_own_edge[f]; i++)
+            check_edge_face(k, w->pown_edge[3 * f + i], g);
+        for (int i = 0; i < w->pn_own_edge[g]; i++)
+            check_edge_face(k, w->pown_edge[3 * g + i], f);
+    }
+    if (k->crossings)
+        return;
+    for (int i = 0; i < w->pn_own_node[f]; i++)
+        check_node_face(k, w->pown_node[3 * f + i], g);
+    for (int i = 0; i < w->pn_own_node[g]; i++)
+        check_node_face(k, w->pown_node[3 * g + i], f);
+    for (int i = 0; i < w->pn_own_edge[f]; i++)
+        for (int j = 0; j < w->pn_own_edge[g]; j++) {
+            const int e1 = w->pown_edge[3 * f + i], e2 = w->pown_edge[3 * g + j];
+            if (e1 < e2)
+                check_edge_edge(k, e1, e2);
+            else
+                check_edge_edge(k, e2, e1);
+        }
+}
+
+/* The mask of local face pairs between blocks (tree nodes) a and b. */
+static inline uint64_t block_mask(const vm_selfcheck *w, int a, int b)
+{
+    const int A = w->bid[a], B = w->bid[b];
+    for (int i = w->mptr[A]; i < w->mptr[A + 1]; i++)
+        if (w->mblk[i] == B)
+            return w->mmask[i];
+    return 0;
+}
+
+/* Every face pair under tree nodes a != b whose boxes are near. */
+static void check_pair(check_walk *k, int a, int b)
+{
+    const vm_selfcheck *w = k->w;
+    const double *ta = w->tbox + 6 * a, *tb = w->tbox + 6 * b;
+    if (boxes_apart(ta, tb, k->r + k->tol) || box_dist2(ta, tb) > k->r2)
+        return;
+    /* Nodes of up to CHECK_LEAF faces are met face by face (their faces are consecutive in
+     * order[]); the face boxes do the pruning there. */
+    const int la = w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF,
+              lb = w->child[2 * b] < 0 || w->count[b] <= CHECK_LEAF;
+    if (la && lb) {
+        const uint64_t mask = block_mask(w, a, b);
+        for (int i = 0; i < w->count[a]; i++) {
+            const int f = w->first[a] + i;
+            if (boxes_apart(w->pbox + 6 * f, tb, k->r + k->tol) ||
+                box_dist2(w->pbox + 6 * f, tb) > k->r2)
+                continue; /* f is far from all of b */
+            for (int j = 0; j < w->count[b]; j++)
+                if (!((mask >> (8 * i + j)) & 1))
+                    check_faces(k, f, w->first[b] + j);
+        }
+        return;
+    }
+    if (lb || (!la && w->count[a] >= w->count[b])) {
+        check_pair(k, w->child[2 * a], b);
+        check_pair(k, w->child[2 * a + 1], b);
+    } else {
+        check_pair(k, a, w->child[2 * b]);
+        check_pair(k, a, w->child[2 * b + 1]);
+    }
+}
+
+/* Every face pair within the subtree of node a. */
+static void check_self(check_walk *k, int a)
+{
+    const vm_selfcheck *w = k->w;
+    if (w->child[2 * a] < 0 || w->count[a] <= CHECK_LEAF) {
+        const uint64_t mask = block_mask(w, a, a);
+        for (int i = 0; i < w->count[a]; i++)
+            for (int j = i + 1; j < w->count[a]; j++)
+                if (!((mask >> (8 * i + j)) & 1))
+                    check_faces(k, w->first[a] + i, w->first[a] + j);
+        return;
+    }
+    check_self(k, w->child[2 * a]);
+    check_self(k, w->child[2 * a + 1]);
+    check_pair(k, w->child[2 * a], w->child[2 * a + 1]);
+}
+
+/* refit for the check: the edges as there, the faces by position, the tree from those. */
+static void check_refit(vm_selfcheck *w, const double *x)
+{
+    const vm_mesh *m = w->mesh;
+    for (int e = 0; e < m->n_edges; e++) {
+        const double *p = x + 3 * m->edges[2 * e], *q = x + 3 * m->edges[2 * e + 1];
+        seg_box(p, q, w->ebox + 6 * e);
+        double *b = w->esph + 4 * e;
+        for (int a = 0; a < 3; a++)
+            b[a] = 0.5 * (p[a] + q[a]);
+        b[3] = 0.5 * dist3(p, q) * (1 + 1e-12);
+    }
+    for (int i = 0; i < m->n_faces; i++) {
+        const int *fc = w->pcorner + 3 * i;
+        double *b = w->psph + 4 * i, *bx = w->pbox + 6 * i;
+        for (int a = 0; a < 3; a++)
+            b[a] = (x[3 * fc[0] + a] + x[3 * fc[1] + a] + x[3 * fc[2] + a]) / 3;
+        b[3] = max2(dist3(b, x + 3 * fc[0]), max2(dist3(b, x + 3 * fc[1]), dist3(b, x + 3 * fc[2]))) *
+               (1 + 1e-12);
+        for (int a = 0; a < 3; a++) {
+            const double p = x[3 * fc[0] + a], q = x[3 * fc[1] + a], r = x[3 * fc[2] + a];
+            bx[a] = min2(p, min2(q, r));
+            bx[3 + a] = max2(p, max2(q, r));
+        }
+    }
+    for (int i = w->n_tree - 1; i >= 0; i--) {
+        double *tb = w->tbox + 6 * i;
+        if (w->child[2 * i] < 0) {
+            memcpy(tb, w->pbox + 6 * w->first[i], sizeof(double) * 6);
+            for (int j = 1; j < w->count[i]; j++) {
+                const double *bj = w->pbox + 6 * (w->first[i] + j);
+                for (int a = 0; a < 3; a++) {
+                    tb[a] = min2(tb[a], bj[a]);
+                    tb[3 + a] = max2(tb[3 + a], bj[3 + a]);
+                }
+            }
+        } else {
+            const double *l = w->tbox + 6 * w->child[2 * i], *r = w->tbox + 6 * w->child[2 * i + 1];
+            for (int a = 0; a < 3; a++) {
+                tb[a] = min2(l[a], r[a]);
+                tb[3 + a] = max2(l[3 + a], r[3 + a]);
+            }
+        }
+    }
+}
+
 vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *involved,
                             vm_selfcheck_report *rep, vm_error *err)
 {
@@ -717,10 +1200,13 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
         return vm_error_set(err, VM_ERR_INVALID, "vm_selfcheck_eval: NULL argument");
     const vm_mesh *m = w->mesh;
     const int N = m->n_nodes, F = m->n_faces;
-    for (int i = 0; i < 3 * N; i++)
+    double xmax = 0.0;
+    for (int i = 0; i < 3 * N; i++) {
         if (!isfinite(x[i]))
             return vm_error_set(err, VM_ERR_NUMERIC,
                                 "self-check: coordinate %d of node %d is %g", i % 3, i / 3, x[i]);
+        xmax = max2(xmax, fabs(x[i]));
+    }
     memset(rep, 0, sizeof *rep);
     rep->gap_a = rep->gap_b = -1;
     if (involved)
@@ -729,11 +1215,29 @@ vm_status vm_selfcheck_eval(vm_selfcheck *w, const double *x, unsigned char *inv
         rep->min_gap = INFINITY;
         return VM_OK;
     }
-    walk k = {w, x, involved, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, 0, -1, -1, 0,
-              NULL, NULL, NULL, 0.0, NULL};
-    refit(w, x);
-    /* Pairs of distinct faces only: the elements of one face all share nodes. */
-    walk_self(&k, 0);
+    check_refit(w, x);
+    for (int e = 0; e < m->n_edges; e++) {
+        double *d = w->edir + 4 * e;
+        sub3(x + 3 * m->edges[2 * e + 1], x + 3 * m->edges[2 * e], d);
+        d[3] = dot3(d, d);
+    }
+    /* Bounds are compared with a margin for the rounding of coordinates of size xmax (a few
+     * ulps of them), so that no pair is dropped whose computed distance would set the gap. */
+    const double tol = 1e-12 * (1.0 + xmax);
+    check_walk k = {w, x, involved, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, INFINITY, tol,
+                    INFINITY, 0, -1, -1, 0};
+    /* Touching faces from their lists (crossings first: the gap is 0 once one is found),
+     * then the walk for the other pairs of distinct faces (the elements of one face all
+     * share nodes). */
+    for (int i = 0; i < w->n_tef; i++)
+        check_edge_face(&k, w->tef[2 * i], w->tef[2 * i + 1]);
+    for (int i = 0; i < w->n_tnf && !k.crossings; i++)
+        check_node_face(&k, w->tnf[2 * i], w->tnf[2 * i + 1]);
+    for (int i = 0; i < w->n_tee && !k.crossings; i++)
+        check_edge_edge(&k, w->tee[2 * i], w->tee[2 * i + 1]);
+    for (int i = 0; i < w->n_near; i++)
+        check_faces(&k, w->near[2 * i], w->near[2 * i + 1]);
+    check_self(&k, 0);
     rep->crossings = k.crossings;
     rep->n_tests = k.tests;
     if (k.crossings > 0) {
@@ -795,8 +1299,7 @@ vm_status vm_selfcheck_candidates(vm_selfcheck *w, const double *x, const double
         }
         refit_tree(w);
     }
-    walk k = {w, x, NULL, {INFINITY, INFINITY, VM_GAP_NONE, -1, -1}, 0, -1, -1, 0,
-              cb, skip, data, r, x2};
+    walk k = {w, x, cb, skip, data, r, x2};
     walk_self(&k, 0);
     return VM_OK;
 }
