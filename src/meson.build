@@ -51,6 +51,7 @@ inverse_sources = files(
   'inverse/log.c',
   'inverse/config.c',
   'inverse/forward.c',
+  'inverse/metric.c',
   'inverse/run.c',
 )
 

@@ -21,6 +21,7 @@ test_programs = {
   'xdmf' : 'test_xdmf.c',
   'selfcheck' : 'test_selfcheck.c',
   'contact' : 'test_contact.c',
+  'metric' : 'test_metric.c',
 }
 
 foreach name, src : test_programs

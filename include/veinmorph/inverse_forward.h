@@ -35,4 +35,36 @@ typedef struct vm_forward_config {
 } vm_forward_config;
 VM_API vm_forward_model vm_forward_real(const vm_forward_config *config);
 
+/* ---------- the metric curvature (the first stage of an edges search) ---------- */
+
+/* The Gaussian curvature of the rest-length metric: K_i = (2 pi - sum of the angles at node
+ * i) / A_i as vm_gaussian_curvature defines it, with each triangle's angles from its three
+ * edge rest lengths by the law of cosines and its area by Heron's formula, so no shape is
+ * solved (Theorema Egregium: the curvature a sheet that keeps its rest lengths has). For rest
+ * lengths that are the chord lengths of an embedded mesh it equals that mesh's angle deficit;
+ * a flat rest metric gives 0. rest: n_edges; K (n_nodes) written, boundary nodes 0; area
+ * (may be NULL) gets A_i. VM_ERR_NUMERIC when a face's rest lengths break the triangle
+ * inequality. */
+VM_API vm_status vm_metric_curvature(const vm_mesh *mesh, const double *rest, double *K,
+                                     double *area, vm_error *err);
+
+/* Its vector-Jacobian product: dJ_drest[e] = sum_i dJ_dK[i] dK_i / d rest_e (n_edges,
+ * written), from the analytic derivatives of the angles and Heron's area with respect to the
+ * side lengths. Boundary nodes and nodes with dJ_dK = 0 contribute nothing. */
+VM_API vm_status vm_metric_curvature_vjp(const vm_mesh *mesh, const double *rest,
+                                         const double *dJ_dK, double *dJ_drest, vm_error *err);
+
+/* A forward model whose K at each target time is the metric curvature of the rest lengths
+ * rho = rho0 + (m/2)(w_j + w_k) of the flow's w there (base->flow, base->shape's rho0 and m;
+ * no shape solve: milliseconds, one flow solve and its adjoint for the gradient). With
+ * scale_free, K is alpha_j K_metric with alpha_j = <K_metric, K*_j> / <K_metric, K_metric>
+ * over the interior nodes (the scale that fits the target best, since a sheet of finite
+ * thickness realises a smaller and smoother K than its metric's), differentiated exactly. Its
+ * evaluations count as verified (exact for this model); they say nothing of a real sheet. */
+typedef struct vm_forward_metric_config {
+    const vm_forward_config *base; /* borrowed */
+    int scale_free;
+} vm_forward_metric_config;
+VM_API vm_forward_model vm_forward_metric(const vm_forward_metric_config *config);
+
 #endif
