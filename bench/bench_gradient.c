@@ -86,6 +86,61 @@ static void diagonal_mask(const vm_mesh *m, unsigned char *mask)
                                 r == 2 ? -60 : 60, 0.6 * m->midline, mask);
 }
 
+/* A seeded random tree of major edges from the source: branch 0 leaves the source into the
+ * sheet (angle in [-75, 75] degrees), each further branch leaves a random node of the tree so
+ * far at a random angle; lengths 0.25 .. 0.6 of the midline; 5 branches. Connected by
+ * construction (each segment starts on a tree node), so it is a valid layout that no family
+ * draws. Reproducible: the tree depends on the seed alone. */
+static void tree_mask(const vm_mesh *m, unsigned long seed, unsigned char *mask)
+{
+    unsigned long long st = 0x9e3779b97f4a7c15ULL * (seed + 1);
+#define TREE_RAND() ((st = st * 6364136223846793005ULL + 1442695040888963407ULL), \
+                     (double)(st >> 11) * 0x1.0p-53)
+    memset(mask, 0, (size_t)m->n_edges);
+    for (int b = 0; b < 5; b++) {
+        int v = m->source;
+        if (b > 0) {
+            /* A random node touched by a major edge. */
+            int n_on = 0;
+            for (int e = 0; e < m->n_edges; e++)
+                n_on += mask[e] ? 1 : 0;
+            int pick = (int)(TREE_RAND() * n_on), e = 0;
+            for (; e < m->n_edges; e++)
+                if (mask[e] && pick-- == 0)
+                    break;
+            v = m->edges[2 * e + (TREE_RAND() < 0.5)];
+        }
+        const double ang = b == 0 ? -75 + 150 * TREE_RAND() : -180 + 360 * TREE_RAND();
+        const double len = (0.25 + 0.35 * TREE_RAND()) * m->midline;
+        vm_lattice_draw_segment(m, m->xy[2 * v], m->xy[2 * v + 1], ang, len, mask);
+    }
+#undef TREE_RAND
+}
+
+/* The metric stage's objective at a design (plain or scale-free): how near the metric model
+ * comes to a target at that target's own layout. */
+static double metric_objective(const vm_mesh *m, const vm_forward_config *fc,
+                               const vm_target *t, const vm_design *d, int scale_free,
+                               int smooth_steps)
+{
+    vm_forward_metric_config mc = {
+        .base = fc, .scale_free = scale_free, .smooth_steps = smooth_steps};
+    const vm_forward_model model = vm_forward_metric(&mc);
+    const size_t NT = (size_t)m->n_nodes * (size_t)t->n_times;
+    double *K = malloc(sizeof(double) * NT), *w = malloc(sizeof(double) * NT);
+    void *work = NULL;
+    vm_error err;
+    vm_forward_out fo = {.K = K, .w = w};
+    vm_eval_result res = {.objective = NAN};
+    if (model.create(model.config, m, t, &work, &err) == VM_OK &&
+        model.eval(work, d, &fo, &err) == VM_OK)
+        vm_objective_from_fields(t, K, w, &res);
+    model.destroy(work);
+    free(K);
+    free(w);
+    return res.objective;
+}
+
 /* K of the design at time t (a full path), as a target. */
 static vm_target *target_of(const vm_mesh *m, const vm_forward_config *fc, const vm_design *d,
                             double t)
@@ -748,6 +803,11 @@ static int verify_every = 10; /* edges searches: --verify-every */
 static int restart = 0;       /* edges searches: --restart (vm_search_params.restart) */
 static int max_evals = 100000; /* every search: --evals (with a large --seconds, a noise-free
                                   budget on a loaded machine) */
+static const char *prestage = "none"; /* edges searches: --prestage none|metric|scaled */
+static int prestage_evals = 100;      /* --prestage-evals */
+static int prestage_smooth = 0;       /* --prestage-smooth */
+static double move_limit = 0;         /* edges searches: --move-limit (trust region) */
+static const char *prestage_alg = "LD_MMA";
 
 typedef struct row_result {
     double best, full_path, wall, first_hit_t;
@@ -788,9 +848,45 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     p.max_time = seconds;
     p.n_threads = threads;
     p.xtol_rel = 0;
+    double *x_pre = NULL;
+    double pre_wall = 0, pre_cpu = 0, pre_obj = NAN;
+    long pre_evals = 0;
     if (kind == VM_SPACE_EDGES) {
         p.start_x = x0;
         p.restart = restart;
+        p.move_limit = move_limit;
+        if (strcmp(prestage, "none")) {
+            /* The metric-curvature stage: its best point starts every start of the full
+             * model's search. */
+            vm_forward_metric_config mc = {.base = fc,
+                                           .scale_free = !strcmp(prestage, "scaled"),
+                                           .smooth_steps = prestage_smooth};
+            const vm_forward_model mm = vm_forward_metric(&mc);
+            vm_search_params pp = p;
+            snprintf(pp.algorithm, sizeof pp.algorithm, "%s", prestage_alg);
+            pp.n_starts = 1;
+            pp.max_evals = prestage_evals;
+            pp.restart = 0;
+            pp.move_limit = 0;
+            pp.n_threads = 1;
+            vm_search_summary ps;
+            vm_error pe;
+            const double c0 = cpu_seconds();
+            if (vm_search(space, t, &mm, &pp, NULL, &ps, &pe) < 0)
+                die("prestage", &pe);
+            pre_cpu = cpu_seconds() - c0;
+            pre_wall = ps.wall;
+            pre_obj = ps.best_objective;
+            pre_evals = ps.n_evals;
+            x_pre = ps.best_x;
+            ps.best_x = NULL;
+            p.start_x = x_pre;
+            printf("  prestage %s (%s, %ld evaluations): metric objective %.4f, full path %.4f, "
+                   "%.1f s (CPU %.1f s)\n",
+                   prestage, prestage_alg, pre_evals, pre_obj,
+                   verified_objective(m, space, fc, t, x_pre, NULL), pre_wall, pre_cpu);
+            fflush(stdout);
+        }
     }
     progress pr = {.first_hit_t = -1,
                    .csv = csv_out,
@@ -818,6 +914,9 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
                     .cpu = cpu,
                     .selfx = -1};
     r.full_path = verified_objective(m, space, fc, t, s.best_x, &r.selfx);
+    r.wall += pre_wall;
+    r.cpu += pre_cpu;
+    free(x_pre);
     if (csv_out)
         fflush(csv_out);
     vm_search_summary_free(&s);
@@ -976,6 +1075,16 @@ int main(int argc, char **argv)
             max_evals = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--verify-every") && a + 1 < argc)
             verify_every = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--prestage") && a + 1 < argc)
+            prestage = argv[++a];
+        else if (!strcmp(argv[a], "--move-limit") && a + 1 < argc)
+            move_limit = atof(argv[++a]);
+        else if (!strcmp(argv[a], "--prestage-smooth") && a + 1 < argc)
+            prestage_smooth = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--prestage-evals") && a + 1 < argc)
+            prestage_evals = atoi(argv[++a]);
+        else if (!strcmp(argv[a], "--prestage-algorithm") && a + 1 < argc)
+            prestage_alg = argv[++a];
         else if (!strcmp(argv[a], "--diagnose"))
             do_diagnose = 1;
         else if (!strcmp(argv[a], "--diagnose-evals") && a + 1 < argc)
@@ -1017,8 +1126,10 @@ int main(int argc, char **argv)
         return 2;
     }
     /* --recovery targets */
-    int want[4] = {1, two_targets, 0, 0};
-    const char *const target_names[4] = {"diagonal", "fork_b", "bowl", "saddle"};
+    enum { N_TARGETS = 7 };
+    int want[N_TARGETS] = {1, two_targets, 0, 0, 0, 0, 0};
+    const char *const target_names[N_TARGETS] = {"diagonal", "fork_b", "bowl", "saddle",
+                                                 "tree1", "tree2", "tree3"};
     if (targets_arg) {
         want[0] = want[1] = 0;
         char list[256];
@@ -1026,11 +1137,11 @@ int main(int argc, char **argv)
         for (char *save = NULL, *tk = strtok_r(list, ",", &save); tk;
              tk = strtok_r(NULL, ",", &save)) {
             int k = 0;
-            while (k < 4 && strcmp(tk, target_names[k]))
+            while (k < N_TARGETS && strcmp(tk, target_names[k]))
                 k++;
-            if (k == 4) {
+            if (k == N_TARGETS) {
                 fprintf(stderr, "bench_gradient: --targets: unknown target '%s' (allowed: "
-                                "diagonal, fork_b, bowl, saddle)\n", tk);
+                                "diagonal, fork_b, bowl, saddle, tree1, tree2, tree3)\n", tk);
                 return 2;
             }
             want[k] = 1;
@@ -1136,8 +1247,12 @@ int main(int argc, char **argv)
                midline, half, verify_every, edge_starts, edge_starts > 1 ? "s" : "", escape,
                restart, sec, threads, threads > 1 ? "s" : "");
         printf("%s", table_head);
-        vm_target *tt[4] = {t, NULL, NULL, NULL};
-        char labels[4][48] = {"diagonal veins t=10", "fork_b t=10", "", ""};
+        vm_target *tt[N_TARGETS] = {t};
+        const vm_design *layout[N_TARGETS] = {d};
+        vm_design *dtree[3] = {NULL, NULL, NULL};
+        char labels[N_TARGETS][48] = {"diagonal veins t=10", "fork_b t=10", "", "",
+                                      "random tree 1 t=10", "random tree 2 t=10",
+                                      "random tree 3 t=10"};
         snprintf(labels[2], sizeof labels[2], "bowl %.0e t=10", amplitude);
         snprintf(labels[3], sizeof labels[3], "saddle %.0e t=10", amplitude);
         vm_design *dfb = NULL;
@@ -1152,14 +1267,37 @@ int main(int argc, char **argv)
             if (vm_design_build(m, &fb, &dfb, &err) != VM_OK)
                 die("fork_b", &err);
             tt[1] = target_of(m, &fc, dfb, 10);
+            layout[1] = dfb;
         }
+        for (int k = 4; k < N_TARGETS; k++)
+            if (want[k]) {
+                unsigned char *tm = malloc((size_t)m->n_edges);
+                tree_mask(m, (unsigned long)(k - 3), tm);
+                if (vm_design_from_mask(m, tm, 0.2, 1000, &dtree[k - 4], &err) != VM_OK)
+                    die("random tree", &err);
+                int nm = 0;
+                for (int e = 0; e < m->n_edges; e++)
+                    nm += tm[e];
+                free(tm);
+                tt[k] = target_of(m, &fc, dtree[k - 4], 10);
+                layout[k] = dtree[k - 4];
+                printf("%s: %d major edges\n", labels[k], nm);
+            }
         if (want[2])
             tt[2] = preset_target(m, VM_PRESET_BOWL, amplitude, 10);
         if (want[3])
             tt[3] = preset_target(m, VM_PRESET_SADDLE, amplitude, 10);
-        for (int k = 0; k < 4; k++) {
+        for (int k = 0; k < N_TARGETS; k++) {
             if (!want[k])
                 continue;
+            if (layout[k]) {
+                printf("  %s: the metric model at the target's own layout: objective %.4f "
+                       "(plain); scale-free with 0, 4, 16, 64, 256 smoothing steps:",
+                       labels[k], metric_objective(m, &fc, tt[k], layout[k], 0, 0));
+                for (int sm = 0; sm <= 256; sm = sm ? 4 * sm : 4)
+                    printf(" %.4f", metric_objective(m, &fc, tt[k], layout[k], 1, sm));
+                printf("\n");
+            }
             if (with_masks)
                 for (int sp = 0; sp < 2; sp++) {
                     const vm_space_kind kind = sp ? VM_SPACE_SEGMENTS : VM_SPACE_FAMILY;
@@ -1178,8 +1316,10 @@ int main(int argc, char **argv)
                 print_row(labels[k], VM_SPACE_EDGES, al, origin, &r);
             }
         }
-        for (int k = 1; k < 4; k++)
+        for (int k = 1; k < N_TARGETS; k++)
             vm_target_destroy(tt[k]);
+        for (int k = 0; k < 3; k++)
+            vm_design_destroy(dtree[k]);
         vm_design_destroy(dfb);
     }
     if (do_reach) {

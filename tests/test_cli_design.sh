@@ -13,7 +13,9 @@
 #   (e) analysis/plot_inverse.py draws the three figures of (a)'s output (PNG, > 10 kB each)
 #       and refuses a run's result file, which is not a design output, in one line;
 #   (f) the edges space with LD_MMA and continuation descends, keeps the cost, logs the
-#       gradients, and its best per-edge resistances rerun to the reported error.
+#       gradients, and its best per-edge resistances rerun to the reported error;
+#   (g) the metric prestage logs its trials first (stage 1), the search starts at its best,
+#       and --resume of a log cut inside the prestage ends with the same trials.
 #   tests/test_cli_design.sh path/to/veinmorph
 set -u
 vm=$(readlink -f "$1")
@@ -311,6 +313,47 @@ EOF
 ); then ok; echo "(f) $msg"; else bad "(f) $msg"; fi
 fi
 
+# ---- (g) the metric prestage, and --resume through it ----
+# prestage = scaled: 15 evaluations of the metric model come first in /trials (stage 1), and
+# the search's first evaluation is the prestage's best point; a log cut inside the prestage
+# (7 of its 15 rows, complete = 0) resumes to the same trials as the uninterrupted run, with
+# no prestage row twice.
+pre="--set search.prestage=scaled --set search.prestage_evals=15 --set search.max_evals=8 --set search.starts=1 --set search.move_limit=0.2"
+if ! "$vm" design edges.ini -o pre.h5 -j 2 -q $pre 2>pre.err; then
+    bad "(g) prestage design exited non-zero: $(cat pre.err)"
+elif ! cp pre.h5 cut.h5 || ! $py - <<'EOF' 2>cut.err
+import h5py
+f = h5py.File('cut.h5', 'r+')
+for name, d in f['/trials'].items():
+    d.resize(7, axis=0)
+f.attrs['complete'] = 0
+EOF
+then
+    bad "(g) cutting the log: $(cat cut.err)"
+elif ! "$vm" design edges.ini -o cut.h5 -j 2 -q $pre --resume 2>resume.err; then
+    bad "(g) --resume of a log cut in the prestage: $(cat resume.err)"
+elif msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+d = h5py.File('pre.h5', 'r'); c = h5py.File('cut.h5', 'r')
+t = d['/trials']; st = t['stage'][:]
+assert d['/search'].attrs['prestage'] in (b'scaled', 'scaled'), d['/search'].attrs['prestage']
+assert float(d['/search'].attrs['move_limit']) == 0.2
+assert np.array_equal(st[:15], np.ones(15)) and np.all(st[15:] == 0) and len(st) > 15, st
+obj = t['objective'][:]; x = t['params'][:]
+b = int(np.argmin(obj[:15]))
+assert np.array_equal(x[15], x[b]), 'the search does not start at the prestage best'
+assert np.all(np.isfinite(t['gradient_norm'][:15])), 'prestage rows without gradients'
+# The search is the full model: its first evaluation follows the full path.
+assert t['verified'][15] == 1 and obj[15] != obj[b]
+assert int(c.attrs['complete']) == 1
+ct = c['/trials']
+assert np.array_equal(ct['stage'][:], st), 'resumed stages differ'
+assert np.array_equal(ct['objective'][:], obj), 'resumed objectives differ'
+assert float(c['/best'].attrs['objective']) == float(d['/best'].attrs['objective'])
+print('prestage best %.4g (metric), search from it %.4g, best %.4g; resumed identically' % (obj[b], obj[15], float(d['/best'].attrs['objective'])))
+EOF
+); then ok; echo "(g) $msg"; else bad "(g) $msg"; fi
+
 # A best layout with no major edge (one segment of length 0) is the uniform network of the
 # same cost; its design file must still read back (an empty explicit edge list does not).
 printf '[scene]\nfile = tiny.ini\n[target]\nsource = file\nfile = target.h5\ntimes = 6\n[search]\nspace = segments\nsegments = 1\nstarts = 1\nmax_evals = 1\n[bounds]\nlength_1 = 0 0\n' >nomajor.ini
@@ -361,6 +404,12 @@ expect_fail "searched ratio in the edges space" "the ratio is not a parameter th
 expect_fail "edges bounds past the allowed range" "log_g" edges.ini --set "bounds.log_g=-30 3"
 expect_fail "levels = two on the family space" "levels = two needs space = edges" fam.ini --set search.levels=two
 expect_fail "unknown levels" "unknown levels (allowed: continuous, two)" edges.ini --set search.levels=three
+expect_fail "prestage on the family space" "prestage = metric needs space = edges" fam.ini --set search.prestage=metric
+expect_fail "unknown prestage" "unknown prestage (allowed: none, metric, scaled)" edges.ini --set search.prestage=curvature
+expect_fail "no prestage evaluations" "prestage_evals" edges.ini --set search.prestage=scaled --set search.prestage_evals=0
+expect_fail "negative smoothing" "expected an integer 0 .. 10000" edges.ini --set search.prestage_smooth=-1
+expect_fail "move limit past the box" "expected a number in [0, 1]" edges.ini --set search.move_limit=1.5
+expect_fail "move limit without gradients" "move_limit = 0.1 is for the gradient algorithms" fam.ini --set search.move_limit=0.1
 
 echo "cli_design: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

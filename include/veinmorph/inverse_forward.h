@@ -64,6 +64,9 @@ VM_API vm_status vm_metric_curvature_vjp(const vm_mesh *mesh, const double *rest
 typedef struct vm_forward_metric_config {
     const vm_forward_config *base; /* borrowed */
     int scale_free;
+    int smooth_steps; /* >= 0: K_metric is smoothed by this many explicit diffusion steps
+                         f <- f + (1/8) L f over the interior nodes (a smoothing length of
+                         about sqrt(steps / 2) edges), as bending smooths the realised K */
 } vm_forward_metric_config;
 VM_API vm_forward_model vm_forward_metric(const vm_forward_metric_config *config);
 

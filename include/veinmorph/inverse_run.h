@@ -16,6 +16,14 @@ typedef enum vm_target_source {
     VM_TARGET_CSV     /* [target] file = values.csv */
 } vm_target_source;
 
+/* [search] prestage: none, or a first stage of the edges search with the metric-curvature
+ * model (vm_forward_metric): plain K_metric, or scale-free (alpha K_metric). */
+typedef enum vm_metric_prestage {
+    VM_PRESTAGE_NONE,
+    VM_PRESTAGE_METRIC,
+    VM_PRESTAGE_SCALED
+} vm_metric_prestage;
+
 typedef struct vm_inverse_bound {
     char name[24];
     double lo, hi;
@@ -40,7 +48,11 @@ typedef struct vm_inverse_bound {
  *             space: noise of the starts after the first, a fraction of each bound interval),
  *             start = uniform|scene (edges space: the first start is the uniform network or
  *             the forward scene's own design), levels = continuous|two (edges space: also
- *             a two-level layout at the design's ratio, see vm_inverse_run)
+ *             a two-level layout at the design's ratio, see vm_inverse_run),
+ *             restart = false, move_limit = 0 (gradient algorithms: a trust region, see
+ *             vm_search_params), prestage = none|metric|scaled, prestage_evals = 200,
+ *             prestage_smooth = 0 (edges space: a first stage with the metric-curvature
+ *             model, see vm_inverse_run)
  *   [bounds]  NAME = LO HI for any parameter of the space (see vm_space), and ratio = LO HI
  *             to search the major/minor ratio too
  *   [output]  file = OUT.h5, forward = true (run the best layout and store it in /forward)
@@ -65,6 +77,9 @@ typedef struct vm_inverse_config {
     int continuation, verify_every;
     int start_from_scene;       /* edges space: start from the scene's design, not uniform */
     int two_levels;             /* edges space: levels = two (see vm_inverse_run) */
+    vm_metric_prestage prestage; /* edges space: [search] prestage (see vm_inverse_run) */
+    int prestage_evals;         /* its evaluations, >= 1 (default 200) */
+    int prestage_smooth;        /* its smoothing steps, >= 0 (default 0) */
     int n_bounds;
     vm_inverse_bound bounds[VM_SPACE_MAX_DIM];
     char *output_file;          /* resolved, or NULL: the command line's -o decides */
@@ -104,7 +119,14 @@ typedef struct vm_inverse_summary {
     char two_level_design_file[1024];
 } vm_inverse_summary;
 
-/* levels = two (edges space): after the search, the best continuous layout is pushed toward
+/* prestage = metric|scaled (edges space): before the search, one start of LD_MMA with the
+ * metric-curvature model (vm_forward_metric; scaled = scale-free; prestage_smooth diffusion
+ * steps) from the search's start 0 for prestage_evals evaluations (no time limit of its own:
+ * it takes about 10 ms an evaluation on the default mesh); its best point becomes start 0 of
+ * the search (and the centre of the perturbed starts). Its trials are logged first, with
+ * stage = 1; --resume reruns it (it is deterministic) and logs only the rows not yet there.
+ *
+ * levels = two (edges space): after the search, the best continuous layout is pushed toward
  * two levels by three more searches from it with the penalty 0.02, 0.1 and 0.5 (each at most
  * max_evals evaluations, one start, not logged in /trials), then thresholded at the middle of
  * the box into a major-edge mask at the design's ratio; that layout and the plain threshold of

@@ -117,10 +117,21 @@ typedef struct vm_search_params {
                             start's max_evals; a restart from the same best point as the last
                             one adds noise of perturbation / 10 of the box (else the fresh run
                             retraces its steps); 0 (default) = one NLopt run per start */
+    double move_limit;   /* gradient algorithms: > 0 runs NLopt in rounds of at most
+                            VM_SEARCH_ROUND evaluations, each inside the bounds narrowed to
+                            +-move_limit of each bound interval about the round's start (a
+                            trust region: NLopt's MMA and CCSAQ size their first moves by the
+                            bounds and take no initial step); a round that lowers the
+                            objective below its first evaluation's doubles the limit (at most
+                            1), one that does not halves it (at least 1e-3), and the next
+                            round starts from the round's best point. 0 (default) = off */
 } vm_search_params;
 
 /* Evaluations in a row with the same objective that count as a stalled gradient run. */
 #define VM_SEARCH_STALL 5
+
+/* Evaluations in one trust-region round (vm_search_params.move_limit). */
+#define VM_SEARCH_ROUND 10
 
 /* LN_SBPLX, 4 starts, 200 evaluations each, no time limit, seed 1, 1 thread, cache 4096,
  * xtol_rel 1e-4, initial step 0.25. */
@@ -139,6 +150,8 @@ typedef struct vm_trial {
     int n_edges;
     const vm_eval_result *res;
     double elapsed;           /* seconds since the search began */
+    int stage;                /* 0: the search with its model; 1: the metric prestage
+                                 (vm_inverse_run's [search] prestage), logged before it */
 } vm_trial;
 
 /* A trial the driver may replay instead of evaluating (--resume). */
@@ -148,6 +161,7 @@ typedef struct vm_replay {
     const double *x;          /* n x dim */
     const double *grad;       /* n x dim, or NULL when the log holds no gradients */
     const vm_eval_result *res;/* n */
+    int n_prestage;           /* rows of the log's prestage (stage 1), left out of the n */
 } vm_replay;
 
 typedef struct vm_search_hooks {

@@ -22,7 +22,8 @@ static const char *const keys_search[] = {"space",   "family",    "segments",  "
                                           "seed",    "cache",     "xtol_rel",  "initial_step",
                                           "warm_every", "continuation", "verify_every",
                                           "perturbation", "start", "levels", "restart",
-                                          ""};
+                                          "move_limit", "prestage", "prestage_evals",
+                                          "prestage_smooth", ""};
 static const char *const keys_output[] = {"file", "forward", ""};
 
 typedef struct reader {
@@ -241,6 +242,22 @@ static vm_status entry_search(reader *r, const char *section, const char *key, c
         ok = parse_int(value, 1, 1000000, &c->warm_every);
     } else if (!strcmp(key, "verify_every")) {
         ok = parse_int(value, 1, 1000000, &c->verify_every);
+    } else if (!strcmp(key, "prestage")) {
+        if (!strcmp(value, "none"))
+            c->prestage = VM_PRESTAGE_NONE;
+        else if (!strcmp(value, "metric"))
+            c->prestage = VM_PRESTAGE_METRIC;
+        else if (!strcmp(value, "scaled"))
+            c->prestage = VM_PRESTAGE_SCALED;
+        else
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "unknown prestage (allowed: none, metric, scaled)");
+    } else if (!strcmp(key, "prestage_evals")) {
+        ok = parse_int(value, 1, 100000000, &c->prestage_evals);
+    } else if (!strcmp(key, "prestage_smooth")) {
+        if (!parse_int(value, 0, 10000, &c->prestage_smooth))
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "expected an integer 0 .. 10000 (diffusion steps)");
     } else if (!strcmp(key, "levels")) {
         if (strcmp(value, "continuous") && strcmp(value, "two"))
             return bad(r, VM_ERR_INVALID, section, key, value,
@@ -267,6 +284,9 @@ static vm_status entry_search(reader *r, const char *section, const char *key, c
         else if (ok && !strcmp(key, "perturbation")) {
             ok = x <= 1;
             sp->perturbation = x;
+        } else if (ok && !strcmp(key, "move_limit")) {
+            ok = x <= 1;
+            sp->move_limit = x;
         } else if (ok) {
             ok = x <= 1;
             sp->initial_step = x;
@@ -274,12 +294,13 @@ static vm_status entry_search(reader *r, const char *section, const char *key, c
     }
     if (!ok)
         return bad(r, VM_ERR_INVALID, section, key, value,
-                   !strcmp(key, "initial_step") || !strcmp(key, "perturbation")
+                   !strcmp(key, "initial_step") || !strcmp(key, "perturbation") ||
+                           !strcmp(key, "move_limit")
                        ? "expected a number in [0, 1]"
                    : (!strcmp(key, "max_time") || !strcmp(key, "xtol_rel"))
                        ? "expected a number >= 0"
                        : "expected an integer in range (starts, max_evals, warm_every, "
-                         "verify_every >= 1; "
+                         "verify_every, prestage_evals >= 1; "
                          "seed, cache >= 0)");
     return VM_OK;
 }
@@ -375,6 +396,7 @@ vm_status vm_inverse_config_load(const char *path, const char *const *overrides,
     vm_search_params_default(&c->search);
     c->warm_every = 1;
     c->verify_every = 10;
+    c->prestage_evals = 200;
     c->forward = 1;
     c->scene_overrides = calloc((size_t)(n_overrides > 0 ? n_overrides : 1), sizeof(char *));
     vm_status st = VM_OK;
@@ -429,6 +451,13 @@ vm_status vm_inverse_config_load(const char *path, const char *const *overrides,
     if (c->space.kind == VM_SPACE_EDGES && !r.algorithm_given)
         snprintf(c->search.algorithm, sizeof c->search.algorithm, "LD_MMA");
     /* Cross-key rules. */
+    if (c->prestage != VM_PRESTAGE_NONE && c->space.kind != VM_SPACE_EDGES) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s: [search] prestage = %s needs space = edges (the metric model "
+                          "is searched with gradients)",
+                          path, c->prestage == VM_PRESTAGE_METRIC ? "metric" : "scaled");
+        goto fail;
+    }
     if (c->n_weights && c->n_weights != c->n_times) {
         st = vm_error_set(err, VM_ERR_INVALID,
                           "%s: [target] weights: %d weights for %d times (give one per time)",

@@ -10,7 +10,7 @@
 enum {
     COL_START, COL_PARAMS, COL_MASK, COL_COST, COL_NMAJOR, COL_OBJECTIVE, COL_ERROR, COL_SLOPE,
     COL_INTERCEPT, COL_R, COL_CONVERGED, COL_CACHED, COL_WALL, COL_ELAPSED, COL_GRAD,
-    COL_GRADNORM, COL_VERIFIED, COL_BRANCH, COL_SELFX,
+    COL_GRADNORM, COL_VERIFIED, COL_BRANCH, COL_SELFX, COL_STAGE,
     COL_EVAL, /* last: its length counts the complete rows */
     N_COLS
 };
@@ -18,7 +18,7 @@ enum {
 static const char *const col_names[N_COLS] = {
     "start", "params", "mask",  "cost",   "n_major", "objective", "error", "slope",
     "intercept", "r",  "converged", "cached", "wall", "elapsed", "gradient", "gradient_norm",
-    "verified", "branch_jump", "self_intersections", "eval"};
+    "verified", "branch_jump", "self_intersections", "stage", "eval"};
 
 struct vm_trial_log {
     hid_t group, file;
@@ -40,6 +40,7 @@ static hid_t col_type(int c)
     case COL_CACHED:
     case COL_VERIFIED:
     case COL_BRANCH:
+    case COL_STAGE:
         return H5T_NATIVE_UINT8;
     default:
         return H5T_NATIVE_DOUBLE;
@@ -185,7 +186,8 @@ vm_status vm_trial_log_append(vm_trial_log *L, const vm_trial *tr, vm_error *err
                   selfx = r->self_intersections;
     const unsigned char conv = (unsigned char)r->converged, cached = (unsigned char)r->cached;
     const unsigned char verified = (unsigned char)r->verified,
-                        branch = (unsigned char)r->branch_jump;
+                        branch = (unsigned char)r->branch_jump,
+                        stage = (unsigned char)tr->stage;
     /* Rows without a gradient hold NaN there. */
     if (!tr->grad && !L->nan_row) {
         L->nan_row = malloc(sizeof(double) * (size_t)(L->dim > 0 ? L->dim : 1));
@@ -196,7 +198,7 @@ vm_status vm_trial_log_append(vm_trial_log *L, const vm_trial *tr, vm_error *err
     }
     const void *row[N_COLS] = {
         [COL_GRAD] = tr->grad ? tr->grad : L->nan_row, [COL_GRADNORM] = &r->grad_norm,
-        [COL_VERIFIED] = &verified,   [COL_BRANCH] = &branch,     [COL_SELFX] = &selfx,
+        [COL_VERIFIED] = &verified,   [COL_BRANCH] = &branch,     [COL_SELFX] = &selfx, [COL_STAGE] = &stage,
         [COL_START] = &start,         [COL_PARAMS] = tr->x,       [COL_MASK] = tr->mask,
         [COL_COST] = &r->cost,        [COL_NMAJOR] = &n_major,    [COL_OBJECTIVE] = &r->objective,
         [COL_ERROR] = r->error,       [COL_SLOPE] = r->slope,     [COL_INTERCEPT] = r->intercept,
@@ -265,7 +267,7 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
     const hid_t g = L->group;
     void *start = NULL, *eval = NULL, *x = NULL, *cost = NULL, *nmaj = NULL, *obj = NULL,
          *e = NULL, *sl = NULL, *ic = NULL, *r = NULL, *conv = NULL, *wall = NULL,
-         *grad = NULL, *gnorm = NULL, *ver = NULL, *br = NULL, *sx = NULL;
+         *grad = NULL, *gnorm = NULL, *ver = NULL, *br = NULL, *sx = NULL, *stg = NULL;
     if ((st = read_col(g, "start", H5T_NATIVE_INT, n, 0, sizeof(int), &start, err)) ||
         (st = read_col(g, "eval", H5T_NATIVE_INT, n, 0, sizeof(int), &eval, err)) ||
         (st = read_col(g, "params", H5T_NATIVE_DOUBLE, n, (size_t)dim, sizeof(double), &x,
@@ -285,15 +287,24 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
                        err)) ||
         (st = read_col(g, "verified", H5T_NATIVE_UCHAR, n, 0, 1, &ver, err)) ||
         (st = read_col(g, "branch_jump", H5T_NATIVE_UCHAR, n, 0, 1, &br, err)) ||
-        (st = read_col(g, "self_intersections", H5T_NATIVE_INT, n, 0, sizeof(int), &sx, err)))
+        (st = read_col(g, "self_intersections", H5T_NATIVE_INT, n, 0, sizeof(int), &sx, err)) ||
+        (st = read_col(g, "stage", H5T_NATIVE_UCHAR, n, 0, 1, &stg, err)))
         goto done;
     vm_eval_result *res = calloc(n ? n : 1, sizeof *res);
     if (!res) {
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         goto done;
     }
+    /* The prestage's rows are not the search's: they are left out of the replay (the
+     * prestage is rerun, it is deterministic and cheap) and counted. Rows are compacted in
+     * place, k <= j. */
+    size_t k = 0;
     for (size_t j = 0; j < n; j++) {
-        vm_eval_result *q = &res[j];
+        if (((unsigned char *)stg)[j]) {
+            out->n_prestage++;
+            continue;
+        }
+        vm_eval_result *q = &res[k];
         q->objective = ((double *)obj)[j];
         q->cost = ((double *)cost)[j];
         q->n_major = ((int *)nmaj)[j];
@@ -310,8 +321,15 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
             q->intercept[t] = in ? ((double *)ic)[j * T + t] : NAN;
             q->r[t] = in ? ((double *)r)[j * T + t] : NAN;
         }
+        ((int *)start)[k] = ((int *)start)[j];
+        ((int *)eval)[k] = ((int *)eval)[j];
+        memmove((double *)x + k * (size_t)dim, (double *)x + j * (size_t)dim,
+                sizeof(double) * (size_t)dim);
+        memmove((double *)grad + k * (size_t)dim, (double *)grad + j * (size_t)dim,
+                sizeof(double) * (size_t)dim);
+        k++;
     }
-    out->n = (int)n;
+    out->n = (int)k;
     out->start = start;
     out->eval = eval;
     out->x = x;
@@ -336,6 +354,7 @@ done:
     free(ver);
     free(br);
     free(sx);
+    free(stg);
     vm_trial_log_close(L);
     return st;
 }

@@ -149,7 +149,8 @@ typedef struct metric_work {
     const vm_target *target;
     vm_flow *flow;     /* the last evaluation's network */
     double *rest;      /* n_times x n_edges: its rest lengths */
-    double *Km;        /* n_times x n_nodes: its metric curvature, before any scale */
+    double *Km;        /* n_times x n_nodes: its metric curvature, smoothed, before any scale */
+    double *tmp;       /* n_nodes: smoothing scratch */
     double *alpha;     /* n_times: the scale applied (1 without scale_free) */
     double *drest, *dK, *lambda; /* vjp scratch */
     int have_state;
@@ -163,6 +164,7 @@ static void metric_destroy(void *p)
     vm_flow_destroy(r->flow);
     free(r->rest);
     free(r->Km);
+    free(r->tmp);
     free(r->alpha);
     free(r->drest);
     free(r->dK);
@@ -177,6 +179,10 @@ static vm_status metric_create(const void *config, const vm_mesh *mesh, const vm
     *out = NULL;
     if (!cfg || !cfg->base)
         return vm_error_set(err, VM_ERR_INVALID, "metric forward model: no base configuration");
+    if (cfg->smooth_steps < 0 || cfg->smooth_steps > 10000)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "metric forward model: smoothing steps %d (allowed: 0 .. 10000)",
+                            cfg->smooth_steps);
     metric_work *r = calloc(1, sizeof *r);
     if (!r)
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
@@ -188,10 +194,11 @@ static vm_status metric_create(const void *config, const vm_mesh *mesh, const vm
     r->rest = malloc(sizeof(double) * E * T);
     r->Km = malloc(sizeof(double) * N * T);
     r->alpha = malloc(sizeof(double) * T);
+    r->tmp = malloc(sizeof(double) * N);
     r->drest = malloc(sizeof(double) * E);
     r->dK = malloc(sizeof(double) * N);
     r->lambda = malloc(sizeof(double) * N * T);
-    if (!r->rest || !r->Km || !r->alpha || !r->drest || !r->dK || !r->lambda) {
+    if (!r->rest || !r->Km || !r->alpha || !r->tmp || !r->drest || !r->dK || !r->lambda) {
         metric_destroy(r);
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
     }
@@ -207,6 +214,28 @@ static double interior_dot(const vm_target *t, const double *a, const double *b)
         if (t->interior[v])
             s += a[v] * b[v];
     return s;
+}
+
+/* `steps` explicit diffusion steps f <- f + (1/8) L f on the interior nodes (L the graph
+ * Laplacian of the edges between interior nodes; boundary nodes stay 0). L is symmetric, so
+ * the smoother is its own transpose and the vjp applies it unchanged. 1/8 keeps every step a
+ * contraction (at most 6 neighbours). */
+static void smooth(const vm_mesh *m, int steps, double *f, double *tmp)
+{
+    const int N = m->n_nodes;
+    for (int s = 0; s < steps; s++) {
+        for (int v = 0; v < N; v++) {
+            tmp[v] = 0.0;
+            if (m->boundary[v])
+                continue;
+            double lap = 0.0;
+            for (int q = m->adj_ptr[v]; q < m->adj_ptr[v + 1]; q++)
+                if (!m->boundary[m->adj[q]])
+                    lap += f[m->adj[q]] - f[v];
+            tmp[v] = f[v] + 0.125 * lap;
+        }
+        memcpy(f, tmp, sizeof(double) * (size_t)N);
+    }
 }
 
 static vm_status metric_eval(void *p, const vm_design *d, vm_forward_out *out, vm_error *err)
@@ -237,6 +266,7 @@ static vm_status metric_eval(void *p, const vm_design *d, vm_forward_out *out, v
             vm_error_prefix(err, "t = %g: ", t->times[j]);
             return st;
         }
+        smooth(r->mesh, r->cfg->smooth_steps, Km, r->tmp);
         /* scale_free: alpha = <K, K*> / <K, K> minimises ||alpha K - K*||. */
         double alpha = 1.0;
         if (r->cfg->scale_free) {
@@ -273,6 +303,7 @@ static vm_status metric_vjp(void *p, const double *dJ_dK, double *dJ_dR, vm_erro
                 dv += gk * (t->K[(size_t)j * N + v] - 2 * alpha * Km[v]) / kk;
             r->dK[v] = dv;
         }
+        smooth(r->mesh, r->cfg->smooth_steps, r->dK, r->tmp);
         if ((st = vm_metric_curvature_vjp(r->mesh, r->rest + (size_t)j * E, r->dK, r->drest,
                                           err)) != VM_OK) {
             vm_error_prefix(err, "t = %g: ", t->times[j]);

@@ -30,6 +30,79 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
     return st;
 }
 
+static void stage(const vm_inverse_hooks *h, const char *msg);
+
+/* The prestage's trials: stage 1, and on --resume only those past the n_skip already in
+ * the log (the prestage is rerun, and it is deterministic, so trial k is the logged one). */
+typedef struct prestage_log {
+    log_ctx *lc;
+    long seen, n_skip;
+} prestage_log;
+
+static vm_status on_prestage_trial(void *user, const vm_trial *tr, vm_error *err)
+{
+    prestage_log *p = user;
+    if (p->seen++ < p->n_skip)
+        return VM_OK;
+    vm_trial t = *tr;
+    t.stage = 1;
+    return p->lc ? on_trial(p->lc, &t, err) : VM_OK;
+}
+
+static const char *prestage_name(vm_metric_prestage p)
+{
+    return p == VM_PRESTAGE_METRIC ? "metric" : p == VM_PRESTAGE_SCALED ? "scaled" : "none";
+}
+
+/* [search] prestage: one LD_MMA start with the metric model from the search's start 0; its
+ * best point (dim values, new) becomes the search's start. */
+static vm_status run_prestage(const vm_inverse_config *c, const vm_space *space,
+                              const vm_target *target, const vm_forward_config *fc,
+                              const vm_search_params *sp, log_ctx *lc, long n_skip,
+                              const vm_inverse_hooks *hooks, double **x_out, vm_error *err)
+{
+    *x_out = NULL;
+    vm_forward_metric_config mc = {.base = fc,
+                                   .scale_free = c->prestage == VM_PRESTAGE_SCALED,
+                                   .smooth_steps = c->prestage_smooth};
+    const vm_forward_model mm = vm_forward_metric(&mc);
+    vm_search_params pp = *sp;
+    snprintf(pp.algorithm, sizeof pp.algorithm, "LD_MMA");
+    pp.n_starts = 1;
+    pp.n_threads = 1;
+    pp.max_evals = c->prestage_evals;
+    pp.max_time = 0;
+    pp.restart = 0;
+    pp.move_limit = 0;
+    pp.penalty = 0;
+    char msg[160];
+    snprintf(msg, sizeof msg, "prestage: %d evaluations of the %s metric-curvature model",
+             c->prestage_evals, c->prestage == VM_PRESTAGE_SCALED ? "scale-free" : "plain");
+    stage(hooks, msg);
+    prestage_log pl = {lc, 0, n_skip};
+    vm_search_hooks h = {.trial = on_prestage_trial,
+                         .user = &pl,
+                         .stop = hooks ? hooks->stop : NULL};
+    vm_search_summary s;
+    vm_status st = vm_search(space, target, &mm, &pp, &h, &s, err);
+    if (st < 0) {
+        vm_error_prefix(err, "prestage: ");
+        return st;
+    }
+    if (st == VM_WARN_STOPPED || !isfinite(s.best_objective)) {
+        vm_search_summary_free(&s);
+        return st == VM_WARN_STOPPED ? VM_WARN_STOPPED
+                                     : vm_error_set(err, VM_ERR_NUMERIC,
+                                                    "prestage: no layout could be evaluated");
+    }
+    snprintf(msg, sizeof msg, "prestage: metric objective %.4g after %ld evaluations",
+             s.best_objective, s.n_evals);
+    stage(hooks, msg);
+    *x_out = s.best_x;
+    s.best_x = NULL;
+    return VM_OK;
+}
+
 static void stage(const vm_inverse_hooks *h, const char *msg)
 {
     if (h && h->stage)
@@ -251,6 +324,10 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
         (st = vm_h5_attr_int(g, "verify_every", c->verify_every, err)) == VM_OK &&
         (st = vm_h5_attr_double(g, "perturbation", c->search.perturbation, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "restart", c->search.restart, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "move_limit", c->search.move_limit, err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "prestage", prestage_name(c->prestage), err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "prestage_evals", c->prestage_evals, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "prestage_smooth", c->prestage_smooth, err)) == VM_OK &&
         (st = vm_h5_attr_string(g, "start", c->start_from_scene ? "scene" : "uniform", err)) ==
             VM_OK &&
         (st = vm_h5_attr_string(g, "param_names", names, err)) == VM_OK &&
@@ -601,6 +678,17 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
     }
     sp.start_x = start_x;
     if (worker) {
+        /* A worker reruns the prestage (deterministic) unlogged, so its starts begin where
+         * rank 0's do. */
+        if (c->prestage != VM_PRESTAGE_NONE) {
+            double *xp = NULL;
+            if ((st = run_prestage(c, space, target, &fc, &sp, NULL, 0, NULL, &xp, err)) !=
+                VM_OK)
+                goto done;
+            free(start_x);
+            start_x = xp;
+            sp.start_x = start_x;
+        }
         st = vm_search_driven(space, target, &model, &sp, worker, driver, &sum->search, err);
         goto done;
     }
@@ -633,8 +721,27 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
         H5Fflush(file, H5F_SCOPE_GLOBAL);
     }
 
-    stage(hooks, "searching");
     log_ctx lc = {log, hooks};
+    if (c->prestage != VM_PRESTAGE_NONE) {
+        double *xp = NULL;
+        search_st = run_prestage(c, space, target, &fc, &sp, &lc, replay.n_prestage, hooks, &xp,
+                                 err);
+        if (search_st < 0) {
+            st = search_st;
+            goto done;
+        }
+        if (search_st == VM_WARN_STOPPED) {
+            /* Stopped inside the prestage: there is no verified layout to write yet. */
+            st = vm_error_set(err, VM_ERR_INTERRUPTED,
+                              "stopped during the prestage, before the search (its trials are "
+                              "logged; --resume reruns it and goes on)");
+            goto done;
+        }
+        free(start_x);
+        start_x = xp;
+        sp.start_x = start_x;
+    }
+    stage(hooks, "searching");
     vm_search_hooks sh = {.trial = on_trial,
                           .user = &lc,
                           .stop = hooks ? hooks->stop : NULL,

@@ -98,6 +98,16 @@ vm_status vm_search_params_check(const vm_search_params *p, vm_error *err)
     if (!(isfinite(p->penalty) && p->penalty >= 0))
         return vm_error_set(err, VM_ERR_INVALID, "search penalty = %g must be >= 0",
                             p->penalty);
+    if (!(isfinite(p->move_limit) && p->move_limit >= 0 && p->move_limit <= 1))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.move_limit = %g (allowed: 0 .. 1, a fraction of each bound "
+                            "interval; 0: off)",
+                            p->move_limit);
+    if (p->move_limit > 0 && !is_gradient_algorithm(p->algorithm))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.move_limit = %g is for the gradient algorithms (LD_*), not "
+                            "%s",
+                            p->move_limit, p->algorithm);
     if (!(isfinite(p->initial_step) && p->initial_step >= 0 && p->initial_step <= 1))
         return vm_error_set(err, VM_ERR_INVALID,
                             "search.initial_step = %g (allowed: 0 .. 1, a fraction of each "
@@ -279,6 +289,8 @@ typedef struct thread_state {
     int same_count;               /* evaluations in a row with the objective last_obj */
     double last_obj;
     double restart_obj;           /* the best objective at the last restart */
+    int round_start;              /* move_limit: the evaluation index that opened the round */
+    double round_first;           /* its objective */
     long n_restarts;
     vm_eval_result best_res;
     long n_evals, n_forward, n_hits, n_replayed, n_failed;
@@ -518,6 +530,8 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
             }
         }
     }
+    if (ts->eval == ts->round_start)
+        ts->round_first = res.objective;
     ts->eval++;
     /* params.restart: a branch jump, or a run whose steps have shrunk to nothing. */
     if (sh->gradient && sh->params->restart && ts->opt) {
@@ -555,6 +569,7 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
     const unsigned n = (unsigned)sh->n_free;
     double *lo = malloc(sizeof(double) * n), *hi = malloc(sizeof(double) * n);
     double *xf = malloc(sizeof(double) * n), *dx = malloc(sizeof(double) * n);
+    double *tlo = NULL, *thi = NULL; /* move_limit's bounds */
     ts->opt = lo && hi && xf && dx ? nlopt_create(alg, n) : NULL;
     if (!ts->opt) {
         *nlopt_code = NLOPT_OUT_OF_MEMORY;
@@ -575,11 +590,34 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
     ts->last_obj = NAN;
     ts->restart_obj = NAN;
     int restarts = 0; /* of this start */
+    /* move_limit: the trust region's bounds about the round's start point. */
+    const int rounds = sh->gradient && p->move_limit > 0;
+    double limit = p->move_limit;
+    if (rounds) {
+        tlo = malloc(sizeof(double) * n);
+        thi = malloc(sizeof(double) * n);
+        if (!tlo || !thi) {
+            *nlopt_code = NLOPT_OUT_OF_MEMORY;
+            goto done;
+        }
+    }
     for (;;) {
-        nlopt_set_lower_bounds(ts->opt, lo);
-        nlopt_set_upper_bounds(ts->opt, hi);
+        int maxeval = p->max_evals - ts->eval;
+        if (rounds) {
+            for (unsigned j = 0; j < n; j++) {
+                const double r = limit * (hi[j] - lo[j]);
+                tlo[j] = fmax(lo[j], xf[j] - r);
+                thi[j] = fmin(hi[j], xf[j] + r);
+            }
+            if (maxeval > VM_SEARCH_ROUND)
+                maxeval = VM_SEARCH_ROUND;
+            ts->round_start = ts->eval;
+            ts->round_first = NAN;
+        }
+        nlopt_set_lower_bounds(ts->opt, rounds ? tlo : lo);
+        nlopt_set_upper_bounds(ts->opt, rounds ? thi : hi);
         nlopt_set_min_objective(ts->opt, objective, ts);
-        nlopt_set_maxeval(ts->opt, p->max_evals - ts->eval);
+        nlopt_set_maxeval(ts->opt, maxeval);
         if (p->xtol_rel > 0)
             nlopt_set_xtol_rel(ts->opt, p->xtol_rel);
         if (p->initial_step > 0 && alg != NLOPT_GN_CRS2_LM && alg != NLOPT_GN_ISRES &&
@@ -590,6 +628,19 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
          * than nlopt_set_maxtime, so that all starts stop together. */
         ts->restart_wanted = 0;
         *nlopt_code = (int)nlopt_optimize(ts->opt, xf, &f);
+        if (rounds && !ts->restart_wanted && !ts->stopped && !sh->abort_all &&
+            ts->eval < p->max_evals && *nlopt_code > 0) {
+            /* The round ended: widen the region after a success, narrow it otherwise, and
+             * go on from the round's best point (xf) with the continuation state as it is. */
+            limit = f < ts->round_first ? fmin(1.0, 2 * limit) : fmax(1e-3, 0.5 * limit);
+            nlopt_destroy(ts->opt);
+            ts->opt = nlopt_create(alg, n);
+            if (!ts->opt) {
+                *nlopt_code = NLOPT_OUT_OF_MEMORY;
+                break;
+            }
+            continue;
+        }
         if (!ts->restart_wanted || ts->stopped || sh->abort_all || ts->eval >= p->max_evals ||
             !isfinite(ts->best_obj))
             break;
@@ -641,6 +692,8 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
 done:
     free(lo);
     free(hi);
+    free(tlo);
+    free(thi);
     free(xf);
     free(dx);
 }
