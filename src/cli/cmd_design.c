@@ -44,7 +44,11 @@ static const char design_help[] =
     "continuous|two (edges: also a two-level layout at the design's ratio, by a\n"
     "penalised continuation, written as OUT_best_two_level.ini), restart (gradient\n"
     "algorithms: restart NLopt from the best verified point after a branch jump or a\n"
-    "stall);\n"
+    "stall), move_limit (gradient algorithms: a trust region, +-this fraction of the\n"
+    "box about each round's start; 0 = off), prestage = none|metric|scaled (edges:\n"
+    "first prestage_evals LD_MMA evaluations of the rest metric's curvature, no shape\n"
+    "solve; scaled fits the best scale; prestage_smooth diffusion steps smooth it; its\n"
+    "best point starts the search; its trials have stage = 1 in /trials);\n"
     "[bounds] PARAM = LO HI (edges: log_g = LO HI for every edge); [output] file, forward.\n"
     "The edges space has one parameter per mesh edge, the log of its conductance, with the\n"
     "vein cost held exactly; its best layout is written as per-edge resistances\n"
@@ -62,11 +66,19 @@ typedef struct progress {
 static void on_trial(void *user, const vm_trial *t, long n_done)
 {
     progress *p = user;
-    /* As the search counts it: only a verified (full-path) evaluation can be the best. */
-    if (t->res->verified && t->res->objective < p->best)
+    /* As the search counts it: only a verified (full-path) evaluation can be the best. The
+     * metric prestage's objective is another model's, shown but never the best. */
+    if (t->stage == 0 && t->res->verified && t->res->objective < p->best)
         p->best = t->res->objective;
-    if (p->quiet || (!p->tty && t->elapsed - p->last < 5.0))
+    if (p->quiet || (!p->tty && t->elapsed - p->last < 5.0 && t->stage == 0))
         return;
+    if (t->stage != 0) {
+        if (!p->tty)
+            return; /* a log gets the prestage's closing line (a stage message) only */
+        fprintf(stderr, "\rprestage trial %d: metric objective %.4g   ", t->eval,
+                t->res->objective);
+        return;
+    }
     p->last = t->elapsed;
     /* The time left assumes every start uses all its evaluations: an upper estimate, as a
      * start may converge sooner. */
