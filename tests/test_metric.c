@@ -196,6 +196,27 @@ static vm_status objective(problem *p, const double *x, double *obj, double *gra
     return VM_OK;
 }
 
+/* Trust region (vm_search_params.move_limit) seen through the trial hook: the largest
+ * |x - x0| of the first round's trials (x0 = 0, the uniform network), in units of the bound
+ * interval, and every trial's objective in order. */
+typedef struct move_probe {
+    double width, first_round_max;
+    int n;
+    double obj[64];
+} move_probe;
+
+static vm_status on_move_trial(void *user, const vm_trial *tr, vm_error *err)
+{
+    (void)err;
+    move_probe *p = user;
+    if (tr->eval < VM_SEARCH_ROUND)
+        for (int j = 0; j < tr->dim; j++)
+            p->first_round_max = fmax(p->first_round_max, fabs(tr->x[j]) / p->width);
+    if (p->n < 64)
+        p->obj[p->n++] = tr->res->objective;
+    return VM_OK;
+}
+
 /* The target: the metric curvature of the diagonal layout at t, plus a smooth field, so the
  * objective is neither 0 nor flat at the test point. */
 static void test_model(const vm_mesh *m, int scale_free, double t)
@@ -313,6 +334,32 @@ static void test_model(const vm_mesh *m, int scale_free, double t)
           "30 LD_MMA evaluations: %g, against %g at the uniform network", sum.best_objective,
           J_uniform);
     vm_search_summary_free(&sum);
+    /* move_limit = 0.05: the first round stays within 0.05 of the box about x = 0, where
+     * MMA's first round without it moves 0.19 to 0.43 of the box (more than twice the limit
+     * is asserted); the trust-region search still descends. */
+    for (int lim = 0; lim < 2; lim++) {
+        move_probe mp = {.width = hi - lo};
+        vm_search_hooks hk = {.trial = on_move_trial, .user = &mp};
+        sp2.move_limit = lim ? 0.05 : 0;
+        sp2.max_evals = 30;
+        CHECK(vm_search(p.space, p.target, &p.model, &sp2, &hk, &sum, &err) == VM_OK, "%s",
+              err.message);
+        if (lim) {
+            CHECK(mp.first_round_max <= 0.05 + 1e-12,
+                  "move_limit 0.05: the first round moved %g of the box", mp.first_round_max);
+            CHECK(sum.best_objective < J_uniform, "move_limit: %g, uniform %g",
+                  sum.best_objective, J_uniform);
+            CHECK(mp.n == 30, "move_limit: %d evaluations of 30", mp.n);
+        } else {
+            CHECK(mp.first_round_max > 2 * 0.05,
+                  "without move_limit MMA's first round moved only %g of the box",
+                  mp.first_round_max);
+        }
+        printf("%dx%d %s: move_limit %g, first round's largest move %.3g of the box, best "
+               "%.4f\n", m->midline, m->half_rows, scale_free ? "scale-free" : "plain",
+               sp2.move_limit, mp.first_round_max, sum.best_objective);
+        vm_search_summary_free(&sum);
+    }
     p.model.destroy(p.work);
     vm_space_work_destroy(p.sw);
     vm_space_destroy(p.space);

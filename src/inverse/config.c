@@ -300,7 +300,7 @@ static vm_status entry_search(reader *r, const char *section, const char *key, c
                    : (!strcmp(key, "max_time") || !strcmp(key, "xtol_rel"))
                        ? "expected a number >= 0"
                        : "expected an integer in range (starts, max_evals, warm_every, "
-                         "verify_every, prestage_evals >= 1; "
+                         "verify_every >= 1; prestage_evals >= 1; "
                          "seed, cache >= 0)");
     return VM_OK;
 }
