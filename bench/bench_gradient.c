@@ -807,6 +807,7 @@ static const char *prestage = "none"; /* edges searches: --prestage none|metric|
 static int prestage_evals = 100;      /* --prestage-evals */
 static int prestage_smooth = 0;       /* --prestage-smooth */
 static double move_limit = 0;         /* edges searches: --move-limit (trust region) */
+static int prestage_mix = 0;          /* --prestage-mix: odd starts from start 0's own point */
 static const char *prestage_alg = "LD_MMA";
 
 typedef struct row_result {
@@ -848,7 +849,7 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     p.max_time = seconds;
     p.n_threads = threads;
     p.xtol_rel = 0;
-    double *x_pre = NULL;
+    double *x_pre = NULL, *x_zero = NULL;
     double pre_wall = 0, pre_cpu = 0, pre_obj = NAN;
     long pre_evals = 0;
     if (kind == VM_SPACE_EDGES) {
@@ -881,6 +882,10 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
             x_pre = ps.best_x;
             ps.best_x = NULL;
             p.start_x = x_pre;
+            if (prestage_mix) {
+                x_zero = calloc((size_t)m->n_edges, sizeof(double));
+                p.start_x_odd = x0 ? x0 : x_zero;
+            }
             printf("  prestage %s (%s, %ld evaluations): metric objective %.4f, full path %.4f, "
                    "%.1f s (CPU %.1f s)\n",
                    prestage, prestage_alg, pre_evals, pre_obj,
@@ -917,6 +922,7 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     r.wall += pre_wall;
     r.cpu += pre_cpu;
     free(x_pre);
+    free(x_zero);
     if (csv_out)
         fflush(csv_out);
     vm_search_summary_free(&s);
@@ -1005,6 +1011,14 @@ static void usage(FILE *f)
             "steepest-descent line)\n"
             "  --designs DIR       the letters' design files (default designs)\n"
             "  --mesh M H          mesh (default 37 16)\n"
+            "  --prestage X        edges searches: none (default), metric or scaled: the "
+            "metric-curvature stage first\n"
+            "  --prestage-evals N  its evaluations (default 100)\n"
+            "  --prestage-smooth N its diffusion steps (default 0)\n"
+            "  --prestage-mix      odd starts from start 0's own point, not the prestage's\n"
+            "  --move-limit F      edges searches: trust region of F of the box (default 0: "
+            "off)\n"
+            "  --targets also takes tree1, tree2, tree3 (seeded random trees of major edges)\n"
             "  --csv FILE          every trial of --recovery / --reach for "
             "analysis/plot_error_time.py\n"
             "  --help              this list\n");
@@ -1077,6 +1091,8 @@ int main(int argc, char **argv)
             verify_every = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--prestage") && a + 1 < argc)
             prestage = argv[++a];
+        else if (!strcmp(argv[a], "--prestage-mix"))
+            prestage_mix = 1;
         else if (!strcmp(argv[a], "--move-limit") && a + 1 < argc)
             move_limit = atof(argv[++a]);
         else if (!strcmp(argv[a], "--prestage-smooth") && a + 1 < argc)

@@ -354,6 +354,24 @@ print('prestage best %.4g (metric), search from it %.4g, best %.4g; resumed iden
 EOF
 ); then ok; echo "(g) $msg"; else bad "(g) $msg"; fi
 
+# prestage_mix: start 0 begins at the prestage's best, start 1 at the uniform network itself.
+if ! "$vm" design edges.ini -o mix.h5 -j 2 -q --set search.start=uniform --set search.prestage=metric --set search.prestage_evals=6 --set search.prestage_mix=true --set search.starts=2 --set search.max_evals=2 2>mix.err; then
+    bad "(g) prestage_mix: $(cat mix.err)"
+elif msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+t = h5py.File('mix.h5', 'r')['/trials']
+st = t['stage'][:]; s = t['start'][:]; ev = t['eval'][:]; x = t['params'][:]; o = t['objective'][:]
+pre = np.flatnonzero(st == 1)
+assert len(pre) == 6, 'prestage rows %d' % len(pre)
+b = pre[np.argmin(o[pre])]
+r0 = np.flatnonzero((st == 0) & (s == 0) & (ev == 0))[0]
+r1 = np.flatnonzero((st == 0) & (s == 1) & (ev == 0))[0]
+assert np.array_equal(x[r0], x[b]), 'start 0 is not the prestage best'
+assert np.all(x[r1] == 0), 'start 1 is not the uniform network'
+print('prestage_mix: start 0 at the prestage best, start 1 at the uniform network')
+EOF
+); then ok; echo "(g) $msg"; else bad "(g) $msg"; fi
+
 # A best layout with no major edge (one segment of length 0) is the uniform network of the
 # same cost; its design file must still read back (an empty explicit edge list does not).
 printf '[scene]\nfile = tiny.ini\n[target]\nsource = file\nfile = target.h5\ntimes = 6\n[search]\nspace = segments\nsegments = 1\nstarts = 1\nmax_evals = 1\n[bounds]\nlength_1 = 0 0\n' >nomajor.ini
@@ -407,6 +425,7 @@ expect_fail "unknown levels" "unknown levels (allowed: continuous, two)" edges.i
 expect_fail "prestage on the family space" "prestage = metric needs space = edges" fam.ini --set search.prestage=metric
 expect_fail "unknown prestage" "unknown prestage (allowed: none, metric, scaled)" edges.ini --set search.prestage=curvature
 expect_fail "no prestage evaluations" "prestage_evals" edges.ini --set search.prestage=scaled --set search.prestage_evals=0
+expect_fail "prestage_mix not a boolean" "expected true or false" edges.ini --set search.prestage_mix=half
 expect_fail "negative smoothing" "expected an integer 0 .. 10000" edges.ini --set search.prestage_smooth=-1
 expect_fail "move limit past the box" "expected a number in [0, 1]" edges.ini --set search.move_limit=1.5
 expect_fail "move limit without gradients" "move_limit = 0.1 is for the gradient algorithms" fam.ini --set search.move_limit=0.1

@@ -51,7 +51,7 @@ typedef struct vm_inverse_bound {
  *             a two-level layout at the design's ratio, see vm_inverse_run),
  *             restart = false, move_limit = 0 (gradient algorithms: a trust region, see
  *             vm_search_params), prestage = none|metric|scaled, prestage_evals = 200,
- *             prestage_smooth = 0 (edges space: a first stage with the metric-curvature
+ *             prestage_smooth = 0, prestage_mix = false (edges space: a first stage with the metric-curvature
  *             model, see vm_inverse_run)
  *   [bounds]  NAME = LO HI for any parameter of the space (see vm_space), and ratio = LO HI
  *             to search the major/minor ratio too
@@ -80,6 +80,8 @@ typedef struct vm_inverse_config {
     vm_metric_prestage prestage; /* edges space: [search] prestage (see vm_inverse_run) */
     int prestage_evals;         /* its evaluations, >= 1 (default 200) */
     int prestage_smooth;        /* its smoothing steps, >= 0 (default 0) */
+    int prestage_mix;           /* 1: only the even starts begin from the prestage's point,
+                                   the odd ones from the search's own start (default 0) */
     int n_bounds;
     vm_inverse_bound bounds[VM_SPACE_MAX_DIM];
     char *output_file;          /* resolved, or NULL: the command line's -o decides */
@@ -123,7 +125,8 @@ typedef struct vm_inverse_summary {
  * metric-curvature model (vm_forward_metric; scaled = scale-free; prestage_smooth diffusion
  * steps) from the search's start 0 for prestage_evals evaluations (no time limit of its own:
  * it takes about 10 ms an evaluation on the default mesh); its best point becomes start 0 of
- * the search (and the centre of the perturbed starts). Its trials are logged first, with
+ * the search (and the centre of the perturbed starts; with prestage_mix of the even starts
+ * only, the odd ones centring on the search's own start, start 1 on it exactly). Its trials are logged first, with
  * stage = 1; --resume reruns it (it is deterministic) and logs only the rows not yet there.
  *
  * levels = two (edges space): after the search, the best continuous layout is pushed toward

@@ -105,6 +105,11 @@ typedef struct vm_search_params {
                             each bound interval (start 0 is that point itself) */
     const double *start_x; /* edges space: dim values to start from instead of the uniform
                               network (borrowed; NULL: x = 0) */
+    const double *start_x_odd; /* edges space: when non-NULL, the odd starts begin at these
+                                  dim values instead (borrowed): start 1 at this point itself,
+                                  starts s >= 2 perturbed about their centre. vm_inverse_run's
+                                  prestage_mix: even starts from the prestage, odd ones from
+                                  the search's own start (NULL: every start about start_x) */
     double penalty;      /* >= 0: adds penalty * P(x) to the objective, P the mean over the
                             free parameters of 4 (x - lo)(hi - x) / (hi - lo)^2 (0 at a bound,
                             1 in the middle): the push toward two levels of the edges
@@ -216,7 +221,8 @@ VM_API void vm_search_summary_free(vm_search_summary *summary);
 
 /* The start point of start s (dim values, caller's array): uniform in the bounds for the mask
  * spaces; for the edges space, start 0 is the uniform network (x = 0) or params->start_x, and
- * start s > 0 adds uniform noise of +-perturbation times each bound interval (clamped). */
+ * start s > 0 adds uniform noise of +-perturbation times each bound interval (clamped); with
+ * params->start_x_odd, odd starts centre on it instead and start 1 is that point itself. */
 VM_API void vm_search_start_point(const vm_space *space, const vm_search_params *params, int s,
                                   double *x);
 

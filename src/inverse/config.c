@@ -23,7 +23,7 @@ static const char *const keys_search[] = {"space",   "family",    "segments",  "
                                           "warm_every", "continuation", "verify_every",
                                           "perturbation", "start", "levels", "restart",
                                           "move_limit", "prestage", "prestage_evals",
-                                          "prestage_smooth", ""};
+                                          "prestage_smooth", "prestage_mix", ""};
 static const char *const keys_output[] = {"file", "forward", ""};
 
 typedef struct reader {
@@ -258,6 +258,9 @@ static vm_status entry_search(reader *r, const char *section, const char *key, c
         if (!parse_int(value, 0, 10000, &c->prestage_smooth))
             return bad(r, VM_ERR_INVALID, section, key, value,
                        "expected an integer 0 .. 10000 (diffusion steps)");
+    } else if (!strcmp(key, "prestage_mix")) {
+        if (!parse_bool(value, &c->prestage_mix))
+            return bad(r, VM_ERR_INVALID, section, key, value, "expected true or false");
     } else if (!strcmp(key, "levels")) {
         if (strcmp(value, "continuous") && strcmp(value, "two"))
             return bad(r, VM_ERR_INVALID, section, key, value,

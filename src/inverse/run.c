@@ -328,6 +328,7 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
         (st = vm_h5_attr_string(g, "prestage", prestage_name(c->prestage), err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "prestage_evals", c->prestage_evals, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "prestage_smooth", c->prestage_smooth, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "prestage_mix", c->prestage_mix, err)) == VM_OK &&
         (st = vm_h5_attr_string(g, "start", c->start_from_scene ? "scene" : "uniform", err)) ==
             VM_OK &&
         (st = vm_h5_attr_string(g, "param_names", names, err)) == VM_OK &&
@@ -609,7 +610,7 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
     vm_replay replay;
     memset(&replay, 0, sizeof replay);
     vm_run_state *run = NULL;
-    double *start_x = NULL;
+    double *start_x = NULL, *start_pre = NULL;
     hid_t file = H5I_INVALID_HID;
     vm_status search_st = VM_OK;
 
@@ -685,9 +686,16 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
             if ((st = run_prestage(c, space, target, &fc, &sp, NULL, 0, NULL, &xp, err)) !=
                 VM_OK)
                 goto done;
-            free(start_x);
-            start_x = xp;
-            sp.start_x = start_x;
+            start_pre = xp;
+            sp.start_x = start_pre;
+            if (c->prestage_mix) {
+                if (!start_x &&
+                    !(start_x = calloc((size_t)vm_space_dim(space), sizeof(double)))) {
+                    st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+                    goto done;
+                }
+                sp.start_x_odd = start_x;
+            }
         }
         st = vm_search_driven(space, target, &model, &sp, worker, driver, &sum->search, err);
         goto done;
@@ -737,9 +745,16 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
                               "logged; --resume reruns it and goes on)");
             goto done;
         }
-        free(start_x);
-        start_x = xp;
-        sp.start_x = start_x;
+        start_pre = xp;
+        sp.start_x = start_pre;
+        /* prestage_mix: the odd starts from the search's own start (NULL: uniform). */
+        if (c->prestage_mix) {
+            if (!start_x && !(start_x = calloc((size_t)D, sizeof(double)))) {
+                st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+                goto done;
+            }
+            sp.start_x_odd = start_x;
+        }
     }
     stage(hooks, "searching");
     vm_search_hooks sh = {.trial = on_trial,
@@ -812,6 +827,7 @@ done:
         st = vm_error_set(err, VM_ERR_IO, "%s: cannot close the file (disk full?)", out_path);
     vm_search_summary_free(&sum->search); /* best_x: the parameters are in the file */
     free(start_x);
+    free(start_pre);
     vm_design_destroy(best);
     vm_space_work_destroy(work);
     vm_space_destroy(space);

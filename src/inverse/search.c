@@ -137,10 +137,13 @@ void vm_search_start_point(const vm_space *space, const vm_search_params *params
         vm_space_param_bounds(space, j, &lo, &hi);
         const double u = (double)(splitmix(&state) >> 11) * 0x1.0p-53;
         if (edges) {
-            /* The uniform network, perturbed for every start but the first. */
-            const double x0 = params->start_x ? params->start_x[j] : 0.0;
-            const double v =
-                x0 + (s == 0 ? 0.0 : params->perturbation * (hi - lo) * (2 * u - 1));
+            /* The uniform network, perturbed for every start but the first (with two
+             * centres, start_x_odd: every start but the first of each). */
+            const double *c =
+                params->start_x_odd && s % 2 ? params->start_x_odd : params->start_x;
+            const double x0 = c ? c[j] : 0.0;
+            const int exact = s == 0 || (params->start_x_odd && s == 1);
+            const double v = x0 + (exact ? 0.0 : params->perturbation * (hi - lo) * (2 * u - 1));
             x[j] = v < lo ? lo : v > hi ? hi : v;
         } else {
             x[j] = lo + u * (hi - lo);
