@@ -60,6 +60,9 @@ def main(argv=None):
         start = f["trials/start"][:n]
         obj = f["trials/objective"][:n]
         order = f["trials/eval"][:n]
+        # stage 1: the metric prestage (another model's objective), logged before the search;
+        # a log written before the column existed has none.
+        stage = f["trials/stage"][:n] if "trials/stage" in f else np.zeros(n, dtype=np.uint8)
         major = f["best/major"][:] if "best" in f else None
         resistance = f["best/resistance"][:] if "best" in f else None
         space = f["search"].attrs.get("space", b"") if "search" in f else b""
@@ -95,8 +98,17 @@ def main(argv=None):
 
     # Objective against evaluations, every start, with its running best.
     fig, ax = plt.subplots(figsize=(8, 5))
-    for s in np.unique(start):
-        sel = start == s
+    pre = stage != 0
+    if pre.any():
+        # Drawn at negative evaluation numbers: it runs before evaluation 0 of the search.
+        idx = np.argsort(order[pre])
+        y = obj[pre][idx]
+        y = np.where(np.isfinite(y), y, np.nan)
+        ax.plot(order[pre][idx] - pre.sum(), y, ".", ms=3, alpha=0.5, color="0.5")
+        ax.plot(order[pre][idx] - pre.sum(), np.fmin.accumulate(np.nan_to_num(y, nan=np.inf)),
+                "--", color="0.5", label="prestage (metric model)")
+    for s in np.unique(start[~pre]):
+        sel = (start == s) & ~pre
         idx = np.argsort(order[sel])
         y = obj[sel][idx]
         y = np.where(np.isfinite(y), y, np.nan)
@@ -104,7 +116,7 @@ def main(argv=None):
         ax.plot(order[sel][idx], np.fmin.accumulate(np.nan_to_num(y, nan=np.inf)), "-",
                 color=line.get_color(), label=f"start {s}")
     ax.set_yscale("log")
-    ax.set_xlabel("evaluation (within its start)")
+    ax.set_xlabel("evaluation (within its start; the prestage before 0)")
     ax.set_ylabel("objective (sum of relative L2 errors)")
     ax.set_title(f"{n} trials, best {best_obj:.3g}")
     if len(np.unique(start)) <= 12:
