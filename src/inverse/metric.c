@@ -46,6 +46,33 @@ static int face_sides(const vm_mesh *mesh, const double *rest, int f, int edge[3
     return 1;
 }
 
+/* The sum of the metric's corner angles at node v and its area (one third of its faces'),
+ * from the rest lengths. */
+static vm_status node_angles(const vm_mesh *mesh, const double *rest, int v, double *angles_out,
+                             double *a3_out, vm_error *err)
+{
+    double angles = 0, a3 = 0;
+    for (int t = mesh->node_face_ptr[v]; t < mesh->node_face_ptr[v + 1]; t++) {
+        const int f = mesh->node_faces[t];
+        const int *n = mesh->faces + 3 * f;
+        int edge[3];
+        double len[3];
+        if (!face_sides(mesh, rest, f, edge, len))
+            return vm_error_set(err, VM_ERR_INVALID, "face %d has a side that is no edge", f);
+        const int k = n[0] == v ? 0 : n[1] == v ? 1 : 2;
+        const double A4 = four_area(len[0], len[1], len[2]);
+        if (!(A4 > 0) || !isfinite(A4))
+            return vm_error_set(err, VM_ERR_NUMERIC,
+                                "face %d: rest lengths %g, %g, %g make no triangle", f, len[0],
+                                len[1], len[2]);
+        angles += corner_angle(len[k], len[(k + 1) % 3], len[(k + 2) % 3], A4, NULL);
+        a3 += A4 / 12.0; /* one third of the area */
+    }
+    *angles_out = angles;
+    *a3_out = a3;
+    return VM_OK;
+}
+
 vm_status vm_metric_curvature(const vm_mesh *mesh, const double *rest, double *K, double *area,
                               vm_error *err)
 {
@@ -53,23 +80,10 @@ vm_status vm_metric_curvature(const vm_mesh *mesh, const double *rest, double *K
         return vm_error_set(err, VM_ERR_INVALID, "vm_metric_curvature: NULL argument");
     const double two_pi = 6.28318530717958647692;
     for (int v = 0; v < mesh->n_nodes; v++) {
-        double angles = 0, a3 = 0;
-        for (int t = mesh->node_face_ptr[v]; t < mesh->node_face_ptr[v + 1]; t++) {
-            const int f = mesh->node_faces[t];
-            const int *n = mesh->faces + 3 * f;
-            int edge[3];
-            double len[3];
-            if (!face_sides(mesh, rest, f, edge, len))
-                return vm_error_set(err, VM_ERR_INVALID, "face %d has a side that is no edge", f);
-            const int k = n[0] == v ? 0 : n[1] == v ? 1 : 2;
-            const double A4 = four_area(len[0], len[1], len[2]);
-            if (!(A4 > 0) || !isfinite(A4))
-                return vm_error_set(err, VM_ERR_NUMERIC,
-                                    "face %d: rest lengths %g, %g, %g make no triangle", f,
-                                    len[0], len[1], len[2]);
-            angles += corner_angle(len[k], len[(k + 1) % 3], len[(k + 2) % 3], A4, NULL);
-            a3 += A4 / 12.0; /* one third of the area */
-        }
+        double angles, a3;
+        const vm_status sa = node_angles(mesh, rest, v, &angles, &a3, err);
+        if (sa != VM_OK)
+            return sa;
         if (area)
             area[v] = a3;
         if (mesh->boundary[v]) {
@@ -96,23 +110,10 @@ vm_status vm_metric_curvature_vjp(const vm_mesh *mesh, const double *rest, const
         if (!isfinite(dJ_dK[v]))
             return vm_error_set(err, VM_ERR_NUMERIC, "dJ/dK at node %d is %g", v, dJ_dK[v]);
         /* K_v and A_v as vm_metric_curvature computes them. */
-        double angles = 0, a3 = 0;
-        for (int t = mesh->node_face_ptr[v]; t < mesh->node_face_ptr[v + 1]; t++) {
-            const int f = mesh->node_faces[t];
-            const int *n = mesh->faces + 3 * f;
-            int edge[3];
-            double len[3];
-            if (!face_sides(mesh, rest, f, edge, len))
-                return vm_error_set(err, VM_ERR_INVALID, "face %d has a side that is no edge", f);
-            const int k = n[0] == v ? 0 : n[1] == v ? 1 : 2;
-            const double A4 = four_area(len[0], len[1], len[2]);
-            if (!(A4 > 0) || !isfinite(A4))
-                return vm_error_set(err, VM_ERR_NUMERIC,
-                                    "face %d: rest lengths %g, %g, %g make no triangle", f,
-                                    len[0], len[1], len[2]);
-            angles += corner_angle(len[k], len[(k + 1) % 3], len[(k + 2) % 3], A4, NULL);
-            a3 += A4 / 12.0;
-        }
+        double angles, a3;
+        const vm_status sa = node_angles(mesh, rest, v, &angles, &a3, err);
+        if (sa != VM_OK)
+            return sa;
         if (!(a3 > 0))
             return vm_error_set(err, VM_ERR_NUMERIC, "node %d has no area", v);
         const double Kv = (two_pi - angles) / a3;
