@@ -127,9 +127,22 @@ static void s_point_line(hd *o, const double *x, int p, int u, int v)
     hd_div(o, &num, &den);
 }
 
+/* (n . r)^2 / (n . n) with n = u x v: the squared distance of r from the plane that u and
+ * v span through the origin (a point from a face's plane, or two lines' separation). */
+static void plane_dist2(hd *o, const hd3 *u, const hd3 *v, const hd3 *r)
+{
+    hd3 n;
+    hd3_cross(&n, u, v);
+    hd h, num, den;
+    hd3_dot(&h, &n, r);
+    hd_mul(&num, &h, &h);
+    hd3_dot(&den, &n, &n);
+    hd_div(o, &num, &den);
+}
+
 static void s_point_plane(hd *o, const double *x, int p, int a, int b, int c)
 {
-    hd3 P, A, B, C, ab, ac, n, pa;
+    hd3 P, A, B, C, ab, ac, pa;
     hd3_point(&P, x, p);
     hd3_point(&A, x, a);
     hd3_point(&B, x, b);
@@ -137,17 +150,12 @@ static void s_point_plane(hd *o, const double *x, int p, int a, int b, int c)
     hd3_sub(&ab, &B, &A);
     hd3_sub(&ac, &C, &A);
     hd3_sub(&pa, &P, &A);
-    hd3_cross(&n, &ab, &ac);
-    hd h, num, den;
-    hd3_dot(&h, &n, &pa);
-    hd_mul(&num, &h, &h);
-    hd3_dot(&den, &n, &n);
-    hd_div(o, &num, &den);
+    plane_dist2(o, &ab, &ac, &pa);
 }
 
 static void s_line_line(hd *o, const double *x)
 {
-    hd3 P0, P1, Q0, Q1, d1, d2, n, r;
+    hd3 P0, P1, Q0, Q1, d1, d2, r;
     hd3_point(&P0, x, 0);
     hd3_point(&P1, x, 1);
     hd3_point(&Q0, x, 2);
@@ -155,12 +163,7 @@ static void s_line_line(hd *o, const double *x)
     hd3_sub(&d1, &P1, &P0);
     hd3_sub(&d2, &Q1, &Q0);
     hd3_sub(&r, &Q0, &P0);
-    hd3_cross(&n, &d1, &d2);
-    hd h, num, den;
-    hd3_dot(&h, &n, &r);
-    hd_mul(&num, &h, &h);
-    hd3_dot(&den, &n, &n);
-    hd_div(o, &num, &den);
+    plane_dist2(o, &d1, &d2, &r);
 }
 
 static double dot(const double *a, const double *b)
