@@ -6,7 +6,11 @@
 #       but wall times and cache hits), /best, /forward and every other dataset and attribute
 #       equal (wall times, cache counts and provenance aside), and the best layout's design
 #       file is the same file;
-#   (b) --resume with more than one rank is refused (exit 2).
+#   (b) --resume with more than one rank is refused (exit 2);
+#   (c) an edges search with restarts (LD_MMA from the uniform network, which stalls on the
+#       flat plateau and restarts) on 3 ranks with rank 0 only coordinating
+#       (VEINMORPH_MPI_RANK0=coordinate), so every start runs on a worker: /best the same,
+#       n_restarts included and > 0, so the workers' restarts are counted.
 #   tests/test_mpi_design.sh path/to/veinmorph MPI_BUILT(yes|no)
 # Skipped (exit 77) when veinmorph was built without MPI or mpirun / h5py are missing.
 set -u
@@ -128,6 +132,41 @@ mpirun --oversubscribe -n 2 "$vm" design fam.ini -o ref/d.h5 --resume -q >resume
 rc=$?
 if [ $rc -ne 0 ] && grep -q -- "--resume runs on one rank" resume.log; then ok; else
     bad "(b) --resume over 2 ranks: rc $rc: $(tail -2 resume.log)"; fi
+
+# (c) the restarts of every rank are counted
+cat >edges.ini <<'EOT'
+[scene]
+file = tiny.ini
+[target]
+source = file
+file = target.h5
+times = 6
+[search]
+space = edges
+algorithm = LD_MMA
+starts = 4
+max_evals = 25
+seed = 2
+restart = true
+continuation = true
+[output]
+forward = false
+EOT
+mkdir eref en2
+if (cd eref && "$vm" design ../edges.ini -o d.h5 -j 1 -q) >eref.log 2>&1 &&
+    (cd en2 && VEINMORPH_MPI_RANK0=coordinate mpirun --oversubscribe -n 3 \
+        -x VEINMORPH_MPI_RANK0 "$vm" design ../edges.ini -o d.h5 -j 1 -q) \
+        >en2.log 2>&1 &&
+    $py - eref/d.h5 en2/d.h5 >edges.cmp 2>&1 <<'EOT'
+import sys, h5py, numpy as np
+a, b = h5py.File(sys.argv[1], 'r')['best'], h5py.File(sys.argv[2], 'r')['best']
+assert a.attrs['n_restarts'] > 0, 'no restart in the reference search'
+for k in ('n_restarts', 'n_evals', 'n_failed', 'objective', 'start'):
+    assert a.attrs[k] == b.attrs[k], '%s: %r against %r' % (k, a.attrs[k], b.attrs[k])
+assert a['params'][()].tobytes() == b['params'][()].tobytes(), 'best params differ'
+print('restarts', a.attrs['n_restarts'])
+EOT
+then ok; else bad "(c) edges restarts on 3 ranks: $(tail -2 en2.log) $(tail -3 edges.cmp)"; fi
 
 echo "passed $passed, failed $failed"
 [ "$failed" -eq 0 ]

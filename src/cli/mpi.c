@@ -11,8 +11,8 @@
  * it: no parallel HDF5, no file locking across nodes, and a killed job leaves a file that
  * one process wrote and flushed after every finished case, which --resume takes as it is.
  *
- * Rank 0 also computes cases in -j threads beside its coordinating thread (unless
- * VEINMORPH_MPI_RANK0=coordinate): on a 2-core machine a coordinator alone would leave a
+ * Rank 0 also computes cases (a design: starts) in -j threads beside its coordinating
+ * thread (unless VEINMORPH_MPI_RANK0=coordinate): on a 2-core machine a coordinator alone would leave a
  * core idle. Every wait polls (MPI_Iprobe, then a 0.5 ms sleep) so that a waiting rank
  * yields its core; Open MPI's blocking calls spin.
  *
@@ -721,21 +721,33 @@ static void release_all(coordinator *k)
     coordinate(k);
 }
 
+/* VEINMORPH_MPI_RANK0: compute (the default: rank 0 computes beside coordinating) or
+ * coordinate (rank 0 only hands out work; needs a second rank). */
+static vm_status rank0_computes(int *compute, vm_error *err)
+{
+    const char *mode = getenv("VEINMORPH_MPI_RANK0");
+    *compute = !(mode && strcmp(mode, "coordinate") == 0);
+    if (mode && *compute && strcmp(mode, "compute") != 0)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "VEINMORPH_MPI_RANK0 = %s: allowed compute, coordinate", mode);
+    if (!*compute && mpi_size == 1)
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "VEINMORPH_MPI_RANK0 = coordinate needs at least 2 ranks");
+    return VM_OK;
+}
+
 vm_status vm_cli_mpi_sweep(const vm_sweep *sw, const vm_cli_options *o, const char *out,
                            const vm_sweep_hooks *hooks, vm_error *err)
 {
     if (mpi_rank != 0)
         return run_worker(sw, o, hooks->stop, err);
-    const char *mode = getenv("VEINMORPH_MPI_RANK0");
-    coordinator k = {.compute_threads = mode && strcmp(mode, "coordinate") == 0 ? 0 : o->threads,
+    int compute = 1;
+    const vm_status mst = rank0_computes(&compute, err);
+    if (mst != VM_OK)
+        return mst;
+    coordinator k = {.compute_threads = compute ? o->threads : 0,
                      .slots = (mpi_size - 1) * o->threads,
                      .fatal = VM_OK};
-    if (mode && strcmp(mode, "coordinate") != 0 && strcmp(mode, "compute") != 0)
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "VEINMORPH_MPI_RANK0 = %s: allowed compute, coordinate", mode);
-    if (k.compute_threads == 0 && mpi_size == 1)
-        return vm_error_set(err, VM_ERR_INVALID,
-                            "VEINMORPH_MPI_RANK0 = coordinate needs at least 2 ranks");
     unreleased = k.slots;
     const vm_sweep_driver driver = {.run_cases = run_cases_mpi, .user = &k};
     vm_status st = vm_sweep_run_driven(sw, o->sets, o->n_sets, out, o->threads, hooks, o->resume,
@@ -790,6 +802,7 @@ static void worker_finished(void *user, int thread, const vm_start_result *r)
     put_int(&b, r->n_hits);
     put_int(&b, r->n_replayed);
     put_int(&b, r->n_failed);
+    put_int(&b, r->n_restarts);
     put_int(&b, r->stopped);
     /* The result is also this thread's next request; when it cannot be sent, the next
      * claim asks again (and fails there). */
@@ -871,6 +884,7 @@ static void design_message(vm_search_remote *r, int tag, int source, buf *b, int
         res.n_hits = get_int(b);
         res.n_replayed = get_int(b);
         res.n_failed = get_int(b);
+        res.n_restarts = get_int(b);
         res.stopped = (int)get_int(b);
         if (!b->bad && br && res.best_x) {
             memcpy(&res.best_res, br, sizeof res.best_res);
@@ -941,11 +955,16 @@ vm_status vm_cli_mpi_design(const struct vm_inverse_config *cfg, const char *out
         free(w.asked);
         return st;
     }
+    int compute = 1;
+    const vm_status mst = rank0_computes(&compute, err);
+    if (mst != VM_OK)
+        return mst;
     /* A worker's search runs min(threads, starts) threads, each asking for starts. */
     const int per_rank = threads < cfg->search.n_starts ? threads : cfg->search.n_starts;
     design_root d = {.slots = (mpi_size - 1) * per_rank, .stop = hooks->stop, .fatal = VM_OK};
     unreleased = d.slots;
-    const vm_search_driver driver = {.user = &d, .serve = design_serve};
+    const vm_search_driver driver = {
+        .user = &d, .serve = design_serve, .serve_only = !compute};
     vm_status st = vm_inverse_run_driven(cfg, out, threads, 0, hooks, &driver, sum, err);
     if (st >= 0 && d.fatal != VM_OK) {
         *err = d.fatal_err;

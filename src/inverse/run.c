@@ -370,6 +370,7 @@ static vm_status write_best(hid_t file, const vm_search_summary *s, const vm_spa
         (st = vm_h5_attr_int(g, "n_cache_hits", s->n_cache_hits, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "n_replayed", s->n_replayed, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "n_failed", s->n_failed, err)) == VM_OK &&
+        (st = vm_h5_attr_int(g, "n_restarts", s->n_restarts, err)) == VM_OK &&
         (st = vm_h5_attr_double(g, "wall", s->wall, err)) == VM_OK &&
         (st = vm_h5_attr_double(g, "evals_per_second", s->evals_per_second, err)) == VM_OK)
         st = vm_h5_attr_int(g, "stopped", s->stopped, err);

@@ -727,7 +727,7 @@ struct vm_search_remote {
     int *codes;
     double *start_best, *start_x;
     vm_eval_result *start_res;
-    long n_evals, n_forward, n_hits, n_replayed, n_failed;
+    long n_evals, n_forward, n_hits, n_replayed, n_failed, n_restarts;
     int any_stopped;
 };
 
@@ -799,6 +799,7 @@ void vm_search_remote_done(vm_search_remote *r, const vm_start_result *res)
     r->n_hits += res->n_hits;
     r->n_replayed += res->n_replayed;
     r->n_failed += res->n_failed;
+    r->n_restarts += res->n_restarts;
     r->any_stopped |= res->stopped;
 }
 
@@ -889,7 +890,9 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     vm_error_clear(&thread_err);
     long n_evals = 0, n_forward = 0, n_hits = 0, n_replayed = 0, n_failed = 0, n_restarts = 0;
     int any_stopped = 0;
-    const int T = params->n_threads < S ? params->n_threads : S;
+    const int T = driver && driver->serve && driver->serve_only ? 0
+                  : params->n_threads < S                         ? params->n_threads
+                                                                  : S;
     vm_search_remote remote = {.sh = &sh,
                                .n_starts = S,
                                .codes = codes,
@@ -932,7 +935,7 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
                 vm_start_result r = {
                     .start = s, .best_obj = INFINITY, .dim = sh.dim, .best_x = ts.best_x};
                 const long e0 = ts.n_evals, f0 = ts.n_forward, h0 = ts.n_hits,
-                           r0 = ts.n_replayed, x0 = ts.n_failed;
+                           r0 = ts.n_replayed, x0 = ts.n_failed, q0 = ts.n_restarts;
                 if (thread_status != VM_OK || search_stopping(&sh)) {
                     any_stopped = 1;
                     r.stopped = 1;
@@ -952,6 +955,7 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
                 r.n_hits = ts.n_hits - h0;
                 r.n_replayed = ts.n_replayed - r0;
                 r.n_failed = ts.n_failed - x0;
+                r.n_restarts = ts.n_restarts - q0;
                 codes[s] = r.code;
                 start_best[s] = r.best_obj;
                 if (ts.best_x)
@@ -996,6 +1000,7 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     n_hits += remote.n_hits;
     n_replayed += remote.n_replayed;
     n_failed += remote.n_failed;
+    n_restarts += remote.n_restarts;
     any_stopped |= remote.any_stopped;
     if (thread_status != VM_OK) {
         st = thread_status;

@@ -19,7 +19,7 @@ typedef struct vm_start_result {
     int dim;
     const double *best_x;     /* dim parameters */
     vm_eval_result best_res;
-    long n_evals, n_forward, n_hits, n_replayed, n_failed;
+    long n_evals, n_forward, n_hits, n_replayed, n_failed, n_restarts;
     int stopped;
 } vm_start_result;
 
@@ -43,6 +43,8 @@ typedef struct vm_search_driver {
     void *user;
     /* Rank 0: serves the other processes until each has been told there is no start left. */
     void (*serve)(void *user, vm_search_remote *r);
+    /* With serve: 1 when this process runs no start itself (it only serves). */
+    int serve_only;
     /* A worker: the next start for this thread (0-based within the process), -1 for none. */
     int (*claim)(void *user, int thread);
     /* A worker: a start this thread claimed has finished (or was skipped when stopping). */
