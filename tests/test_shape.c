@@ -230,6 +230,69 @@ static void test_counters(const vm_mesh *m)
     free(w);
 }
 
+/* The stability test's factor becomes Newton's held factor: after every converged, stable
+ * solve of a series Newton holds a copy of the test's factor (H at the converged shape), and
+ * a small change of the fluid is then solved by PCG steps with it and no factorisation. The
+ * converged shapes equal, to the tolerance (energies to 1e-10, edge lengths to 1e-7), those of
+ * a twin workspace that forgets its held factor after each solve and so factors fresh in
+ * each. */
+static void test_held_factor(const vm_mesh *m)
+{
+    double *w0 = malloc(sizeof(double) * m->n_nodes), *w = malloc(sizeof(double) * m->n_nodes);
+    source_field(m, 5.0, w0);
+    vm_shape_params p = vm_shape_params_default();
+    vm_shape *s[2] = {NULL, NULL};
+    vm_error err;
+    for (int k = 0; k < 2; k++)
+        CHECK(vm_shape_create(m, &p, &s[k], &err) == VM_OK, "%s", err.message);
+    int small_steps = 0;
+    for (int t = 0; t < 8; t++) {
+        /* t = 0..5 a growing front, t = 6, 7 changes of 1e-4 and 2e-4 */
+        const double f = t <= 5 ? 1 + 0.2 * t : t == 6 ? 2.0001 : 1.9999;
+        for (int v = 0; v < m->n_nodes; v++)
+            w[v] = w0[v] * f;
+        vm_shape_report r[2];
+        for (int k = 0; k < 2; k++) {
+            vm_shape_set_fluid(s[k], w, NULL);
+            CHECK(vm_shape_relax(s[k], &r[k], &err) == VM_OK && r[k].converged &&
+                      r[k].stable == 1,
+                  "t %d (%s): %s", t, k ? "fresh" : "held", err.message);
+        }
+        const cholmod_factor *F = vm_adjoint_held_factor(s[0]);
+        CHECK(F && s[0]->have_factor && s[0]->L->xsize == F->xsize &&
+                  memcmp(s[0]->L->x, F->x, sizeof(double) * F->xsize) == 0,
+              "t %d: Newton does not hold the stability test's factor", t);
+        s[1]->have_factor = 0; /* the twin factors fresh in its next solve */
+        CHECK(fabs(r[0].energy - r[1].energy) <= 1e-10 * r[1].energy, "t %d: energy %.15g vs %.15g",
+              t, r[0].energy, r[1].energy);
+        /* The shapes up to a rigid motion (which the paths may place differently): every
+         * edge's length. */
+        const double *x0 = vm_shape_positions(s[0]), *x1 = vm_shape_positions(s[1]);
+        double dl = 0;
+        for (int e = 0; e < m->n_edges; e++) {
+            const int a = m->edges[2 * e], b = m->edges[2 * e + 1];
+            dl = fmax(dl, fabs(hypot(hypot(x0[3 * a] - x0[3 * b], x0[3 * a + 1] - x0[3 * b + 1]),
+                                     x0[3 * a + 2] - x0[3 * b + 2]) -
+                               hypot(hypot(x1[3 * a] - x1[3 * b], x1[3 * a + 1] - x1[3 * b + 1]),
+                                     x1[3 * a + 2] - x1[3 * b + 2])));
+        }
+        CHECK(dl < 1e-7, "t %d: edge lengths differ by %g from the fresh-factor twin", t, dl);
+        if (t >= 6 && r[0].iterations > 0) {
+            CHECK(r[0].n_factorizations == 0 && r[0].n_reused == r[0].iterations,
+                  "t %d: a change of 1e-4 took %d factorisations (%d of %d steps with the held "
+                  "factor)",
+                  t, r[0].n_factorizations, r[0].n_reused, r[0].iterations);
+            CHECK(r[1].n_factorizations > 0, "t %d: the twin held a factor", t);
+            small_steps++;
+        }
+    }
+    CHECK(small_steps >= 1, "no small step took a Newton step");
+    for (int k = 0; k < 2; k++)
+        vm_shape_destroy(s[k]);
+    free(w0);
+    free(w);
+}
+
 static void centroid(const vm_mesh *m, const double *x, double c[3])
 {
     c[0] = c[1] = c[2] = 0;
@@ -836,6 +899,7 @@ int main(void)
     test_newton_vs_lbfgs(m);
     test_extrapolation(m);
     test_counters(m);
+    test_held_factor(m);
     test_rigid_projection(m);
     test_reproducible(m);
     test_uniform_growth(m);

@@ -103,6 +103,7 @@ typedef struct whole_stats {
     double seconds, flow_seconds, shape_seconds, analysis_seconds, factor_seconds;
     int factorizations, iterations, reused, cg, not_converged, pre_evals;
     int solves, hessians, energies;
+    int test_factorizations, shortcuts; /* the stability tests' factorisations and shortcuts */
     double it_median, it_max;
     double time_median, time_max; /* wall seconds per output time t >= 1: flow + shape +
                                      analysis */
@@ -181,6 +182,8 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         out->solves += r.n_solves;
         out->hessians += r.n_hessians;
         out->energies += r.n_energy;
+        out->test_factorizations += r.stability_factorizations;
+        out->shortcuts += r.stability_shortcut;
         out->factor_seconds += r.factor_seconds;
         out->analyses += r.n_analyses;
         out->step_cuts += r.n_step_cut;
@@ -198,10 +201,10 @@ static int whole_run(const vm_mesh *m, const vm_shape_params *p, int T, whole_st
         if (per_time)
             printf("    t %3d: iterations %3d  factorisations %3d  PCG steps %3d (%4d CG its)  "
                    "max shift %.3g  predictor %d  L-BFGS pre-phase %3d evals  solves %3d  "
-                   "Hessians %3d  energies %4d  E %.15g\n",
+                   "Hessians %3d  energies %4d  test factorisations %d  E %.15g\n",
                    t, r.iterations, r.n_factorizations, r.n_reused, r.cg_iterations,
                    r.max_shift, r.extrapolated, r.pre_evals, r.n_solves, r.n_hessians,
-                   r.n_energy, r.energy);
+                   r.n_energy, r.stability_factorizations, r.energy);
         if (E_all)
             E_all[t] = r.energy;
         t0 = vm_clock_seconds();
@@ -248,12 +251,13 @@ static void print_whole(const char *label, const whole_stats *st, double spread)
     printf("  %-8s total %7.3f s (spread %.3f s)  flow %.3f  shapes %.3f  analysis %.3f  "
            "iterations %d, per time median %.0f max %.0f  factorisations %d (%.2f ms each)  "
            "PCG steps %d (%d CG its)  L-BFGS pre-phase %d evals  solves %d  Hessians %d  "
-           "energies %d  unconverged %d  tau %.3f\n",
+           "energies %d  stability tests: %d factorisations, %d shortcuts  unconverged %d  "
+           "tau %.3f\n",
            label, st->seconds, spread, st->flow_seconds, st->shape_seconds, st->analysis_seconds,
            st->iterations, st->it_median, st->it_max, st->factorizations,
            st->factorizations ? 1e3 * st->factor_seconds / st->factorizations : 0.0, st->reused,
-           st->cg, st->pre_evals, st->solves, st->hessians, st->energies, st->not_converged,
-           st->tau);
+           st->cg, st->pre_evals, st->solves, st->hessians, st->energies,
+           st->test_factorizations, st->shortcuts, st->not_converged, st->tau);
     fflush(stdout);
 }
 

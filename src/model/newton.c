@@ -19,6 +19,18 @@
  * takes the plain chord step instead, kept if it cuts the gradient by REUSE_CONTRACTION.
  * The symbolic analysis is done once per mesh and factorisation kind in the process.
  *
+ * Between the solves of a time series the held factor is the stability test's (shape.c):
+ * H + mu I at the converged shape, mu ~1e-10 of the modulus, which the test has just made
+ * (vm_newton_hold_factor copies its values), in place of the one of Newton's own last
+ * factorisation (from a step before convergence, at the shift the rotations' curvature
+ * needed there, 1e-8..1e-5). Two things make a held factor from another shape usable in PCG:
+ * the preconditioner is projected off the rigid motions of the shape the factor was made at
+ * as well as those of x (P P_f M^{-1} P_f P, still symmetric positive semidefinite), since
+ * M^{-1} multiplies those by 1 / mu; and CG's shift is kept above the rotations' curvature at
+ * x, as a factorisation's is, so that P (H + mu I) P is positive definite. Over the fork_c
+ * run (t = 0..100) Newton's factorisations fell from 202 to 177 and those of t >= 10 from 99
+ * to 73 (docs/solver-speed.md, fourth round).
+ *
  * Rigid motions. The energy is invariant under the six rigid motions, so every step is
  * projected onto the complement of the infinitesimal rigid motions at x (an orthonormal
  * basis of six vectors, recomputed per step). The gradient is orthogonal to them already
@@ -227,7 +239,9 @@ vm_status vm_newton_init(vm_shape *s, vm_error *err)
         return cholmod_failure(s, "analyze", err);
     s->have_factor = 0;
     s->rigid = malloc(sizeof(double) * 6 * (size_t)s->n);
-    if (!s->rigid)
+    s->rigid_f = malloc(sizeof(double) * 6 * (size_t)s->n);
+    s->n_rigid_f = 0;
+    if (!s->rigid || !s->rigid_f)
         return vm_error_set(err, VM_ERR_NOMEM, "out of memory for the rigid-motion basis");
     s->rigid_ok = 0;
     s->B = cholmod_allocate_dense((size_t)s->n, 1, (size_t)s->n, CHOLMOD_REAL, &s->cc);
@@ -251,6 +265,8 @@ void vm_newton_free(vm_shape *s)
     s->H = NULL;
     free(s->rigid);
     s->rigid = NULL;
+    free(s->rigid_f);
+    s->rigid_f = NULL;
     free(s->hf);
     s->hf = NULL;
     s->have_hf = 0;
@@ -316,20 +332,34 @@ static void rigid_basis(vm_shape *s)
     s->rigid_ok = 1;
 }
 
-/* v -= its components along the rigid motions at x. */
-static void project_rigid(vm_shape *s, double *v)
+/* v -= its components along the m orthonormal vectors of Q. */
+static void project_out(const double *Q, int m, int n, double *v)
 {
-    if (!s->rigid_ok)
-        rigid_basis(s);
-    const int n = s->n;
-    for (int j = 0; j < s->n_rigid; j++) {
-        const double *q = s->rigid + (size_t)j * n;
+    for (int j = 0; j < m; j++) {
+        const double *q = Q + (size_t)j * n;
         double d = 0;
         for (int i = 0; i < n; i++)
             d += q[i] * v[i];
         for (int i = 0; i < n; i++)
             v[i] -= d * q[i];
     }
+}
+
+/* v -= its components along the rigid motions at x. */
+static void project_rigid(vm_shape *s, double *v)
+{
+    if (!s->rigid_ok)
+        rigid_basis(s);
+    project_out(s->rigid, s->n_rigid, s->n, v);
+}
+
+/* The held factor was made at the current x: its rigid basis is the current one. */
+static void factor_made_here(vm_shape *s)
+{
+    if (!s->rigid_ok)
+        rigid_basis(s);
+    memcpy(s->rigid_f, s->rigid, sizeof(double) * (size_t)s->n_rigid * (size_t)s->n);
+    s->n_rigid_f = s->n_rigid;
 }
 
 /* Energy and gradient at the trial point; 0 when the energy is not defined there (a
@@ -547,14 +577,20 @@ static void adapt_shift(vm_shape *s, const double *p, double gp, double alpha, d
         s->mu = mu;
 }
 
-/* z = M^{-1} r with the held factor M = L L'. */
+/* z = P P_f M^{-1} P_f r with the held factor M = L L' and P, P_f the projections off the
+ * rigid motions at x and at the shape M was made at. M's eigenvalues along its own rigid
+ * motions are its shift (down to 1e-10 of the modulus): without P_f, the part of r along
+ * them that P (at a moved x) leaves, of order |r| |dx| / size, comes back multiplied by
+ * 1 / mu and swamps the step. Symmetric positive semidefinite, so CG's theory holds. */
 static vm_status precondition(vm_shape *s, const double *r, double *z, vm_error *err)
 {
     memcpy(s->B->x, r, sizeof(double) * (size_t)s->n);
+    project_out(s->rigid_f, s->n_rigid_f, s->n, s->B->x);
     if (!solve_held(s) ||
         s->cc.status < 0)
         return cholmod_failure(s, "solve", err);
     memcpy(z, s->X->x, sizeof(double) * (size_t)s->n);
+    project_out(s->rigid_f, s->n_rigid_f, s->n, z);
     project_rigid(s, z);
     return VM_OK;
 }
@@ -674,6 +710,70 @@ vm_status vm_newton_known_stable(vm_shape *s, double bound, int *known, vm_error
     return VM_OK;
 }
 
+/* Same symbolic analysis: the one thing cholmod_factorize_p into a held factor needs. */
+static int same_structure(const cholmod_factor *a, const cholmod_factor *b)
+{
+    if (a->n != b->n || a->is_super != b->is_super || !a->Perm || !b->Perm ||
+        memcmp(a->Perm, b->Perm, sizeof(int) * a->n) != 0)
+        return 0;
+    if (a->is_super)
+        return a->super && b->super && a->pi && b->pi && a->px && b->px && a->s && b->s &&
+               a->nsuper == b->nsuper && a->ssize == b->ssize && a->xsize == b->xsize &&
+               memcmp(a->super, b->super, sizeof(int) * (a->nsuper + 1)) == 0 &&
+               memcmp(a->pi, b->pi, sizeof(int) * (a->nsuper + 1)) == 0 &&
+               memcmp(a->px, b->px, sizeof(int) * (a->nsuper + 1)) == 0 &&
+               memcmp(a->s, b->s, sizeof(int) * a->ssize) == 0;
+    return a->ColCount && b->ColCount &&
+           memcmp(a->ColCount, b->ColCount, sizeof(int) * a->n) == 0;
+}
+
+vm_status vm_newton_hold_factor(vm_shape *s, const cholmod_factor *F, vm_error *err)
+{
+    /* Only PCG (reuse 2) projects off the factor's own rigid motions; the chord step would
+     * amplify them by 1 / mu = 1e10. */
+    if (s->p.reuse_factor != 2 || !F || !s->L || !F->is_ll || F->xtype != CHOLMOD_REAL || F->minor < F->n ||
+        !same_structure(F, s->L))
+        return VM_OK;
+    cholmod_factor *L = s->L;
+    if (F->is_super && L->is_super && L->is_ll && L->xtype == CHOLMOD_REAL && L->x &&
+        L->xsize == F->xsize) {
+        /* A numeric supernodal factor of the same analysis: only the values differ (a
+         * tenth of the time of cholmod_copy_factor, which rebuilds every array). */
+        memcpy(L->x, F->x, sizeof(double) * F->xsize);
+        L->minor = F->minor;
+    } else {
+        cholmod_factor *C = cholmod_copy_factor((cholmod_factor *)F, &s->cc);
+        if (!C || s->cc.status < 0) {
+            cholmod_free_factor(&C, &s->cc);
+            return cholmod_failure(s, "copy_factor", err);
+        }
+        cholmod_free_factor(&s->L, &s->cc);
+        s->L = C;
+    }
+    s->have_factor = 1;
+    factor_made_here(s);
+    return VM_OK;
+}
+
+/* ROT_SHIFT_MARGIN times the largest negative curvature along the rotation basis at x, the
+ * rotations' off-equilibrium curvature -g . A^2 x (see the header). Needs H at x. */
+static double rotation_shift(vm_shape *s)
+{
+    const int n = s->n;
+    if (!s->rigid_ok)
+        rigid_basis(s);
+    double curv = 0;
+    for (int k = 3; k < s->n_rigid; k++) {
+        const double *q = s->rigid + (size_t)k * n;
+        vm_hessian_mult(s->H, q, s->hp);
+        double qHq = 0;
+        for (int i = 0; i < n; i++)
+            qHq += q[i] * s->hp[i];
+        curv = fmax(curv, -qHq);
+    }
+    return ROT_SHIFT_MARGIN * curv;
+}
+
 vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
 {
     vm_status st;
@@ -686,6 +786,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
      * Chord (reuse 1): kept only if it is a full step that cuts the gradient by
      * REUSE_CONTRACTION. PCG (reuse 2): an inexact Newton step on the current Hessian. */
     int hessian_ready = 0;
+    double rot_mu = -1; /* ROT_SHIFT_MARGIN times the rotations' curvature, once known */
     if (s->p.reuse_factor == 1 && s->have_factor) {
         const double gp = solve_step(s, err, &st);
         if (st != VM_OK)
@@ -706,8 +807,13 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             return st;
         hessian_ready = 1;
         int iters = 0;
+        /* The shift of the system CG solves is kept above the rotations' curvature as the
+         * factorisation's is (below): under it P (H + mu I) P is indefinite along the
+         * near-rotations, and CG's residual grows instead of falling. */
+        rot_mu = rotation_shift(s);
+        const double mu_cg = fmax(s->mu, rot_mu);
         /* A grown contact pattern leaves no held factor. */
-        const int ok = s->have_factor ? pcg_direction(s, s->mu, &iters, &st, err) : 0;
+        const int ok = s->have_factor ? pcg_direction(s, mu_cg, &iters, &st, err) : 0;
         if (st != VM_OK)
             return st;
         s->rep.cg_iterations += iters;
@@ -721,7 +827,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
                 /* At most one halving: a step that needs more is far from Newton's regime,
                  * where the stale factor is a poor guide; factor the current H instead. */
                 if (alpha0 > 0 && line_search(s, s->step, gp, 1, &alpha, &et, &gt_inf)) {
-                    adapt_shift(s, s->step, gp, alpha, alpha0, s->mu, et.total, 0);
+                    adapt_shift(s, s->step, gp, alpha, alpha0, mu_cg, et.total, 0);
                     commit(s, &et, gt_inf);
                     s->rep.n_reused++;
                     return VM_OK;
@@ -749,20 +855,8 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
     /* Near a minimum the one reason a small shift fails is the rotations' off-equilibrium
      * curvature -g . A^2 x (see the header): start above it, as measured along the rotation
      * basis, instead of paying a failed factorisation (measured: one per output time). */
-    if (mu <= PCG_MU_MAX_REL * scale) {
-        if (!s->rigid_ok)
-            rigid_basis(s);
-        double curv = 0;
-        for (int k = 3; k < s->n_rigid; k++) {
-            const double *q = s->rigid + (size_t)k * n;
-            vm_hessian_mult(s->H, q, s->hp);
-            double qHq = 0;
-            for (int i = 0; i < n; i++)
-                qHq += q[i] * s->hp[i];
-            curv = fmax(curv, -qHq);
-        }
-        mu = fmax(mu, ROT_SHIFT_MARGIN * curv);
-    }
+    if (mu <= PCG_MU_MAX_REL * scale)
+        mu = fmax(mu, rot_mu >= 0 ? rot_mu : rotation_shift(s));
     int failed = 0; /* a factorisation failed in this step: mu is near -lambda_min */
     for (int attempt = 0; attempt < MAX_FACTOR_TRIES && mu <= MU_MAX_REL * scale; attempt++) {
         double beta[2] = {mu, 0.0};
@@ -785,6 +879,7 @@ vm_status vm_newton_iterate(vm_shape *s, vm_error *err)
             continue;
         }
         s->have_factor = 1;
+        factor_made_here(s);
         keep_factored(s, A, mu);
         if (s->first_factor) {
             s->mu_first = mu;
@@ -837,4 +932,6 @@ const vm_minimizer_type vm_minimizer_newton = {
     .free = vm_newton_free,
     .begin = vm_newton_begin,
     .iterate = vm_newton_iterate,
+    .known_stable = vm_newton_known_stable,
+    .hold_factor = vm_newton_hold_factor,
 };

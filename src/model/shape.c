@@ -635,9 +635,11 @@ vm_status vm_shape_escape_start(vm_shape *s, const double *x0, const double *ste
 }
 
 /* After a converged solve: the stability test and, with params.escape, the escape. The
- * test is the shortcut (vm_newton_known_stable: no factorisation) when Newton's last
- * factorisation proves it, else vm_shape_lowest_mode with skip_definite (one factorisation
- * when H + mu I is positive definite at the smallest shift). On negative curvature, with
+ * test is the minimiser's shortcut (known_stable in its method table: Newton's when its last
+ * factorisation proves it, no factorisation) when there is one, else vm_shape_lowest_mode
+ * with skip_definite (one factorisation when H + mu I is positive definite at the smallest
+ * shift). That factor, of H at the converged shape, becomes the minimiser's held factor for
+ * the next solve (hold_factor in its table). On negative curvature, with
  * escape, steps of ESC_STEP_RHO0 along the lowest mode in both directions (with contact,
  * cut by the continuous collision check so that the start of the new solve is reached from
  * the saddle without two elements meeting, inside the barrier's domain), each solved again;
@@ -657,9 +659,9 @@ static vm_status stability_and_escape(vm_shape *s, vm_error *err)
     for (int k = 0;; k++) {
         acc.lowest_eigenvalue = NAN;
         acc.stability_shortcut = 0;
-        if (s->p.minimizer == VM_MIN_NEWTON) {
+        if (s->min->known_stable) {
             int known = 0;
-            if ((st = vm_newton_known_stable(s, ESC_LAMBDA_REL * scale, &known, err)) != VM_OK)
+            if ((st = s->min->known_stable(s, ESC_LAMBDA_REL * scale, &known, err)) != VM_OK)
                 break;
             if (known) {
                 acc.stability_shortcut = 1;
@@ -690,6 +692,11 @@ static vm_status stability_and_escape(vm_shape *s, vm_error *err)
         if (mr.definite || !(mr.lambda < -ESC_LAMBDA_REL * scale)) {
             if (!mr.definite)
                 acc.lowest_eigenvalue = mr.lambda;
+            /* The test's factor is of H at the converged shape: a fresher guide for the next
+             * solve of a time series than the one the minimiser holds from its last step. */
+            if (mr.definite && s->min->hold_factor &&
+                (st = s->min->hold_factor(s, vm_adjoint_held_factor(s), err)) != VM_OK)
+                break;
             acc.stable = 1;
             acc.unstable = 0;
             break;

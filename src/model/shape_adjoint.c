@@ -283,6 +283,15 @@ static vm_status factor_at(vm_shape *s, vm_error *err)
     return VM_OK;
 }
 
+const cholmod_factor *vm_adjoint_held_factor(const vm_shape *s)
+{
+    const struct vm_adjoint_ws *w = s ? s->adj : NULL;
+    if (!w || !w->have || memcmp(w->xf, s->x, sizeof(double) * (size_t)s->n) != 0 ||
+        memcmp(w->restf, s->rest, sizeof(double) * (size_t)s->mesh->n_edges) != 0)
+        return NULL;
+    return w->L;
+}
+
 /* Shift past which vm_shape_lowest_mode stops looking for a positive definite H + mu I,
  * relative to the larger modulus: far beyond any negative curvature of a sane shape. */
 #define MODE_MU_MAX_REL 1e4

@@ -56,6 +56,8 @@ struct vm_shape {
     double *rigid;         /* 6 x n: orthonormal basis of the rigid motions at x */
     int n_rigid;           /* its size (6, fewer for a degenerate mesh) */
     int rigid_ok;          /* rigid holds the basis at the current x */
+    double *rigid_f;       /* the same basis at the shape the held factor L was made at */
+    int n_rigid_f;         /* its size; 0 when unknown (then PCG projects with rigid only) */
     double *hf;            /* the values of the last positive definite factorisation's H_f
                               when its shift mu_hf was small enough for the stability
                               shortcut (vm_newton_known_stable); hf_nnz of them */
@@ -102,6 +104,13 @@ struct vm_minimizer_type {
     void (*free)(vm_shape *s);  /* its state; safe on a state never made, and twice */
     void (*begin)(vm_shape *s); /* a new solve from s->x (s->e, s->g evaluated there) */
     vm_status (*iterate)(vm_shape *s, vm_error *err); /* one step (VM_WARN_STOPPED: stuck) */
+    /* The stability shortcut after a converged solve, NULL when the minimiser has none:
+     * *known = 1 when its own last factorisation proves every eigenvalue of H at s->x
+     * >= -bound (no factorisation). */
+    vm_status (*known_stable)(vm_shape *s, double bound, int *known, vm_error *err);
+    /* Takes F, the stability test's positive definite factor of H + mu I at the converged
+     * s->x, as the factor it holds for the next solve; NULL when it holds none. */
+    vm_status (*hold_factor)(vm_shape *s, const cholmod_factor *F, vm_error *err);
 };
 
 extern const vm_minimizer_type vm_minimizer_newton; /* newton.c */
@@ -133,6 +142,10 @@ vm_status vm_newton_hessian(vm_shape *s, vm_error *err);
  * barrier) >= -bound, by Weyl's inequality lambda_min(H) >= -mu_f - |H - H_f|_2 with the
  * 2-norm bounded by the largest absolute row sum; no factorisation. Leaves H at x in s->H. */
 vm_status vm_newton_known_stable(vm_shape *s, double bound, int *known, vm_error *err);
+/* The held factor becomes a copy of F (a factor of the same symbolic analysis: the stability
+ * test's, at the converged shape), in place of the one Newton held from its own last
+ * factorisation; F of another structure is ignored. */
+vm_status vm_newton_hold_factor(vm_shape *s, const cholmod_factor *F, vm_error *err);
 
 /* The start of a new solve after a saddle: x = x0 + tau step (3 n_nodes each), tau = 1
  * without contact; with it the largest tau <= 1 of the continuous collision check
@@ -142,6 +155,9 @@ vm_status vm_shape_escape_start(vm_shape *s, const double *x0, const double *ste
                                 double *tau, vm_error *err);
 
 void vm_adjoint_free(vm_shape *s);
+/* The factor vm_shape_lowest_mode left for vm_shape_adjoint (H + mu I at s->x and s->rest,
+ * positive definite), or NULL when it holds none for the current positions. */
+const cholmod_factor *vm_adjoint_held_factor(const vm_shape *s);
 
 vm_status vm_lbfgs_init(vm_shape *s, vm_error *err);
 void vm_lbfgs_free(vm_shape *s);
