@@ -19,6 +19,7 @@
  * (iterative refinement) until that residual meets the tolerance or stops falling, so the
  * accuracy is the true residual's, not the factor's. */
 #include "clock.h"
+#include "serial.h"
 #include "shape_internal.h"
 
 #include <math.h>
@@ -224,13 +225,19 @@ static void project(const struct vm_adjoint_ws *w, int n, double *v)
     }
 }
 
-/* z = P M^{-1} r. */
+/* z = P M^{-1} r, the solve serial as Newton's (serial.h): with an OpenMP BLAS and two
+ * threads available (a lone run with OMP_NUM_THREADS unset) the solve's sums were split
+ * differently, and the escape's mode, so the shape after an escape, differed in the last
+ * bits from the one-thread run. */
 static vm_status precondition(struct vm_adjoint_ws *w, int n, const double *r, double *z,
                               vm_error *err)
 {
     memcpy(w->B->x, r, sizeof(double) * (size_t)n);
-    if (!cholmod_solve2(CHOLMOD_A, w->L, w->B, NULL, &w->X, NULL, &w->Y, &w->E, &w->cc) ||
-        w->cc.status < 0)
+    const vm_serial one = vm_serial_enter();
+    const int ok =
+        cholmod_solve2(CHOLMOD_A, w->L, w->B, NULL, &w->X, NULL, &w->Y, &w->E, &w->cc);
+    vm_serial_leave(one);
+    if (!ok || w->cc.status < 0)
         return adj_cholmod_failure(w, "solve", err);
     memcpy(z, w->X->x, sizeof(double) * (size_t)n);
     project(w, n, z);
