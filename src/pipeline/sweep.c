@@ -307,14 +307,41 @@ vm_status vm_sweep_case_run(const vm_scene *scene, vm_sink *sink, int c,
     return st;
 }
 
+/* A case's expected cost, for the order of the loop below: output times times nodes, much
+ * less without shapes. */
+static double case_cost(const vm_scene *sc)
+{
+    const double nodes = (double)sc->mesh.midline * (2.0 * sc->mesh.half_rows + 1.0);
+    return (double)sc->flow.n_outputs * nodes * (sc->mechanics.enabled ? 1.0 : 0.01);
+}
+
+/* The loop's order: the costliest cases first, equal ones in the file's order. Each case's
+ * result depends only on its scene, and the file keeps the file's order. */
+static void longest_first(const vm_sweep_job *job, int *order)
+{
+    const int n = job->sw->n_cases;
+    for (int k = 0; k < n; k++) {
+        const double ck = case_cost(job->scenes[k]);
+        int j = k;
+        for (; j > 0 && case_cost(job->scenes[order[j - 1]]) < ck; j--)
+            order[j] = order[j - 1];
+        order[j] = k;
+    }
+}
+
 /* The cases over an OpenMP loop in this process. Dynamic scheduling: cases differ a lot
- * in cost (uniform runs to t = 500). */
+ * in cost (uniform runs to t = 500), and the costliest start first, so that a long case
+ * does not begin when the others are done. */
 static vm_status run_cases_omp(vm_sweep_job *job, int threads)
 {
     const int n = job->sw->n_cases;
     volatile sig_atomic_t *stop = vm_sweep_job_stop(job);
+    int *order = malloc(sizeof(int) * (size_t)(n > 0 ? n : 1));
+    if (order) /* without memory, the file's order */
+        longest_first(job, order);
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-    for (int c = 0; c < n; c++) {
+    for (int k = 0; k < n; k++) {
+        const int c = order ? order[k] : k;
         if (job->res[c].resumed) { /* finished before: its group and figures stand */
             vm_sweep_job_case_done(job, c, VM_OK, "", NULL);
             continue;
@@ -324,6 +351,7 @@ static vm_status run_cases_omp(vm_sweep_job *job, int threads)
         const vm_status st = vm_sweep_case_run(job->scenes[c], job->sink, c, stop, &sum, &e);
         vm_sweep_job_case_done(job, c, st, e.message, &sum);
     }
+    free(order);
     return VM_OK;
 }
 
