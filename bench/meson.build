@@ -27,3 +27,6 @@ bench_gradient_exe = executable('bench_gradient', 'bench_gradient.c',
   link_with : libveinmorph,
   dependencies : deps)
 benchmark('gradient', bench_gradient_exe, args : ['--timing'], timeout : 1800)
+# LD_PRELOAD counter of CHOLMOD factorisations and solves (count_cholmod.c says how to use it).
+shared_module('count_cholmod', 'count_cholmod.c',
+  dependencies : cc.find_library('dl', required : false))
