@@ -731,8 +731,8 @@ vm_status vm_newton_hold_factor(vm_shape *s, const cholmod_factor *F, vm_error *
 {
     /* Only PCG (reuse 2) projects off the factor's own rigid motions; the chord step would
      * amplify them by 1 / mu = 1e10. */
-    if (s->p.reuse_factor != 2 || !F || !s->L || !F->is_ll || F->xtype != CHOLMOD_REAL || F->minor < F->n ||
-        !same_structure(F, s->L))
+    if (s->p.reuse_factor != 2 || !F || !s->L || !F->is_ll || F->xtype != CHOLMOD_REAL ||
+        F->minor < F->n || !same_structure(F, s->L))
         return VM_OK;
     cholmod_factor *L = s->L;
     if (F->is_super && L->is_super && L->is_ll && L->xtype == CHOLMOD_REAL && L->x &&
