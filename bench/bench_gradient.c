@@ -771,6 +771,140 @@ static void diagnose_line(const vm_mesh *m, const vm_forward_config *fc, const v
     free(dR);
 }
 
+/* ---------- descent: where an edges search's CPU goes, and the descent's levers ---------- */
+static vm_forward_stats descent_stats; /* the last edges search's forward counts */
+static int descent_dim;                /* its dimension */
+static double descent_cont_gtol = 0;   /* --cont-gtol G: the continuation solves' gtol */
+static int descent_jump_continue = 0;  /* --jump continue: no restart after a branch jump */
+static int descent_inner_maxeval = 0;  /* --inner-maxeval N: MMA/CCSAQ inner iterations */
+static double descent_scale = 0;       /* --objective-scale S: what NLopt sees */
+static int descent_anchor = 0;         /* --anchor 0|1: continuation from the best state */
+/* The best verified objective of the search in progress at each CPU mark (process CPU
+ * seconds since the search began; one thread: that thread's). */
+enum { DESCENT_MARKS = 6 };
+static const double descent_mark[DESCENT_MARKS] = {15, 30, 60, 90, 120, 180};
+static double descent_best, descent_at[DESCENT_MARKS], descent_cpu0;
+static double descent_cpu_limit = 0;   /* --descent-cpu S: stop an edges search after S s */
+static volatile sig_atomic_t descent_stop;
+
+static void descent_begin(void)
+{
+    descent_best = INFINITY;
+    for (int k = 0; k < DESCENT_MARKS; k++)
+        descent_at[k] = NAN;
+    descent_cpu0 = cpu_seconds();
+    descent_stop = 0;
+}
+
+/* From the trial hook: a mark passed keeps the best so far (the trial that crosses a mark
+ * counts after it). */
+static void descent_trial(const vm_trial *tr)
+{
+    const double c = cpu_seconds() - descent_cpu0;
+    for (int k = 0; k < DESCENT_MARKS; k++)
+        if (c > descent_mark[k] && isnan(descent_at[k]))
+            descent_at[k] = descent_best;
+    if (tr->res->verified && tr->res->objective < descent_best)
+        descent_best = tr->res->objective;
+    if (descent_cpu_limit > 0 && c > descent_cpu_limit)
+        descent_stop = 1;
+}
+
+/* Parses one of descent's options at argv[*a]; 1 when it was one (*a moved past it), 0 when
+ * not, -1 when its value is bad. */
+static int descent_option(int argc, char **argv, int *a)
+{
+    const char *o = argv[*a];
+    if (*a + 1 >= argc)
+        return 0;
+    const char *v = argv[*a + 1];
+    if (!strcmp(o, "--cont-gtol"))
+        descent_cont_gtol = atof(v);
+    else if (!strcmp(o, "--jump") && (!strcmp(v, "continue") || !strcmp(v, "restart")))
+        descent_jump_continue = !strcmp(v, "continue");
+    else if (!strcmp(o, "--inner-maxeval"))
+        descent_inner_maxeval = atoi(v);
+    else if (!strcmp(o, "--objective-scale"))
+        descent_scale = atof(v);
+    else if (!strcmp(o, "--anchor") && (!strcmp(v, "0") || !strcmp(v, "1")))
+        descent_anchor = atoi(v);
+    else if (!strcmp(o, "--descent-cpu"))
+        descent_cpu_limit = atof(v);
+    else
+        return 0;
+    ++*a;
+    return descent_cont_gtol >= 0 && descent_inner_maxeval >= 0 && descent_scale >= 0 ? 1 : -1;
+}
+
+static void descent_usage(FILE *f)
+{
+    fprintf(f, "descent's levers (edges searches; each row also prints its CPU by part):\n"
+               "  --cont-gtol G       gtol of the continuation solves (default: the shape's)\n"
+               "  --jump restart|continue  after a branch jump, with --restart: restart NLopt "
+               "from the best verified point (default) or go on from the full path's state\n"
+               "  --inner-maxeval N   MMA/CCSAQ inner iterations per outer step (0: no limit)\n"
+               "  --objective-scale S NLopt sees S times the objective (0: 1)\n"
+"  --anchor 0|1        continuation solves start from the lowest-objective state since the "
+               "last full path (1) or from the last evaluation's (0, default)\n"
+               "  --descent-cpu S     stop an edges search after S s of process CPU (one "
+               "thread: a budget the load does not change)\n");
+}
+
+/* Sets descent's levers on an edges search. */
+static void descent_apply(vm_forward_config *cc, vm_search_params *p)
+{
+    cc->continuation_gtol = descent_cont_gtol;
+    cc->continuation_anchor = descent_anchor;
+    p->jump_continue = descent_jump_continue;
+    p->inner_maxeval = descent_inner_maxeval;
+    p->objective_scale = descent_scale;
+}
+
+/* One line per part of the last edges search's CPU (thread CPU seconds, one start per
+ * thread, so the load of the machine does not change them). */
+static void descent_print_parts(const vm_search_summary *s, double cpu)
+{
+    const vm_forward_stats *f = &descent_stats;
+    printf("  best verified by CPU");
+    for (int k = 0; k < DESCENT_MARKS; k++)
+        if (!isnan(descent_at[k]))
+            printf(" %g s %.4f%s", descent_mark[k], descent_at[k], k + 1 < DESCENT_MARKS ? "," : "");
+    printf(" (end %.1f s %.4f)\n", cpu, descent_best);
+    /* Where the answer sits in the box [-ln(1000)/2, ln(1000)/2] (the objective does not
+     * change along the all-ones direction, the box does). */
+    const double hb = 0.5 * log(1000.0);
+    double lo = INFINITY, hi = -INFINITY, mean = 0;
+    int at_lo = 0, at_hi = 0;
+    for (int e = 0; e < descent_dim; e++) {
+        const double v = s->best_x[e];
+        lo = fmin(lo, v);
+        hi = fmax(hi, v);
+        mean += v / descent_dim;
+        at_lo += v <= -hb + 1e-9;
+        at_hi += v >= hb - 1e-9;
+    }
+    printf("  best x: min %.3f, max %.3f, mean %.3f (box +-%.3f); %d at the lower bound, %d at "
+           "the upper\n", lo, hi, mean, hb, at_lo, at_hi);
+    const double full = f->cpu_full_verify + f->cpu_full_fallback + f->cpu_full_fresh;
+    const double parts = f->cpu_flow + f->cpu_continuation + f->cpu_verify_continuation + full +
+                         f->cpu_vjp_shape + f->cpu_vjp_flow + f->cpu_check + s->cpu_optimizer;
+    printf("  CPU parts (s): continuation %.1f (%ld evals, %ld Newton its, %ld factorisations) | "
+           "full path %.1f [verify %.1f (%ld), fallback %.1f (%ld), fresh %.1f (%ld); setup "
+           "%.2f; %ld Newton its, %ld factorisations] | continuation at verifications %.1f | "
+           "gradient %.1f (shape %.1f, flow %.1f; %ld) | flow %.1f | self-check %.2f | NLopt "
+           "%.2f | objective rest %.2f | evaluate %.1f | process %.1f, parts %.1f | escapes %ld, "
+           "jumps %ld\n",
+           f->cpu_continuation, f->n_continuation, f->newton_continuation, f->factor_continuation,
+           full, f->cpu_full_verify, f->n_verify, f->cpu_full_fallback, f->n_fallback,
+           f->cpu_full_fresh, f->n_fresh, f->cpu_full_setup, f->newton_full, f->factor_full,
+           f->cpu_verify_continuation, f->cpu_vjp_shape + f->cpu_vjp_flow, f->cpu_vjp_shape,
+           f->cpu_vjp_flow, f->n_vjp, f->cpu_flow, f->cpu_check, s->cpu_optimizer,
+           s->cpu_objective - s->cpu_evaluate, s->cpu_evaluate, cpu, parts, f->escapes,
+           f->n_jumps);
+    fflush(stdout);
+}
+/* ---------- end of descent's block ---------- */
+
 typedef struct progress {
     double first_hit_t;
     long n, first_hit_n;
@@ -786,6 +920,7 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
     p->n++;
     p->verified += tr->res->verified;
     p->jumps += tr->res->branch_jump;
+    descent_trial(tr);
     if (p->csv)
         fprintf(p->csv, "%s,%s,%s,%d,%d,%.4f,%.10g,%d,%s\n", p->label, p->space, p->alg,
                 tr->start, tr->eval, tr->elapsed, tr->res->objective, tr->res->verified,
@@ -810,6 +945,7 @@ static double move_limit = 0;         /* edges searches: --move-limit (trust reg
 static int prestage_mix = 0;          /* --prestage-mix: odd starts from start 0's own point */
 static const char *prestage_alg = "LD_MMA";
 
+
 typedef struct row_result {
     double best, full_path, wall, first_hit_t;
     long n_evals, n_verified, n_jumps, n_failed, n_restarts, first_hit_n;
@@ -832,6 +968,9 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
         space = edges_space(m);
         cc.continuation = 1;
         cc.verify_every = verify_every;
+        memset(&descent_stats, 0, sizeof descent_stats);
+        descent_dim = vm_space_dim(space);
+        cc.stats = &descent_stats;
     } else {
         vm_space_params spp;
         vm_space_params_default(&spp);
@@ -853,6 +992,7 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     double pre_wall = 0, pre_cpu = 0, pre_obj = NAN;
     long pre_evals = 0;
     if (kind == VM_SPACE_EDGES) {
+        descent_apply(&cc, &p);
         p.start_x = x0;
         p.restart = restart;
         p.move_limit = move_limit;
@@ -900,13 +1040,18 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
                    .alg = alg,
                    .origin = kind == VM_SPACE_EDGES ? origin : "random"};
     vm_search_hooks h = {.trial = on_trial, .user = &pr};
+    if (kind == VM_SPACE_EDGES)
+        h.stop = &descent_stop;
     vm_search_summary s;
     vm_error err;
     const double cpu0 = cpu_seconds();
+    descent_begin();
     const vm_status st = vm_search(space, t, &model, &p, &h, &s, &err);
     const double cpu = cpu_seconds() - cpu0;
     if (st < 0)
         die(alg, &err);
+    if (kind == VM_SPACE_EDGES)
+        descent_print_parts(&s, cpu);
     row_result r = {.best = s.best_objective,
                     .wall = s.wall,
                     .first_hit_t = pr.first_hit_t,
@@ -1022,6 +1167,7 @@ static void usage(FILE *f)
             "  --csv FILE          every trial of --recovery / --reach for "
             "analysis/plot_error_time.py\n"
             "  --help              this list\n");
+    descent_usage(f);
 }
 
 /* A preset target at one time. */
@@ -1045,6 +1191,13 @@ int main(int argc, char **argv)
     int start_given = 0;
     int do_diagnose = 0, diagnose_evals = 30, escape = 1;
     for (int a = 1; a < argc; a++) {
+        const int dopt = descent_option(argc, argv, &a);
+        if (dopt < 0) {
+            fprintf(stderr, "bench_gradient: bad value of %s\n", argv[a - 1]);
+            return 2;
+        }
+        if (dopt)
+            continue;
         if (!strcmp(argv[a], "--timing"))
             do_timing = 1;
         else if (!strcmp(argv[a], "--recovery"))

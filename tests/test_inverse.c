@@ -462,6 +462,14 @@ static void test_search_params(void)
     p.max_evals = 10;
     p.max_time = -1;
     CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "negative time");
+    p.max_time = 0;
+    p.inner_maxeval = -1;
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID && strstr(err.message, "inner"),
+          "negative inner_maxeval: %s", err.message);
+    p.inner_maxeval = 0;
+    p.objective_scale = -2;
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID && strstr(err.message, "scale"),
+          "negative objective_scale: %s", err.message);
 }
 
 /* ---------- driver on the mock model ---------- */
@@ -1272,7 +1280,7 @@ static vm_status restart_trial(void *user, const vm_trial *tr, vm_error *err)
 
 /* With restart = 1, a branch jump restarts NLopt at the start's best verified point (the
  * next trial is that point, and the summary counts the restart), within max_evals; with
- * restart = 0 it does not. */
+ * restart = 0 it does not, nor with restart = 1 and jump_continue = 1 (r = 2 below). */
 static void test_restart(void)
 {
     vm_mesh *m = NULL;
@@ -1305,26 +1313,30 @@ static void test_restart(void)
               vm_target_create(m, 1, &t1, NULL, K, &target, &err) == VM_OK,
           "restart target: %s", err.message);
     model.destroy(work);
-    for (int r = 0; r <= 1 && target; r++) {
+    for (int r = 0; r <= 2 && target; r++) {
         vm_search_params p;
         vm_search_params_default(&p);
         snprintf(p.algorithm, sizeof p.algorithm, "LD_MMA");
         p.n_starts = 1;
         p.max_evals = 30;
         p.xtol_rel = 0;
-        p.restart = r;
+        p.restart = r > 0;
+        p.jump_continue = r == 2;
         restart_log l = {.dim = D, .best = INFINITY, .jump_at = -1,
                          .best_x = malloc(sizeof(double) * (size_t)D)};
         vm_search_hooks h = {.trial = restart_trial, .user = &l};
         vm_search_summary sum;
         CHECK(vm_search(space, target, &model, &p, &h, &sum, &err) >= 0, "%s", err.message);
         CHECK(l.jump_at == 3, "restart %d: the jump was at eval %d", r, l.jump_at);
-        if (r) {
+        if (r == 1) {
             CHECK(sum.n_restarts >= 1 && l.after_jump,
                   "restart: %ld restarts; the trial after the jump %s at the best point",
                   sum.n_restarts, l.after_jump ? "was" : "was not");
         } else {
-            CHECK(sum.n_restarts == 0, "restart off: %ld restarts", sum.n_restarts);
+            CHECK(sum.n_restarts == 0 && !l.after_jump,
+                  "restart %s: %ld restarts; the trial after the jump %s at the best point",
+                  r ? "on, jump_continue" : "off", sum.n_restarts,
+                  l.after_jump ? "was" : "was not");
         }
         CHECK(sum.n_evals <= 30 && l.n == sum.n_evals, "restart %d: %ld evaluations, %d logged",
               r, sum.n_evals, l.n);

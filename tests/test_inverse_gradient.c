@@ -220,8 +220,11 @@ static void test_mesh(int midline, int half_rows, double t, int n_single, double
      * and the full path comes back one evaluation in verify_every. */
     {
         vm_forward_config fcc = fc;
+        vm_forward_stats fst;
+        memset(&fst, 0, sizeof fst);
         fcc.continuation = 1;
         fcc.verify_every = 3;
+        fcc.stats = &fst;
         problem q = p;
         q.model = vm_forward_real(&fcc);
         q.work = NULL;
@@ -260,6 +263,75 @@ static void test_mesh(int midline, int half_rows, double t, int n_single, double
               "gradient after continuation: max difference %.3g of max %.3g", dmax, gmax);
         free(g2);
         q.model.destroy(q.work);
+        /* The counts the workspace added on destroy: one fresh full path, three continuation
+         * evaluations, one verification (its continuation pass and full path), one gradient. */
+        CHECK(fst.n_evals == 5 && fst.n_fresh == 1 && fst.n_continuation == 3 &&
+                  fst.n_verify == 1 && fst.n_fallback == 0 && fst.n_jumps == 0 &&
+                  fst.n_vjp == 1,
+              "forward stats: %ld evaluations (%ld fresh, %ld continuation, %ld verify, %ld "
+              "fallback, %ld jumps), %ld gradients",
+              fst.n_evals, fst.n_fresh, fst.n_continuation, fst.n_verify, fst.n_fallback,
+              fst.n_jumps, fst.n_vjp);
+        /* Newton's counts: the same design again converges at once (no iteration at all);
+         * a full path solves every output time up to t. */
+        CHECK(fst.newton_full >= (long)t && fst.factor_full > 0 && fst.newton_continuation >= 1,
+              "forward stats: %ld Newton iterations on full paths (%ld factorisations), %ld in "
+              "continuation passes", fst.newton_full, fst.factor_full, fst.newton_continuation);
+        const double parts[] = {fst.cpu_flow,        fst.cpu_continuation,
+                                fst.cpu_verify_continuation, fst.cpu_full_verify,
+                                fst.cpu_full_fallback, fst.cpu_full_fresh,
+                                fst.cpu_full_setup,  fst.cpu_vjp_shape,
+                                fst.cpu_vjp_flow,    fst.cpu_check};
+        int ok = fst.cpu_full_fresh > 0 && fst.cpu_full_verify > 0 && fst.cpu_vjp_shape > 0 &&
+                 fst.cpu_full_fallback == 0;
+        for (size_t k = 0; k < sizeof parts / sizeof parts[0]; k++)
+            ok = ok && parts[k] >= 0 && isfinite(parts[k]);
+        CHECK(ok, "forward stats: CPU fresh %.3g, verify %.3g, fallback %.3g, gradient %.3g s",
+              fst.cpu_full_fresh, fst.cpu_full_verify, fst.cpu_full_fallback, fst.cpu_vjp_shape);
+        /* continuation_anchor: after a step to a worse design, the next continuation solve
+         * starts from the best state since the full path, not from the worse one. Back at x
+         * that start is x's own equilibrium, so Newton needs no step at all (from the worse
+         * design's state, without the anchor, it does). */
+        for (int anchor = 0; anchor <= 1; anchor++) {
+            vm_forward_config fca = fcc;
+            fca.verify_every = 100;
+            fca.continuation_anchor = anchor;
+            problem qa = p;
+            qa.model = vm_forward_real(&fca);
+            long its[2];
+            double Ja = 0, Jb = 0, Jback = 0;
+            /* Twice from a fresh workspace (the counts are added on destroy): full path at x,
+             * a step away, and (the second time) back at x. */
+            for (int pass = 0; pass < 2; pass++) {
+                vm_forward_stats ast;
+                memset(&ast, 0, sizeof ast);
+                fca.stats = &ast;
+                qa.work = NULL;
+                CHECK(qa.model.create(qa.model.config, m, p.target, &qa.work, &err) == VM_OK,
+                      "%s", err.message);
+                objective(&qa, x, &Ja, NULL, &fo);
+                for (int e = 0; e < E; e++)
+                    xp[e] = x[e] + 0.3 * dir[e];
+                objective(&qa, xp, &Jb, NULL, &fo);
+                if (pass)
+                    objective(&qa, x, &Jback, NULL, &fo);
+                qa.model.destroy(qa.work);
+                its[pass] = ast.newton_continuation;
+            }
+            const long its_back = its[1] - its[0];
+            CHECK(Jb > Ja, "the anchor test needs a worse design: %.6g after the step, %.6g at x",
+                  Jb, Ja);
+            CHECK(anchor ? its_back == 0 && fabs(Jback - Ja) <= 1e-12 * Ja : its_back > 0,
+                  "anchor %d: back at x after a worse step (%.6g > %.6g): %ld Newton "
+                  "iterations, objective %.12g vs %.12g",
+                  anchor, Jb, Ja, its_back, Jback, Ja);
+        }
+        /* Two workspaces add up. */
+        vm_forward_stats sum2 = fst;
+        vm_forward_stats_add(&sum2, &fst);
+        CHECK(sum2.n_evals == 10 && sum2.newton_full == 2 * fst.newton_full &&
+                  sum2.cpu_full_fresh == 2 * fst.cpu_full_fresh,
+              "vm_forward_stats_add");
     }
     free(x);
     free(xp);

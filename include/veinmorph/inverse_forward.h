@@ -32,7 +32,49 @@ typedef struct vm_forward_config {
     int warm_every;        /* >= 1 */
     int continuation;      /* 0: every evaluation follows the full path (default); 1: see above */
     int verify_every;      /* >= 1 when continuation is on */
+    double continuation_gtol; /* > 0: the continuation solves stop at this gradient tolerance
+                                 instead of shape.gtol (the gradient then assumes an
+                                 equilibrium to that tolerance); 0 = shape.gtol */
+    int continuation_anchor; /* 1: a continuation solve starts from the equilibria of the
+                                lowest-objective evaluation since the last full path (the
+                                anchor) instead of the last evaluation's, so that a rejected
+                                step that landed on another buckled state does not drag the
+                                next evaluations there; a full path resets the anchor to its
+                                own state. 0: from the last evaluation's */
+    struct vm_forward_stats *stats; /* NULL, or where each workspace adds its counts when it
+                                       is destroyed (under one critical section), for the
+                                       benchmarks: see vm_forward_stats */
 } vm_forward_config;
+
+/* Where the CPU time of a search's forward evaluations goes (CPU seconds of the thread that
+ * ran them, so other jobs on the cores do not change them), by part. Flow: building the
+ * network and advancing it (both passes); the other CPU figures leave it out. */
+typedef struct vm_forward_stats {
+    long n_evals;          /* eval calls */
+    long n_continuation;   /* answered by the continuation pass alone */
+    long n_verify;         /* full paths as the periodic verification (the continuation pass
+                              ran too, for the branch test) */
+    long n_fallback;       /* full paths because a continuation solve did not converge */
+    long n_fresh;          /* full paths without a state (a start's first, or after a reset:
+                              restarts away from the best point) */
+    long n_jumps;          /* verifications that found another branch */
+    long n_vjp;
+    double cpu_flow;       /* vm_flow_create and vm_flow_advance, every pass */
+    double cpu_continuation;     /* continuation passes of continuation evaluations */
+    double cpu_verify_continuation; /* continuation passes at verifications and fallbacks */
+    double cpu_full_verify, cpu_full_fallback, cpu_full_fresh; /* full paths, by cause */
+    double cpu_full_setup; /* of those: the fresh shape workspace (pattern, symbolic analysis) */
+    double cpu_vjp_shape;  /* the gradient: curvature VJP and equilibrium adjoints */
+    double cpu_vjp_flow;   /* the gradient: the flow network's adjoint */
+    double cpu_check;      /* self-intersection counts */
+    long newton_continuation, newton_full;   /* Newton iterations (all continuation passes;
+                                                full paths) */
+    long factor_continuation, factor_full;   /* CHOLMOD numeric factorisations, the same */
+    long escapes;          /* saddles left, both kinds of solve */
+} vm_forward_stats;
+
+/* Adds b's counts to a. */
+VM_API void vm_forward_stats_add(vm_forward_stats *a, const vm_forward_stats *b);
 VM_API vm_forward_model vm_forward_real(const vm_forward_config *config);
 
 /* ---------- the metric curvature (the first stage of an edges search) ---------- */

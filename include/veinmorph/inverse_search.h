@@ -130,6 +130,15 @@ typedef struct vm_search_params {
                             objective below its first evaluation's doubles the limit (at most
                             1), one that does not halves it (at least 1e-3), and the next
                             round starts from the round's best point. 0 (default) = off */
+    /* The descent's levers (measured in docs/inverse.md, "The descent, measured"); 0 keeps
+     * the behaviour above. */
+    int jump_continue;   /* with restart: a branch jump does not restart NLopt, which goes on
+                            from the full path's state (stalls still restart) */
+    int inner_maxeval;   /* LD_MMA, LD_CCSAQ: at most this many inner iterations (evaluations
+                            that make the approximation more conservative) per outer step,
+                            NLopt's "inner_maxeval"; 0 = NLopt's default (no limit) */
+    double objective_scale; /* > 0: NLopt sees this multiple of the objective (and gradient);
+                               0 = 1. Logged objectives are unscaled */
 } vm_search_params;
 
 /* Evaluations in a row with the same objective that count as a stalled gradient run. */
@@ -193,6 +202,10 @@ typedef struct vm_search_summary {
     long n_restarts;       /* NLopt restarts (params.restart) */
     double wall;           /* seconds */
     double evals_per_second;  /* forward evaluations per wall second */
+    double cpu_optimizer;  /* CPU seconds (of the search threads) inside nlopt_optimize but
+                              outside the objective: NLopt's own work */
+    double cpu_objective;  /* CPU seconds inside the objective, the evaluations included */
+    double cpu_evaluate;   /* of those: the evaluations (design map, forward model, gradient) */
     int stopped;           /* 1 when stopped by the hook, the time limit or a trial error */
     int nlopt_result[64];  /* per start (first 64) */
 } vm_search_summary;

@@ -9,6 +9,7 @@
 #include "veinmorph/analysis.h"
 #include "veinmorph/inverse_forward.h"
 #include "veinmorph/selfcheck.h"
+#include "model/clock.h"
 
 typedef struct real_work {
     const vm_forward_config *cfg;
@@ -16,6 +17,9 @@ typedef struct real_work {
     const vm_target *target;
     vm_surface surf;
     vm_shape *shape;
+    vm_shape *cshape;  /* the continuation solves' workspace when continuation_gtol is set
+                          (NULL: they use `shape`) */
+    vm_shape *last;    /* the workspace whose solves made the kept state */
     vm_selfcheck *check; /* self-intersections of the shapes at the target times */
     int n_steps;       /* solve times in `steps` */
     double *steps;     /* output times at which shapes are solved, increasing */
@@ -27,20 +31,77 @@ typedef struct real_work {
     double *Kc;        /* n_times x n_nodes: scratch for a continuation pass */
     double *dx, *drest, *lambda; /* vjp scratch */
     int have_state;    /* xs and rest hold the last evaluation's equilibria */
+    double *axs;       /* continuation_anchor: n_times x 3 n_nodes, the anchor's equilibria */
+    double anchor_J;   /* its objective */
     int since_verify;  /* continuation evaluations since the last full path */
+    vm_forward_stats st; /* this workspace's counts, added to cfg->stats on destroy */
 } real_work;
+
+void vm_forward_stats_add(vm_forward_stats *a, const vm_forward_stats *b)
+{
+    a->n_evals += b->n_evals;
+    a->n_continuation += b->n_continuation;
+    a->n_verify += b->n_verify;
+    a->n_fallback += b->n_fallback;
+    a->n_fresh += b->n_fresh;
+    a->n_jumps += b->n_jumps;
+    a->n_vjp += b->n_vjp;
+    a->cpu_flow += b->cpu_flow;
+    a->cpu_continuation += b->cpu_continuation;
+    a->cpu_verify_continuation += b->cpu_verify_continuation;
+    a->cpu_full_verify += b->cpu_full_verify;
+    a->cpu_full_fallback += b->cpu_full_fallback;
+    a->cpu_full_fresh += b->cpu_full_fresh;
+    a->cpu_full_setup += b->cpu_full_setup;
+    a->cpu_vjp_shape += b->cpu_vjp_shape;
+    a->cpu_vjp_flow += b->cpu_vjp_flow;
+    a->cpu_check += b->cpu_check;
+    a->newton_continuation += b->newton_continuation;
+    a->newton_full += b->newton_full;
+    a->factor_continuation += b->factor_continuation;
+    a->factor_full += b->factor_full;
+    a->escapes += b->escapes;
+}
+
+/* CPU seconds since c0 less the flow's share of them (flow0: st.cpu_flow at c0). */
+static double cpu_since(const real_work *r, double c0, double flow0)
+{
+    return vm_clock_thread_cpu() - c0 - (r->st.cpu_flow - flow0);
+}
+
+/* The flow advanced to t, its time counted as the flow's. */
+static vm_status advance(real_work *r, double t, vm_error *err)
+{
+    const double c0 = vm_clock_thread_cpu();
+    const vm_status st = vm_flow_advance(r->flow, t, err);
+    r->st.cpu_flow += vm_clock_thread_cpu() - c0;
+    return st;
+}
+
+static void count_solve(real_work *r, const vm_shape_report *rep, int full)
+{
+    *(full ? &r->st.newton_full : &r->st.newton_continuation) += rep->iterations;
+    *(full ? &r->st.factor_full : &r->st.factor_continuation) += rep->n_factorizations;
+    r->st.escapes += rep->escapes;
+}
 
 static void real_destroy(void *p)
 {
     real_work *r = p;
     if (!r)
         return;
+    if (r->cfg && r->cfg->stats) {
+#pragma omp critical(vm_forward_stats)
+        vm_forward_stats_add(r->cfg->stats, &r->st);
+    }
     vm_shape_destroy(r->shape);
+    vm_shape_destroy(r->cshape);
     vm_selfcheck_destroy(r->check);
     vm_flow_destroy(r->flow);
     free(r->steps);
     free(r->target_of);
     free(r->xs);
+    free(r->axs);
     free(r->rest);
     free(r->Kc);
     free(r->dx);
@@ -82,12 +143,13 @@ static vm_status real_create(const void *config, const vm_mesh *mesh, const vm_t
     const size_t N = (size_t)mesh->n_nodes, E = (size_t)mesh->n_edges,
                  T = (size_t)target->n_times;
     r->xs = malloc(sizeof(double) * 3 * N * T);
+    r->axs = malloc(sizeof(double) * 3 * N * T);
     r->rest = malloc(sizeof(double) * E * T);
     r->Kc = malloc(sizeof(double) * N * T);
     r->dx = malloc(sizeof(double) * 3 * N);
     r->drest = malloc(sizeof(double) * E);
     r->lambda = malloc(sizeof(double) * N * T);
-    if (!r->steps || !r->target_of || !r->xs || !r->rest || !r->Kc || !r->dx ||
+    if (!r->steps || !r->target_of || !r->xs || !r->axs || !r->rest || !r->Kc || !r->dx ||
         !r->drest || !r->lambda) {
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         goto fail;
@@ -122,6 +184,13 @@ static vm_status real_create(const void *config, const vm_mesh *mesh, const vm_t
     /* Checks the shape parameters now, so a bad scene fails before the search starts. */
     if ((st = vm_shape_create(mesh, &cfg->shape, &r->shape, err)) != VM_OK)
         goto fail;
+    if (cfg->continuation && cfg->continuation_gtol > 0 &&
+        cfg->continuation_gtol != cfg->shape.gtol) {
+        vm_shape_params cp = cfg->shape;
+        cp.gtol = cfg->continuation_gtol;
+        if ((st = vm_shape_create(mesh, &cp, &r->cshape, err)) != VM_OK)
+            goto fail;
+    }
     *out = r;
     return VM_OK;
 fail:
@@ -129,28 +198,30 @@ fail:
     return st;
 }
 
-/* Keeps target time j's equilibrium for the gradient and for continuation. */
-static void keep_state(real_work *r, int j)
+/* Keeps target time j's equilibrium (solved in sh) for the gradient and for continuation. */
+static void keep_state(real_work *r, vm_shape *sh, int j)
 {
     const size_t N = (size_t)r->mesh->n_nodes, E = (size_t)r->mesh->n_edges;
-    memcpy(r->xs + (size_t)j * 3 * N, vm_shape_positions(r->shape), sizeof(double) * 3 * N);
-    memcpy(r->rest + (size_t)j * E, vm_shape_rest(r->shape), sizeof(double) * E);
+    memcpy(r->xs + (size_t)j * 3 * N, vm_shape_positions(sh), sizeof(double) * 3 * N);
+    memcpy(r->rest + (size_t)j * E, vm_shape_rest(sh), sizeof(double) * E);
+    r->last = sh;
 }
 
 /* Crossings of every target time's kept shape into out->self_intersections. */
 static vm_status count_crossings(real_work *r, vm_forward_out *out, vm_error *err)
 {
     const size_t N = (size_t)r->mesh->n_nodes;
+    const double c0 = vm_clock_thread_cpu();
+    vm_status st = VM_OK;
     out->self_intersections = 0;
-    for (int j = 0; j < r->target->n_times; j++) {
+    for (int j = 0; j < r->target->n_times && st == VM_OK; j++) {
         vm_selfcheck_report rep;
-        const vm_status st =
-            vm_selfcheck_eval(r->check, r->xs + (size_t)j * 3 * N, NULL, &rep, err);
-        if (st != VM_OK)
-            return st;
-        out->self_intersections += rep.crossings;
+        st = vm_selfcheck_eval(r->check, r->xs + (size_t)j * 3 * N, NULL, &rep, err);
+        if (st == VM_OK)
+            out->self_intersections += rep.crossings;
     }
-    return VM_OK;
+    r->st.cpu_check += vm_clock_thread_cpu() - c0;
+    return st;
 }
 
 /* The full path from the seeded flat sheet, as `veinmorph run` follows it. */
@@ -161,16 +232,19 @@ static vm_status full_path(real_work *r, vm_forward_out *out, vm_error *err)
      * reuse, shifts) from earlier designs, and the result of an evaluation must depend on
      * its design alone, or the search would depend on the thread count. The set-up
      * (pattern, symbolic analysis) is small beside the solves. */
+    const double c0 = vm_clock_thread_cpu();
     vm_shape_destroy(r->shape);
     r->shape = NULL;
+    r->last = NULL;
     vm_status st = vm_shape_create(r->mesh, &r->cfg->shape, &r->shape, err);
+    r->st.cpu_full_setup += vm_clock_thread_cpu() - c0;
     if (st != VM_OK)
         return st;
     out->converged = 1;
     out->n_solves = 0;
     for (int s = 0; s < r->n_steps; s++) {
         const double t = r->steps[s];
-        if ((st = vm_flow_advance(r->flow, t, err)) != VM_OK)
+        if ((st = advance(r, t, err)) != VM_OK)
             return st;
         const double *w = vm_flow_relative_fluid(r->flow);
         if ((st = vm_shape_set_fluid(r->shape, w, err)) != VM_OK)
@@ -182,6 +256,7 @@ static vm_status full_path(real_work *r, vm_forward_out *out, vm_error *err)
             return st;
         }
         st = VM_OK;
+        count_solve(r, &rep, 1);
         out->n_solves++;
         out->converged &= rep.converged;
         const int j = r->target_of[s];
@@ -190,7 +265,7 @@ static vm_status full_path(real_work *r, vm_forward_out *out, vm_error *err)
             if ((st = vm_gaussian_curvature(&r->surf, vm_shape_positions(r->shape),
                                             out->K + (size_t)j * N, NULL, err)) != VM_OK)
                 return st;
-            keep_state(r, j);
+            keep_state(r, r->shape, j);
         }
     }
     r->have_state = 1;
@@ -206,34 +281,56 @@ static vm_status continuation_pass(real_work *r, double *K, vm_forward_out *out,
 {
     const int N = r->mesh->n_nodes;
     const vm_target *t = r->target;
+    vm_shape *sh = r->cshape ? r->cshape : r->shape;
     vm_status st;
     out->n_solves = 0;
     for (int j = 0; j < t->n_times; j++) {
-        if ((st = vm_flow_advance(r->flow, t->times[j], err)) != VM_OK)
+        if ((st = advance(r, t->times[j], err)) != VM_OK)
             return st;
         const double *w = vm_flow_relative_fluid(r->flow);
-        if ((st = vm_shape_set_fluid(r->shape, w, err)) != VM_OK ||
-            (st = vm_shape_set_positions(r->shape, r->xs + (size_t)j * 3 * N, err)) != VM_OK)
+        if ((st = vm_shape_set_fluid(sh, w, err)) != VM_OK ||
+            (st = vm_shape_set_positions(sh, (r->cfg->continuation_anchor ? r->axs : r->xs) +
+                                                 (size_t)j * 3 * N,
+                                         err)) != VM_OK)
             return st;
         vm_shape_report rep;
-        st = vm_shape_relax(r->shape, &rep, err);
+        st = vm_shape_relax(sh, &rep, err);
+        count_solve(r, &rep, 0);
         out->n_solves++;
         if (st < 0 || !rep.converged)
             return VM_WARN_NOT_CONVERGED;
         memcpy(out->w + (size_t)j * N, w, sizeof(double) * (size_t)N);
-        if ((st = vm_gaussian_curvature(&r->surf, vm_shape_positions(r->shape),
-                                        K + (size_t)j * N, NULL, err)) != VM_OK)
+        if ((st = vm_gaussian_curvature(&r->surf, vm_shape_positions(sh), K + (size_t)j * N,
+                                        NULL, err)) != VM_OK)
             return st;
-        keep_state(r, j);
+        keep_state(r, sh, j);
     }
     return VM_OK;
 }
 
 static vm_status new_flow(real_work *r, const vm_design *d, vm_error *err)
 {
+    const double c0 = vm_clock_thread_cpu();
     vm_flow_destroy(r->flow);
     r->flow = NULL;
-    return vm_flow_create(r->mesh, d->resistance, &r->cfg->flow, &r->flow, err);
+    const vm_status st = vm_flow_create(r->mesh, d->resistance, &r->cfg->flow, &r->flow, err);
+    r->st.cpu_flow += vm_clock_thread_cpu() - c0;
+    return st;
+}
+
+/* continuation_anchor: the kept state becomes the anchor when its objective is the lowest
+ * since the last full path, or always (`full`: the full path's state is the true branch). */
+static void anchor_update(real_work *r, const vm_forward_out *out, int full)
+{
+    if (!r->cfg->continuation_anchor)
+        return;
+    vm_eval_result res;
+    vm_objective_from_fields(r->target, out->K, out->w, &res);
+    if (full || res.objective < r->anchor_J) {
+        r->anchor_J = res.objective;
+        memcpy(r->axs, r->xs,
+               sizeof(double) * 3 * (size_t)r->mesh->n_nodes * (size_t)r->target->n_times);
+    }
 }
 
 static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_error *err)
@@ -244,16 +341,20 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
     out->verified = 0;
     out->branch_jump = 0;
     out->self_intersections = -1;
+    r->st.n_evals++;
     vm_status st = new_flow(r, d, err);
     if (st != VM_OK)
         return st;
     const int cont = r->cfg->continuation && r->have_state;
+    double c0 = vm_clock_thread_cpu(), f0 = r->st.cpu_flow;
     if (cont) {
         const int verify = r->since_verify + 1 >= r->cfg->verify_every;
         double *K = verify ? r->Kc : out->K;
         vm_error cerr;
         vm_error_clear(&cerr);
         const vm_status cst = continuation_pass(r, K, out, &cerr);
+        *(cst == VM_OK && !verify ? &r->st.cpu_continuation : &r->st.cpu_verify_continuation) +=
+            cpu_since(r, c0, f0);
         if (cst < 0) {
             if (err)
                 *err = cerr;
@@ -262,21 +363,34 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
         if (cst == VM_OK && !verify) {
             out->converged = 1;
             r->since_verify++;
+            r->st.n_continuation++;
+            anchor_update(r, out, 0);
             return count_crossings(r, out, err);
         }
         /* A verification (or a continuation solve that failed): the full path decides. */
+        c0 = vm_clock_thread_cpu();
+        f0 = r->st.cpu_flow;
         if ((st = new_flow(r, d, err)) != VM_OK || (st = full_path(r, out, err)) != VM_OK)
             return st;
+        *(cst == VM_OK ? &r->st.cpu_full_verify : &r->st.cpu_full_fallback) +=
+            cpu_since(r, c0, f0);
+        *(cst == VM_OK ? &r->st.n_verify : &r->st.n_fallback) += 1;
         out->verified = 1;
         if (cst == VM_OK)
             for (int j = 0; j < t->n_times; j++)
                 if (fabs(vm_target_relative_error(t, j, r->Kc + (size_t)j * N) -
                          vm_target_relative_error(t, j, out->K + (size_t)j * N)) > 1e-6)
                     out->branch_jump = 1;
+        r->st.n_jumps += out->branch_jump;
+        anchor_update(r, out, 1);
         return count_crossings(r, out, err);
     }
-    if ((st = full_path(r, out, err)) == VM_OK) {
+    st = full_path(r, out, err);
+    r->st.cpu_full_fresh += cpu_since(r, c0, f0);
+    r->st.n_fresh++;
+    if (st == VM_OK) {
         out->verified = 1;
+        anchor_update(r, out, 1);
         st = count_crossings(r, out, err);
     }
     return st;
@@ -291,17 +405,20 @@ static vm_status real_vjp(void *p, const double *dJ_dK, double *dJ_dR, vm_error 
     real_work *r = p;
     const vm_target *t = r->target;
     const size_t N = (size_t)r->mesh->n_nodes, E = (size_t)r->mesh->n_edges;
-    if (!r->have_state || !r->flow)
+    if (!r->have_state || !r->flow || !r->last)
         return vm_error_set(err, VM_ERR_INVALID, "forward model: vjp before an evaluation");
+    vm_shape *sh = r->last;
     vm_status st;
+    r->st.n_vjp++;
+    const double c0 = vm_clock_thread_cpu();
     for (int j = 0; j < t->n_times; j++) {
         const double *x = r->xs + (size_t)j * 3 * N;
-        if ((st = vm_shape_set_rest(r->shape, r->rest + (size_t)j * E, err)) != VM_OK ||
-            (st = vm_shape_set_positions(r->shape, x, err)) != VM_OK ||
+        if ((st = vm_shape_set_rest(sh, r->rest + (size_t)j * E, err)) != VM_OK ||
+            (st = vm_shape_set_positions(sh, x, err)) != VM_OK ||
             (st = vm_gaussian_curvature_vjp(&r->surf, x, dJ_dK + (size_t)j * N, r->dx, err)) !=
                 VM_OK)
             return st;
-        st = vm_shape_adjoint(r->shape, r->dx, r->drest, err);
+        st = vm_shape_adjoint(sh, r->dx, r->drest, err);
         if (st == VM_ERR_NUMERIC && err) {
             /* Say how unstable: the lowest eigenvalue off the rigid motions, and how flat. */
             vm_shape_mode_report mr;
@@ -309,7 +426,7 @@ static vm_status real_vjp(void *p, const double *dJ_dK, double *dJ_dR, vm_error 
             double zmax = 0;
             for (size_t v = 0; v < N; v++)
                 zmax = fmax(zmax, fabs(x[3 * v + 2]));
-            if (vm_shape_lowest_mode(r->shape, 300, 1e-6, 0, NULL, &mr, &e2) == VM_OK) {
+            if (vm_shape_lowest_mode(sh, 300, 1e-6, 0, NULL, &mr, &e2) == VM_OK) {
                 char tail[160];
                 snprintf(tail, sizeof tail,
                          " [lowest eigenvalue off the rigid motions %.3g after %d inverse "
@@ -321,12 +438,17 @@ static vm_status real_vjp(void *p, const double *dJ_dK, double *dJ_dR, vm_error 
         }
         if (st != VM_OK) {
             vm_error_prefix(err, "t = %g: ", t->times[j]);
+            r->st.cpu_vjp_shape += vm_clock_thread_cpu() - c0;
             return st < 0 ? st : VM_ERR_NUMERIC;
         }
         vm_rest_lengths_vjp(r->mesh, r->cfg->shape.m, r->drest, r->lambda + (size_t)j * N);
     }
-    return vm_flow_sensitivity_resistance(r->flow, r->mesh, t->n_times, t->times, r->lambda,
-                                          dJ_dR, err);
+    const double c1 = vm_clock_thread_cpu();
+    r->st.cpu_vjp_shape += c1 - c0;
+    st = vm_flow_sensitivity_resistance(r->flow, r->mesh, t->n_times, t->times, r->lambda,
+                                        dJ_dR, err);
+    r->st.cpu_vjp_flow += vm_clock_thread_cpu() - c1;
+    return st;
 }
 
 vm_forward_model vm_forward_real(const vm_forward_config *config)

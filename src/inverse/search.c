@@ -108,6 +108,12 @@ vm_status vm_search_params_check(const vm_search_params *p, vm_error *err)
                             "search.move_limit = %g is for the gradient algorithms (LD_*), not "
                             "%s",
                             p->move_limit, p->algorithm);
+    if (p->inner_maxeval < 0)
+        return vm_error_set(err, VM_ERR_INVALID, "search inner_maxeval = %d must be >= 0",
+                            p->inner_maxeval);
+    if (!(isfinite(p->objective_scale) && p->objective_scale >= 0))
+        return vm_error_set(err, VM_ERR_INVALID, "search objective_scale = %g must be >= 0",
+                            p->objective_scale);
     if (!(isfinite(p->initial_step) && p->initial_step >= 0 && p->initial_step <= 1))
         return vm_error_set(err, VM_ERR_INVALID,
                             "search.initial_step = %g (allowed: 0 .. 1, a fraction of each "
@@ -298,6 +304,7 @@ typedef struct thread_state {
     vm_eval_result best_res;
     long n_evals, n_forward, n_hits, n_replayed, n_failed;
     double forward_wall;
+    double cpu_optimize, cpu_objective, cpu_evaluate; /* thread CPU seconds */
     int stopped;
 } thread_state;
 
@@ -401,7 +408,7 @@ static void evaluate(thread_state *ts, vm_eval_result *res, int want_grad)
         ts->n_hits++;
         return;
     }
-    const double t0 = vm_clock_seconds();
+    const double t0 = vm_clock_seconds(), c0 = vm_clock_thread_cpu();
     memset(res, 0, sizeof *res);
     res->grad_norm = NAN;
     res->self_intersections = -1;
@@ -449,12 +456,28 @@ static void evaluate(thread_state *ts, vm_eval_result *res, int want_grad)
         memset(ts->grad_full, 0, sizeof(double) * (size_t)sh->dim);
     res->wall = vm_clock_seconds() - t0;
     ts->forward_wall += res->wall;
+    ts->cpu_evaluate += vm_clock_thread_cpu() - c0;
     cache_put(&ts->cache, h, ratio, ts->packed, res);
 }
 
+static double objective_timed(unsigned n, const double *xf, double *grad, thread_state *ts);
+
+/* The objective NLopt calls; its CPU time is kept apart from NLopt's own. */
 static double objective(unsigned n, const double *xf, double *grad, void *data)
 {
     thread_state *ts = data;
+    const double c0 = vm_clock_thread_cpu();
+    const double f = objective_timed(n, xf, grad, ts);
+    const double scale = ts->sh->params->objective_scale;
+    if (scale > 0 && scale != 1 && grad)
+        for (unsigned j = 0; j < n; j++)
+            grad[j] *= scale;
+    ts->cpu_objective += vm_clock_thread_cpu() - c0;
+    return scale > 0 ? scale * f : f;
+}
+
+static double objective_timed(unsigned n, const double *xf, double *grad, thread_state *ts)
+{
     search_shared *sh = ts->sh;
     for (unsigned j = 0; j < n; j++)
         ts->x_full[sh->free_index[j]] = xf[j];
@@ -540,7 +563,8 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
     if (sh->gradient && sh->params->restart && ts->opt) {
         ts->same_count = res.objective == ts->last_obj ? ts->same_count + 1 : 0;
         ts->last_obj = res.objective;
-        if (res.branch_jump || ts->same_count + 1 >= VM_SEARCH_STALL) {
+        if ((res.branch_jump && !sh->params->jump_continue) ||
+            ts->same_count + 1 >= VM_SEARCH_STALL) {
             ts->restart_wanted = 1;
             nlopt_force_stop(ts->opt);
         }
@@ -621,6 +645,8 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
         nlopt_set_upper_bounds(ts->opt, rounds ? thi : hi);
         nlopt_set_min_objective(ts->opt, objective, ts);
         nlopt_set_maxeval(ts->opt, maxeval);
+        if (p->inner_maxeval > 0 && (alg == NLOPT_LD_MMA || alg == NLOPT_LD_CCSAQ))
+            nlopt_set_param(ts->opt, "inner_maxeval", p->inner_maxeval);
         if (p->xtol_rel > 0)
             nlopt_set_xtol_rel(ts->opt, p->xtol_rel);
         if (p->initial_step > 0 && alg != NLOPT_GN_CRS2_LM && alg != NLOPT_GN_ISRES &&
@@ -630,12 +656,15 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
         /* The time limit is enforced by the objective through the shared deadline rather
          * than nlopt_set_maxtime, so that all starts stop together. */
         ts->restart_wanted = 0;
+        const double c0 = vm_clock_thread_cpu(), obj0 = ts->cpu_objective;
         *nlopt_code = (int)nlopt_optimize(ts->opt, xf, &f);
+        ts->cpu_optimize += vm_clock_thread_cpu() - c0 - (ts->cpu_objective - obj0);
         if (rounds && !ts->restart_wanted && !ts->stopped && !sh->abort_all &&
             ts->eval < p->max_evals && *nlopt_code > 0) {
             /* The round ended: widen the region after a success, narrow it otherwise, and
              * go on from the round's best point (xf) with the continuation state as it is. */
-            limit = f < ts->round_first ? fmin(1.0, 2 * limit) : fmax(1e-3, 0.5 * limit);
+            const double fu = p->objective_scale > 0 ? f / p->objective_scale : f;
+            limit = fu < ts->round_first ? fmin(1.0, 2 * limit) : fmax(1e-3, 0.5 * limit);
             nlopt_destroy(ts->opt);
             ts->opt = nlopt_create(alg, n);
             if (!ts->opt) {
@@ -888,6 +917,7 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     vm_error thread_err;
     vm_error_clear(&thread_err);
     long n_evals = 0, n_forward = 0, n_hits = 0, n_replayed = 0, n_failed = 0, n_restarts = 0;
+    double cpu_opt = 0, cpu_obj = 0, cpu_eval = 0;
     int any_stopped = 0;
     const int T = params->n_threads < S ? params->n_threads : S;
     vm_search_remote remote = {.sh = &sh,
@@ -900,7 +930,8 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     const int serving = driver && driver->serve;
 
 #pragma omp parallel num_threads(T + serving) reduction(+ : n_evals, n_forward, n_hits, \
-                                                          n_replayed, n_failed, n_restarts) \
+                                                          n_replayed, n_failed, n_restarts, \
+                                                          cpu_opt, cpu_obj, cpu_eval) \
     reduction(| : any_stopped)
     {
         const int serve = serving && omp_get_thread_num() == 0;
@@ -988,6 +1019,9 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
             n_replayed += ts.n_replayed;
             n_failed += ts.n_failed;
             n_restarts += ts.n_restarts;
+            cpu_opt += ts.cpu_optimize;
+            cpu_obj += ts.cpu_objective;
+            cpu_eval += ts.cpu_evaluate;
             thread_free(&ts);
         }
     }
@@ -1010,6 +1044,9 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     summary->n_replayed = n_replayed;
     summary->n_failed = n_failed;
     summary->n_restarts = n_restarts;
+    summary->cpu_optimizer = cpu_opt;
+    summary->cpu_objective = cpu_obj;
+    summary->cpu_evaluate = cpu_eval;
     summary->evals_per_second = summary->wall > 0 ? n_forward / summary->wall : 0;
     summary->stopped = any_stopped || sh.abort_all;
     for (int s = 0; s < S; s++) {

@@ -5,4 +5,8 @@
 /* Seconds on the monotonic clock since an arbitrary origin: for differences only. */
 double vm_clock_seconds(void);
 
+/* CPU seconds of the calling thread (CLOCK_THREAD_CPUTIME_ID): for differences only, and
+ * not changed by other jobs sharing the cores. */
+double vm_clock_thread_cpu(void);
+
 #endif
