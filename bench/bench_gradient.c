@@ -779,7 +779,6 @@ static int descent_jump_continue = 0;  /* --jump continue: no restart after a br
 static int descent_inner_maxeval = 0;  /* --inner-maxeval N: MMA/CCSAQ inner iterations */
 static double descent_scale = 0;       /* --objective-scale S: what NLopt sees */
 static int descent_anchor = 0;         /* --anchor 0|1: continuation from the best state */
-static int descent_improving = 0;      /* --verify-improving 0|1 (with --anchor 1) */
 /* The best verified objective of the search in progress at each CPU mark (process CPU
  * seconds since the search began; one thread: that thread's). */
 enum { DESCENT_MARKS = 6 };
@@ -829,8 +828,6 @@ static int descent_option(int argc, char **argv, int *a)
         descent_scale = atof(v);
     else if (!strcmp(o, "--anchor") && (!strcmp(v, "0") || !strcmp(v, "1")))
         descent_anchor = atoi(v);
-    else if (!strcmp(o, "--verify-improving") && (!strcmp(v, "0") || !strcmp(v, "1")))
-        descent_improving = atoi(v);
     else if (!strcmp(o, "--descent-cpu"))
         descent_cpu_limit = atof(v);
     else
@@ -849,8 +846,6 @@ static void descent_usage(FILE *f)
                "  --objective-scale S NLopt sees S times the objective (0: 1)\n"
 "  --anchor 0|1        continuation solves start from the lowest-objective state since the "
                "last full path (1) or from the last evaluation's (0, default)\n"
-"  --verify-improving 0|1  with --anchor 1: put a verification off from a step above "
-               "the anchor to the next one at or below it (at most --verify-every more)\n"
                "  --descent-cpu S     stop an edges search after S s of process CPU (one "
                "thread: a budget the load does not change)\n");
 }
@@ -860,7 +855,6 @@ static void descent_apply(vm_forward_config *cc, vm_search_params *p)
 {
     cc->continuation_gtol = descent_cont_gtol;
     cc->continuation_anchor = descent_anchor;
-    cc->verify_improving = descent_improving;
     p->jump_continue = descent_jump_continue;
     p->inner_maxeval = descent_inner_maxeval;
     p->objective_scale = descent_scale;
@@ -899,14 +893,14 @@ static void descent_print_parts(const vm_search_summary *s, double cpu)
            "%.2f; %ld Newton its, %ld factorisations] | continuation at verifications %.1f | "
            "gradient %.1f (shape %.1f, flow %.1f; %ld) | flow %.1f | self-check %.2f | NLopt "
            "%.2f | objective rest %.2f | evaluate %.1f | process %.1f, parts %.1f | escapes %ld, "
-           "jumps %ld, verifications put off %ld\n",
+           "jumps %ld\n",
            f->cpu_continuation, f->n_continuation, f->newton_continuation, f->factor_continuation,
            full, f->cpu_full_verify, f->n_verify, f->cpu_full_fallback, f->n_fallback,
            f->cpu_full_fresh, f->n_fresh, f->cpu_full_setup, f->newton_full, f->factor_full,
            f->cpu_verify_continuation, f->cpu_vjp_shape + f->cpu_vjp_flow, f->cpu_vjp_shape,
            f->cpu_vjp_flow, f->n_vjp, f->cpu_flow, f->cpu_check, s->cpu_optimizer,
            s->cpu_objective - s->cpu_evaluate, s->cpu_evaluate, cpu, parts, f->escapes,
-           f->n_jumps, f->n_deferred);
+           f->n_jumps);
     fflush(stdout);
 }
 /* ---------- end of descent's block ---------- */

@@ -326,42 +326,6 @@ static void test_mesh(int midline, int half_rows, double t, int n_single, double
                   "iterations, objective %.12g vs %.12g",
                   anchor, Jb, Ja, its_back, Jback, Ja);
         }
-        /* verify_improving: a verification due on a step above the anchor is put off to the
-         * next evaluation at or below it, at most verify_every more. verify_every = 2:
-         * x (full path), xp (worse), xp (due, put off), x (due, verified), then xp three
-         * times (the second and third put off) and xp once more (the cap: verified). */
-        for (int improving = 0; improving <= 1; improving++) {
-            vm_forward_config fci = fcc;
-            vm_forward_stats ist;
-            memset(&ist, 0, sizeof ist);
-            fci.stats = &ist;
-            fci.verify_every = 2;
-            fci.continuation_anchor = 1;
-            fci.verify_improving = improving;
-            problem qi = p;
-            qi.model = vm_forward_real(&fci);
-            qi.work = NULL;
-            CHECK(qi.model.create(qi.model.config, m, p.target, &qi.work, &err) == VM_OK, "%s",
-                  err.message);
-            for (int e = 0; e < E; e++)
-                xp[e] = x[e] + 0.3 * dir[e];
-            const double *seq[8] = {x, xp, xp, x, xp, xp, xp, xp};
-            const int want[2][8] = {{1, 0, 1, 0, 1, 0, 1, 0}, {1, 0, 0, 1, 0, 0, 0, 1}};
-            int got[8];
-            double J;
-            for (int k = 0; k < 8; k++) {
-                objective(&qi, seq[k], &J, NULL, &fo);
-                got[k] = fo.verified;
-            }
-            qi.model.destroy(qi.work);
-            CHECK(memcmp(got, want[improving], sizeof got) == 0 &&
-                      ist.n_deferred == (improving ? 3 : 0),
-                  "verify_improving %d: verified %d%d%d%d%d%d%d%d (want %d%d%d%d%d%d%d%d), %ld "
-                  "put off", improving, got[0], got[1], got[2], got[3], got[4], got[5], got[6],
-                  got[7], want[improving][0], want[improving][1], want[improving][2],
-                  want[improving][3], want[improving][4], want[improving][5],
-                  want[improving][6], want[improving][7], ist.n_deferred);
-        }
         /* Two workspaces add up. */
         vm_forward_stats sum2 = fst;
         vm_forward_stats_add(&sum2, &fst);

@@ -41,12 +41,6 @@ typedef struct vm_forward_config {
                                 step that landed on another buckled state does not drag the
                                 next evaluations there; a full path resets the anchor to its
                                 own state. 0: from the last evaluation's */
-    int verify_improving;  /* with continuation_anchor: a verification that falls due on an
-                              evaluation whose continuation objective is above the anchor's
-                              (a step the algorithm will reject) is put off to the next
-                              evaluation at or below it, at most verify_every more; such a
-                              verification's full path becomes the anchor only when it is
-                              lower. 0: verify when due */
     struct vm_forward_stats *stats; /* NULL, or where each workspace adds its counts when it
                                        is destroyed (under one critical section), for the
                                        benchmarks: see vm_forward_stats */
@@ -64,7 +58,6 @@ typedef struct vm_forward_stats {
     long n_fresh;          /* full paths without a state (a start's first, or after a reset:
                               restarts away from the best point) */
     long n_jumps;          /* verifications that found another branch */
-    long n_deferred;       /* verifications put off (verify_improving) */
     long n_vjp;
     double cpu_flow;       /* vm_flow_create and vm_flow_advance, every pass */
     double cpu_continuation;     /* continuation passes of continuation evaluations */

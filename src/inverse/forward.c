@@ -45,7 +45,6 @@ void vm_forward_stats_add(vm_forward_stats *a, const vm_forward_stats *b)
     a->n_fallback += b->n_fallback;
     a->n_fresh += b->n_fresh;
     a->n_jumps += b->n_jumps;
-    a->n_deferred += b->n_deferred;
     a->n_vjp += b->n_vjp;
     a->cpu_flow += b->cpu_flow;
     a->cpu_continuation += b->cpu_continuation;
@@ -319,24 +318,16 @@ static vm_status new_flow(real_work *r, const vm_design *d, vm_error *err)
     return st;
 }
 
-/* The objective of K and w (n_times x n_nodes). */
-static double objective_of(const real_work *r, const double *K, const double *w)
-{
-    vm_eval_result res;
-    vm_objective_from_fields(r->target, K, w, &res);
-    return res.objective;
-}
-
 /* continuation_anchor: the kept state becomes the anchor when its objective is the lowest
- * since the last full path, or always (`force`: a full path of the design the search moved
- * to is the true branch there). */
-static void anchor_update(real_work *r, const vm_forward_out *out, int force)
+ * since the last full path, or always (`full`: the full path's state is the true branch). */
+static void anchor_update(real_work *r, const vm_forward_out *out, int full)
 {
     if (!r->cfg->continuation_anchor)
         return;
-    const double J = objective_of(r, out->K, out->w);
-    if (force || J < r->anchor_J) {
-        r->anchor_J = J;
+    vm_eval_result res;
+    vm_objective_from_fields(r->target, out->K, out->w, &res);
+    if (full || res.objective < r->anchor_J) {
+        r->anchor_J = res.objective;
         memcpy(r->axs, r->xs,
                sizeof(double) * 3 * (size_t)r->mesh->n_nodes * (size_t)r->target->n_times);
     }
@@ -357,22 +348,11 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
     const int cont = r->cfg->continuation && r->have_state;
     double c0 = vm_clock_thread_cpu(), f0 = r->st.cpu_flow;
     if (cont) {
-        int verify = r->since_verify + 1 >= r->cfg->verify_every;
+        const int verify = r->since_verify + 1 >= r->cfg->verify_every;
         double *K = verify ? r->Kc : out->K;
         vm_error cerr;
         vm_error_clear(&cerr);
         const vm_status cst = continuation_pass(r, K, out, &cerr);
-        /* verify_improving: not on a step above the anchor, unless put off too long. */
-        int improving = 1;
-        if (cst == VM_OK && verify && r->cfg->continuation_anchor && r->cfg->verify_improving) {
-            improving = !(objective_of(r, r->Kc, out->w) > r->anchor_J);
-            if (!improving && r->since_verify + 1 < 2 * r->cfg->verify_every) {
-                memcpy(out->K, r->Kc,
-                       sizeof(double) * (size_t)N * (size_t)t->n_times);
-                verify = 0;
-                r->st.n_deferred++;
-            }
-        }
         *(cst == VM_OK && !verify ? &r->st.cpu_continuation : &r->st.cpu_verify_continuation) +=
             cpu_since(r, c0, f0);
         if (cst < 0) {
@@ -402,7 +382,7 @@ static vm_status real_eval(void *p, const vm_design *d, vm_forward_out *out, vm_
                          vm_target_relative_error(t, j, out->K + (size_t)j * N)) > 1e-6)
                     out->branch_jump = 1;
         r->st.n_jumps += out->branch_jump;
-        anchor_update(r, out, cst == VM_OK && improving);
+        anchor_update(r, out, 1);
         return count_crossings(r, out, err);
     }
     st = full_path(r, out, err);
