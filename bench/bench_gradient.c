@@ -778,7 +778,8 @@ static double descent_cont_gtol = 0;   /* --cont-gtol G: the continuation solves
 static int descent_jump_continue = 0;  /* --jump continue: no restart after a branch jump */
 static int descent_inner_maxeval = 0;  /* --inner-maxeval N: MMA/CCSAQ inner iterations */
 static double descent_scale = 0;       /* --objective-scale S: what NLopt sees */
-static int descent_anchor = 0;         /* --anchor 0|1: continuation from the best state */
+static int descent_anchor = 1;         /* --anchor 0|1: continuation from the best state
+                                          (the default) or from the last one */
 /* The best verified objective of the search in progress at each CPU mark (process CPU
  * seconds since the search began; one thread: that thread's). */
 enum { DESCENT_MARKS = 6 };
@@ -845,7 +846,7 @@ static void descent_usage(FILE *f)
                "  --inner-maxeval N   MMA/CCSAQ inner iterations per outer step (0: no limit)\n"
                "  --objective-scale S NLopt sees S times the objective (0: 1)\n"
 "  --anchor 0|1        continuation solves start from the lowest-objective state since the "
-               "last full path (1) or from the last evaluation's (0, default)\n"
+               "last full path (1, the library's default) or from the last evaluation's (0)\n"
                "  --descent-cpu S     stop an edges search after S s of process CPU (one "
                "thread: a budget the load does not change)\n");
 }
@@ -854,7 +855,7 @@ static void descent_usage(FILE *f)
 static void descent_apply(vm_forward_config *cc, vm_search_params *p)
 {
     cc->continuation_gtol = descent_cont_gtol;
-    cc->continuation_anchor = descent_anchor;
+    cc->continuation_last = !descent_anchor;
     p->jump_continue = descent_jump_continue;
     p->inner_maxeval = descent_inner_maxeval;
     p->objective_scale = descent_scale;

@@ -288,14 +288,14 @@ static void test_mesh(int midline, int half_rows, double t, int n_single, double
             ok = ok && parts[k] >= 0 && isfinite(parts[k]);
         CHECK(ok, "forward stats: CPU fresh %.3g, verify %.3g, fallback %.3g, gradient %.3g s",
               fst.cpu_full_fresh, fst.cpu_full_verify, fst.cpu_full_fallback, fst.cpu_vjp_shape);
-        /* continuation_anchor: after a step to a worse design, the next continuation solve
+        /* The anchor (continuation_last = 0, the default): after a step to a worse design, the next continuation solve
          * starts from the best state since the full path, not from the worse one. Back at x
          * that start is x's own equilibrium, so Newton needs no step at all (from the worse
          * design's state, without the anchor, it does). */
         for (int anchor = 0; anchor <= 1; anchor++) {
             vm_forward_config fca = fcc;
             fca.verify_every = 100;
-            fca.continuation_anchor = anchor;
+            fca.continuation_last = !anchor;
             problem qa = p;
             qa.model = vm_forward_real(&fca);
             long its[2];

@@ -15,9 +15,10 @@
  * is stored. */
 /*
  * Design-space continuation (continuation = 1): consecutive evaluations of a search differ
- * little, so an evaluation may start each target time's equilibrium from the previous
+ * little, so an evaluation may start each target time's equilibrium from an earlier
  * evaluation's equilibrium at that time (a few Newton steps) instead of following the whole
- * path from t = 0. The first evaluation after a reset, one in every verify_every, and any
+ * path from t = 0: the lowest-objective one since the last full path (continuation_last
+ * below). The first evaluation after a reset, one in every verify_every, and any
  * evaluation whose continuation solve does not converge follow the full path exactly as
  * above (vm_forward_out.verified = 1); at a verification the continuation state is computed
  * too, and when the two disagree (another branch: a relative error differs by more than
@@ -35,12 +36,13 @@ typedef struct vm_forward_config {
     double continuation_gtol; /* > 0: the continuation solves stop at this gradient tolerance
                                  instead of shape.gtol (the gradient then assumes an
                                  equilibrium to that tolerance); 0 = shape.gtol */
-    int continuation_anchor; /* 1: a continuation solve starts from the equilibria of the
-                                lowest-objective evaluation since the last full path (the
-                                anchor) instead of the last evaluation's, so that a rejected
-                                step that landed on another buckled state does not drag the
-                                next evaluations there; a full path resets the anchor to its
-                                own state. 0: from the last evaluation's */
+    int continuation_last; /* 0 (default): a continuation solve starts from the equilibria
+                              of the lowest-objective evaluation since the last full path (the
+                              anchor), so that a rejected step that landed on another buckled
+                              state does not drag the next evaluations there; a full path
+                              makes its own state the anchor. 1: from the last evaluation's
+                              equilibria (the behaviour before; docs/inverse.md, "The descent,
+                              measured") */
     struct vm_forward_stats *stats; /* NULL, or where each workspace adds its counts when it
                                        is destroyed (under one critical section), for the
                                        benchmarks: see vm_forward_stats */

@@ -31,7 +31,8 @@ typedef struct real_work {
     double *Kc;        /* n_times x n_nodes: scratch for a continuation pass */
     double *dx, *drest, *lambda; /* vjp scratch */
     int have_state;    /* xs and rest hold the last evaluation's equilibria */
-    double *axs;       /* continuation_anchor: n_times x 3 n_nodes, the anchor's equilibria */
+    double *axs;       /* n_times x 3 n_nodes: the anchor's equilibria (unless
+                          continuation_last) */
     double anchor_J;   /* its objective */
     int since_verify;  /* continuation evaluations since the last full path */
     vm_forward_stats st; /* this workspace's counts, added to cfg->stats on destroy */
@@ -289,7 +290,7 @@ static vm_status continuation_pass(real_work *r, double *K, vm_forward_out *out,
             return st;
         const double *w = vm_flow_relative_fluid(r->flow);
         if ((st = vm_shape_set_fluid(sh, w, err)) != VM_OK ||
-            (st = vm_shape_set_positions(sh, (r->cfg->continuation_anchor ? r->axs : r->xs) +
+            (st = vm_shape_set_positions(sh, (r->cfg->continuation_last ? r->xs : r->axs) +
                                                  (size_t)j * 3 * N,
                                          err)) != VM_OK)
             return st;
@@ -318,11 +319,11 @@ static vm_status new_flow(real_work *r, const vm_design *d, vm_error *err)
     return st;
 }
 
-/* continuation_anchor: the kept state becomes the anchor when its objective is the lowest
+/* Unless continuation_last: the kept state becomes the anchor when its objective is the lowest
  * since the last full path, or always (`full`: the full path's state is the true branch). */
 static void anchor_update(real_work *r, const vm_forward_out *out, int full)
 {
-    if (!r->cfg->continuation_anchor)
+    if (r->cfg->continuation_last)
         return;
     vm_eval_result res;
     vm_objective_from_fields(r->target, out->K, out->w, &res);
