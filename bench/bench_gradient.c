@@ -774,7 +774,6 @@ static void diagnose_line(const vm_mesh *m, const vm_forward_config *fc, const v
 /* ---------- descent: where an edges search's CPU goes, and the descent's levers ---------- */
 static vm_forward_stats descent_stats; /* the last edges search's forward counts */
 static int descent_dim;                /* its dimension */
-static double descent_cont_gtol = 0;   /* --cont-gtol G: the continuation solves' gtol */
 static int descent_jump_continue = 0;  /* --jump continue: no restart after a branch jump */
 static int descent_inner_maxeval = 0;  /* --inner-maxeval N: MMA/CCSAQ inner iterations */
 static double descent_scale = 0;       /* --objective-scale S: what NLopt sees */
@@ -819,9 +818,7 @@ static int descent_option(int argc, char **argv, int *a)
     if (*a + 1 >= argc)
         return 0;
     const char *v = argv[*a + 1];
-    if (!strcmp(o, "--cont-gtol"))
-        descent_cont_gtol = atof(v);
-    else if (!strcmp(o, "--jump") && (!strcmp(v, "continue") || !strcmp(v, "restart")))
+    if (!strcmp(o, "--jump") && (!strcmp(v, "continue") || !strcmp(v, "restart")))
         descent_jump_continue = !strcmp(v, "continue");
     else if (!strcmp(o, "--inner-maxeval"))
         descent_inner_maxeval = atoi(v);
@@ -834,13 +831,12 @@ static int descent_option(int argc, char **argv, int *a)
     else
         return 0;
     ++*a;
-    return descent_cont_gtol >= 0 && descent_inner_maxeval >= 0 && descent_scale >= 0 ? 1 : -1;
+    return descent_inner_maxeval >= 0 && descent_scale >= 0 ? 1 : -1;
 }
 
 static void descent_usage(FILE *f)
 {
     fprintf(f, "descent's levers (edges searches; each row also prints its CPU by part):\n"
-               "  --cont-gtol G       gtol of the continuation solves (default: the shape's)\n"
                "  --jump restart|continue  after a branch jump, with --restart: restart NLopt "
                "from the best verified point (default) or go on from the full path's state\n"
                "  --inner-maxeval N   MMA/CCSAQ inner iterations per outer step (0: no limit)\n"
@@ -854,7 +850,6 @@ static void descent_usage(FILE *f)
 /* Sets descent's levers on an edges search. */
 static void descent_apply(vm_forward_config *cc, vm_search_params *p)
 {
-    cc->continuation_gtol = descent_cont_gtol;
     cc->continuation_last = !descent_anchor;
     p->jump_continue = descent_jump_continue;
     p->inner_maxeval = descent_inner_maxeval;
@@ -993,7 +988,6 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     double pre_wall = 0, pre_cpu = 0, pre_obj = NAN;
     long pre_evals = 0;
     if (kind == VM_SPACE_EDGES) {
-        descent_apply(&cc, &p);
         p.start_x = x0;
         p.restart = restart;
         p.move_limit = move_limit;
@@ -1034,6 +1028,8 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
             fflush(stdout);
         }
     }
+    if (kind == VM_SPACE_EDGES)
+        descent_apply(&cc, &p); /* the search's levers, not the prestage's */
     progress pr = {.first_hit_t = -1,
                    .csv = csv_out,
                    .label = label,

@@ -33,9 +33,6 @@ typedef struct vm_forward_config {
     int warm_every;        /* >= 1 */
     int continuation;      /* 0: every evaluation follows the full path (default); 1: see above */
     int verify_every;      /* >= 1 when continuation is on */
-    double continuation_gtol; /* > 0: the continuation solves stop at this gradient tolerance
-                                 instead of shape.gtol (the gradient then assumes an
-                                 equilibrium to that tolerance); 0 = shape.gtol */
     int continuation_last; /* 0 (default): a continuation solve starts from the equilibria
                               of the lowest-objective evaluation since the last full path (the
                               anchor), so that a rejected step that landed on another buckled

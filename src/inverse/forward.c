@@ -17,9 +17,6 @@ typedef struct real_work {
     const vm_target *target;
     vm_surface surf;
     vm_shape *shape;
-    vm_shape *cshape;  /* the continuation solves' workspace when continuation_gtol is set
-                          (NULL: they use `shape`) */
-    vm_shape *last;    /* the workspace whose solves made the kept state */
     vm_selfcheck *check; /* self-intersections of the shapes at the target times */
     int n_steps;       /* solve times in `steps` */
     double *steps;     /* output times at which shapes are solved, increasing */
@@ -96,7 +93,6 @@ static void real_destroy(void *p)
         vm_forward_stats_add(r->cfg->stats, &r->st);
     }
     vm_shape_destroy(r->shape);
-    vm_shape_destroy(r->cshape);
     vm_selfcheck_destroy(r->check);
     vm_flow_destroy(r->flow);
     free(r->steps);
@@ -185,13 +181,6 @@ static vm_status real_create(const void *config, const vm_mesh *mesh, const vm_t
     /* Checks the shape parameters now, so a bad scene fails before the search starts. */
     if ((st = vm_shape_create(mesh, &cfg->shape, &r->shape, err)) != VM_OK)
         goto fail;
-    if (cfg->continuation && cfg->continuation_gtol > 0 &&
-        cfg->continuation_gtol != cfg->shape.gtol) {
-        vm_shape_params cp = cfg->shape;
-        cp.gtol = cfg->continuation_gtol;
-        if ((st = vm_shape_create(mesh, &cp, &r->cshape, err)) != VM_OK)
-            goto fail;
-    }
     *out = r;
     return VM_OK;
 fail:
@@ -199,13 +188,12 @@ fail:
     return st;
 }
 
-/* Keeps target time j's equilibrium (solved in sh) for the gradient and for continuation. */
-static void keep_state(real_work *r, vm_shape *sh, int j)
+/* Keeps target time j's equilibrium for the gradient and for continuation. */
+static void keep_state(real_work *r, int j)
 {
     const size_t N = (size_t)r->mesh->n_nodes, E = (size_t)r->mesh->n_edges;
-    memcpy(r->xs + (size_t)j * 3 * N, vm_shape_positions(sh), sizeof(double) * 3 * N);
-    memcpy(r->rest + (size_t)j * E, vm_shape_rest(sh), sizeof(double) * E);
-    r->last = sh;
+    memcpy(r->xs + (size_t)j * 3 * N, vm_shape_positions(r->shape), sizeof(double) * 3 * N);
+    memcpy(r->rest + (size_t)j * E, vm_shape_rest(r->shape), sizeof(double) * E);
 }
 
 /* Crossings of every target time's kept shape into out->self_intersections. */
@@ -236,7 +224,6 @@ static vm_status full_path(real_work *r, vm_forward_out *out, vm_error *err)
     const double c0 = vm_clock_thread_cpu();
     vm_shape_destroy(r->shape);
     r->shape = NULL;
-    r->last = NULL;
     vm_status st = vm_shape_create(r->mesh, &r->cfg->shape, &r->shape, err);
     r->st.cpu_full_setup += vm_clock_thread_cpu() - c0;
     if (st != VM_OK)
@@ -266,7 +253,7 @@ static vm_status full_path(real_work *r, vm_forward_out *out, vm_error *err)
             if ((st = vm_gaussian_curvature(&r->surf, vm_shape_positions(r->shape),
                                             out->K + (size_t)j * N, NULL, err)) != VM_OK)
                 return st;
-            keep_state(r, r->shape, j);
+            keep_state(r, j);
         }
     }
     r->have_state = 1;
@@ -282,29 +269,28 @@ static vm_status continuation_pass(real_work *r, double *K, vm_forward_out *out,
 {
     const int N = r->mesh->n_nodes;
     const vm_target *t = r->target;
-    vm_shape *sh = r->cshape ? r->cshape : r->shape;
     vm_status st;
     out->n_solves = 0;
     for (int j = 0; j < t->n_times; j++) {
         if ((st = advance(r, t->times[j], err)) != VM_OK)
             return st;
         const double *w = vm_flow_relative_fluid(r->flow);
-        if ((st = vm_shape_set_fluid(sh, w, err)) != VM_OK ||
-            (st = vm_shape_set_positions(sh, (r->cfg->continuation_last ? r->xs : r->axs) +
-                                                 (size_t)j * 3 * N,
-                                         err)) != VM_OK)
+        /* From the anchor (or, with continuation_last, the last evaluation). */
+        const double *from = (r->cfg->continuation_last ? r->xs : r->axs) + (size_t)j * 3 * N;
+        if ((st = vm_shape_set_fluid(r->shape, w, err)) != VM_OK ||
+            (st = vm_shape_set_positions(r->shape, from, err)) != VM_OK)
             return st;
         vm_shape_report rep;
-        st = vm_shape_relax(sh, &rep, err);
+        st = vm_shape_relax(r->shape, &rep, err);
         count_solve(r, &rep, 0);
         out->n_solves++;
         if (st < 0 || !rep.converged)
             return VM_WARN_NOT_CONVERGED;
         memcpy(out->w + (size_t)j * N, w, sizeof(double) * (size_t)N);
-        if ((st = vm_gaussian_curvature(&r->surf, vm_shape_positions(sh), K + (size_t)j * N,
-                                        NULL, err)) != VM_OK)
+        if ((st = vm_gaussian_curvature(&r->surf, vm_shape_positions(r->shape),
+                                        K + (size_t)j * N, NULL, err)) != VM_OK)
             return st;
-        keep_state(r, sh, j);
+        keep_state(r, j);
     }
     return VM_OK;
 }
@@ -406,20 +392,19 @@ static vm_status real_vjp(void *p, const double *dJ_dK, double *dJ_dR, vm_error 
     real_work *r = p;
     const vm_target *t = r->target;
     const size_t N = (size_t)r->mesh->n_nodes, E = (size_t)r->mesh->n_edges;
-    if (!r->have_state || !r->flow || !r->last)
+    if (!r->have_state || !r->flow)
         return vm_error_set(err, VM_ERR_INVALID, "forward model: vjp before an evaluation");
-    vm_shape *sh = r->last;
     vm_status st;
     r->st.n_vjp++;
     const double c0 = vm_clock_thread_cpu();
     for (int j = 0; j < t->n_times; j++) {
         const double *x = r->xs + (size_t)j * 3 * N;
-        if ((st = vm_shape_set_rest(sh, r->rest + (size_t)j * E, err)) != VM_OK ||
-            (st = vm_shape_set_positions(sh, x, err)) != VM_OK ||
+        if ((st = vm_shape_set_rest(r->shape, r->rest + (size_t)j * E, err)) != VM_OK ||
+            (st = vm_shape_set_positions(r->shape, x, err)) != VM_OK ||
             (st = vm_gaussian_curvature_vjp(&r->surf, x, dJ_dK + (size_t)j * N, r->dx, err)) !=
                 VM_OK)
             return st;
-        st = vm_shape_adjoint(sh, r->dx, r->drest, err);
+        st = vm_shape_adjoint(r->shape, r->dx, r->drest, err);
         if (st == VM_ERR_NUMERIC && err) {
             /* Say how unstable: the lowest eigenvalue off the rigid motions, and how flat. */
             vm_shape_mode_report mr;
@@ -427,7 +412,7 @@ static vm_status real_vjp(void *p, const double *dJ_dK, double *dJ_dR, vm_error 
             double zmax = 0;
             for (size_t v = 0; v < N; v++)
                 zmax = fmax(zmax, fabs(x[3 * v + 2]));
-            if (vm_shape_lowest_mode(sh, 300, 1e-6, 0, NULL, &mr, &e2) == VM_OK) {
+            if (vm_shape_lowest_mode(r->shape, 300, 1e-6, 0, NULL, &mr, &e2) == VM_OK) {
                 char tail[160];
                 snprintf(tail, sizeof tail,
                          " [lowest eigenvalue off the rigid motions %.3g after %d inverse "
