@@ -776,7 +776,10 @@ static vm_forward_stats descent_stats; /* the last edges search's forward counts
 static int descent_dim;                /* its dimension */
 static int descent_jump_continue = 0;  /* --jump continue: no restart after a branch jump */
 static int descent_inner_maxeval = 0;  /* --inner-maxeval N: MMA/CCSAQ inner iterations */
-static double descent_scale = 0;       /* --objective-scale S: what NLopt sees */
+static double descent_scale = -1;      /* --objective-scale S: what NLopt sees (-1: the
+                                          library's default) */
+static double descent_pre_scale = -1;  /* --prestage-objective-scale S: the same for the
+                                          metric prestage (-1: the library's default) */
 static int descent_anchor = 1;         /* --anchor 0|1: continuation from the best state
                                           (the default) or from the last one */
 /* The best verified objective of the search in progress at each CPU mark (process CPU
@@ -824,6 +827,8 @@ static int descent_option(int argc, char **argv, int *a)
         descent_inner_maxeval = atoi(v);
     else if (!strcmp(o, "--objective-scale"))
         descent_scale = atof(v);
+    else if (!strcmp(o, "--prestage-objective-scale"))
+        descent_pre_scale = atof(v);
     else if (!strcmp(o, "--anchor") && (!strcmp(v, "0") || !strcmp(v, "1")))
         descent_anchor = atoi(v);
     else if (!strcmp(o, "--descent-cpu"))
@@ -831,7 +836,10 @@ static int descent_option(int argc, char **argv, int *a)
     else
         return 0;
     ++*a;
-    return descent_inner_maxeval >= 0 && descent_scale >= 0 ? 1 : -1;
+    return descent_inner_maxeval >= 0 && (descent_scale >= 0 || descent_scale == -1) &&
+                   (descent_pre_scale >= 0 || descent_pre_scale == -1)
+               ? 1
+               : -1;
 }
 
 static void descent_usage(FILE *f)
@@ -840,7 +848,9 @@ static void descent_usage(FILE *f)
                "  --jump restart|continue  after a branch jump, with --restart: restart NLopt "
                "from the best verified point (default) or go on from the full path's state\n"
                "  --inner-maxeval N   MMA/CCSAQ inner iterations per outer step (0: no limit)\n"
-               "  --objective-scale S NLopt sees S times the objective (0: 1)\n"
+               "  --objective-scale S NLopt sees S times the objective (unset or 0: the "
+               "library's default, 10 for LD_*)\n"
+               "  --prestage-objective-scale S  the same for the metric prestage\n"
 "  --anchor 0|1        continuation solves start from the lowest-objective state since the "
                "last full path (1, the library's default) or from the last evaluation's (0)\n"
                "  --descent-cpu S     stop an edges search after S s of process CPU (one "
@@ -853,7 +863,8 @@ static void descent_apply(vm_forward_config *cc, vm_search_params *p)
     cc->continuation_last = !descent_anchor;
     p->jump_continue = descent_jump_continue;
     p->inner_maxeval = descent_inner_maxeval;
-    p->objective_scale = descent_scale;
+    if (descent_scale >= 0)
+        p->objective_scale = descent_scale;
 }
 
 /* One line per part of the last edges search's CPU (thread CPU seconds, one start per
@@ -1005,6 +1016,8 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
             pp.restart = 0;
             pp.move_limit = 0;
             pp.n_threads = 1;
+            if (descent_pre_scale >= 0)
+                pp.objective_scale = descent_pre_scale; /* descent's option */
             vm_search_summary ps;
             vm_error pe;
             const double c0 = cpu_seconds();

@@ -1260,6 +1260,7 @@ typedef struct restart_log {
     double *best_x;  /* the best verified point before each trial */
     int after_jump;  /* the trial after the jump started at the best point */
     int jump_at;     /* eval index of the jump, -1 */
+    double first;    /* the first trial's objective */
 } restart_log;
 
 static vm_status restart_trial(void *user, const vm_trial *tr, vm_error *err)
@@ -1270,6 +1271,8 @@ static vm_status restart_trial(void *user, const vm_trial *tr, vm_error *err)
         l->after_jump = memcmp(tr->x, l->best_x, sizeof(double) * (size_t)l->dim) == 0;
     if (tr->res->branch_jump)
         l->jump_at = tr->eval;
+    if (l->n == 0)
+        l->first = tr->res->objective;
     if (tr->res->verified && tr->res->objective < l->best) {
         l->best = tr->res->objective;
         memcpy(l->best_x, tr->x, sizeof(double) * (size_t)l->dim);
@@ -1313,6 +1316,43 @@ static void test_restart(void)
               vm_target_create(m, 1, &t1, NULL, K, &target, &err) == VM_OK,
           "restart target: %s", err.message);
     model.destroy(work);
+    /* objective_scale: NLopt sees 10 J, the log and the summary J itself. The first trial
+     * (the start point) is the same objective either way, and the best is the least
+     * logged one. */
+    double best_of[3];
+    long evals_of[3];
+    for (int sc = 0; sc <= 2 && target; sc++) {
+        vm_search_params p;
+        vm_search_params_default(&p);
+        snprintf(p.algorithm, sizeof p.algorithm, "LD_MMA");
+        p.n_starts = 1;
+        p.max_evals = 12;
+        p.xtol_rel = 0;
+        p.objective_scale = sc == 0 ? 1 : sc == 1 ? 10 : 0; /* 0: the default */
+        restart_log l = {.dim = D, .best = INFINITY, .jump_at = -1,
+                         .best_x = malloc(sizeof(double) * (size_t)D)};
+        vm_search_hooks h = {.trial = restart_trial, .user = &l};
+        vm_search_summary sum;
+        CHECK(vm_search(space, target, &model, &p, &h, &sum, &err) >= 0, "%s", err.message);
+        static double first[3];
+        first[sc] = l.first;
+        best_of[sc] = sum.best_objective;
+        evals_of[sc] = sum.n_evals;
+        CHECK(sum.best_objective == l.best && l.best < l.first,
+              "objective_scale %g: best %.17g, least logged %.17g, first %.17g",
+              p.objective_scale, sum.best_objective, l.best, l.first);
+        if (sc)
+            CHECK(first[0] == first[sc], "objective_scale: the start's objective %.17g vs %.17g",
+                  first[sc], first[0]);
+        /* The default for a gradient algorithm is VM_SEARCH_GRADIENT_SCALE: the same run. */
+        if (sc == 2)
+            CHECK(VM_SEARCH_GRADIENT_SCALE == 10 && best_of[2] == best_of[1] &&
+                      evals_of[2] == evals_of[1],
+                  "objective_scale 0 (%.17g, %ld evaluations) vs 10 (%.17g, %ld)", best_of[2],
+                  evals_of[2], best_of[1], evals_of[1]);
+        vm_search_summary_free(&sum);
+        free(l.best_x);
+    }
     for (int r = 0; r <= 2 && target; r++) {
         vm_search_params p;
         vm_search_params_default(&p);

@@ -271,6 +271,7 @@ typedef struct search_shared {
     double t_start, deadline;     /* deadline: INFINITY without max_time */
     int dim, n_free;
     int gradient;                 /* the algorithm uses gradients */
+    double scale;                 /* what NLopt sees of the objective (objective_scale) */
     int *free_index;              /* n_free */
     double *lo, *hi;              /* dim */
     int *replay_index;            /* n_starts x replay_width, -1 for none; NULL without replay */
@@ -468,12 +469,12 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
     thread_state *ts = data;
     const double c0 = vm_clock_thread_cpu();
     const double f = objective_timed(n, xf, grad, ts);
-    const double scale = ts->sh->params->objective_scale;
-    if (scale > 0 && scale != 1 && grad)
+    const double scale = ts->sh->scale;
+    if (scale != 1 && grad)
         for (unsigned j = 0; j < n; j++)
             grad[j] *= scale;
     ts->cpu_objective += vm_clock_thread_cpu() - c0;
-    return scale > 0 ? scale * f : f;
+    return scale * f;
 }
 
 static double objective_timed(unsigned n, const double *xf, double *grad, thread_state *ts)
@@ -663,7 +664,7 @@ static void run_start(thread_state *ts, int s, int *nlopt_code)
             ts->eval < p->max_evals && *nlopt_code > 0) {
             /* The round ended: widen the region after a success, narrow it otherwise, and
              * go on from the round's best point (xf) with the continuation state as it is. */
-            const double fu = p->objective_scale > 0 ? f / p->objective_scale : f;
+            const double fu = f / sh->scale;
             limit = fu < ts->round_first ? fmin(1.0, 2 * limit) : fmax(1e-3, 0.5 * limit);
             nlopt_destroy(ts->opt);
             ts->opt = nlopt_create(alg, n);
@@ -868,6 +869,9 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     sh.params = params;
     sh.hooks = hooks;
     sh.gradient = gradient;
+    sh.scale = params->objective_scale > 0 ? params->objective_scale
+               : gradient                  ? VM_SEARCH_GRADIENT_SCALE
+                                           : 1.0;
     sh.dim = vm_space_dim(space);
     const size_t D = (size_t)sh.dim;
     const int S = params->n_starts;
