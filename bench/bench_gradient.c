@@ -849,7 +849,7 @@ static void descent_usage(FILE *f)
                "from the best verified point (default) or go on from the full path's state\n"
                "  --inner-maxeval N   MMA/CCSAQ inner iterations per outer step (0: no limit)\n"
                "  --objective-scale S NLopt sees S times the objective (unset or 0: the "
-               "library's default, 10 for LD_*)\n"
+               "library's default, 1)\n"
                "  --prestage-objective-scale S  the same for the metric prestage\n"
 "  --anchor 0|1        continuation solves start from the lowest-objective state since the "
                "last full path (1, the library's default) or from the last evaluation's (0)\n"

@@ -1328,7 +1328,7 @@ static void test_restart(void)
         p.n_starts = 1;
         p.max_evals = 12;
         p.xtol_rel = 0;
-        p.objective_scale = sc == 0 ? 1 : sc == 1 ? 10 : 0; /* 0: the default */
+        p.objective_scale = sc == 0 ? 0 : sc == 1 ? 10 : 1; /* 0: the default, 1 */
         restart_log l = {.dim = D, .best = INFINITY, .jump_at = -1,
                          .best_x = malloc(sizeof(double) * (size_t)D)};
         vm_search_hooks h = {.trial = restart_trial, .user = &l};
@@ -1344,12 +1344,11 @@ static void test_restart(void)
         if (sc)
             CHECK(first[0] == first[sc], "objective_scale: the start's objective %.17g vs %.17g",
                   first[sc], first[0]);
-        /* The default for a gradient algorithm is VM_SEARCH_GRADIENT_SCALE: the same run. */
+        /* The default (0) is a scale of 1: the same run. */
         if (sc == 2)
-            CHECK(VM_SEARCH_GRADIENT_SCALE == 10 && best_of[2] == best_of[1] &&
-                      evals_of[2] == evals_of[1],
-                  "objective_scale 0 (%.17g, %ld evaluations) vs 10 (%.17g, %ld)", best_of[2],
-                  evals_of[2], best_of[1], evals_of[1]);
+            CHECK(best_of[2] == best_of[0] && evals_of[2] == evals_of[0],
+                  "objective_scale 1 (%.17g, %ld evaluations) vs the default 0 (%.17g, %ld)",
+                  best_of[2], evals_of[2], best_of[0], evals_of[0]);
         vm_search_summary_free(&sum);
         free(l.best_x);
     }

@@ -310,8 +310,12 @@ static void test_mesh(int midline, int half_rows, double t, int n_single, double
                 CHECK(qa.model.create(qa.model.config, m, p.target, &qa.work, &err) == VM_OK,
                       "%s", err.message);
                 objective(&qa, x, &Ja, NULL, &fo);
+                /* uphill: along the gradient, 0.3 in its largest component */
+                double gm = 0;
                 for (int e = 0; e < E; e++)
-                    xp[e] = x[e] + 0.3 * dir[e];
+                    gm = fmax(gm, fabs(g[e]));
+                for (int e = 0; e < E; e++)
+                    xp[e] = x[e] + 0.3 * g[e] / gm;
                 objective(&qa, xp, &Jb, NULL, &fo);
                 if (pass)
                     objective(&qa, x, &Jback, NULL, &fo);

@@ -138,15 +138,13 @@ typedef struct vm_search_params {
                             that make the approximation more conservative) per outer step,
                             NLopt's "inner_maxeval"; 0 = NLopt's default (no limit) */
     double objective_scale; /* > 0: NLopt sees this multiple of the objective (and gradient);
-                               0 (default) = VM_SEARCH_GRADIENT_SCALE for the gradient
-                               algorithms, 1 for the others. Logged objectives are unscaled.
-                               MMA's conservative approximation has a dimensionful floor
-                               (rho >= 1e-5), so the scale changes its steps */
+                               0 (default) = 1. Logged objectives are unscaled. MMA's
+                               conservative approximation has a dimensionful floor (rho >=
+                               1e-5), so the scale changes its steps: 10 is measured in
+                               docs/inverse.md, "The descent, measured" (better on two
+                               targets, worse on one, and its bolder first step can land on
+                               the flat sheet) */
 } vm_search_params;
-
-/* What the gradient algorithms see of the objective by default (objective_scale = 0):
- * measured in docs/inverse.md, "The descent, measured". */
-#define VM_SEARCH_GRADIENT_SCALE 10.0
 
 /* Evaluations in a row with the same objective that count as a stalled gradient run. */
 #define VM_SEARCH_STALL 5

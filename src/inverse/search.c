@@ -869,9 +869,7 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     sh.params = params;
     sh.hooks = hooks;
     sh.gradient = gradient;
-    sh.scale = params->objective_scale > 0 ? params->objective_scale
-               : gradient                  ? VM_SEARCH_GRADIENT_SCALE
-                                           : 1.0;
+    sh.scale = params->objective_scale > 0 ? params->objective_scale : 1.0;
     sh.dim = vm_space_dim(space);
     const size_t D = (size_t)sh.dim;
     const int S = params->n_starts;
