@@ -1281,6 +1281,18 @@ static vm_status restart_trial(void *user, const vm_trial *tr, vm_error *err)
     return VM_OK;
 }
 
+/* One LD_MMA start of at most max_evals evaluations, no x tolerance. */
+static vm_search_params mma_params(int max_evals)
+{
+    vm_search_params p;
+    vm_search_params_default(&p);
+    snprintf(p.algorithm, sizeof p.algorithm, "LD_MMA");
+    p.n_starts = 1;
+    p.max_evals = max_evals;
+    p.xtol_rel = 0;
+    return p;
+}
+
 /* With restart = 1, a branch jump restarts NLopt at the start's best verified point (the
  * next trial is that point, and the summary counts the restart), within max_evals; with
  * restart = 0 it does not, nor with restart = 1 and jump_continue = 1 (r = 2 below). */
@@ -1319,22 +1331,16 @@ static void test_restart(void)
     /* objective_scale: NLopt sees 10 J, the log and the summary J itself. The first trial
      * (the start point) is the same objective either way, and the best is the least
      * logged one. */
-    double best_of[3];
+    double best_of[3], first[3];
     long evals_of[3];
     for (int sc = 0; sc <= 2 && target; sc++) {
-        vm_search_params p;
-        vm_search_params_default(&p);
-        snprintf(p.algorithm, sizeof p.algorithm, "LD_MMA");
-        p.n_starts = 1;
-        p.max_evals = 12;
-        p.xtol_rel = 0;
+        vm_search_params p = mma_params(12);
         p.objective_scale = sc == 0 ? 0 : sc == 1 ? 10 : 1; /* 0: the default, 1 */
         restart_log l = {.dim = D, .best = INFINITY, .jump_at = -1,
                          .best_x = malloc(sizeof(double) * (size_t)D)};
         vm_search_hooks h = {.trial = restart_trial, .user = &l};
         vm_search_summary sum;
         CHECK(vm_search(space, target, &model, &p, &h, &sum, &err) >= 0, "%s", err.message);
-        static double first[3];
         first[sc] = l.first;
         best_of[sc] = sum.best_objective;
         evals_of[sc] = sum.n_evals;
@@ -1353,12 +1359,7 @@ static void test_restart(void)
         free(l.best_x);
     }
     for (int r = 0; r <= 2 && target; r++) {
-        vm_search_params p;
-        vm_search_params_default(&p);
-        snprintf(p.algorithm, sizeof p.algorithm, "LD_MMA");
-        p.n_starts = 1;
-        p.max_evals = 30;
-        p.xtol_rel = 0;
+        vm_search_params p = mma_params(30);
         p.restart = r > 0;
         p.jump_continue = r == 2;
         restart_log l = {.dim = D, .best = INFINITY, .jump_at = -1,
