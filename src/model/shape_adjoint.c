@@ -19,6 +19,7 @@
  * (iterative refinement) until that residual meets the tolerance or stops falling, so the
  * accuracy is the true residual's, not the factor's. */
 #include "clock.h"
+#include "serial.h"
 #include "shape_internal.h"
 
 #include <math.h>
@@ -229,8 +230,13 @@ static vm_status precondition(struct vm_adjoint_ws *w, int n, const double *r, d
                               vm_error *err)
 {
     memcpy(w->B->x, r, sizeof(double) * (size_t)n);
-    if (!cholmod_solve2(CHOLMOD_A, w->L, w->B, NULL, &w->X, NULL, &w->Y, &w->E, &w->cc) ||
-        w->cc.status < 0)
+    /* One thread for CHOLMOD and the BLAS under it, as newton.c's solves (serial.h): left
+     * to itself an OpenMP BLAS splits this small solve over every core. */
+    const vm_serial one = vm_serial_enter();
+    const int ok =
+        cholmod_solve2(CHOLMOD_A, w->L, w->B, NULL, &w->X, NULL, &w->Y, &w->E, &w->cc);
+    vm_serial_leave(one);
+    if (!ok || w->cc.status < 0)
         return adj_cholmod_failure(w, "solve", err);
     memcpy(z, w->X->x, sizeof(double) * (size_t)n);
     project(w, n, z);
