@@ -462,6 +462,14 @@ static void test_search_params(void)
     p.max_evals = 10;
     p.max_time = -1;
     CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "negative time");
+    p.max_time = 0;
+    p.inner_maxeval = -1;
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID && strstr(err.message, "inner"),
+          "negative inner_maxeval: %s", err.message);
+    p.inner_maxeval = 0;
+    p.objective_scale = -2;
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID && strstr(err.message, "scale"),
+          "negative objective_scale: %s", err.message);
 }
 
 /* ---------- driver on the mock model ---------- */
@@ -1252,6 +1260,7 @@ typedef struct restart_log {
     double *best_x;  /* the best verified point before each trial */
     int after_jump;  /* the trial after the jump started at the best point */
     int jump_at;     /* eval index of the jump, -1 */
+    double first;    /* the first trial's objective */
 } restart_log;
 
 static vm_status restart_trial(void *user, const vm_trial *tr, vm_error *err)
@@ -1262,6 +1271,8 @@ static vm_status restart_trial(void *user, const vm_trial *tr, vm_error *err)
         l->after_jump = memcmp(tr->x, l->best_x, sizeof(double) * (size_t)l->dim) == 0;
     if (tr->res->branch_jump)
         l->jump_at = tr->eval;
+    if (l->n == 0)
+        l->first = tr->res->objective;
     if (tr->res->verified && tr->res->objective < l->best) {
         l->best = tr->res->objective;
         memcpy(l->best_x, tr->x, sizeof(double) * (size_t)l->dim);
@@ -1270,9 +1281,21 @@ static vm_status restart_trial(void *user, const vm_trial *tr, vm_error *err)
     return VM_OK;
 }
 
+/* One LD_MMA start of at most max_evals evaluations, no x tolerance. */
+static vm_search_params mma_params(int max_evals)
+{
+    vm_search_params p;
+    vm_search_params_default(&p);
+    snprintf(p.algorithm, sizeof p.algorithm, "LD_MMA");
+    p.n_starts = 1;
+    p.max_evals = max_evals;
+    p.xtol_rel = 0;
+    return p;
+}
+
 /* With restart = 1, a branch jump restarts NLopt at the start's best verified point (the
  * next trial is that point, and the summary counts the restart), within max_evals; with
- * restart = 0 it does not. */
+ * restart = 0 it does not, nor with restart = 1 and jump_continue = 1 (r = 2 below). */
 static void test_restart(void)
 {
     vm_mesh *m = NULL;
@@ -1305,26 +1328,55 @@ static void test_restart(void)
               vm_target_create(m, 1, &t1, NULL, K, &target, &err) == VM_OK,
           "restart target: %s", err.message);
     model.destroy(work);
-    for (int r = 0; r <= 1 && target; r++) {
-        vm_search_params p;
-        vm_search_params_default(&p);
-        snprintf(p.algorithm, sizeof p.algorithm, "LD_MMA");
-        p.n_starts = 1;
-        p.max_evals = 30;
-        p.xtol_rel = 0;
-        p.restart = r;
+    /* objective_scale: NLopt sees 10 J, the log and the summary J itself. The first trial
+     * (the start point) is the same objective either way, and the best is the least
+     * logged one. */
+    double best_of[3], first[3];
+    long evals_of[3];
+    for (int sc = 0; sc <= 2 && target; sc++) {
+        vm_search_params p = mma_params(12);
+        p.objective_scale = sc == 0 ? 0 : sc == 1 ? 10 : 1; /* 0: the default, 1 */
+        restart_log l = {.dim = D, .best = INFINITY, .jump_at = -1,
+                         .best_x = malloc(sizeof(double) * (size_t)D)};
+        vm_search_hooks h = {.trial = restart_trial, .user = &l};
+        vm_search_summary sum;
+        CHECK(vm_search(space, target, &model, &p, &h, &sum, &err) >= 0, "%s", err.message);
+        first[sc] = l.first;
+        best_of[sc] = sum.best_objective;
+        evals_of[sc] = sum.n_evals;
+        CHECK(sum.best_objective == l.best && l.best < l.first,
+              "objective_scale %g: best %.17g, least logged %.17g, first %.17g",
+              p.objective_scale, sum.best_objective, l.best, l.first);
+        if (sc)
+            CHECK(first[0] == first[sc], "objective_scale: the start's objective %.17g vs %.17g",
+                  first[sc], first[0]);
+        /* The default (0) is a scale of 1: the same run. */
+        if (sc == 2)
+            CHECK(best_of[2] == best_of[0] && evals_of[2] == evals_of[0],
+                  "objective_scale 1 (%.17g, %ld evaluations) vs the default 0 (%.17g, %ld)",
+                  best_of[2], evals_of[2], best_of[0], evals_of[0]);
+        vm_search_summary_free(&sum);
+        free(l.best_x);
+    }
+    for (int r = 0; r <= 2 && target; r++) {
+        vm_search_params p = mma_params(30);
+        p.restart = r > 0;
+        p.jump_continue = r == 2;
         restart_log l = {.dim = D, .best = INFINITY, .jump_at = -1,
                          .best_x = malloc(sizeof(double) * (size_t)D)};
         vm_search_hooks h = {.trial = restart_trial, .user = &l};
         vm_search_summary sum;
         CHECK(vm_search(space, target, &model, &p, &h, &sum, &err) >= 0, "%s", err.message);
         CHECK(l.jump_at == 3, "restart %d: the jump was at eval %d", r, l.jump_at);
-        if (r) {
+        if (r == 1) {
             CHECK(sum.n_restarts >= 1 && l.after_jump,
                   "restart: %ld restarts; the trial after the jump %s at the best point",
                   sum.n_restarts, l.after_jump ? "was" : "was not");
         } else {
-            CHECK(sum.n_restarts == 0, "restart off: %ld restarts", sum.n_restarts);
+            CHECK(sum.n_restarts == 0 && !l.after_jump,
+                  "restart %s: %ld restarts; the trial after the jump %s at the best point",
+                  r ? "on, jump_continue" : "off", sum.n_restarts,
+                  l.after_jump ? "was" : "was not");
         }
         CHECK(sum.n_evals <= 30 && l.n == sum.n_evals, "restart %d: %ld evaluations, %d logged",
               r, sum.n_evals, l.n);

@@ -15,9 +15,10 @@
  * is stored. */
 /*
  * Design-space continuation (continuation = 1): consecutive evaluations of a search differ
- * little, so an evaluation may start each target time's equilibrium from the previous
+ * little, so an evaluation may start each target time's equilibrium from an earlier
  * evaluation's equilibrium at that time (a few Newton steps) instead of following the whole
- * path from t = 0. The first evaluation after a reset, one in every verify_every, and any
+ * path from t = 0: the lowest-objective one since the last full path (continuation_last
+ * below). The first evaluation after a reset, one in every verify_every, and any
  * evaluation whose continuation solve does not converge follow the full path exactly as
  * above (vm_forward_out.verified = 1); at a verification the continuation state is computed
  * too, and when the two disagree (another branch: a relative error differs by more than
@@ -32,7 +33,47 @@ typedef struct vm_forward_config {
     int warm_every;        /* >= 1 */
     int continuation;      /* 0: every evaluation follows the full path (default); 1: see above */
     int verify_every;      /* >= 1 when continuation is on */
+    int continuation_last; /* 0 (default): a continuation solve starts from the equilibria
+                              of the lowest-objective evaluation since the last full path (the
+                              anchor), so that a rejected step that landed on another buckled
+                              state does not drag the next evaluations there; a full path
+                              makes its own state the anchor. 1: from the last evaluation's
+                              equilibria (the behaviour before; docs/inverse.md, "The descent,
+                              measured") */
+    struct vm_forward_stats *stats; /* NULL, or where each workspace adds its counts when it
+                                       is destroyed (under one critical section), for the
+                                       benchmarks: see vm_forward_stats */
 } vm_forward_config;
+
+/* Where the CPU time of a search's forward evaluations goes (CPU seconds of the thread that
+ * ran them, so other jobs on the cores do not change them), by part. Flow: building the
+ * network and advancing it (both passes); the other CPU figures leave it out. */
+typedef struct vm_forward_stats {
+    long n_evals;          /* eval calls */
+    long n_continuation;   /* answered by the continuation pass alone */
+    long n_verify;         /* full paths as the periodic verification (the continuation pass
+                              ran too, for the branch test) */
+    long n_fallback;       /* full paths because a continuation solve did not converge */
+    long n_fresh;          /* full paths without a state (a start's first, or after a reset:
+                              restarts away from the best point) */
+    long n_jumps;          /* verifications that found another branch */
+    long n_vjp;
+    double cpu_flow;       /* vm_flow_create and vm_flow_advance, every pass */
+    double cpu_continuation;     /* continuation passes of continuation evaluations */
+    double cpu_verify_continuation; /* continuation passes at verifications and fallbacks */
+    double cpu_full_verify, cpu_full_fallback, cpu_full_fresh; /* full paths, by cause */
+    double cpu_full_setup; /* of those: the fresh shape workspace (pattern, symbolic analysis) */
+    double cpu_vjp_shape;  /* the gradient: curvature VJP and equilibrium adjoints */
+    double cpu_vjp_flow;   /* the gradient: the flow network's adjoint */
+    double cpu_check;      /* self-intersection counts */
+    long newton_continuation, newton_full;   /* Newton iterations (all continuation passes;
+                                                full paths) */
+    long factor_continuation, factor_full;   /* CHOLMOD numeric factorisations, the same */
+    long escapes;          /* saddles left, both kinds of solve */
+} vm_forward_stats;
+
+/* Adds b's counts to a. */
+VM_API void vm_forward_stats_add(vm_forward_stats *a, const vm_forward_stats *b);
 VM_API vm_forward_model vm_forward_real(const vm_forward_config *config);
 
 /* ---------- the metric curvature (the first stage of an edges search) ---------- */

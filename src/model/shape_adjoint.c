@@ -233,6 +233,8 @@ static vm_status precondition(struct vm_adjoint_ws *w, int n, const double *r, d
                               vm_error *err)
 {
     memcpy(w->B->x, r, sizeof(double) * (size_t)n);
+    /* One thread for CHOLMOD and the BLAS under it, as newton.c's solves (serial.h): left
+     * to itself an OpenMP BLAS splits this small solve over every core. */
     const vm_serial one = vm_serial_enter();
     const int ok =
         cholmod_solve2(CHOLMOD_A, w->L, w->B, NULL, &w->X, NULL, &w->Y, &w->E, &w->cc);
