@@ -46,6 +46,7 @@
 #include "veinmorph/design.h"
 #include "veinmorph/scene.h"
 #include "veinmorph/inverse_forward.h"
+#include "veinmorph/inverse_library.h"
 #include "model/clock.h"
 
 /* CPU time of the process (all threads), for figures on a shared machine. */
@@ -213,40 +214,37 @@ static double verified_objective(const vm_mesh *m, const vm_space *space,
 
 /* ---------- the library: lettered layouts as corners of the edges space's box ---------- */
 
-enum { N_LETTERS = 13, LIB_T = 2 };
-static const char *const letter_names[N_LETTERS] = {
-    "fork_a", "fork_b", "fork_c", "fork_d", "fork_e", "leaf_a", "leaf_b",
-    "leaf_c", "leaf_d", "loop_a", "loop_b", "loop_c", "loop_d"};
+enum { LIB_MAX = 64, LIB_T = 2 };
 static const double lib_times[LIB_T] = {10, 25};
 
 typedef struct lib_entry {
-    char name[16];
+    char name[64];
     double *x;        /* E: the edges-space point (hi on the major edges, lo elsewhere; 0 for
                          the uniform network), so a search can start from it */
     double *K, *w;    /* LIB_T x N, from the full path, at lib_times */
     int selfx;        /* edge-triangle crossings at those times (-1: unknown) */
     int converged;
 } lib_entry;
-static lib_entry lib[N_LETTERS + 1];
+static lib_entry lib[LIB_MAX];
 static int n_lib;
 static double lib_wall;
 
-/* Runs the uniform network and every letter of `dir` (designs/NAME.ini) to t = 25 once. The
- * letters are two-level layouts at R0 = 0.2, ratio 1000: the box corner of their mask is
- * exactly their design (docs/inverse.md), so K here is what `veinmorph run` of the letter
- * gives at these times. */
+/* Runs the uniform network and every design of `dir` (vm_layout_library: the lettered
+ * layouts as box corners) to t = 25 once. The letters are two-level layouts at R0 = 0.2,
+ * ratio 1000: the box corner of their mask is exactly their design (docs/inverse.md), so K
+ * here is what `veinmorph run` of the letter gives at these times. */
 static void build_library(const vm_mesh *m, const vm_forward_config *fc, const char *dir)
 {
     if (n_lib)
         return;
     const int N = m->n_nodes, E = m->n_edges;
     vm_space *space = edges_space(m);
-    vm_space_work *sw = NULL;
     vm_error err;
-    if (vm_space_work_create(space, &sw, &err) != VM_OK)
-        die("space work", &err);
-    double lo, hi;
-    vm_space_param_bounds(space, 0, &lo, &hi);
+    vm_layout_library *ll = NULL;
+    if (vm_layout_library_load(m, space, dir, &ll, &err) != VM_OK)
+        die("library", &err);
+    if (ll->n > LIB_MAX)
+        ll->n = LIB_MAX;
     double *ones = malloc(sizeof(double) * (size_t)N * LIB_T);
     for (int v = 0; v < N * LIB_T; v++)
         ones[v] = 1;
@@ -257,49 +255,31 @@ static void build_library(const vm_mesh *m, const vm_forward_config *fc, const c
     vm_forward_config full = *fc;
     full.continuation = 0;
     const vm_forward_model model = vm_forward_real(&full);
-    void *work = NULL;
-    if (model.create(model.config, m, probe, &work, &err) != VM_OK)
-        die("library model", &err);
+    const size_t NT = (size_t)N * LIB_T;
+    double *K = malloc(sizeof(double) * NT * (size_t)ll->n);
+    double *w = malloc(sizeof(double) * NT * (size_t)ll->n);
+    vm_eval_result *res = calloc((size_t)ll->n, sizeof *res);
     const double t0 = vm_clock_seconds();
-    for (int k = -1; k < N_LETTERS; k++) {
-        lib_entry *le = &lib[n_lib];
-        le->x = calloc((size_t)E, sizeof(double));
-        if (k >= 0) {
-            char path[4096];
-            snprintf(path, sizeof path, "%s/%s.ini", dir, letter_names[k]);
-            vm_scene *sc = NULL;
-            vm_design *ld = NULL;
-            if (vm_scene_load(path, NULL, 0, &sc, &err) != VM_OK ||
-                vm_design_build(m, &sc->design, &ld, &err) != VM_OK) {
-                fprintf(stderr, "bench_gradient: library: %s skipped: %s\n", letter_names[k],
-                        err.message);
-                vm_scene_destroy(sc);
-                free(le->x);
-                continue;
-            }
-            for (int e = 0; e < E; e++)
-                le->x[e] = ld->major[e] ? hi : lo;
-            vm_design_destroy(ld);
-            vm_scene_destroy(sc);
-        }
-        snprintf(le->name, sizeof le->name, "%s", k < 0 ? "uniform" : letter_names[k]);
-        le->K = malloc(sizeof(double) * (size_t)N * LIB_T);
-        le->w = malloc(sizeof(double) * (size_t)N * LIB_T);
-        vm_design *d = NULL;
-        vm_forward_out fo = {.K = le->K, .w = le->w, .self_intersections = -1};
-        model.reset(work);
-        if (vm_space_design(space, sw, le->x, &d, &err) != VM_OK ||
-            model.eval(work, d, &fo, &err) != VM_OK)
-            die(le->name, &err);
-        vm_design_destroy(d);
-        le->selfx = fo.self_intersections;
-        le->converged = fo.converged;
-        n_lib++;
-    }
+    if (vm_layout_library_run(ll, m, space, probe, &model, 1, res, K, w, &err) != VM_OK)
+        die("library run", &err);
     lib_wall = vm_clock_seconds() - t0;
-    model.destroy(work);
+    for (int i = 0; i < ll->n; i++) {
+        lib_entry *le = &lib[n_lib++];
+        snprintf(le->name, sizeof le->name, "%s", ll->name[i]);
+        le->x = malloc(sizeof(double) * (size_t)E);
+        memcpy(le->x, ll->x + (size_t)i * E, sizeof(double) * (size_t)E);
+        le->K = malloc(sizeof(double) * NT);
+        le->w = malloc(sizeof(double) * NT);
+        memcpy(le->K, K + (size_t)i * NT, sizeof(double) * NT);
+        memcpy(le->w, w + (size_t)i * NT, sizeof(double) * NT);
+        le->selfx = res[i].self_intersections;
+        le->converged = res[i].converged;
+    }
+    free(K);
+    free(w);
+    free(res);
+    vm_layout_library_destroy(ll);
     vm_target_destroy(probe);
-    vm_space_work_destroy(sw);
     vm_space_destroy(space);
 }
 
@@ -772,7 +752,8 @@ static void diagnose_line(const vm_mesh *m, const vm_forward_config *fc, const v
 }
 
 typedef struct progress {
-    double first_hit_t;
+    double first_hit_t, first_hit_cpu;
+    double cpu0;          /* cpu_seconds() at the row's beginning (its start stages included) */
     long n, first_hit_n;
     long verified, jumps;
     FILE *csv;            /* one row per trial, or NULL */
@@ -787,11 +768,12 @@ static vm_status on_trial(void *user, const vm_trial *tr, vm_error *err)
     p->verified += tr->res->verified;
     p->jumps += tr->res->branch_jump;
     if (p->csv)
-        fprintf(p->csv, "%s,%s,%s,%d,%d,%.4f,%.10g,%d,%s\n", p->label, p->space, p->alg,
+        fprintf(p->csv, "%s,%s,%s,%d,%d,%.4f,%.10g,%d,%s,%.2f\n", p->label, p->space, p->alg,
                 tr->start, tr->eval, tr->elapsed, tr->res->objective, tr->res->verified,
-                p->origin);
+                p->origin, cpu_seconds() - p->cpu0);
     if (p->first_hit_t < 0 && tr->res->verified && tr->res->objective <= 0.05) {
         p->first_hit_t = tr->elapsed;
+        p->first_hit_cpu = cpu_seconds() - p->cpu0;
         p->first_hit_n = p->n;
     }
     return VM_OK;
@@ -810,11 +792,94 @@ static double move_limit = 0;         /* edges searches: --move-limit (trust reg
 static int prestage_mix = 0;          /* --prestage-mix: odd starts from start 0's own point */
 static const char *prestage_alg = "LD_MMA";
 
+/* ---- options of the CPU budget and the library start (their own block) ----
+ *   --cpu-seconds S       every search stops after S CPU seconds of the process (all threads,
+ *                         vm_search_params.max_cpu), its start stages (library, prestage)
+ *                         counted in: a budget the load of a shared machine does not change
+ *                         (2 threads for 600 s are 1200 CPU seconds); wall is reported too;
+ *   --start library       start 0 of an edges search: the best verified layout of the
+ *                         library (vm_layout_library: --designs DIR and the uniform network)
+ *                         run against the target itself on the search's threads, its CPU
+ *                         counted in the row (unlike best-letter, which picks from --library's
+ *                         runs at t = 10 and 25);
+ *   --prestage-from X     the prestage begins at X = start (start 0, default) or uniform (the
+ *                         uniform network, whatever start 0 is): with --prestage-mix and
+ *                         --start library, start 0 is the prestage's answer from the uniform
+ *                         network and start 1 the library's best. */
+static double cpu_budget = 0;        /* --cpu-seconds */
+static int prestage_from_uniform = 0; /* --prestage-from uniform */
+static const char *lib_dir = "designs"; /* --designs, for --start library */
+static const char *start_kind; /* --start (defined with its default below) */
+
+/* One option of this block at argv[*a]; returns 1 when it was one (and advances *a). */
+static int design_option(int argc, char **argv, int *a)
+{
+    if (!strcmp(argv[*a], "--cpu-seconds") && *a + 1 < argc) {
+        cpu_budget = atof(argv[++*a]);
+        return 1;
+    }
+    if (!strcmp(argv[*a], "--prestage-from") && *a + 1 < argc) {
+        const char *v = argv[++*a];
+        if (strcmp(v, "start") && strcmp(v, "uniform")) {
+            fprintf(stderr, "bench_gradient: --prestage-from %s (allowed: start, uniform)\n", v);
+            exit(2);
+        }
+        prestage_from_uniform = !strcmp(v, "uniform");
+        return 1;
+    }
+    return 0;
+}
+
+/* --start library: the library against target t, on `threads` threads; prints each entry's
+ * full-path objective, logs them (start -1, eval i, origin library:NAME) and returns the best
+ * entry's point (owned), its name in `name`. */
+static double *library_start(const vm_mesh *m, const vm_forward_config *fc, const vm_target *t,
+                             const vm_space *space, int threads, progress *pr, char *name,
+                             size_t size)
+{
+    vm_error err;
+    vm_layout_library *ll = NULL;
+    if (vm_layout_library_load(m, space, lib_dir, &ll, &err) != VM_OK)
+        die("library", &err);
+    vm_forward_config full = *fc;
+    full.continuation = 0;
+    const vm_forward_model model = vm_forward_real(&full);
+    vm_eval_result *res = calloc((size_t)ll->n, sizeof *res);
+    const double t0 = vm_clock_seconds(), c0 = cpu_seconds();
+    if (vm_layout_library_run(ll, m, space, t, &model, threads, res, NULL, NULL, &err) != VM_OK)
+        die("library run", &err);
+    const int b = vm_layout_library_best(res, ll->n);
+    if (b < 0) {
+        fprintf(stderr, "bench_gradient: no library layout could be evaluated\n");
+        exit(1);
+    }
+    printf("  library (%d layouts, %.1f s, CPU %.1f s):", ll->n, vm_clock_seconds() - t0,
+           cpu_seconds() - c0);
+    for (int i = 0; i < ll->n; i++) {
+        printf(" %s %.4f%s", ll->name[i], res[i].objective, i == b ? " (best)" : "");
+        if (pr->csv)
+            fprintf(pr->csv, "%s,%s,%s,-1,%d,%.4f,%.10g,1,library:%s,%.2f\n", pr->label,
+                    pr->space, pr->alg, i, vm_clock_seconds() - t0, res[i].objective,
+                    ll->name[i], cpu_seconds() - pr->cpu0);
+    }
+    printf("\n");
+    fflush(stdout);
+    snprintf(name, size, "%s", ll->name[b]);
+    double *x = malloc(sizeof(double) * (size_t)ll->n_edges);
+    memcpy(x, ll->x + (size_t)b * ll->n_edges, sizeof(double) * (size_t)ll->n_edges);
+    free(res);
+    vm_layout_library_destroy(ll);
+    return x;
+}
+
 typedef struct row_result {
     double best, full_path, wall, first_hit_t;
     long n_evals, n_verified, n_jumps, n_failed, n_restarts, first_hit_n;
-    double cpu; /* CPU seconds of the process during the search (all threads) */
+    double cpu; /* CPU seconds of the process during the row (all threads, start stages
+                   included, the closing full-path check not) */
+    double first_hit_cpu; /* CPU seconds of the row at the first verified <= 5 % (-1: never) */
     int selfx;
+    char origin[96]; /* what start 0 was (--start library: the library's best) */
 } row_result;
 
 /* One search. kind: the edges space (continuation on, verify_every 10, start 0 at x0 or the
@@ -849,9 +914,27 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
     p.max_time = seconds;
     p.n_threads = threads;
     p.xtol_rel = 0;
-    double *x_pre = NULL, *x_zero = NULL;
+    double *x_pre = NULL, *x_zero = NULL, *x_lib = NULL;
     double pre_wall = 0, pre_cpu = 0, pre_obj = NAN;
     long pre_evals = 0;
+    double row_cpu0 = cpu_seconds(), row_t0 = vm_clock_seconds();
+    progress pr = {.first_hit_t = -1,
+                   .first_hit_cpu = -1,
+                   .cpu0 = row_cpu0,
+                   .csv = csv_out,
+                   .label = label,
+                   .space = vm_space_kind_name(kind),
+                   .alg = alg,
+                   .origin = kind == VM_SPACE_EDGES ? origin : "random"};
+    char lib_origin[96];
+    if (kind == VM_SPACE_EDGES && !strcmp(start_kind, "library")) {
+        char best[64];
+        x_lib = library_start(m, fc, t, space, threads, &pr, best, sizeof best);
+        x0 = x_lib;
+        snprintf(lib_origin, sizeof lib_origin, "library %s", best);
+        origin = lib_origin;
+        pr.origin = origin;
+    }
     if (kind == VM_SPACE_EDGES) {
         p.start_x = x0;
         p.restart = restart;
@@ -870,6 +953,9 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
             pp.restart = 0;
             pp.move_limit = 0;
             pp.n_threads = 1;
+            pp.max_cpu = 0;
+            if (prestage_from_uniform)
+                pp.start_x = NULL;
             vm_search_summary ps;
             vm_error pe;
             const double c0 = cpu_seconds();
@@ -886,25 +972,29 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
                 x_zero = calloc((size_t)m->n_edges, sizeof(double));
                 p.start_x_odd = x0 ? x0 : x_zero;
             }
-            printf("  prestage %s (%s, %ld evaluations): metric objective %.4f, full path %.4f, "
-                   "%.1f s (CPU %.1f s)\n",
-                   prestage, prestage_alg, pre_evals, pre_obj,
-                   verified_objective(m, space, fc, t, x_pre, NULL), pre_wall, pre_cpu);
+            /* The full path of its answer is for this line only: its cost is left out of
+             * the row's CPU and wall (start 0 evaluates the point again, as the tool does). */
+            const double c1 = cpu_seconds(), t1 = vm_clock_seconds();
+            const double pre_full = verified_objective(m, space, fc, t, x_pre, NULL);
+            row_cpu0 += cpu_seconds() - c1;
+            row_t0 += vm_clock_seconds() - t1;
+            pr.cpu0 = row_cpu0;
+            printf("  prestage %s (%s, %ld evaluations, from %s): metric objective %.4f, full "
+                   "path %.4f, %.1f s (CPU %.1f s)\n",
+                   prestage, prestage_alg, pre_evals,
+                   prestage_from_uniform ? "the uniform network" : origin, pre_obj, pre_full,
+                   pre_wall, pre_cpu);
             fflush(stdout);
         }
     }
-    progress pr = {.first_hit_t = -1,
-                   .csv = csv_out,
-                   .label = label,
-                   .space = vm_space_kind_name(kind),
-                   .alg = alg,
-                   .origin = kind == VM_SPACE_EDGES ? origin : "random"};
+    if (cpu_budget > 0)
+        p.max_cpu = fmax(1e-3, cpu_budget - (cpu_seconds() - row_cpu0));
+    const double start_wall = vm_clock_seconds() - row_t0;
     vm_search_hooks h = {.trial = on_trial, .user = &pr};
     vm_search_summary s;
     vm_error err;
-    const double cpu0 = cpu_seconds();
     const vm_status st = vm_search(space, t, &model, &p, &h, &s, &err);
-    const double cpu = cpu_seconds() - cpu0;
+    const double cpu = cpu_seconds() - row_cpu0;
     if (st < 0)
         die(alg, &err);
     row_result r = {.best = s.best_objective,
@@ -919,8 +1009,12 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
                     .cpu = cpu,
                     .selfx = -1};
     r.full_path = verified_objective(m, space, fc, t, s.best_x, &r.selfx);
-    r.wall += pre_wall;
-    r.cpu += pre_cpu;
+    r.wall += start_wall;
+    r.first_hit_cpu = pr.first_hit_cpu;
+    snprintf(r.origin, sizeof r.origin, "%s", origin ? origin : "uniform");
+    (void)pre_wall;
+    (void)pre_cpu;
+    free(x_lib);
     free(x_pre);
     free(x_zero);
     if (csv_out)
@@ -933,12 +1027,14 @@ static row_result search_row(const vm_mesh *m, const vm_forward_config *fc, cons
 static void print_row(const char *label, vm_space_kind kind, const char *alg, const char *origin,
                       const row_result *r)
 {
-    char first[48] = "never";
+    (void)origin; /* r->origin names start 0 */
+    char first[80] = "never";
     if (r->first_hit_t >= 0)
-        snprintf(first, sizeof first, "%.1f s (%ld evals)", r->first_hit_t, r->first_hit_n);
+        snprintf(first, sizeof first, "%.1f s, CPU %.1f s (%ld evals)", r->first_hit_t,
+                 r->first_hit_cpu, r->first_hit_n);
     printf("| %-22s | %-8s | %-10s | %-16s | %8.4f | %8.4f | %d | %5ld (%ld full path, %ld "
            "branch jumps, %ld failed, %ld restarts) | %6.1f s (CPU %.1f s) | %s |\n",
-           label, vm_space_kind_name(kind), alg, kind == VM_SPACE_EDGES ? origin : "random",
+           label, vm_space_kind_name(kind), alg, kind == VM_SPACE_EDGES ? r->origin : "random",
            r->best, r->full_path, r->selfx, r->n_evals, r->n_verified, r->n_jumps, r->n_failed,
            r->n_restarts, r->wall, r->cpu, first);
     fflush(stdout);
@@ -998,7 +1094,9 @@ static void usage(FILE *f)
             "  --fork-b            adds fork_b to --targets\n"
             "  --amplitude A       of the bowl and saddle targets of --recovery (default 1e-3)\n"
             "  --start X           start 0 of an edges search: uniform, fork_c, best-letter "
-            "(default uniform; best-letter for --reach)\n"
+            "(default uniform; best-letter for --reach), library\n"
+            "  --cpu-seconds S     CPU budget of a search, all threads, start stages counted\n"
+            "  --prestage-from X   the prestage begins at start 0 (start, default) or uniform\n"
             "  --from-fork-c       --start fork_c\n"
             "  --starts N          starts of an edges search (default 1; s > 0 perturbed)\n"
             "  --evals N           at most N evaluations per start (default 100000)\n"
@@ -1045,6 +1143,8 @@ int main(int argc, char **argv)
     int start_given = 0;
     int do_diagnose = 0, diagnose_evals = 30, escape = 1;
     for (int a = 1; a < argc; a++) {
+        if (design_option(argc, argv, &a))
+            continue;
         if (!strcmp(argv[a], "--timing"))
             do_timing = 1;
         else if (!strcmp(argv[a], "--recovery"))
@@ -1080,7 +1180,7 @@ int main(int argc, char **argv)
         } else if (!strcmp(argv[a], "--starts") && a + 1 < argc)
             edge_starts = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--designs") && a + 1 < argc)
-            designs = argv[++a];
+            designs = lib_dir = argv[++a];
         else if (!strcmp(argv[a], "--escape") && a + 1 < argc)
             escape = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--restart"))
@@ -1112,7 +1212,7 @@ int main(int argc, char **argv)
                 return 1;
             }
             fprintf(csv_out,
-                    "target,space,algorithm,start,eval,elapsed,objective,verified,origin\n");
+                    "target,space,algorithm,start,eval,elapsed,objective,verified,origin,cpu\n");
         } else if (!strcmp(argv[a], "--mesh") && a + 2 < argc) {
             midline = atoi(argv[++a]);
             half = atoi(argv[++a]);
@@ -1136,8 +1236,9 @@ int main(int argc, char **argv)
         return 2;
     }
     if (strcmp(start_kind, "uniform") && strcmp(start_kind, "fork_c") &&
-        strcmp(start_kind, "best-letter")) {
-        fprintf(stderr, "bench_gradient: --start %s (allowed: uniform, fork_c, best-letter)\n",
+        strcmp(start_kind, "best-letter") && strcmp(start_kind, "library")) {
+        fprintf(stderr, "bench_gradient: --start %s (allowed: uniform, fork_c, best-letter, "
+                        "library)\n",
                 start_kind);
         return 2;
     }
@@ -1262,6 +1363,9 @@ int main(int argc, char **argv)
                "%d start%s), saddle escape %d, restart %d, %g s limit per search, %d thread%s\n",
                midline, half, verify_every, edge_starts, edge_starts > 1 ? "s" : "", escape,
                restart, sec, threads, threads > 1 ? "s" : "");
+        if (cpu_budget > 0)
+            printf("CPU budget %g s per search (all threads, start stages included)\n",
+                   cpu_budget);
         printf("%s", table_head);
         vm_target *tt[N_TARGETS] = {t};
         const vm_design *layout[N_TARGETS] = {d};

@@ -52,6 +52,7 @@ inverse_sources = files(
   'inverse/config.c',
   'inverse/forward.c',
   'inverse/metric.c',
+  'inverse/library.c',
   'inverse/run.c',
 )
 

@@ -15,7 +15,9 @@
 #   (f) the edges space with LD_MMA and continuation descends, keeps the cost, logs the
 #       gradients, and its best per-edge resistances rerun to the reported error;
 #   (g) the metric prestage logs its trials first (stage 1), the search starts at its best,
-#       and --resume of a log cut inside the prestage ends with the same trials.
+#       and --resume of a log cut inside the prestage ends with the same trials;
+#   (h) a CPU budget (max_cpu) stops the search as max_time does, with a complete log;
+#   (i) start = library runs the folder's layouts first (stage 2) and starts at the best.
 #   tests/test_cli_design.sh path/to/veinmorph
 set -u
 vm=$(readlink -f "$1")
@@ -372,6 +374,90 @@ print('prestage_mix: start 0 at the prestage best, start 1 at the uniform networ
 EOF
 ); then ok; echo "(g) $msg"; else bad "(g) $msg"; fi
 
+# ---- (h) the CPU budget: max_cpu stops the search as max_time does ----
+# A budget of 1.5 CPU seconds (all threads) with evaluations to spare: exit status 1 as for
+# max_time, complete = 0, /best stopped = 1 with its CPU figure past the budget, every trial
+# logged, and the best layout still written and run (/forward).
+for lim in cpu time; do
+    "$vm" design edges.ini -o lim_$lim.h5 -j 2 -q --set search.max_$lim=1.5 \
+        --set search.max_evals=100000 --set search.start=uniform --set search.xtol_rel=0 \
+        --set search.restart=true 2>lim_$lim.err
+    echo $? >lim_$lim.rc
+done
+if [ "$(cat lim_cpu.rc)" != 1 ] || [ "$(cat lim_time.rc)" != 1 ]; then
+    bad "(h) exit status max_cpu $(cat lim_cpu.rc), max_time $(cat lim_time.rc) (want 1 for both): $(tail -2 lim_cpu.err)"
+elif msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+for lim in ('cpu', 'time'):
+    d = h5py.File('lim_%s.h5' % lim, 'r'); b = d['/best']; t = d['/trials']
+    n = t['eval'].shape[0]
+    assert int(d.attrs['complete']) == 0, lim
+    assert int(b.attrs['stopped']) == 1, lim
+    assert int(b.attrs['n_evals']) == n and n > 2, '%s: log %d rows, run %d' % (lim, n, b.attrs['n_evals'])
+    for c in t: assert t[c].shape[0] == n, 'column %s' % c
+    assert np.isfinite(float(d['/forward'].attrs['objective'])), lim
+    assert float(d['/search'].attrs['max_' + lim]) == 1.5
+    if lim == 'cpu':
+        cpu = float(b.attrs['cpu'])
+        # the budget ends the search after the evaluations in flight: past 1.5 s, by little
+        assert 1.5 <= cpu < 4.0, 'CPU %.3f s for a budget of 1.5 s' % cpu
+c = h5py.File('lim_cpu.h5', 'r')['/best'].attrs; w = h5py.File('lim_time.h5', 'r')['/best'].attrs
+print('max_cpu = 1.5: stopped after %d evaluations, CPU %.2f s; max_time = 1.5: %d evaluations' % (
+    c['n_evals'], c['cpu'], w['n_evals']))
+EOF
+); then ok; echo "(h) $msg"; else bad "(h) $msg"; fi
+
+# ---- (i) start = library ----
+# A folder of four designs on the tiny mesh: rows 0 4, the target's own rows 0 2 4, a uniform
+# network (no major edge: left out, the library has its own) and rows 0 8 (not on this mesh:
+# left out). The library's three layouts come first in /trials (stage 2, full paths), the
+# target's own layout is the best (objective ~0), and the search's start 0 begins there with
+# the same full-path objective; with prestage_mix and prestage_from = uniform, start 0 is the
+# prestage's answer from the uniform network and start 1 the library's best.
+mkdir -p lib emptylib
+printf '[design]\nfamily = fork\nspine = true\nrows = 0 4\n' >lib/a.ini
+printf '[design]\nfamily = fork\nspine = true\nrows = 0 2 4\n' >lib/b.ini
+printf '[design]\nfamily = uniform\n' >lib/c.ini
+printf '[design]\nfamily = fork\nspine = true\nrows = 0 8\n' >lib/d.ini
+printf '# not a design\n' >emptylib/README.txt
+lib="--set search.start=library --set search.library=lib --set search.starts=2 --set search.max_evals=3"
+if ! "$vm" design edges.ini -o lib.h5 -j 2 -q $lib 2>lib.err; then
+    bad "(i) start = library: $(cat lib.err)"
+elif ! "$vm" design edges.ini -o libmix.h5 -j 2 -q $lib --set search.prestage=metric \
+        --set search.prestage_evals=6 --set search.prestage_mix=true \
+        --set search.prestage_from=uniform 2>libmix.err; then
+    bad "(i) start = library with the prestage: $(cat libmix.err)"
+elif msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+d = h5py.File('lib.h5', 'r'); t = d['/trials']
+st = t['stage'][:]; s = t['start'][:]; ev = t['eval'][:]; x = t['params'][:]; o = t['objective'][:]
+assert np.array_equal(st[:3], [2, 2, 2]) and np.all(st[3:] == 0), st
+assert np.array_equal(ev[:3], [0, 1, 2]) and np.all(t['verified'][:3] == 1)
+assert np.all(x[0] == 0), 'the first library layout is not the uniform network'
+assert d['/search'].attrs['start'] in (b'library', 'library')
+name = d['/search'].attrs['start_layout']
+assert name in (b'b', 'b'), 'start layout %r, want b (the target\'s own rows)' % name
+assert int(np.argmin(o[:3])) == 2 and o[2] < 1e-6, o[:3]
+lo, hi = d['/search/lower'][:], d['/search/upper'][:]
+assert np.all((x[1] == lo) | (x[1] == hi)) and np.any(x[1] == hi), 'layout a is not a box corner'
+r0 = np.flatnonzero((st == 0) & (s == 0) & (ev == 0))[0]
+assert np.array_equal(x[r0], x[2]), 'start 0 is not the library best'
+assert t['verified'][r0] == 1 and abs(o[r0] - o[2]) <= 1e-12 + 1e-9 * o[2], (o[r0], o[2])
+m = h5py.File('libmix.h5', 'r'); mt = m['/trials']
+mst = mt['stage'][:]; ms = mt['start'][:]; mev = mt['eval'][:]; mx = mt['params'][:]; mo = mt['objective'][:]
+assert np.array_equal(mst[:3], [2, 2, 2]) and np.sum(mst == 1) == 6, mst[:12]
+pre = np.flatnonzero(mst == 1)
+assert np.array_equal(mo[:3], o[:3]), 'the library rows differ between the two runs'
+b = pre[np.argmin(mo[pre])]
+r0 = np.flatnonzero((mst == 0) & (ms == 0) & (mev == 0))[0]
+r1 = np.flatnonzero((mst == 0) & (ms == 1) & (mev == 0))[0]
+assert np.array_equal(mx[r0], mx[b]), 'start 0 is not the prestage best'
+assert np.array_equal(mx[r1], x[2]), 'start 1 is not the library best'
+assert m['/search'].attrs['prestage_from'] in (b'uniform', 'uniform')
+print('library objectives %s, start at b; with the prestage from the uniform network, start 1 at b' % np.array2string(o[:3], precision=4))
+EOF
+); then ok; echo "(i) $msg"; else bad "(i) $msg"; fi
+
 # A best layout with no major edge (one segment of length 0) is the uniform network of the
 # same cost; its design file must still read back (an empty explicit edge list does not).
 printf '[scene]\nfile = tiny.ini\n[target]\nsource = file\nfile = target.h5\ntimes = 6\n[search]\nspace = segments\nsegments = 1\nstarts = 1\nmax_evals = 1\n[bounds]\nlength_1 = 0 0\n' >nomajor.ini
@@ -417,7 +503,13 @@ printf '[scene]\nfile = tiny.ini\n[target]\nsource = csv\nfile = zero.csv\ntimes
 expect_fail "zero target" "zero on every interior node" zero.ini
 expect_fail "gradient algorithm on the family space" "needs gradients" fam.ini --set search.algorithm=LD_MMA
 expect_fail "start = scene on the family space" "start = scene needs space = edges" fam.ini --set search.start=scene
-expect_fail "unknown start" "unknown start (allowed: uniform, scene)" edges.ini --set search.start=middle
+expect_fail "unknown start" "unknown start (allowed: uniform, scene, library)" edges.ini --set search.start=middle
+expect_fail "start = library on the family space" "start = library needs space = edges" fam.ini --set search.start=library --set search.library=lib
+expect_fail "start = library without a folder" "needs [search] library = DIR" edges.ini --set search.start=library
+expect_fail "start = library, empty folder" "no design file with major edges in the folder" edges.ini --set search.start=library --set search.library=emptylib
+expect_fail "start = library, no such folder" "cannot read the folder" edges.ini --set search.start=library --set search.library=nosuchdir
+expect_fail "unknown prestage_from" "unknown prestage_from (allowed: start, uniform)" edges.ini --set search.prestage_from=middle
+expect_fail "negative CPU budget" "expected a number >= 0" edges.ini --set search.max_cpu=-1
 expect_fail "searched ratio in the edges space" "the ratio is not a parameter there" edges.ini --set "bounds.ratio=10 100"
 expect_fail "edges bounds past the allowed range" "log_g" edges.ini --set "bounds.log_g=-30 3"
 expect_fail "levels = two on the family space" "levels = two needs space = edges" fam.ini --set search.levels=two

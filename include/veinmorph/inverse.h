@@ -21,14 +21,15 @@
  * otherwise. Nothing here holds global state; read-only objects (target, space, model
  * config) may be shared between threads, workspaces may not.
  *
- * The declarations are in four headers, included here: inverse_target.h, inverse_space.h,
- * inverse_search.h and inverse_run.h. */
+ * The declarations are in five headers, included here: inverse_target.h, inverse_space.h,
+ * inverse_search.h, inverse_library.h and inverse_run.h. */
 #ifndef VEINMORPH_INVERSE_H
 #define VEINMORPH_INVERSE_H
 
 #include "veinmorph/inverse_target.h"
 #include "veinmorph/inverse_space.h"
 #include "veinmorph/inverse_search.h"
+#include "veinmorph/inverse_library.h"
 #include "veinmorph/inverse_run.h"
 
 #endif

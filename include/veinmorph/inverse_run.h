@@ -38,7 +38,9 @@ typedef struct vm_inverse_bound {
  *   [search]  space = family|segments|edges, family = fork|leaf|loop, segments = 4,
  *             connect = path|none, algorithm = LN_SBPLX (LD_MMA for the edges space),
  *             max_evals = 200 (per start),
- *             max_time = 0 (seconds, whole search; 0 = none), starts = 4, seed = 1,
+ *             max_time = 0 (seconds, whole search; 0 = none), max_cpu = 0 (CPU seconds of
+ *             the process, all threads, from the run's beginning, its start stages counted
+ *             in; 0 = none; it stops the search as max_time does), starts = 4, seed = 1,
  *             cache = 4096, xtol_rel = 1e-4, initial_step = 0.25,
  *             warm_every = 1 (shape solves every warm_every output times on the way to the
  *             target times: 1 follows `veinmorph run` exactly; larger is faster),
@@ -46,13 +48,15 @@ typedef struct vm_inverse_bound {
  *             evaluation's: see vm_forward_config), verify_every = 10 (with continuation:
  *             one evaluation in this many follows the full path), perturbation = 0.1 (edges
  *             space: noise of the starts after the first, a fraction of each bound interval),
- *             start = uniform|scene (edges space: the first start is the uniform network or
- *             the forward scene's own design), levels = continuous|two (edges space: also
+ *             start = uniform|scene|library (edges space: the first start is the uniform
+ *             network, the forward scene's own design, or the best of the layout library
+ *             `library = DIR` on the full path), levels = continuous|two (edges space: also
  *             a two-level layout at the design's ratio, see vm_inverse_run),
  *             restart = false, move_limit = 0 (gradient algorithms: a trust region, see
  *             vm_search_params), prestage = none|metric|scaled, prestage_evals = 200,
- *             prestage_smooth = 0, prestage_mix = false (edges space: a first stage with the metric-curvature
- *             model, see vm_inverse_run)
+ *             prestage_smooth = 0, prestage_mix = false, prestage_from = start|uniform
+ *             (edges space: a first stage with the metric-curvature model, see
+ *             vm_inverse_run)
  *   [bounds]  NAME = LO HI for any parameter of the space (see vm_space), and ratio = LO HI
  *             to search the major/minor ratio too
  *   [output]  file = OUT.h5, forward = true (run the best layout and store it in /forward)
@@ -76,6 +80,10 @@ typedef struct vm_inverse_config {
     int warm_every;
     int continuation, verify_every;
     int start_from_scene;       /* edges space: start from the scene's design, not uniform */
+    int start_from_library;     /* edges space: start = library (see vm_inverse_run) */
+    char *library_dir;          /* [search] library = DIR (resolved): the library's folder */
+    int prestage_from_uniform;  /* prestage_from = uniform: the prestage begins at the uniform
+                                   network, not at the search's start (default 0) */
     int two_levels;             /* edges space: levels = two (see vm_inverse_run) */
     vm_metric_prestage prestage; /* edges space: [search] prestage (see vm_inverse_run) */
     int prestage_evals;         /* its evaluations, >= 1 (default 200) */
@@ -109,6 +117,8 @@ typedef struct vm_inverse_hooks {
 
 typedef struct vm_inverse_summary {
     vm_search_summary search;
+    double cpu;                 /* CPU seconds of the process from the run's beginning to the
+                                   search's end (library and prestage included; /best cpu) */
     double forward_objective;   /* objective recomputed from the forward run of the best
                                    layout (NaN when not run) */
     double forward_error[VM_TARGET_MAX_TIMES];
@@ -121,13 +131,22 @@ typedef struct vm_inverse_summary {
     char two_level_design_file[1024];
 } vm_inverse_summary;
 
-/* prestage = metric|scaled (edges space): before the search, one start of LD_MMA with the
+/* start = library (edges space): before the prestage and the search, every layout of
+ * vm_layout_library_load(library) (the uniform network and the folder's two-level designs as
+ * box corners) runs on the full path against the target, on the run's threads; the one with
+ * the lowest objective is the search's start (start 0, and with prestage_mix the odd starts).
+ * Its trials are logged first, with stage = 2 (start 0, eval = the entry); --resume reruns
+ * it (deterministic) and logs only the rows not yet there. The chosen layout's name is the
+ * /search attribute `start_layout`.
+ *
+ * prestage = metric|scaled (edges space): before the search, one start of LD_MMA with the
  * metric-curvature model (vm_forward_metric; scaled = scale-free; prestage_smooth diffusion
- * steps) from the search's start 0 for prestage_evals evaluations (no time limit of its own:
+ * steps) from the search's start 0 (prestage_from = uniform: from the uniform network) for
+ * prestage_evals evaluations (no time limit of its own:
  * it takes about 10 ms an evaluation on the default mesh); its best point becomes start 0 of
  * the search (and the centre of the perturbed starts; with prestage_mix of the even starts
- * only, the odd ones centring on the search's own start, start 1 on it exactly). Its trials are logged first, with
- * stage = 1; --resume reruns it (it is deterministic) and logs only the rows not yet there.
+ * only, the odd ones centring on the search's own start, start 1 on it exactly). Its trials
+ * are logged first (after the library's), with stage = 1; --resume reruns it (it is deterministic) and logs only the rows not yet there.
  *
  * levels = two (edges space): after the search, the best continuous layout is pushed toward
  * two levels by three more searches from it with the penalty 0.02, 0.1 and 0.5 (each at most

@@ -94,6 +94,10 @@ typedef struct vm_search_params {
     int n_starts;        /* >= 1 */
     int max_evals;       /* per start, >= 1 */
     double max_time;     /* seconds for the whole search; 0 = no limit */
+    double max_cpu;      /* CPU seconds of the process (all threads) for the whole search,
+                            counted from its beginning; it stops as at max_time. A budget
+                            that the load of a shared machine does not change (2 threads
+                            for 600 s of wall time are 1200 s of CPU). 0 = no limit */
     unsigned long seed;  /* start points and stochastic algorithms */
     int n_threads;       /* >= 1 */
     int cache_size;      /* per-thread mask cache entries; 0 = no cache */
@@ -156,7 +160,8 @@ typedef struct vm_trial {
     const vm_eval_result *res;
     double elapsed;           /* seconds since the search began */
     int stage;                /* 0: the search with its model; 1: the metric prestage
-                                 (vm_inverse_run's [search] prestage), logged before it */
+                                 (vm_inverse_run's [search] prestage), logged before it;
+                                 2: the library start ([search] start = library), first */
 } vm_trial;
 
 /* A trial the driver may replay instead of evaluating (--resume). */
@@ -167,6 +172,7 @@ typedef struct vm_replay {
     const double *grad;       /* n x dim, or NULL when the log holds no gradients */
     const vm_eval_result *res;/* n */
     int n_prestage;           /* rows of the log's prestage (stage 1), left out of the n */
+    int n_library;            /* rows of the log's library start (stage 2), left out too */
 } vm_replay;
 
 typedef struct vm_search_hooks {
@@ -193,7 +199,9 @@ typedef struct vm_search_summary {
     long n_restarts;       /* NLopt restarts (params.restart) */
     double wall;           /* seconds */
     double evals_per_second;  /* forward evaluations per wall second */
-    int stopped;           /* 1 when stopped by the hook, the time limit or a trial error */
+    int stopped;           /* 1 when stopped by the hook, the time limit, the CPU budget or a
+                              trial error */
+    double cpu;            /* CPU seconds of the process during the search (all threads) */
     int nlopt_result[64];  /* per start (first 64) */
 } vm_search_summary;
 

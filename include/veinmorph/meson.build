@@ -7,6 +7,7 @@ public_headers = files(
   'flow.h',
   'inverse.h',
   'inverse_forward.h',
+  'inverse_library.h',
   'inverse_run.h',
   'inverse_search.h',
   'inverse_space.h',

@@ -36,11 +36,15 @@ static const char design_help[] =
     "[search] space = family|segments|edges, family = fork|leaf|loop, segments,\n"
     "connect = path|none, algorithm (GN_CRS2_LM, GN_ISRES, GN_DIRECT_L, LN_SBPLX,\n"
     "LN_BOBYQA, LN_COBYLA, ...; with space = edges also the gradient algorithms LD_MMA,\n"
-    "LD_CCSAQ, LD_SLSQP, LD_LBFGS), max_evals (per start), max_time (s), starts, seed,\n"
+    "LD_CCSAQ, LD_SLSQP, LD_LBFGS), max_evals (per start), max_time (s), max_cpu (CPU\n"
+    "seconds of the process, all threads, start stages included: a budget the load of a\n"
+    "shared machine does not change; it stops the search as max_time does), starts, seed,\n"
     "cache, xtol_rel, initial_step, warm_every, continuation (true: each evaluation\n"
     "starts from the last one's shapes), verify_every (continuation: one evaluation in N\n"
     "follows the full path), perturbation (edges: noise of starts after the first),\n"
-    "start = uniform|scene (edges: begin at the scene's own design), levels =\n"
+    "start = uniform|scene|library (edges: begin at the scene's own design, or at the\n"
+    "best on the full path of the layouts in the folder library = DIR, e.g. designs/, and\n"
+    "the uniform network, as corners of the box; its trials have stage = 2), levels =\n"
     "continuous|two (edges: also a two-level layout at the design's ratio, by a\n"
     "penalised continuation, written as OUT_best_two_level.ini), restart (gradient\n"
     "algorithms: restart NLopt from the best verified point after a branch jump or a\n"
@@ -48,7 +52,9 @@ static const char design_help[] =
     "box about each round's start; 0 = off), prestage = none|metric|scaled (edges:\n"
     "first prestage_evals LD_MMA evaluations of the rest metric's curvature, no shape\n"
     "solve; scaled fits the best scale; prestage_smooth diffusion steps smooth it; its\n"
-    "best point starts the search; its trials have stage = 1 in /trials);\n"
+    "best point starts the search; its trials have stage = 1 in /trials; prestage_from =\n"
+    "start|uniform: it begins at the search's start or at the uniform network;\n"
+    "prestage_mix = true: the odd starts begin at the search's own start instead);\n"
     "[bounds] PARAM = LO HI (edges: log_g = LO HI for every edge); [output] file, forward.\n"
     "The edges space has one parameter per mesh edge, the log of its conductance, with the\n"
     "vein cost held exactly; its best layout is written as per-edge resistances\n"
@@ -74,9 +80,13 @@ static void on_trial(void *user, const vm_trial *t, long n_done)
         return;
     if (t->stage != 0) {
         if (!p->tty)
-            return; /* a log gets the prestage's closing line (a stage message) only */
-        fprintf(stderr, "\rprestage trial %d: metric objective %.4g   ", t->eval,
-                t->res->objective);
+            return; /* a log gets the stage's closing line (a stage message) only */
+        if (t->stage == 2)
+            fprintf(stderr, "\rlibrary layout %d: objective %.4g   ", t->eval,
+                    t->res->objective);
+        else
+            fprintf(stderr, "\rprestage trial %d: metric objective %.4g   ", t->eval,
+                    t->res->objective);
         return;
     }
     p->last = t->elapsed;
@@ -187,10 +197,12 @@ int vm_cli_design(int argc, char **argv)
         if (!quiet) {
             fprintf(stderr,
                     "%s%s: best objective %.6g (start %d), %ld evaluations (%ld forward, %ld "
-                    "cache hits, %ld replayed, %ld failed), %.1f s, %.2f evaluations/s\n",
+                    "cache hits, %ld replayed, %ld failed), %.1f s (CPU %.1f s), %.2f "
+                    "evaluations/s\n",
                     pr.tty ? "\n" : "", st == VM_WARN_STOPPED ? "stopped" : "done",
                     s->best_objective, s->best_start, s->n_evals, s->n_forward,
-                    s->n_cache_hits, s->n_replayed, s->n_failed, s->wall, s->evals_per_second);
+                    s->n_cache_hits, s->n_replayed, s->n_failed, s->wall, sum.cpu,
+                    s->evals_per_second);
             for (int j = 0; j < cfg->n_times; j++)
                 fprintf(stderr,
                         "  t = %g: relative error %.4g (forward run %.4g), slope %.4g, "

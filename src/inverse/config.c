@@ -23,7 +23,8 @@ static const char *const keys_search[] = {"space",   "family",    "segments",  "
                                           "warm_every", "continuation", "verify_every",
                                           "perturbation", "start", "levels", "restart",
                                           "move_limit", "prestage", "prestage_evals",
-                                          "prestage_smooth", "prestage_mix", ""};
+                                          "prestage_smooth", "prestage_mix", "max_cpu",
+                                          "library", "prestage_from", ""};
 static const char *const keys_output[] = {"file", "forward", ""};
 
 typedef struct reader {
@@ -267,10 +268,18 @@ static vm_status entry_search(reader *r, const char *section, const char *key, c
                        "unknown levels (allowed: continuous, two)");
         c->two_levels = !strcmp(value, "two");
     } else if (!strcmp(key, "start")) {
-        if (strcmp(value, "uniform") && strcmp(value, "scene"))
+        if (strcmp(value, "uniform") && strcmp(value, "scene") && strcmp(value, "library"))
             return bad(r, VM_ERR_INVALID, section, key, value,
-                       "unknown start (allowed: uniform, scene)");
+                       "unknown start (allowed: uniform, scene, library)");
         c->start_from_scene = !strcmp(value, "scene");
+        c->start_from_library = !strcmp(value, "library");
+    } else if (!strcmp(key, "library")) {
+        return set_path(r, &c->library_dir, value);
+    } else if (!strcmp(key, "prestage_from")) {
+        if (strcmp(value, "start") && strcmp(value, "uniform"))
+            return bad(r, VM_ERR_INVALID, section, key, value,
+                       "unknown prestage_from (allowed: start, uniform)");
+        c->prestage_from_uniform = !strcmp(value, "uniform");
     } else if (!strcmp(key, "continuation")) {
         if (!parse_bool(value, &c->continuation))
             return bad(r, VM_ERR_INVALID, section, key, value, "expected true or false");
@@ -282,6 +291,8 @@ static vm_status entry_search(reader *r, const char *section, const char *key, c
         ok = parse_real(value, &x) && x >= 0;
         if (ok && !strcmp(key, "max_time"))
             sp->max_time = x;
+        else if (ok && !strcmp(key, "max_cpu"))
+            sp->max_cpu = x;
         else if (ok && !strcmp(key, "xtol_rel"))
             sp->xtol_rel = x;
         else if (ok && !strcmp(key, "perturbation")) {
@@ -300,7 +311,8 @@ static vm_status entry_search(reader *r, const char *section, const char *key, c
                    !strcmp(key, "initial_step") || !strcmp(key, "perturbation") ||
                            !strcmp(key, "move_limit")
                        ? "expected a number in [0, 1]"
-                   : (!strcmp(key, "max_time") || !strcmp(key, "xtol_rel"))
+                   : (!strcmp(key, "max_time") || !strcmp(key, "max_cpu") ||
+                      !strcmp(key, "xtol_rel"))
                        ? "expected a number >= 0"
                        : "expected an integer in range (starts, max_evals, warm_every, "
                          "verify_every >= 1; prestage_evals >= 1; "
@@ -377,6 +389,7 @@ void vm_inverse_config_destroy(vm_inverse_config *c)
     free(c->target_file);
     free(c->dataset);
     free(c->output_file);
+    free(c->library_dir);
     free(c);
 }
 
@@ -459,6 +472,21 @@ vm_status vm_inverse_config_load(const char *path, const char *const *overrides,
                           "%s: [search] prestage = %s needs space = edges (the metric model "
                           "is searched with gradients)",
                           path, c->prestage == VM_PRESTAGE_METRIC ? "metric" : "scaled");
+        goto fail;
+    }
+    if (c->start_from_library && c->space.kind != VM_SPACE_EDGES) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s: [search] start = library needs space = edges (its layouts are "
+                          "corners of the edges space's box; the mask spaces draw their "
+                          "start points in their bounds)",
+                          path);
+        goto fail;
+    }
+    if (c->start_from_library && !c->library_dir) {
+        st = vm_error_set(err, VM_ERR_INVALID,
+                          "%s: [search] start = library needs [search] library = DIR (a folder "
+                          "of design files, such as the toolkit's designs/)",
+                          path);
         goto fail;
     }
     if (c->n_weights && c->n_weights != c->n_times) {

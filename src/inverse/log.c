@@ -295,13 +295,16 @@ vm_status vm_trial_log_read(hid_t loc, int dim, int n_times, vm_replay *out, vm_
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         goto done;
     }
-    /* The prestage's rows are not the search's: they are left out of the replay (the
-     * prestage is rerun, it is deterministic and cheap) and counted. Rows are compacted in
+    /* The prestage's and the library's rows are not the search's: they are left out of the
+     * replay (each stage is rerun, it is deterministic) and counted. Rows are compacted in
      * place, k <= j. */
     size_t k = 0;
     for (size_t j = 0; j < n; j++) {
         if (((unsigned char *)stg)[j]) {
-            out->n_prestage++;
+            if (((unsigned char *)stg)[j] == 2)
+                out->n_library++;
+            else
+                out->n_prestage++;
             continue;
         }
         vm_eval_result *q = &res[k];

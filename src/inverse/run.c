@@ -11,8 +11,10 @@
 #include "io/h5.h"
 #include "inverse/internal.h"
 #include "inverse/search_driver.h"
+#include "model/clock.h"
 #include "pipeline/run_internal.h"
 #include "veinmorph/inverse_forward.h"
+#include "veinmorph/inverse_library.h"
 #include "veinmorph/scene.h"
 #include "vm_config.h"
 
@@ -72,6 +74,9 @@ static vm_status run_prestage(const vm_inverse_config *c, const vm_space *space,
     pp.n_threads = 1;
     pp.max_evals = c->prestage_evals;
     pp.max_time = 0;
+    pp.max_cpu = 0;
+    if (c->prestage_from_uniform)
+        pp.start_x = NULL;
     pp.restart = 0;
     pp.move_limit = 0;
     pp.penalty = 0;
@@ -101,6 +106,78 @@ static vm_status run_prestage(const vm_inverse_config *c, const vm_space *space,
     *x_out = s.best_x;
     s.best_x = NULL;
     return VM_OK;
+}
+
+/* [search] start = library: every layout of the library (loaded before anything is written,
+ * so that a bad folder leaves no file) on the full path against the target (n_threads), logged as stage-2 trials past the n_skip already in the log (lc may be NULL:
+ * unlogged); the best one's point (dim values, new) and name come back. */
+static vm_status run_library(const vm_inverse_config *c, const vm_layout_library *lib,
+                             const vm_mesh *mesh, const vm_space *space,
+                             const vm_target *target, const vm_forward_config *fc,
+                             int n_threads, log_ctx *lc, long n_skip,
+                             const vm_inverse_hooks *hooks, double **x_out, char *name,
+                             size_t name_size, vm_error *err)
+{
+    *x_out = NULL;
+    vm_status st = VM_OK;
+    char msg[256];
+    snprintf(msg, sizeof msg, "library: %d layouts of %s (and the uniform network) on the full "
+                              "path",
+             lib->n - 1, c->library_dir);
+    stage(hooks, msg);
+    vm_forward_config full = *fc;
+    full.continuation = 0;
+    const vm_forward_model model = vm_forward_real(&full);
+    const int E = mesh->n_edges, D = vm_space_dim(space);
+    vm_eval_result *res = calloc((size_t)lib->n, sizeof *res);
+    unsigned char *mask = malloc((size_t)E);
+    double *lo = malloc(sizeof(double) * (size_t)D), *hi = malloc(sizeof(double) * (size_t)D);
+    if (!res || !mask || !lo || !hi)
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    const double t0 = vm_clock_seconds();
+    if (st == VM_OK)
+        st = vm_layout_library_run(lib, mesh, space, target, &model, n_threads, res, NULL, NULL,
+                                   err);
+    if (st == VM_OK)
+        vm_space_bounds(space, lo, hi);
+    /* The log, in entry order (the rows do not depend on the thread count). */
+    for (int i = 0; st == VM_OK && lc && i < lib->n; i++) {
+        if (i < n_skip)
+            continue;
+        const double *x = lib->x + (size_t)i * E;
+        for (int e = 0; e < E; e++)
+            mask[e] = x[e] > 0.5 * (lo[e] + hi[e]);
+        vm_trial tr = {.start = 0,
+                       .eval = i,
+                       .dim = D,
+                       .x = x,
+                       .grad = NULL,
+                       .mask = mask,
+                       .n_edges = E,
+                       .res = &res[i],
+                       .elapsed = vm_clock_seconds() - t0,
+                       .stage = 2};
+        st = on_trial(lc, &tr, err);
+    }
+    const int b = st == VM_OK ? vm_layout_library_best(res, lib->n) : -1;
+    if (st == VM_OK && b < 0)
+        st = vm_error_set(err, VM_ERR_NUMERIC,
+                          "%s: [search] start = library: no layout of %s could be evaluated",
+                          c->path, c->library_dir);
+    if (st == VM_OK && !(*x_out = malloc(sizeof(double) * (size_t)E)))
+        st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    if (st == VM_OK) {
+        memcpy(*x_out, lib->x + (size_t)b * E, sizeof(double) * (size_t)E);
+        snprintf(name, name_size, "%s", lib->name[b]);
+        snprintf(msg, sizeof msg, "library: start at %s (objective %.4g of %d layouts, %.1f s)",
+                 lib->name[b], res[b].objective, lib->n, vm_clock_seconds() - t0);
+        stage(hooks, msg);
+    }
+    free(res);
+    free(mask);
+    free(lo);
+    free(hi);
+    return st;
 }
 
 static void stage(const vm_inverse_hooks *h, const char *msg)
@@ -329,8 +406,16 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
         (st = vm_h5_attr_int(g, "prestage_evals", c->prestage_evals, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "prestage_smooth", c->prestage_smooth, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "prestage_mix", c->prestage_mix, err)) == VM_OK &&
-        (st = vm_h5_attr_string(g, "start", c->start_from_scene ? "scene" : "uniform", err)) ==
+        (st = vm_h5_attr_string(g, "start",
+                                 c->start_from_scene     ? "scene"
+                                 : c->start_from_library ? "library"
+                                                         : "uniform",
+                                 err)) == VM_OK &&
+        (st = vm_h5_attr_string(g, "library", c->library_dir ? c->library_dir : "", err)) ==
             VM_OK &&
+        (st = vm_h5_attr_string(g, "prestage_from",
+                                c->prestage_from_uniform ? "uniform" : "start", err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "max_cpu", c->search.max_cpu, err)) == VM_OK &&
         (st = vm_h5_attr_string(g, "param_names", names, err)) == VM_OK &&
         (st = write_rows(g, "lower", D, 0, lo, err)) == VM_OK)
         st = write_rows(g, "upper", D, 0, hi, err);
@@ -340,9 +425,9 @@ static vm_status write_header(hid_t file, const vm_inverse_config *c, const vm_m
     return st;
 }
 
-static vm_status write_best(hid_t file, const vm_search_summary *s, const vm_space *space,
-                            const vm_design *d, const vm_target *t, const char *design_file,
-                            vm_error *err)
+static vm_status write_best(hid_t file, const vm_search_summary *s, double cpu,
+                            const vm_space *space, const vm_design *d, const vm_target *t,
+                            const char *design_file, vm_error *err)
 {
     hid_t g;
     vm_status st;
@@ -371,6 +456,7 @@ static vm_status write_best(hid_t file, const vm_search_summary *s, const vm_spa
         (st = vm_h5_attr_int(g, "n_replayed", s->n_replayed, err)) == VM_OK &&
         (st = vm_h5_attr_int(g, "n_failed", s->n_failed, err)) == VM_OK &&
         (st = vm_h5_attr_double(g, "wall", s->wall, err)) == VM_OK &&
+        (st = vm_h5_attr_double(g, "cpu", cpu, err)) == VM_OK &&
         (st = vm_h5_attr_double(g, "evals_per_second", s->evals_per_second, err)) == VM_OK)
         st = vm_h5_attr_int(g, "stopped", s->stopped, err);
     H5Gclose(g);
@@ -611,6 +697,9 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
     memset(&replay, 0, sizeof replay);
     vm_run_state *run = NULL;
     double *start_x = NULL, *start_pre = NULL;
+    const double cpu0 = vm_cpu_seconds();
+    char start_layout[64] = "";
+    vm_layout_library *lib = NULL;
     hid_t file = H5I_INVALID_HID;
     vm_status search_st = VM_OK;
 
@@ -670,6 +759,11 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
         goto done;
     if (c->start_from_scene && (st = scene_start(c, scene, mesh, space, &start_x, err)) != VM_OK)
         goto done;
+    if (c->start_from_library &&
+        (st = vm_layout_library_load(mesh, space, c->library_dir, &lib, err)) != VM_OK) {
+        vm_error_prefix(err, "%s: [search] start = library: ", c->path);
+        goto done;
+    }
     if (c->two_levels && (spp.kind != VM_SPACE_EDGES || !(spp.ratio > 1))) {
         st = vm_error_set(err, VM_ERR_INVALID,
                           "%s: [search] levels = two needs space = edges and a ratio > 1 (the "
@@ -679,8 +773,14 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
     }
     sp.start_x = start_x;
     if (worker) {
-        /* A worker reruns the prestage (deterministic) unlogged, so its starts begin where
-         * rank 0's do. */
+        /* A worker reruns the library and the prestage (deterministic) unlogged, so its
+         * starts begin where rank 0's do. */
+        if (c->start_from_library) {
+            if ((st = run_library(c, lib, mesh, space, target, &fc, n_threads, NULL, 0, NULL,
+                                  &start_x, start_layout, sizeof start_layout, err)) != VM_OK)
+                goto done;
+            sp.start_x = start_x;
+        }
         if (c->prestage != VM_PRESTAGE_NONE) {
             double *xp = NULL;
             if ((st = run_prestage(c, space, target, &fc, &sp, NULL, 0, NULL, &xp, err)) !=
@@ -730,6 +830,23 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
     }
 
     log_ctx lc = {log, hooks};
+    if (c->start_from_library) {
+        hid_t g;
+        if ((st = run_library(c, lib, mesh, space, target, &fc, n_threads, &lc,
+                              replay.n_library, hooks, &start_x, start_layout,
+                              sizeof start_layout, err)) !=
+                VM_OK ||
+            (g = H5Gopen2(file, "search", H5P_DEFAULT)) < 0) {
+            if (st == VM_OK)
+                st = vm_error_set(err, VM_ERR_IO, "%s: no /search group", out_path);
+            goto done;
+        }
+        st = vm_h5_attr_string(g, "start_layout", start_layout, err);
+        H5Gclose(g);
+        if (st != VM_OK)
+            goto done;
+        sp.start_x = start_x;
+    }
     if (c->prestage != VM_PRESTAGE_NONE) {
         double *xp = NULL;
         search_st = run_prestage(c, space, target, &fc, &sp, &lc, replay.n_prestage, hooks, &xp,
@@ -757,6 +874,9 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
         }
     }
     stage(hooks, "searching");
+    /* max_cpu counts the start stages (library, prestage) in: what is left is the search's. */
+    if (c->search.max_cpu > 0)
+        sp.max_cpu = fmax(1e-9, c->search.max_cpu - (vm_cpu_seconds() - cpu0));
     vm_search_hooks sh = {.trial = on_trial,
                           .user = &lc,
                           .stop = hooks ? hooks->stop : NULL,
@@ -766,6 +886,7 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
         st = search_st;
         goto done;
     }
+    sum->cpu = vm_cpu_seconds() - cpu0;
     if (!isfinite(sum->search.best_objective)) {
         st = vm_error_set(err, VM_ERR_NUMERIC,
                           "no candidate layout could be evaluated (%ld evaluations, %ld failed)",
@@ -785,7 +906,8 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
                                 vm_space_differentiable(space) ? resistance_file : NULL,
                                 err)) != VM_OK ||
         (st = write_scene_file(sum->scene_file, sum->design_file, scene, err)) != VM_OK ||
-        (st = write_best(file, &sum->search, space, best, target, sum->design_file, err)) !=
+        (st = write_best(file, &sum->search, sum->cpu, space, best, target, sum->design_file,
+                         err)) !=
             VM_OK)
         goto done;
     H5Fflush(file, H5F_SCOPE_GLOBAL);
@@ -828,6 +950,7 @@ done:
     vm_search_summary_free(&sum->search); /* best_x: the parameters are in the file */
     free(start_x);
     free(start_pre);
+    vm_layout_library_destroy(lib);
     vm_design_destroy(best);
     vm_space_work_destroy(work);
     vm_space_destroy(space);

@@ -81,6 +81,10 @@ vm_status vm_search_params_check(const vm_search_params *p, vm_error *err)
         return vm_error_set(err, VM_ERR_INVALID,
                             "search.max_time = %g must be >= 0 seconds (0: no limit)",
                             p->max_time);
+    if (!(isfinite(p->max_cpu) && p->max_cpu >= 0))
+        return vm_error_set(err, VM_ERR_INVALID,
+                            "search.max_cpu = %g must be >= 0 CPU seconds (0: no limit)",
+                            p->max_cpu);
     if (p->n_threads < 1 || p->n_threads > 1024)
         return vm_error_set(err, VM_ERR_INVALID, "threads = %d (allowed: 1 .. 1024)",
                             p->n_threads);
@@ -256,13 +260,17 @@ static void cache_put(mask_cache *c, uint64_t h, double ratio, const unsigned ch
 
 /* ---------- one thread's state ---------- */
 
-typedef struct search_shared {
+typedef struct search_shared search_shared;
+static int out_of_time(const search_shared *sh);
+
+struct search_shared {
     const vm_space *space;
     const vm_target *target;
     const vm_forward_model *model;
     const vm_search_params *params;
     const vm_search_hooks *hooks;
     double t_start, deadline;     /* deadline: INFINITY without max_time */
+    double cpu_deadline;          /* process CPU seconds: INFINITY without max_cpu */
     int dim, n_free;
     int gradient;                 /* the algorithm uses gradients */
     int *free_index;              /* n_free */
@@ -271,7 +279,14 @@ typedef struct search_shared {
     int replay_width;
     volatile int abort_all;       /* set (inside the critical section) when a hook failed */
     vm_error hook_err;
-} search_shared;
+};
+
+/* The wall-clock limit (max_time) or the process CPU budget (max_cpu) is spent. */
+static int out_of_time(const search_shared *sh)
+{
+    return vm_clock_seconds() > sh->deadline ||
+           (sh->cpu_deadline < INFINITY && vm_cpu_seconds() > sh->cpu_deadline);
+}
 
 typedef struct thread_state {
     search_shared *sh;
@@ -458,8 +473,7 @@ static double objective(unsigned n, const double *xf, double *grad, void *data)
     search_shared *sh = ts->sh;
     for (unsigned j = 0; j < n; j++)
         ts->x_full[sh->free_index[j]] = xf[j];
-    if (sh->abort_all || vm_clock_seconds() > sh->deadline ||
-        (sh->hooks && sh->hooks->stop && *sh->hooks->stop)) {
+    if (sh->abort_all || out_of_time(sh) || (sh->hooks && sh->hooks->stop && *sh->hooks->stop)) {
         ts->stopped = 1;
         nlopt_force_stop(ts->opt);
         if (grad)
@@ -733,7 +747,7 @@ struct vm_search_remote {
 
 static int search_stopping(const search_shared *sh)
 {
-    return sh->abort_all || vm_clock_seconds() > sh->deadline ||
+    return sh->abort_all || out_of_time(sh) ||
            (sh->hooks && sh->hooks->stop && *sh->hooks->stop);
 }
 
@@ -879,6 +893,8 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     }
     sh.t_start = vm_clock_seconds();
     sh.deadline = params->max_time > 0 ? sh.t_start + params->max_time : INFINITY;
+    const double cpu_start = vm_cpu_seconds();
+    sh.cpu_deadline = params->max_cpu > 0 ? cpu_start + params->max_cpu : INFINITY;
 
     for (int s = 0; s < S; s++) {
         codes[s] = 0;
@@ -967,8 +983,7 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
         } else if (thread_status == VM_OK) {
 #pragma omp for schedule(dynamic, 1)
             for (int s = 0; s < S; s++) {
-                if (sh.abort_all || vm_clock_seconds() > sh.deadline ||
-                    (hooks && hooks->stop && *hooks->stop)) {
+                if (sh.abort_all || out_of_time(&sh) || (hooks && hooks->stop && *hooks->stop)) {
                     any_stopped = 1;
                     continue;
                 }
@@ -1004,6 +1019,7 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
         goto done;
     }
     summary->wall = vm_clock_seconds() - sh.t_start;
+    summary->cpu = vm_cpu_seconds() - cpu_start;
     summary->n_evals = n_evals;
     summary->n_forward = n_forward;
     summary->n_cache_hits = n_hits;

@@ -9,3 +9,11 @@ double vm_clock_seconds(void)
     clock_gettime(CLOCK_MONOTONIC, &t);
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
+
+double vm_cpu_seconds(void)
+{
+    struct timespec t;
+    if (clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t) != 0)
+        return 0.0; /* no CPU clock: a CPU budget then never ends a search */
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}

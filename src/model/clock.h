@@ -5,4 +5,8 @@
 /* Seconds on the monotonic clock since an arbitrary origin: for differences only. */
 double vm_clock_seconds(void);
 
+/* CPU seconds of the whole process (all threads) since an arbitrary origin: for differences
+ * only, and for CPU budgets that a shared machine's load does not change. */
+double vm_cpu_seconds(void);
+
 #endif
