@@ -462,6 +462,10 @@ static void test_search_params(void)
     p.max_evals = 10;
     p.max_time = -1;
     CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID, "negative time");
+    p.max_time = 0;
+    p.max_cpu = -1;
+    CHECK(vm_search_params_check(&p, &err) == VM_ERR_INVALID && strstr(err.message, "max_cpu"),
+          "negative CPU budget: %s", err.message);
 }
 
 /* ---------- driver on the mock model ---------- */
@@ -654,6 +658,29 @@ static void test_driver(const vm_mesh *m)
         CHECK(st == VM_WARN_STOPPED && s.stopped, "stop: status %d", st);
         CHECK(L.n >= 15 && L.n <= 17 && isfinite(s.best_objective),
               "stop: %d trials, best %g", L.n, s.best_objective);
+        free(L.t);
+        vm_search_summary_free(&s);
+    }
+
+    /* A CPU budget: with evaluations to spare the search stops once the process has used
+     * max_cpu CPU seconds (all threads), as at max_time, and keeps what it found. */
+    {
+        trial_log L = {.stop_after = 0};
+        vm_search_params p;
+        vm_search_params_default(&p);
+        snprintf(p.algorithm, sizeof p.algorithm, "GN_CRS2_LM");
+        p.n_starts = 2;
+        p.max_evals = 100000000;
+        p.n_threads = 2;
+        p.max_cpu = 0.3;
+        vm_search_hooks h = {.trial = record, .user = &L};
+        vm_search_summary s;
+        const vm_status st = vm_search(space, target, &model, &p, &h, &s, &err);
+        CHECK(st == VM_WARN_STOPPED && s.stopped, "CPU budget: status %d", st);
+        CHECK(s.cpu >= 0.3 && s.cpu < 2.0 && L.n > 2 && L.n == s.n_evals &&
+                  isfinite(s.best_objective),
+              "CPU budget 0.3 s: CPU %.3f s, %d trials (%ld evaluations), best %g", s.cpu, L.n,
+              s.n_evals, s.best_objective);
         free(L.t);
         vm_search_summary_free(&s);
     }
