@@ -7,13 +7,17 @@ written before the origin column existed read as origin "uniform").
 For every target one panel: for each search (space, algorithm and origin) the best objective
 so far against wall time, counting only verified trials (K from the full path, as
 `veinmorph run` gives it) as the line, and every trial as faint dots. With --table, a
-Markdown table of the best verified objective by given wall times is printed as well.
+Markdown table of the best verified objective by given wall times is printed as well,
+with the first time a verified trial reached 5 %. With --cpu the time axis is the row's CPU
+seconds (the `cpu` column of logs written with it: all threads, start stages included) instead
+of wall time; the rows of a --start library stage (origin library:NAME, start -1) then count
+for the search that follows them.
 
 A log given as TRIALS.csv:TAG (for example an earlier run under other settings) has TAG
 added to its searches' names and is drawn dashed.
 
 usage: plot_error_time.py TRIALS.csv[:TAG] [MORE.csv[:TAG] ...] [-o OUT.png] [--dpi N]
-                          [--table] [--at 15,30,60,120] [--targets A,B,...]
+                          [--table] [--at 15,30,60,120] [--targets A,B,...] [--cpu]
 """
 import argparse
 import csv
@@ -44,6 +48,12 @@ def read_rows(paths):
         for r in part:
             r.setdefault("origin", "uniform")
             r["tag"] = tag
+        # A library stage's rows belong to the search of their target that follows them.
+        for i, r in enumerate(part):
+            if r["origin"].startswith("library:"):
+                nxt = next((q["origin"] for q in part[i + 1:] if q["target"] == r["target"]
+                            and not q["origin"].startswith("library:")), r["origin"])
+                r["origin"] = nxt
         rows += part
     return rows
 
@@ -54,9 +64,9 @@ def search_name(key):
     return f"{name} ({tag})" if tag else name
 
 
-def best_verified(rows):
+def best_verified(rows, clock="elapsed"):
     """Times (sorted), every trial's objective, and the best verified objective so far."""
-    t = np.array([float(r["elapsed"]) for r in rows])
+    t = np.array([float(r[clock]) for r in rows])
     y = np.array([float(r["objective"]) for r in rows])
     v = np.array([int(r["verified"]) for r in rows]) == 1
     order = np.argsort(t, kind="stable")
@@ -76,6 +86,8 @@ def main(argv=None):
                     help="print the best verified objective by the --at wall times")
     ap.add_argument("--at", default="15,30,60,120",
                     help="wall times of the table (s); a cell past a search's end is empty")
+    ap.add_argument("--cpu", action="store_true",
+                    help="CPU seconds of the row (the logs' cpu column) instead of wall time")
     ap.add_argument("--targets", help="comma-separated target labels to keep, in panel order "
                     "(default: every target, in the order of the logs)")
     a = ap.parse_args(argv)
@@ -84,6 +96,9 @@ def main(argv=None):
     except ValueError:
         sys.exit(f"plot_error_time.py: --at {a.at}: not a list of seconds")
     rows = read_rows(a.csv)
+    clock = "cpu" if a.cpu else "elapsed"
+    if a.cpu and not all(r.get("cpu") not in (None, "") for r in rows):
+        sys.exit("plot_error_time.py: --cpu: a log without the cpu column")
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -106,7 +121,7 @@ def main(argv=None):
         keyof = lambda r: (r["space"], r["algorithm"], r["origin"], r["tag"])
         for key in dict.fromkeys(keyof(r) for r in sel):
             rr = [r for r in sel if keyof(r) == key]
-            t, y, best = best_verified(rr)
+            t, y, best = best_verified(rr, clock)
             # one colour per space and algorithm, so that a tagged (earlier) run of the same
             # search sits beside it dashed
             colour = colours.setdefault(key[:2], f"C{len(colours) % 10}")
@@ -119,11 +134,13 @@ def main(argv=None):
                 # past the search's last trial: no figure (it had stopped)
                 cells.append(np.nan if len(t) == 0 or s > t[-1] + 5
                              else best[k - 1] if k > 0 else np.inf)
+            hit = np.flatnonzero(best <= 0.05)
             table.append((tgt, search_name(key), cells, best[-1] if len(best) else np.inf,
-                          t[-1] if len(t) else 0.0, len(rr)))
+                          t[-1] if len(t) else 0.0, len(rr),
+                          t[hit[0]] if len(hit) else np.nan))
         ax.axhline(0.05, color="0.5", lw=0.8, ls="--")
         ax.set_yscale("log")
-        ax.set_xlabel("wall time (s)")
+        ax.set_xlabel("CPU time, all threads (s)" if a.cpu else "wall time (s)")
         ax.set_ylabel("objective (relative L2 error of K)")
         ax.set_title(tgt)
         ax.legend(fontsize=8)
@@ -134,12 +151,14 @@ def main(argv=None):
     print("wrote", a.output)
     if a.table:
         fmt = lambda x: f"{x:.3f}" if np.isfinite(x) else ("" if np.isnan(x) else "-")
-        print("| target | search | " + " | ".join(f"by {s:g} s" for s in at)
-              + " | end (s) | trials |")
-        print("|---|---|" + "---|" * len(at) + "---|---|")
-        for tgt, name, cells, last, tend, n in table:
+        unit = " CPU" if a.cpu else ""
+        print("| target | search | " + " | ".join(f"by {s:g}{unit} s" for s in at)
+              + f" | end ({unit.strip() or 'wall'} s) | trials | first <= 5 % |")
+        print("|---|---|" + "---|" * len(at) + "---|---|---|")
+        for tgt, name, cells, last, tend, n, first in table:
             print(f"| {tgt} | {name} | " + " | ".join(fmt(c) for c in cells)
-                  + f" | {fmt(last)} ({tend:.0f}) | {n} |")
+                  + f" | {fmt(last)} ({tend:.0f}) | {n} | "
+                  + (f"{first:.0f} s" if np.isfinite(first) else "never") + " |")
 
 
 if __name__ == "__main__":

@@ -972,6 +972,54 @@ static void test_shipped_files(const vm_mesh *m)
               "design_bowl.ini: bowl target, fork space");
     vm_inverse_config_destroy(c);
     c = NULL;
+    /* edges_library.ini: the library start over the toolkit's designs/ folder, whose 13
+     * letters load on the default mesh as box corners beside the uniform network (the three
+     * uniform designs are the uniform network again). */
+    snprintf(path, sizeof path, "%s/experiments/inverse/edges_library.ini", src);
+    CHECK(vm_inverse_config_load(path, NULL, 0, &c, &err) == VM_OK, "%s", err.message);
+    if (c) {
+        CHECK(c->start_from_library && c->library_dir && c->prestage_from_uniform &&
+                  c->prestage_mix && c->search.max_cpu == 1200 &&
+                  c->space.kind == VM_SPACE_EDGES,
+              "edges_library.ini: library start, prestage from uniform, 1200 CPU s");
+        vm_space_params lp;
+        vm_space_params_default(&lp);
+        lp.kind = VM_SPACE_EDGES;
+        vm_space *ls = NULL;
+        vm_layout_library *lib = NULL;
+        CHECK(vm_space_create(m, &lp, &ls, &err) == VM_OK, "%s", err.message);
+        CHECK(ls && c->library_dir &&
+                  vm_layout_library_load(m, ls, c->library_dir, &lib, &err) == VM_OK,
+              "library %s: %s", c->library_dir ? c->library_dir : "?", err.message);
+        if (lib) {
+            CHECK(lib->n == 14 && lib->n_skipped == 3 && lib->n_unfit == 0 &&
+                      !strcmp(lib->name[0], "uniform") && !strcmp(lib->name[2], "fork_b"),
+                  "designs/: %d layouts (%d skipped, %d unfit), [2] = %s", lib->n,
+                  lib->n_skipped, lib->n_unfit, lib->name[2]);
+            /* fork_b's corner is fork_b's own design at the space's ratio. */
+            vm_design_params fb;
+            vm_design_params_default(&fb);
+            fb.family = VM_FAMILY_FORK;
+            fb.spine = 1;
+            fb.n_rows = 0;
+            for (int k = 0; k <= m->half_rows; k += 4)
+                fb.rows[fb.n_rows++] = k;
+            vm_design *d = NULL;
+            CHECK(vm_design_build(m, &fb, &d, &err) == VM_OK, "%s", err.message);
+            int same = d != NULL;
+            for (int e = 0; same && e < m->n_edges; e++) {
+                double lo, hi;
+                vm_space_param_bounds(ls, e, &lo, &hi);
+                same = lib->x[(size_t)2 * m->n_edges + e] == (d->major[e] ? hi : lo);
+            }
+            CHECK(same, "designs/fork_b.ini is not fork_b's corner of the box");
+            vm_design_destroy(d);
+        }
+        vm_layout_library_destroy(lib);
+        vm_space_destroy(ls);
+    }
+    vm_inverse_config_destroy(c);
+    c = NULL;
     snprintf(path, sizeof path, "%s/experiments/inverse/recover_fork_b.ini", src);
     CHECK(vm_inverse_config_load(path, NULL, 0, &c, &err) == VM_OK, "%s", err.message);
     if (!c)
