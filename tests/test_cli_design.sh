@@ -17,7 +17,8 @@
 #   (g) the metric prestage logs its trials first (stage 1), the search starts at its best,
 #       and --resume of a log cut inside the prestage ends with the same trials;
 #   (h) a CPU budget (max_cpu) stops the search as max_time does, with a complete log;
-#   (i) start = library runs the folder's layouts first (stage 2) and starts at the best.
+#   (i) start = library runs the folder's layouts first (stage 2) and starts at the best;
+#       --resume of a log cut inside that stage ends with the same trials.
 #   tests/test_cli_design.sh path/to/veinmorph
 set -u
 vm=$(readlink -f "$1")
@@ -455,6 +456,31 @@ assert np.array_equal(mx[r0], mx[b]), 'start 0 is not the prestage best'
 assert np.array_equal(mx[r1], x[2]), 'start 1 is not the library best'
 assert m['/search'].attrs['prestage_from'] in (b'uniform', 'uniform')
 print('library objectives %s, start at b; with the prestage from the uniform network, start 1 at b' % np.array2string(o[:3], precision=4))
+EOF
+); then ok; echo "(i) $msg"; else bad "(i) $msg"; fi
+
+# --resume of a log cut inside the library stage (2 of its 3 rows) ends with the same trials.
+if ! cp lib.h5 libcut.h5 || ! $py - <<'EOF' 2>libcut.err
+import h5py
+f = h5py.File('libcut.h5', 'r+')
+for name, d in f['/trials'].items():
+    d.resize(2, axis=0)
+f.attrs['complete'] = 0
+EOF
+then
+    bad "(i) cutting the log: $(cat libcut.err)"
+elif ! "$vm" design edges.ini -o libcut.h5 -j 2 -q $lib --resume 2>libresume.err; then
+    bad "(i) --resume of a log cut in the library stage: $(cat libresume.err)"
+elif msg=$($py - <<'EOF' 2>&1
+import h5py, numpy as np
+d = h5py.File('lib.h5', 'r')['/trials']; c = h5py.File('libcut.h5', 'r')
+assert int(c.attrs['complete']) == 1
+ct = c['/trials']
+# the library rows in order; the two starts' rows in the order their threads finished them
+assert np.array_equal(ct['stage'][:3], d['stage'][:3]) and np.array_equal(ct['objective'][:3], d['objective'][:3])
+rows = lambda t: sorted(zip(t['stage'][:], t['start'][:], t['eval'][:], t['objective'][:]))
+assert rows(ct) == rows(d), 'resumed trials differ'
+print('resumed through the library stage to the same %d trials' % len(d['eval']))
 EOF
 ); then ok; echo "(i) $msg"; else bad "(i) $msg"; fi
 
