@@ -4,7 +4,7 @@
 #   (a) N = 1, 2, 3 with -j 1 and N = 2 with -j 2: the trial log holds the same rows (in the
 #       order they finished; sorted by start and evaluation, every column equal bit for bit
 #       but wall times and cache hits), /best, /forward and every other dataset and attribute
-#       equal (wall times, cache counts and provenance aside), and the best layout's design
+#       equal (wall and CPU times, cache counts and provenance aside), and the best layout's design
 #       file is the same file;
 #   (b) --resume with more than one rank is refused (exit 2).
 #   tests/test_mpi_design.sh path/to/veinmorph MPI_BUILT(yes|no)
@@ -81,7 +81,7 @@ for k in ra:
     assert ra[k].shape == rb[k].shape and ra[k].tobytes() == rb[k].tobytes(), 'trials/%s differs' % k
 assert len(ra['eval']) == 60, '%d trials, not 5 starts x 12' % len(ra['eval'])
 assert len(np.unique(ra['objective'])) > 3, 'a search whose objective hardly varies'
-skip = ('wall', 'created', 'host', 'command_line', 'git_commit', 'n_cache_hits', 'n_forward',
+skip = ('wall', 'cpu', 'created', 'host', 'command_line', 'git_commit', 'n_cache_hits', 'n_forward',
         'evals_per_second')
 names, other = [], []
 a.visit(names.append)
