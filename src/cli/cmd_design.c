@@ -60,8 +60,9 @@ static const char design_help[] =
     "vein cost held exactly; its best layout is written as per-edge resistances\n"
     "(OUT_best_resistance.txt, named by OUT_best.ini). See docs/inverse.md.\n"
     "\n"
-    "Exit status: 0 success, 1 failed, 2 bad usage or input (a missing file too), 130\n"
-    "(SIGINT) or 143 (SIGTERM) stopped: the trials and the best layout so far are kept.\n";
+    "Exit status: 0 success, 1 failed or stopped by max_time or max_cpu, 2 bad usage or\n"
+    "input (a missing file too), 130 (SIGINT) or 143 (SIGTERM) stopped: the trials and\n"
+    "the best layout so far are kept.\n";
 
 typedef struct progress {
     int quiet, tty;
