@@ -9,4 +9,8 @@ double vm_clock_seconds(void);
  * not changed by other jobs sharing the cores. */
 double vm_clock_thread_cpu(void);
 
+/* CPU seconds of the whole process (all threads) since an arbitrary origin: for differences
+ * only, and for CPU budgets that a shared machine's load does not change. */
+double vm_cpu_seconds(void);
+
 #endif
