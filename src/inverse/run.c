@@ -131,22 +131,23 @@ static vm_status run_library(const vm_inverse_config *c, const vm_layout_library
     const int E = mesh->n_edges, D = vm_space_dim(space);
     vm_eval_result *res = calloc((size_t)lib->n, sizeof *res);
     unsigned char *mask = malloc((size_t)E);
-    double *lo = malloc(sizeof(double) * (size_t)D), *hi = malloc(sizeof(double) * (size_t)D);
-    if (!res || !mask || !lo || !hi)
+    vm_space_work *sw = NULL;
+    if (!res || !mask)
         st = vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    if (st == VM_OK)
+        st = vm_space_work_create(space, &sw, err);
     const double t0 = vm_clock_seconds();
     if (st == VM_OK)
         st = vm_layout_library_run(lib, mesh, space, target, &model, n_threads, res, NULL, NULL,
                                    err);
-    if (st == VM_OK)
-        vm_space_bounds(space, lo, hi);
-    /* The log, in entry order (the rows do not depend on the thread count). */
+    /* The log, in entry order (the rows do not depend on the thread count); each row's mask
+     * as the search's rows have it. */
     for (int i = 0; st == VM_OK && lc && i < lib->n; i++) {
         if (i < n_skip)
             continue;
         const double *x = lib->x + (size_t)i * E;
-        for (int e = 0; e < E; e++)
-            mask[e] = x[e] > 0.5 * (lo[e] + hi[e]);
+        double ratio;
+        vm_space_mask(space, sw, x, mask, &ratio);
         vm_trial tr = {.start = 0,
                        .eval = i,
                        .dim = D,
@@ -175,8 +176,7 @@ static vm_status run_library(const vm_inverse_config *c, const vm_layout_library
     }
     free(res);
     free(mask);
-    free(lo);
-    free(hi);
+    vm_space_work_destroy(sw);
     return st;
 }
 
