@@ -1,7 +1,8 @@
 /* Energy: gradient and Hessian against central finite differences, Hessian symmetry and
  * pattern, rigid-motion invariance, the flat sheet at rest, closed forms for uniform scaling
- * and a single folded hinge, per-edge and per-hinge moduli, an optional term through the
- * energy model, and the error paths. */
+ * and a single folded hinge, per-edge and per-hinge moduli, a hinge's values independent of
+ * its lane in the batched kernel, an optional term through the energy model, and the error
+ * paths. */
 #include "veinmorph/shape.h"
 #include "vmtest.h"
 
@@ -638,6 +639,82 @@ static void check_term(const vm_mesh *m)
     free(rest);
 }
 
+/* The hinges are evaluated four at a time, one per lane (energy.c): a hinge's gradient and
+ * Hessian must be the same bits whichever lane it lands in and whatever shares its batch.
+ * Bend only, with per-hinge moduli that switch hinges on: hinge k alone (lane 0 of a batch
+ * padded with copies of it), then k after 1, 2 and 3 hinges whose nodes are disjoint from
+ * k's (lanes 1, 2, 3), then k first with such hinges after it. Only hinge k touches its
+ * nodes' entries, so they must be equal bit for bit. */
+static void check_batch_lanes(const vm_mesh *m)
+{
+    const int n = 3 * m->n_nodes, NH = m->n_hinges;
+    double *x = malloc(sizeof(double) * n), *rest = malloc(sizeof(double) * m->n_edges);
+    double *g0 = malloc(sizeof(double) * n), *g1 = malloc(sizeof(double) * n);
+    double *kh = calloc((size_t)NH, sizeof(double));
+    double H0[144];
+    random_state(m, x, rest, 0.15);
+    vm_hessian *H = NULL;
+    vm_error err;
+    CHECK(vm_hessian_create(m, &H, &err) == VM_OK, "%s", err.message);
+    vm_energy_model v = vm_energy_model_uniform(m, rest, 0.0, NAN);
+    v.kappa_hinge = kh;
+    const int ks[2] = {NH / 2, NH - 1};
+    int compared = 0;
+    for (int t = 0; t < 2; t++) {
+        const int k = ks[t], *qk = m->hinges + 4 * k;
+        /* hinges disjoint from k, before it and after it */
+        int before[3], nb = 0, after[3], na = 0;
+        for (int j = 0; j < NH; j++) {
+            const int *qj = m->hinges + 4 * j;
+            int shared = 0;
+            for (int a = 0; a < 4; a++)
+                for (int b = 0; b < 4; b++)
+                    shared |= qj[a] == qk[b];
+            if (shared)
+                continue;
+            if (j < k && nb < 3)
+                before[nb++] = j;
+            else if (j > k && na < 3)
+                after[na++] = j;
+        }
+        for (int variant = 0; variant <= nb + (na > 0); variant++) {
+            memset(kh, 0, sizeof(double) * (size_t)NH);
+            kh[k] = 0.37;
+            if (variant >= 1 && variant <= nb)
+                for (int i = 0; i < variant; i++)
+                    kh[before[i]] = 0.5 + 0.1 * i;
+            if (variant == nb + 1)
+                for (int i = 0; i < na; i++)
+                    kh[after[i]] = 0.5 + 0.1 * i;
+            vm_energy_parts ep;
+            double *g = variant == 0 ? g0 : g1;
+            CHECK(vm_energy_model_eval(&v, x, &ep, g, &err) == VM_OK, "%s", err.message);
+            CHECK(vm_energy_model_hessian(&v, x, H, NULL, &err) == VM_OK, "%s", err.message);
+            int diff = 0;
+            for (int a = 0; a < 12; a++) {
+                const int ia = 3 * qk[a / 3] + a % 3;
+                if (variant > 0)
+                    diff += memcmp(g0 + ia, g1 + ia, sizeof(double)) != 0;
+                for (int b = 0; b < 12; b++) {
+                    const int ib = 3 * qk[b / 3] + b % 3;
+                    const double hv = vm_hessian_entry(H, ia, ib);
+                    if (variant == 0)
+                        H0[12 * a + b] = hv;
+                    else
+                        diff += memcmp(&hv, H0 + 12 * a + b, sizeof(double)) != 0;
+                }
+            }
+            CHECK(diff == 0, "hinge %d, variant %d (lane %d): %d gradient or Hessian entries "
+                  "differ from the hinge alone", k, variant, variant <= nb ? variant : 0, diff);
+            compared += variant > 0;
+        }
+        CHECK(inf_norm(g0, n) > 1e-3, "hinge %d: trivial gradient", k);
+    }
+    CHECK(compared >= 6, "only %d batch variants compared", compared);
+    vm_hessian_destroy(H);
+    free(x), free(rest), free(g0), free(g1), free(kh);
+}
+
 int main(void)
 {
     vm_init();
@@ -660,6 +737,7 @@ int main(void)
     check_flat_and_scaling(m);
     check_fold();
     check_per_element_moduli(m);
+    check_batch_lanes(m);
     check_zero_hinge_modulus();
     check_term(m);
     vm_mesh_destroy(m);

@@ -10,6 +10,7 @@
 
 #include <cholmod.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -115,77 +116,145 @@ static int spring(const double *xj, const double *xk, double rho, double eps, do
 /* Local node order of a hinge: 0 = a, 1 = b, 2 = c, 3 = d; the two faces as triangles. */
 static const int hinge_tri[2][3] = {{0, 1, 2}, {1, 0, 3}};
 
-/* One hinge: energy, and optionally the local gradient g[12] and the local Hessian H[144]
- * (row-major, 12 x 12). Returns 0 when a face has zero area. */
-static int hinge(const double *p[4], double kappa, double *energy, double g[12], double H[144])
+/* Hinges are evaluated VW at a time, one per lane of a vector of doubles (GCC's and clang's
+ * vector extension): every operation is done lane by lane in the same order as for a single
+ * hinge, and IEEE arithmetic and sqrt are exact per lane, so each hinge's values are bit for
+ * bit what it gives alone, whichever hinges share its batch. The callers add the lanes to
+ * the global sums one hinge after the other, in mesh order. (Springs are cheap enough that
+ * gathering them into lanes cost more than it saved: they stay one at a time.) */
+#define VW 4
+typedef double vd __attribute__((vector_size(8 * VW)));
+
+static inline void vsub3(const vd *a, const vd *b, vd *o)
 {
-    double u[2][3][3]; /* u[F][i] = x_{i+2} - x_{i+1} on face F: dN_F/dx_i = [u]_x */
-    double N[2][3], n[2][3], len[2];
+    o[0] = a[0] - b[0];
+    o[1] = a[1] - b[1];
+    o[2] = a[2] - b[2];
+}
+
+static inline void vcross3(const vd *a, const vd *b, vd *o)
+{
+    o[0] = a[1] * b[2] - a[2] * b[1];
+    o[1] = a[2] * b[0] - a[0] * b[2];
+    o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static inline void vdot3(const vd *a, const vd *b, vd *o)
+{
+    *o = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static inline void vcrossmat(const vd *u, vd M[9])
+{
+    const vd zero = {0};
+    M[0] = zero;
+    M[1] = -u[2];
+    M[2] = u[1];
+    M[3] = u[2];
+    M[4] = zero;
+    M[5] = -u[0];
+    M[6] = -u[1];
+    M[7] = u[0];
+    M[8] = zero;
+}
+
+static inline void vmatmul3(const vd *A, const vd *B, vd *C)
+{
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+}
+
+/* VW hinges, node l's coordinate c of lane L in p[l][c][L]: the energies, and optionally the
+ * local gradients g[12] and the local Hessians H[144] (row-major, 12 x 12), lane by lane.
+ * Returns a bit mask of the lanes where a face has zero area (0 when none). */
+/* Compiled twice where the compiler can dispatch at run time (GCC on x86-64): for AVX2, 4
+ * lanes in one instruction, and for the baseline. Neither uses FMA (and ISO C mode does not
+ * contract), so both give the same bits. VM_NO_TARGET_CLONES builds the baseline alone. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(VM_NO_TARGET_CLONES)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static unsigned hinge_batch(vd p[4][3], const vd *kappa_in, vd *energy, vd g[12], vd H[144])
+{
+    const vd kappa = *kappa_in;
+    const vd zero = {0}, one = zero + 1.0;
+    vd u[2][3][3]; /* u[F][i] = x_{i+2} - x_{i+1} on face F: dN_F/dx_i = [u]_x */
+    vd N[2][3], n[2][3], len[2];
+    unsigned bad = 0;
     for (int F = 0; F < 2; F++) {
-        const double *x0 = p[hinge_tri[F][0]], *x1 = p[hinge_tri[F][1]], *x2 = p[hinge_tri[F][2]];
-        sub3(x2, x1, u[F][0]);
-        sub3(x0, x2, u[F][1]);
-        sub3(x1, x0, u[F][2]);
-        cross3(u[F][1], u[F][2], N[F]); /* = (x1 - x0) x (x2 - x0) */
-        len[F] = sqrt(dot3(N[F], N[F]));
-        if (!(len[F] > 0))
-            return 0;
+        const vd *x0 = p[hinge_tri[F][0]], *x1 = p[hinge_tri[F][1]], *x2 = p[hinge_tri[F][2]];
+        vsub3(x2, x1, u[F][0]);
+        vsub3(x0, x2, u[F][1]);
+        vsub3(x1, x0, u[F][2]);
+        vcross3(u[F][1], u[F][2], N[F]); /* = (x1 - x0) x (x2 - x0) */
+        vd l2;
+        vdot3(N[F], N[F], &l2);
+        for (int L = 0; L < VW; L++) {
+            len[F][L] = sqrt(l2[L]);
+            if (!(len[F][L] > 0))
+                bad |= 1u << L;
+        }
         for (int c = 0; c < 3; c++)
             n[F][c] = N[F][c] / len[F];
     }
-    const double cosang = dot3(n[0], n[1]);
+    if (bad)
+        return bad;
+    vd cosang, dd;
+    vdot3(n[0], n[1], &cosang);
     /* 1 - n_a . n_b = |n_a - n_b|^2 / 2 for unit normals; the second form has no
      * cancellation at small angles (where the sheet lives) and is never negative. */
-    const double dn[3] = {n[0][0] - n[1][0], n[0][1] - n[1][1], n[0][2] - n[1][2]};
-    *energy = 0.5 * kappa * dot3(dn, dn);
+    const vd dn[3] = {n[0][0] - n[1][0], n[0][1] - n[1][1], n[0][2] - n[1][2]};
+    vdot3(dn, dn, &dd);
+    *energy = 0.5 * kappa * dd;
     if (!g && !H)
-        return 1;
+        return 0;
 
     /* gN[F] = df/dN_F = -kappa P_F n_G / |N_F|, P_F = I - n_F n_F^T. */
-    double gN[2][3];
+    vd gN[2][3];
     for (int F = 0; F < 2; F++) {
         const int G = 1 - F;
         for (int c = 0; c < 3; c++)
             gN[F][c] = -kappa * (n[G][c] - cosang * n[F][c]) / len[F];
     }
     if (g) {
-        memset(g, 0, sizeof(double) * 12);
+        for (int t = 0; t < 12; t++)
+            g[t] = zero;
         for (int F = 0; F < 2; F++)
             for (int i = 0; i < 3; i++) {
                 /* J^T gN = [u]_x^T gN = gN x u */
-                double t[3];
-                cross3(gN[F], u[F][i], t);
-                double *gi = g + 3 * hinge_tri[F][i];
+                vd t[3];
+                vcross3(gN[F], u[F][i], t);
+                vd *gi = g + 3 * hinge_tri[F][i];
                 gi[0] += t[0];
                 gi[1] += t[1];
                 gi[2] += t[2];
             }
     }
     if (!H)
-        return 1;
+        return 0;
 
     /* d2f/dN_F dN_G (3 x 3 each), times kappa. */
-    double HN[2][2][9];
+    vd HN[2][2][9];
     for (int F = 0; F < 2; F++) {
         const int G = 1 - F;
-        const double *nf = n[F], *v = n[G];
-        const double l2 = len[F] * len[F];
+        const vd *nf = n[F], *v = n[G];
+        const vd l2 = len[F] * len[F];
         for (int i = 0; i < 3; i++)
             for (int j = 0; j < 3; j++)
                 HN[F][F][3 * i + j] = kappa *
-                                      (v[i] * nf[j] + nf[i] * v[j] + (i == j ? cosang : 0.0) -
+                                      (v[i] * nf[j] + nf[i] * v[j] + (i == j ? cosang : zero) -
                                        3.0 * cosang * nf[i] * nf[j]) /
                                       l2;
     }
     {
-        double PA[9], PB[9];
+        vd PA[9], PB[9];
         for (int i = 0; i < 3; i++)
             for (int j = 0; j < 3; j++) {
-                PA[3 * i + j] = ((i == j) - n[0][i] * n[0][j]) / len[0];
-                PB[3 * i + j] = ((i == j) - n[1][i] * n[1][j]) / len[1];
+                PA[3 * i + j] = ((i == j ? one : zero) - n[0][i] * n[0][j]) / len[0];
+                PB[3 * i + j] = ((i == j ? one : zero) - n[1][i] * n[1][j]) / len[1];
             }
-        double PAB[9];
-        matmul3(PA, PB, PAB);
+        vd PAB[9];
+        vmatmul3(PA, PB, PAB);
         for (int i = 0; i < 3; i++)
             for (int j = 0; j < 3; j++) {
                 HN[0][1][3 * i + j] = -kappa * PAB[3 * i + j];
@@ -200,14 +269,15 @@ static int hinge(const double *p[4], double kappa, double *energy, double g[12],
     for (int l = 0; l < 4; l++)
         for (int l2 = l; l2 < 4; l2++)
             for (int a = 0; a < 3; a++)
-                memset(H + 12 * (3 * l + a) + 3 * l2, 0, sizeof(double) * 3);
+                for (int b = 0; b < 3; b++)
+                    H[12 * (3 * l + a) + 3 * l2 + b] = zero;
     /* W[F][G][j] = HN[F][G] [u_Gj]_x, row-major. */
-    double W[2][2][3][9];
+    vd W[2][2][3][9];
     for (int F = 0; F < 2; F++)
         for (int G = 0; G < 2; G++)
             for (int j = 0; j < 3; j++)
                 for (int r = 0; r < 3; r++)
-                    cross3(HN[F][G] + 3 * r, u[G][j], W[F][G][j] + 3 * r);
+                    vcross3(HN[F][G] + 3 * r, u[G][j], W[F][G][j] + 3 * r);
     /* Gauss-Newton-like part: J_{F,i}^T HN[F][G] J_{G,j} = -[u_Fi]_x W[F][G][j]. */
     for (int F = 0; F < 2; F++)
         for (int i = 0; i < 3; i++) {
@@ -217,12 +287,12 @@ static int hinge(const double *p[4], double kappa, double *energy, double g[12],
                     const int l2 = hinge_tri[G][j];
                     if (l2 < l)
                         continue; /* the transpose of the pair (G, j), (F, i) */
-                    const double *Wm = W[F][G][j];
-                    double *Hb = H + 12 * 3 * l + 3 * l2;
+                    const vd *Wm = W[F][G][j];
+                    vd *Hb = H + 12 * 3 * l + 3 * l2;
                     for (int c = 0; c < 3; c++) {
-                        const double col[3] = {Wm[c], Wm[3 + c], Wm[6 + c]};
-                        double t[3];
-                        cross3(u[F][i], col, t);
+                        const vd col[3] = {Wm[c], Wm[3 + c], Wm[6 + c]};
+                        vd t[3];
+                        vcross3(u[F][i], col, t);
                         Hb[c] -= t[0];
                         Hb[12 + c] -= t[1];
                         Hb[24 + c] -= t[2];
@@ -233,8 +303,8 @@ static int hinge(const double *p[4], double kappa, double *energy, double g[12],
      * each block below the diagonal is the transpose of one above it, so only those above
      * are added. */
     for (int F = 0; F < 2; F++) {
-        double Gx[9];
-        crossmat(gN[F], Gx);
+        vd Gx[9];
+        vcrossmat(gN[F], Gx);
         for (int i = 0; i < 3; i++) {
             const int r = hinge_tri[F][i];
             const int c2 = hinge_tri[F][(i + 2) % 3], c1 = hinge_tri[F][(i + 1) % 3];
@@ -247,7 +317,52 @@ static int hinge(const double *p[4], double kappa, double *energy, double g[12],
                 }
         }
     }
-    return 1;
+    return 0;
+}
+
+/* The next batch of hinges with a non-zero modulus, from *next on (mesh order): their
+ * indices in idx[0 .. count-1] (count <= VW; the last is repeated in the empty lanes), their
+ * nodes' positions in p and their moduli in kappa. Returns count, 0 when none is left. */
+static int hinge_gather(const vm_mesh *mesh, const double *x, double kappa_all,
+                        const double *kappa_hinge, int *next, int idx[VW], vd p[4][3],
+                        vd *kappa)
+{
+    int count = 0;
+    while (count < VW && *next < mesh->n_hinges) {
+        const int h = (*next)++;
+        const double k = kappa_hinge ? kappa_hinge[h] : kappa_all;
+        if (k == 0)
+            continue;
+        idx[count] = h;
+        (*kappa)[count] = k;
+        count++;
+    }
+    if (count == 0)
+        return 0;
+    for (int L = 0; L < VW; L++) {
+        const int h = idx[L < count ? L : count - 1];
+        if (L >= count) {
+            idx[L] = h;
+            (*kappa)[L] = (*kappa)[count - 1];
+        }
+        const int *q = mesh->hinges + 4 * h;
+        for (int l = 0; l < 4; l++)
+            for (int c = 0; c < 3; c++)
+                p[l][c][L] = x[3 * q[l] + c];
+    }
+    return count;
+}
+
+static vm_status hinge_face_error(const vm_mesh *mesh, const int idx[VW], unsigned bad,
+                                  vm_error *err)
+{
+    int L = 0;
+    while (!(bad & (1u << L)))
+        L++;
+    const int h = idx[L], *q = mesh->hinges + 4 * h;
+    return vm_error_set(err, VM_ERR_NUMERIC,
+                        "hinge %d (nodes %d, %d, %d, %d) has a face of zero area", h, q[0], q[1],
+                        q[2], q[3]);
 }
 
 /* ---------- energy and gradient ---------- */
@@ -336,24 +451,25 @@ vm_status vm_energy_model_eval(const vm_energy_model *model, const double *x,
                 grad[3 * k + c] -= g[c];
             }
     }
-    if (kappa_hinge || model->kappa > 0)
-        for (int h = 0; h < mesh->n_hinges; h++) {
-            const double kappa = kappa_hinge ? kappa_hinge[h] : model->kappa;
-            if (kappa == 0)
-                continue;
-            const int *q = mesh->hinges + 4 * h;
-            const double *p[4] = {x + 3 * q[0], x + 3 * q[1], x + 3 * q[2], x + 3 * q[3]};
-            double en, g[12];
-            if (!hinge(p, kappa, &en, grad ? g : NULL, NULL))
-                return vm_error_set(err, VM_ERR_NUMERIC,
-                                    "hinge %d (nodes %d, %d, %d, %d) has a face of zero area",
-                                    h, q[0], q[1], q[2], q[3]);
-            eb += en;
-            if (grad)
-                for (int l = 0; l < 4; l++)
-                    for (int c = 0; c < 3; c++)
-                        grad[3 * q[l] + c] += g[3 * l + c];
+    if (kappa_hinge || model->kappa > 0) {
+        int next = 0, idx[VW], count;
+        vd p[4][3], kappa, en, g[12];
+        while ((count = hinge_gather(mesh, x, model->kappa, kappa_hinge, &next, idx, p,
+                                     &kappa)) > 0) {
+            const unsigned bad = hinge_batch(p, &kappa, &en, grad ? g : NULL, NULL);
+            if (bad)
+                return hinge_face_error(mesh, idx, bad, err);
+            for (int L = 0; L < count; L++) {
+                eb += en[L];
+                if (grad) {
+                    const int *q = mesh->hinges + 4 * idx[L];
+                    for (int l = 0; l < 4; l++)
+                        for (int c = 0; c < 3; c++)
+                            grad[3 * q[l] + c] += g[3 * l + c][L];
+                }
+            }
         }
+    }
     if (!isfinite(es) || !isfinite(eb))
         return vm_error_set(err, VM_ERR_NUMERIC,
                             "energy is not finite (stretch %g, bend %g): positions or rest "
@@ -578,6 +694,35 @@ static inline void add_block(vm_hessian *h, int q, int off, const double *B, int
     }
 }
 
+/* add_block for lane L of a hinge's local Hessian: entry (a, b) of the block is
+ * B[ra * a + rb * b] (ra = 12, rb = 1 for the block itself, ra = 1, rb = 12 for its
+ * transpose). */
+static inline void add_lane_block(vm_hessian *h, int q, int off, const vd *B, int ra, int rb,
+                                  int diag, int L)
+{
+    for (int b = 0; b < 3; b++) {
+        double *col = h->val + h->colp[3 * q + b] + off;
+        const int amax = diag ? b : 2;
+        for (int a = 0; a <= amax; a++)
+            col[a] += B[ra * a + rb * b][L];
+    }
+}
+
+/* 1 when none of v[0 .. n-1] is an infinity or a NaN (exponent bits all ones). The test is
+ * OR-ed over the array without a branch, so the compiler vectorises it: a per-entry isfinite
+ * with an early exit was a sixth of the assembly's own time. */
+static int all_finite(const double *v, int n)
+{
+    const uint64_t expo = 0x7ff0000000000000u;
+    uint64_t bad = 0;
+    for (int t = 0; t < n; t++) {
+        uint64_t u;
+        memcpy(&u, v + t, sizeof u);
+        bad |= (uint64_t)((u & expo) == expo);
+    }
+    return !bad;
+}
+
 vm_status vm_energy_model_hessian(const vm_energy_model *model, const double *x,
                                   vm_hessian *h, int *missing, vm_error *err)
 {
@@ -609,39 +754,39 @@ vm_status vm_energy_model_hessian(const vm_energy_model *model, const double *x,
             M[t] = -B[t];
         add_block(h, k, h->edge_off[e], M, 3, 0);
     }
-    if (kappa_hinge || model->kappa > 0)
-        for (int k = 0; k < mesh->n_hinges; k++) {
-            const double kappa = kappa_hinge ? kappa_hinge[k] : model->kappa;
-            if (kappa == 0)
-                continue;
-            const int *q = mesh->hinges + 4 * k;
-            const double *p[4] = {x + 3 * q[0], x + 3 * q[1], x + 3 * q[2], x + 3 * q[3]};
-            double en, Hl[144];
-            if (!hinge(p, kappa, &en, NULL, Hl))
-                return vm_error_set(err, VM_ERR_NUMERIC,
-                                    "hinge %d (nodes %d, %d, %d, %d) has a face of zero area",
-                                    k, q[0], q[1], q[2], q[3]);
-            /* hinge() fills the blocks (l, l2), l <= l2, of local node order; the matrix
-             * stores node pairs p < q, so a pair in the other order goes in transposed. */
-            for (int l = 0; l < 4; l++) {
-                add_block(h, q[l], h->diag_off[q[l]], Hl + 12 * 3 * l + 3 * l, 12, 1);
-                for (int l2 = l + 1; l2 < 4; l2++) {
-                    const double *B = Hl + 12 * 3 * l + 3 * l2;
-                    if (q[l] < q[l2]) {
-                        add_block(h, q[l2], h->hinge_off[16 * k + 4 * l + l2], B, 12, 0);
-                    } else {
-                        double Bt[9];
-                        for (int a = 0; a < 3; a++)
-                            for (int b = 0; b < 3; b++)
-                                Bt[3 * b + a] = B[12 * a + b];
-                        add_block(h, q[l], h->hinge_off[16 * k + 4 * l2 + l], Bt, 3, 0);
+    if (kappa_hinge || model->kappa > 0) {
+        int next = 0, idx[VW], count;
+        vd p[4][3], kappa, en, Hl[144];
+        while ((count = hinge_gather(mesh, x, model->kappa, kappa_hinge, &next, idx, p,
+                                     &kappa)) > 0) {
+            const unsigned bad = hinge_batch(p, &kappa, &en, NULL, Hl);
+            if (bad)
+                return hinge_face_error(mesh, idx, bad, err);
+            for (int L = 0; L < count; L++) {
+                const int k = idx[L], *q = mesh->hinges + 4 * k;
+                /* hinge_batch fills the blocks (l, l2), l <= l2, of local node order; the
+                 * matrix stores node pairs p < q, so a pair in the other order goes in
+                 * transposed. */
+                for (int l = 0; l < 4; l++) {
+                    add_lane_block(h, q[l], h->diag_off[q[l]], Hl + 12 * 3 * l + 3 * l, 12, 1,
+                                   1, L);
+                    for (int l2 = l + 1; l2 < 4; l2++) {
+                        const vd *B = Hl + 12 * 3 * l + 3 * l2;
+                        if (q[l] < q[l2])
+                            add_lane_block(h, q[l2], h->hinge_off[16 * k + 4 * l + l2], B, 12,
+                                           1, 0, L);
+                        else
+                            add_lane_block(h, q[l], h->hinge_off[16 * k + 4 * l2 + l], B, 1, 12,
+                                           0, L);
                     }
                 }
             }
         }
-    for (int t = 0; t < h->colp[h->n]; t++)
-        if (!isfinite(h->val[t]))
-            return vm_error_set(err, VM_ERR_NUMERIC, "Hessian entry %d is not finite", t);
+    }
+    if (!all_finite(h->val, h->colp[h->n]))
+        for (int t = 0; t < h->colp[h->n]; t++)
+            if (!isfinite(h->val[t]))
+                return vm_error_set(err, VM_ERR_NUMERIC, "Hessian entry %d is not finite", t);
     for (int t = 0; t < model->n_terms; t++) {
         const vm_energy_term *term = model->terms + t;
         int miss = 0;
