@@ -30,3 +30,10 @@ benchmark('gradient', bench_gradient_exe, args : ['--timing'], timeout : 1800)
 # LD_PRELOAD counter of CHOLMOD factorisations and solves (count_cholmod.c says how to use it).
 shared_module('count_cholmod', 'count_cholmod.c',
   dependencies : cc.find_library('dl', required : false))
+# Unit costs of the energy kernels at a result file's shape, linked against the shared
+# library so that two builds are compared side by side through LD_LIBRARY_PATH (see its
+# header). Not a meson benchmark: it needs a result file.
+executable('bench_kernels', 'bench_kernels.c',
+  include_directories : [inc, build_inc],
+  link_with : libveinmorph_shared,
+  dependencies : deps)
