@@ -23,37 +23,9 @@ static inline void sub3(const double *a, const double *b, double *o)
     o[2] = a[2] - b[2];
 }
 
-static inline void cross3(const double *a, const double *b, double *o)
-{
-    o[0] = a[1] * b[2] - a[2] * b[1];
-    o[1] = a[2] * b[0] - a[0] * b[2];
-    o[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 static inline double dot3(const double *a, const double *b)
 {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-/* [u]_x, row-major: [u]_x v = u x v. */
-static inline void crossmat(const double *u, double M[9])
-{
-    M[0] = 0;
-    M[1] = -u[2];
-    M[2] = u[1];
-    M[3] = u[2];
-    M[4] = 0;
-    M[5] = -u[0];
-    M[6] = -u[1];
-    M[7] = u[0];
-    M[8] = 0;
-}
-
-static inline void matmul3(const double *A, const double *B, double *C)
-{
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++)
-            C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
 }
 
 /* ---------- rest lengths ---------- */
