@@ -139,9 +139,9 @@ static inline void vmatmul3(const vd *A, const vd *B, vd *C)
 
 /* VW hinges, node l's coordinate c of lane L in p[l][c][L]: the energies, and optionally the
  * local gradients g[12] and the local Hessians H[144] (row-major, 12 x 12), lane by lane.
- * Returns a bit mask of the lanes where a face has zero area (0 when none). */
-/* Compiled twice where the compiler can dispatch at run time (GCC on x86-64): for AVX2, 4
- * lanes in one instruction, and for the baseline. Neither uses FMA (and ISO C mode does not
+ * Returns a bit mask of the lanes where a face has zero area (0 when none). Compiled twice
+ * where the compiler can dispatch at run time (GCC on x86-64): for AVX2, 4 lanes in one
+ * instruction, and for the baseline. Neither uses FMA (and ISO C mode does not
  * contract), so both give the same bits. VM_NO_TARGET_CLONES builds the baseline alone. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(VM_NO_TARGET_CLONES)
 __attribute__((target_clones("avx2", "default")))
