@@ -137,7 +137,7 @@ static inline void vmatmul3(const vd *A, const vd *B, vd *C)
             C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
 }
 
-/* VW hinges, node l's coordinate c of lane L in p[l][c][L]: the energies, and optionally the
+/* VW hinges, lane L's nodes q[L][0..3] in x: the energies, and optionally the
  * local gradients g[12] and the local Hessians H[144] (row-major, 12 x 12), lane by lane.
  * Returns a bit mask of the lanes where a face has zero area (0 when none). Compiled twice
  * where the compiler can dispatch at run time (GCC on x86-64): for AVX2, 4 lanes in one
@@ -146,9 +146,18 @@ static inline void vmatmul3(const vd *A, const vd *B, vd *C)
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(VM_NO_TARGET_CLONES)
 __attribute__((target_clones("avx2", "default")))
 #endif
-static unsigned hinge_batch(vd p[4][3], const vd *kappa_in, vd *energy, vd g[12], vd H[144])
+static unsigned hinge_batch(const double *x, const int *const q[VW], const double kap[VW],
+                            vd *energy, vd g[12], vd H[144])
 {
-    const vd kappa = *kappa_in;
+    /* The lanes are filled here, in registers, rather than by the caller through memory:
+     * four scalar stores read back as one vector cannot be forwarded and stall. */
+    _Static_assert(VW == 4, "the initialisers below fill four lanes");
+    vd p[4][3];
+    for (int l = 0; l < 4; l++)
+        for (int c = 0; c < 3; c++)
+            p[l][c] = (vd){x[3 * q[0][l] + c], x[3 * q[1][l] + c], x[3 * q[2][l] + c],
+                           x[3 * q[3][l] + c]};
+    const vd kappa = {kap[0], kap[1], kap[2], kap[3]};
     const vd zero = {0}, one = zero + 1.0;
     vd u[2][3][3]; /* u[F][i] = x_{i+2} - x_{i+1} on face F: dN_F/dx_i = [u]_x */
     vd N[2][3], n[2][3], len[2];
@@ -294,10 +303,9 @@ static unsigned hinge_batch(vd p[4][3], const vd *kappa_in, vd *energy, vd g[12]
 
 /* The next batch of hinges with a non-zero modulus, from *next on (mesh order): their
  * indices in idx[0 .. count-1] (count <= VW; the last is repeated in the empty lanes), their
- * nodes' positions in p and their moduli in kappa. Returns count, 0 when none is left. */
-static int hinge_gather(const vm_mesh *mesh, const double *x, double kappa_all,
-                        const double *kappa_hinge, int *next, int idx[VW], vd p[4][3],
-                        vd *kappa)
+ * node lists in q and their moduli in kap. Returns count, 0 when none is left. */
+static int hinge_gather(const vm_mesh *mesh, double kappa_all, const double *kappa_hinge,
+                        int *next, int idx[VW], const int *q[VW], double kap[VW])
 {
     int count = 0;
     while (count < VW && *next < mesh->n_hinges) {
@@ -306,21 +314,17 @@ static int hinge_gather(const vm_mesh *mesh, const double *x, double kappa_all,
         if (k == 0)
             continue;
         idx[count] = h;
-        (*kappa)[count] = k;
+        kap[count] = k;
         count++;
     }
     if (count == 0)
         return 0;
     for (int L = 0; L < VW; L++) {
-        const int h = idx[L < count ? L : count - 1];
         if (L >= count) {
-            idx[L] = h;
-            (*kappa)[L] = (*kappa)[count - 1];
+            idx[L] = idx[count - 1];
+            kap[L] = kap[count - 1];
         }
-        const int *q = mesh->hinges + 4 * h;
-        for (int l = 0; l < 4; l++)
-            for (int c = 0; c < 3; c++)
-                p[l][c][L] = x[3 * q[l] + c];
+        q[L] = mesh->hinges + 4 * idx[L];
     }
     return count;
 }
@@ -425,10 +429,12 @@ vm_status vm_energy_model_eval(const vm_energy_model *model, const double *x,
     }
     if (kappa_hinge || model->kappa > 0) {
         int next = 0, idx[VW], count;
-        vd p[4][3], kappa, en, g[12];
-        while ((count = hinge_gather(mesh, x, model->kappa, kappa_hinge, &next, idx, p,
-                                     &kappa)) > 0) {
-            const unsigned bad = hinge_batch(p, &kappa, &en, grad ? g : NULL, NULL);
+        const int *q4[VW];
+        double kap[VW];
+        vd en, g[12];
+        while ((count = hinge_gather(mesh, model->kappa, kappa_hinge, &next, idx, q4, kap)) >
+               0) {
+            const unsigned bad = hinge_batch(x, q4, kap, &en, grad ? g : NULL, NULL);
             if (bad)
                 return hinge_face_error(mesh, idx, bad, err);
             for (int L = 0; L < count; L++) {
@@ -728,10 +734,12 @@ vm_status vm_energy_model_hessian(const vm_energy_model *model, const double *x,
     }
     if (kappa_hinge || model->kappa > 0) {
         int next = 0, idx[VW], count;
-        vd p[4][3], kappa, en, Hl[144];
-        while ((count = hinge_gather(mesh, x, model->kappa, kappa_hinge, &next, idx, p,
-                                     &kappa)) > 0) {
-            const unsigned bad = hinge_batch(p, &kappa, &en, NULL, Hl);
+        const int *q4[VW];
+        double kap[VW];
+        vd en, Hl[144];
+        while ((count = hinge_gather(mesh, model->kappa, kappa_hinge, &next, idx, q4, kap)) >
+               0) {
+            const unsigned bad = hinge_batch(x, q4, kap, &en, NULL, Hl);
             if (bad)
                 return hinge_face_error(mesh, idx, bad, err);
             for (int L = 0; L < count; L++) {
