@@ -9,25 +9,19 @@
  * the file's relative fluid at T and its mechanics.rho0, mechanics.m; the moduli its
  * mechanics.eps and mechanics.kappa; the mesh its mesh.midline and mesh.half_rows.
  *
- * It is linked against the shared library, so two builds are compared side by side by
+ * The measurement is `veinmorph bench shape --only kernels`'s (src/cli/kernel_costs.c). This
+ * program is linked against the shared library, so two builds are compared side by side by
  * running the same binary with LD_LIBRARY_PATH pointing at each build's
  * libveinmorph.so.0, alternately (README, "Shape: error against run time"). The last line
  * prints the trace of H and the energy to 17 digits: equal for builds that give the same
  * bits. */
+#include "cli/kernel_costs.h"
 #include "veinmorph/mesh.h"
 #include "veinmorph/shape.h"
 
 #include <hdf5.h>
 #include <stdio.h>
 #include <stdlib.h>
-#include <time.h>
-
-static double thread_cpu(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 static int attr_double(hid_t f, const char *name, double *v)
 {
@@ -91,8 +85,7 @@ int main(int argc, char **argv)
     }
     const int N = m->n_nodes, n = 3 * N;
     double *x = malloc(sizeof(double) * n), *w = malloc(sizeof(double) * N);
-    double *rest = malloc(sizeof(double) * m->n_edges), *g = malloc(sizeof(double) * n);
-    double *v = malloc(sizeof(double) * n), *hv = malloc(sizeof(double) * n);
+    double *rest = malloc(sizeof(double) * m->n_edges);
     int tw = t;
     if (!read_row(f, "/shape/positions", &t, x, (hsize_t)n) ||
         !read_row(f, "/flow/relative_fluid", &tw, w, (hsize_t)N) || tw != t) {
@@ -107,42 +100,20 @@ int main(int argc, char **argv)
         return 1;
     }
     const vm_energy_model model = vm_energy_model_uniform(m, rest, eps, kappa);
-    for (int i = 0; i < n; i++)
-        v[i] = (double)((i * 7919) % 101) / 101.0 - 0.5;
-    vm_energy_parts parts;
-    const char *names[4] = {"energy", "energy + gradient", "Hessian assembly", "H v"};
-    const int calls[4] = {400, 200, 40, 400};
-    double best[4] = {1e30, 1e30, 1e30, 1e30};
-    for (int r = 0; r < R; r++)
-        for (int k = 0; k < 4; k++) {
-            const double t0 = thread_cpu();
-            vm_status st = VM_OK;
-            for (int c = 0; c < calls[k] && st == VM_OK; c++)
-                switch (k) {
-                case 0: st = vm_energy_model_eval(&model, x, &parts, NULL, &err); break;
-                case 1: st = vm_energy_model_eval(&model, x, &parts, g, &err); break;
-                case 2: st = vm_energy_model_hessian(&model, x, h, NULL, &err); break;
-                default: vm_hessian_mult(h, v, hv); break;
-                }
-            if (st != VM_OK) {
-                fprintf(stderr, "bench_kernels: %s\n", err.message);
-                return 1;
-            }
-            const double per = (thread_cpu() - t0) / calls[k];
-            if (per < best[k])
-                best[k] = per;
-        }
+    double best[VM_KERNELS];
+    if (vm_cli_kernel_costs(&model, x, h, R, best, &err) != VM_OK) {
+        fprintf(stderr, "bench_kernels: %s\n", err.message);
+        return 1;
+    }
     printf("bench_kernels: %s, output %d: %d nodes, %d edges, %d hinges; thread CPU per call, "
            "least of %d rounds\n",
            argv[1], t, N, m->n_edges, m->n_hinges, R);
-    for (int k = 0; k < 4; k++)
-        printf("  %-18s %9.1f us\n", names[k], 1e6 * best[k]);
-    double trace = 0;
-    for (int i = 0; i < n; i++)
-        trace += vm_hessian_entry(h, i, i);
-    printf("  check: trace of H %.17g, energy %.17g\n", trace, parts.total);
+    if (vm_cli_print_kernel_costs(stdout, &model, x, h, best, &err) != VM_OK) {
+        fprintf(stderr, "bench_kernels: %s\n", err.message);
+        return 1;
+    }
     vm_hessian_destroy(h);
     vm_mesh_destroy(m);
-    free(x), free(w), free(rest), free(g), free(v), free(hv);
+    free(x), free(w), free(rest);
     return 0;
 }

@@ -33,7 +33,7 @@ shared_module('count_cholmod', 'count_cholmod.c',
 # Unit costs of the energy kernels at a result file's shape, linked against the shared
 # library so that two builds are compared side by side through LD_LIBRARY_PATH (see its
 # header). Not a meson benchmark: it needs a result file.
-executable('bench_kernels', 'bench_kernels.c',
+executable('bench_kernels', 'bench_kernels.c', kernel_costs_source,
   include_directories : [inc, build_inc],
   link_with : libveinmorph_shared,
   dependencies : deps)

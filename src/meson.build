@@ -65,6 +65,7 @@ cli_sources = files(
   'cli/cmd_export_spice.c',
   'cli/cmd_bench.c',
   'cli/cmd_bench_shape.c',
+  'cli/kernel_costs.c',
   'cli/cmd_bench_flow.c',
   'cli/cmd_design.c',
   'cli/cmd_xdmf.c',
@@ -103,6 +104,9 @@ libveinmorph_static = static_library('veinmorph',
 # The shared option conventions (getopt_long, --version), linked by the bench programs too.
 cli_options_source = files('cli/options.c')
 # The shape benchmark's body, shared by `veinmorph bench shape` and bench/bench_shape.c.
-cmd_bench_shape_source = files('cli/cmd_bench_shape.c')
+cmd_bench_shape_source = files('cli/cmd_bench_shape.c', 'cli/kernel_costs.c')
+# The energy kernels' unit costs, shared by `veinmorph bench shape --only kernels` and
+# bench/bench_kernels.c.
+kernel_costs_source = files('cli/kernel_costs.c')
 # The flow benchmark's body, shared by `veinmorph bench flow` and bench/bench_flow.c.
 cmd_bench_flow_source = files('cli/cmd_bench_flow.c')

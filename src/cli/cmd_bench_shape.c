@@ -19,7 +19,11 @@
  *   (factorisations, CG iterations) with the adjoint's residual;
  * - the contact barrier's cost (--only contact): the whole run with contact = none and
  *   with contact = barrier alternately, wall and CPU time, solver counts, and the output
- *   times that cross themselves.
+ *   times that cross themselves;
+ * - the energy kernels' unit costs (--only kernels, also in the default set): energy, energy
+ *   and gradient, Hessian assembly and H v at the converged shape of t = min(T, 30), with
+ *   H's trace and the energy to 17 digits (bench/bench_kernels runs the same measurement on
+ *   a result file against any build of the shared library, for a side-by-side comparison).
  *
  * The fluid is the fork_c flow solution from the flow module (design by vm_design_build
  * with designs/fork_c.ini's parameters, flow defaults as in experiments/default.ini). */
@@ -38,6 +42,7 @@
 #include <time.h>
 #include <sys/resource.h>
 #include "cli/cli.h"
+#include "cli/kernel_costs.h"
 #include "model/clock.h"
 
 int vm_cli_bench_shape(int argc, char **argv);
@@ -396,11 +401,52 @@ done:
     return rc;
 }
 
+/* --only kernels: the energy kernels' unit costs (src/cli/kernel_costs.c) at the converged
+ * shape of output time min(T, 30) of the fork_c path. */
+static int kernels_part(const vm_mesh *m, const vm_shape_params *p, int T)
+{
+    const int Tk = T < 30 ? T : 30;
+    vm_flow *flow = NULL;
+    vm_shape *s = NULL;
+    vm_hessian *h = NULL;
+    vm_error err;
+    int rc = 0;
+    if (fork_c_flow(m, &flow, &err) != VM_OK || vm_shape_create(m, p, &s, &err) != VM_OK ||
+        vm_hessian_create(m, &h, &err) != VM_OK)
+        rc = 1;
+    for (int t = 0; t <= Tk && !rc; t++) {
+        vm_shape_report r;
+        if (vm_flow_advance(flow, t, &err) != VM_OK)
+            rc = 1;
+        else {
+            vm_shape_set_fluid(s, vm_flow_relative_fluid(flow), NULL);
+            rc = vm_shape_relax(s, &r, &err) < 0;
+        }
+    }
+    double best[VM_KERNELS];
+    const vm_energy_model model = vm_energy_model_uniform(m, s ? vm_shape_rest(s) : NULL, p->eps,
+                                                          p->kappa);
+    if (!rc) {
+        printf("energy kernels at the shape of t = %d (thread CPU per call, least of 7 rounds; "
+               "bench/bench_kernels compares two builds):\n",
+               Tk);
+        rc = vm_cli_kernel_costs(&model, vm_shape_positions(s), h, 7, best, &err) != VM_OK ||
+             vm_cli_print_kernel_costs(stdout, &model, vm_shape_positions(s), h, best, &err) !=
+                 VM_OK;
+    }
+    if (rc)
+        fprintf(stderr, "bench shape: kernels: %s\n", err.message);
+    vm_hessian_destroy(h);
+    vm_shape_destroy(s);
+    vm_flow_destroy(flow);
+    return rc;
+}
+
 static void usage(void)
 {
     printf("usage: veinmorph bench shape [--midline M] [--half-rows H] [--times T] "
            "[--repeats R] [--big-times TB] "
-           "[--only whole|variants|accuracy|big|adjoint|contact] [--no-lbfgs] "
+           "[--only whole|kernels|variants|accuracy|big|adjoint|contact] [--no-lbfgs] "
            "[--factor supernodal|simplicial|auto] [--reuse 0|1|2] [--extrapolate 0|1] "
            "[--pre-gtol G] [--per-time] [--quick]\n"
            "  Prints solver figures for the sheet's shape on the fork_c flow (see the source "
@@ -487,9 +533,10 @@ int vm_cli_bench_shape(int argc, char **argv)
             only = optarg;
             if (strcmp(only, "whole") != 0 && strcmp(only, "variants") != 0 &&
                 strcmp(only, "accuracy") != 0 && strcmp(only, "big") != 0 &&
-                strcmp(only, "adjoint") != 0 && strcmp(only, "contact") != 0)
-                code = vm_cli_usage(cmd, "--only %s: unknown part (allowed: whole, variants, "
-                                    "accuracy, big, adjoint, contact)", only);
+                strcmp(only, "adjoint") != 0 && strcmp(only, "contact") != 0 &&
+                strcmp(only, "kernels") != 0)
+                code = vm_cli_usage(cmd, "--only %s: unknown part (allowed: whole, kernels, "
+                                    "variants, accuracy, big, adjoint, contact)", only);
             break;
         case O_FACTOR:
             if (strcmp(optarg, "simplicial") == 0)
@@ -598,6 +645,9 @@ int vm_cli_bench_shape(int argc, char **argv)
                 print_whole("lbfgs", &st, spread);
         }
     }
+
+    if (!rc && PART("kernels"))
+        rc = kernels_part(m, &def, T);
 
     /* 2. Newton's variants on the same whole run. */
     if (!rc && PART("variants")) {
