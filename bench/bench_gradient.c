@@ -260,7 +260,7 @@ static void build_library(const vm_mesh *m, const vm_forward_config *fc, const c
     double *w = malloc(sizeof(double) * NT * (size_t)ll->n);
     vm_eval_result *res = calloc((size_t)ll->n, sizeof *res);
     const double t0 = vm_clock_seconds();
-    if (vm_layout_library_run(ll, m, space, probe, &model, 1, res, K, w, &err) != VM_OK)
+    if (vm_layout_library_run(ll, m, space, probe, &model, 1, NULL, res, K, w, &err) != VM_OK)
         die("library run", &err);
     lib_wall = vm_clock_seconds() - t0;
     for (int i = 0; i < ll->n; i++) {
@@ -988,7 +988,7 @@ static double *library_start(const vm_mesh *m, const vm_forward_config *fc, cons
     const vm_forward_model model = vm_forward_real(&full);
     vm_eval_result *res = calloc((size_t)ll->n, sizeof *res);
     const double t0 = vm_clock_seconds(), c0 = cpu_seconds();
-    if (vm_layout_library_run(ll, m, space, t, &model, threads, res, NULL, NULL, &err) != VM_OK)
+    if (vm_layout_library_run(ll, m, space, t, &model, threads, NULL, res, NULL, NULL, &err) != VM_OK)
         die("library run", &err);
     const int b = vm_layout_library_best(res, ll->n);
     if (b < 0) {

@@ -1470,6 +1470,81 @@ static void test_restart(void)
     vm_mesh_destroy(m);
 }
 
+/* The layout library's stop (vm_layout_library_run): the mock model wrapped so that its
+ * third evaluation raises the flag. One thread: entries 0..2 run, the rest are not run
+ * (objective NaN) and the call says VM_WARN_STOPPED; a flag raised before the call runs none;
+ * no flag runs all, with the results of the stopped run for the entries both ran. */
+static volatile sig_atomic_t lib_stop;
+static int lib_evals, lib_stop_at;
+static vm_forward_model lib_inner;
+static vm_status lib_eval(void *work, const vm_design *d, vm_forward_out *out, vm_error *err)
+{
+    const vm_status st = lib_inner.eval(work, d, out, err);
+    if (++lib_evals == lib_stop_at)
+        lib_stop = 1;
+    return st;
+}
+
+static void test_library_stop(const vm_mesh *m)
+{
+    vm_mock_config mc = {.length = 0.4, .gain = 0.05};
+    lib_inner = vm_forward_mock(&mc);
+    vm_forward_model model = lib_inner;
+    model.eval = lib_eval;
+    vm_space *space = make_space(m, VM_SPACE_EDGES, VM_FAMILY_FORK, 0, 0);
+    double *x0 = calloc((size_t)m->n_edges, sizeof(double)); /* the uniform network */
+    vm_target *target = space && x0 ? mock_target(m, &lib_inner, x0, space) : NULL;
+    enum { NL = 6 };
+    vm_layout_library lib = {.n = NL, .n_edges = m->n_edges};
+    char names[NL][64];
+    lib.name = names;
+    lib.x = calloc((size_t)NL * (size_t)m->n_edges, sizeof(double));
+    vm_eval_result res[NL], all[NL];
+    vm_error err;
+    CHECK(target && lib.x, "library stop: set-up");
+    if (!target || !lib.x)
+        goto done;
+    for (int i = 0; i < NL; i++) {
+        snprintf(names[i], sizeof names[i], "l%d", i);
+        for (int e = 0; e < m->n_edges; e++) {
+            double lo, hi;
+            vm_space_param_bounds(space, e, &lo, &hi);
+            lib.x[(size_t)i * m->n_edges + e] = (e + i) % (i + 2) == 0 ? hi : lo;
+        }
+    }
+    lib_stop = 0, lib_evals = 0, lib_stop_at = 0;
+    vm_status st = vm_layout_library_run(&lib, m, space, target, &model, 1, &lib_stop, all,
+                                         NULL, NULL, &err);
+    int finite = 0;
+    for (int i = 0; i < NL; i++)
+        finite += isfinite(all[i].objective);
+    CHECK(st == VM_OK && finite == NL && lib_evals == NL, "no stop: status %d, %d of %d run",
+          st, finite, NL);
+    lib_stop = 0, lib_evals = 0, lib_stop_at = 3;
+    st = vm_layout_library_run(&lib, m, space, target, &model, 1, &lib_stop, res, NULL, NULL,
+                               &err);
+    int prefix = 1;
+    for (int i = 0; i < NL; i++)
+        prefix &= i < 3 ? res[i].objective == all[i].objective : isnan(res[i].objective);
+    CHECK(st == VM_WARN_STOPPED && lib_evals == 3 && prefix,
+          "stop at the third: status %d, %d evaluations, the run ones a prefix: %d", st,
+          lib_evals, prefix);
+    lib_stop = 1, lib_evals = 0, lib_stop_at = 0;
+    st = vm_layout_library_run(&lib, m, space, target, &model, 2, &lib_stop, res, NULL, NULL,
+                               &err);
+    int none = 1;
+    for (int i = 0; i < NL; i++)
+        none &= isnan(res[i].objective) != 0;
+    CHECK(st == VM_WARN_STOPPED && lib_evals == 0 && none,
+          "stop before the call: status %d, %d evaluations", st, lib_evals);
+    CHECK(vm_layout_library_best(res, NL) == -1, "a stopped library has no best entry");
+done:
+    free(lib.x);
+    free(x0);
+    vm_target_destroy(target);
+    vm_space_destroy(space);
+}
+
 int main(void)
 {
     vm_init();
@@ -1490,6 +1565,7 @@ int main(void)
     test_shipped_files(m);
     test_driver(m);
     test_restart();
+    test_library_stop(m);
     vm_mesh_destroy(m);
     return vm_test_summary("inverse");
 }

@@ -34,11 +34,15 @@ VM_API void vm_layout_library_destroy(vm_layout_library *lib);
  * continuation off) against `target`, on n_threads OpenMP threads (one workspace each); the
  * results do not depend on the thread count. res (n) receives each entry's objective and
  * summaries; K and w (each n x n_times x n_nodes, may be NULL) its fields. An entry whose
- * forward solve fails gets objective +inf (res[i].converged = 0) rather than an error. */
+ * forward solve fails gets objective +inf (res[i].converged = 0) rather than an error.
+ * When stop is not NULL and becomes nonzero, the entries not yet begun are not run: their
+ * objective is NaN and their fields are not written, and the call returns VM_WARN_STOPPED once those begun have finished
+ * (the entries are begun in order, so the run ones up to the first NaN are a prefix). */
 VM_API vm_status vm_layout_library_run(const vm_layout_library *lib, const vm_mesh *mesh,
-                                       const vm_space *space, const vm_target *target, const vm_forward_model *model,
-                                       int n_threads, vm_eval_result *res, double *K, double *w,
-                                       vm_error *err);
+                                       const vm_space *space, const vm_target *target,
+                                       const vm_forward_model *model, int n_threads,
+                                       volatile sig_atomic_t *stop, vm_eval_result *res,
+                                       double *K, double *w, vm_error *err);
 
 /* The entry with the lowest finite objective of res (n entries), or -1 when none is finite;
  * ties go to the earlier entry. */

@@ -136,10 +136,12 @@ vm_status vm_layout_library_load(const vm_mesh *mesh, const vm_space *space, con
 }
 
 vm_status vm_layout_library_run(const vm_layout_library *lib, const vm_mesh *mesh,
-                                const vm_space *space, const vm_target *target, const vm_forward_model *model,
-                                int n_threads, vm_eval_result *res, double *K, double *w,
-                                vm_error *err)
+                                const vm_space *space, const vm_target *target,
+                                const vm_forward_model *model, int n_threads,
+                                volatile sig_atomic_t *stop, vm_eval_result *res, double *K,
+                                double *w, vm_error *err)
 {
+    int stopped = 0;
     const size_t NT = (size_t)target->n_nodes * (size_t)target->n_times;
     vm_status st = VM_OK;
     const int T = n_threads < 1 ? 1 : n_threads < lib->n ? n_threads : lib->n;
@@ -160,6 +162,14 @@ vm_status vm_layout_library_run(const vm_layout_library *lib, const vm_mesh *mes
                 continue;
             vm_eval_result *r = &res[i];
             memset(r, 0, sizeof *r);
+            if (stop && *stop) {
+                r->objective = NAN; /* not run */
+                r->grad_norm = NAN;
+                r->self_intersections = -1;
+#pragma omp atomic write
+                stopped = 1;
+                continue;
+            }
             r->objective = INFINITY;
             r->grad_norm = NAN;
             r->self_intersections = -1;
@@ -203,7 +213,7 @@ vm_status vm_layout_library_run(const vm_layout_library *lib, const vm_mesh *mes
         free(Kt);
         free(wt);
     }
-    return st;
+    return st == VM_OK && stopped ? VM_WARN_STOPPED : st;
 }
 
 int vm_layout_library_best(const vm_eval_result *res, int n)

@@ -137,12 +137,22 @@ static vm_status run_library(const vm_inverse_config *c, const vm_layout_library
     if (st == VM_OK)
         st = vm_space_work_create(space, &sw, err);
     const double t0 = vm_clock_seconds();
-    if (st == VM_OK)
-        st = vm_layout_library_run(lib, mesh, space, target, &model, n_threads, res, NULL, NULL,
-                                   err);
+    int n_run = lib->n;
+    if (st == VM_OK) {
+        st = vm_layout_library_run(lib, mesh, space, target, &model, n_threads,
+                                   hooks ? hooks->stop : NULL, res, NULL, NULL, err);
+        if (st == VM_WARN_STOPPED) {
+            /* Stopped between layouts: the run ones up to the first not run are logged, so
+             * that --resume, which reruns the stage, goes on after them. */
+            n_run = 0;
+            while (n_run < lib->n && !isnan(res[n_run].objective))
+                n_run++;
+            st = VM_OK;
+        }
+    }
     /* The log, in entry order (the rows do not depend on the thread count); each row's mask
      * as the search's rows have it. */
-    for (int i = 0; st == VM_OK && lc && i < lib->n; i++) {
+    for (int i = 0; st == VM_OK && lc && i < n_run; i++) {
         if (i < n_skip)
             continue;
         const double *x = lib->x + (size_t)i * E;
@@ -160,6 +170,12 @@ static vm_status run_library(const vm_inverse_config *c, const vm_layout_library
                        .stage = 2};
         st = on_trial(lc, &tr, err);
     }
+    if (st == VM_OK && n_run < lib->n)
+        st = vm_error_set(err, VM_ERR_INTERRUPTED,
+                          "stopped during the library stage after %d of its %d layouts, before "
+                          "the search (those trials are logged; --resume reruns the stage and "
+                          "goes on)",
+                          n_run, lib->n);
     const int b = st == VM_OK ? vm_layout_library_best(res, lib->n) : -1;
     if (st == VM_OK && b < 0)
         st = vm_error_set(err, VM_ERR_NUMERIC,
