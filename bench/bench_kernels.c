@@ -100,18 +100,15 @@ int main(int argc, char **argv)
         return 1;
     }
     const vm_energy_model model = vm_energy_model_uniform(m, rest, eps, kappa);
-    double best[VM_KERNELS];
-    if (vm_cli_kernel_costs(&model, x, h, R, best, &err) != VM_OK) {
+    vm_kernel_costs costs;
+    if (vm_cli_kernel_costs(&model, x, h, R, &costs, &err) != VM_OK) {
         fprintf(stderr, "bench_kernels: %s\n", err.message);
         return 1;
     }
     printf("bench_kernels: %s, output %d: %d nodes, %d edges, %d hinges; thread CPU per call, "
            "least of %d rounds\n",
-           argv[1], t, N, m->n_edges, m->n_hinges, R);
-    if (vm_cli_print_kernel_costs(stdout, &model, x, h, best, &err) != VM_OK) {
-        fprintf(stderr, "bench_kernels: %s\n", err.message);
-        return 1;
-    }
+           argv[1], t, N, m->n_edges, m->n_hinges, R > 1 ? R : 1);
+    vm_cli_print_kernel_costs(stdout, &costs);
     vm_hessian_destroy(h);
     vm_mesh_destroy(m);
     free(x), free(w), free(rest);

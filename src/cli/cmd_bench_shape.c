@@ -423,16 +423,16 @@ static int kernels_part(const vm_mesh *m, const vm_shape_params *p, int T)
             rc = vm_shape_relax(s, &r, &err) < 0;
         }
     }
-    double best[VM_KERNELS];
+    vm_kernel_costs costs;
     const vm_energy_model model = vm_energy_model_uniform(m, s ? vm_shape_rest(s) : NULL, p->eps,
                                                           p->kappa);
     if (!rc) {
         printf("energy kernels at the shape of t = %d (thread CPU per call, least of 7 rounds; "
                "bench/bench_kernels compares two builds):\n",
                Tk);
-        rc = vm_cli_kernel_costs(&model, vm_shape_positions(s), h, 7, best, &err) != VM_OK ||
-             vm_cli_print_kernel_costs(stdout, &model, vm_shape_positions(s), h, best, &err) !=
-                 VM_OK;
+        rc = vm_cli_kernel_costs(&model, vm_shape_positions(s), h, 7, &costs, &err) != VM_OK;
+        if (!rc)
+            vm_cli_print_kernel_costs(stdout, &costs);
     }
     if (rc)
         fprintf(stderr, "bench shape: kernels: %s\n", err.message);
