@@ -12,9 +12,9 @@
  * one process wrote and flushed after every finished case, which --resume takes as it is.
  *
  * Rank 0 also computes cases (a design: starts) in -j threads beside its coordinating
- * thread (unless VEINMORPH_MPI_RANK0=coordinate): on a 2-core machine a coordinator alone would leave a
- * core idle. Every wait polls (MPI_Iprobe, then a 0.5 ms sleep) so that a waiting rank
- * yields its core; Open MPI's blocking calls spin.
+ * thread (unless VEINMORPH_MPI_RANK0=coordinate): on a 2-core machine a coordinator alone
+ * would leave a core idle. Every wait polls (MPI_Iprobe, then a 0.5 ms sleep) so that a
+ * waiting rank yields its core; Open MPI's blocking calls spin.
  *
  * Threads: the world is started with MPI_THREAD_SERIALIZED; on rank 0 only the main thread
  * calls MPI, on a worker every MPI call is inside the critical section vm_mpi. */

@@ -109,8 +109,9 @@ static vm_status run_prestage(const vm_inverse_config *c, const vm_space *space,
 }
 
 /* [search] start = library: every layout of the library (loaded before anything is written,
- * so that a bad folder leaves no file) on the full path against the target (n_threads), logged as stage-2 trials past the n_skip already in the log (lc may be NULL:
- * unlogged); the best one's point (dim values, new) and name come back. */
+ * so that a bad folder leaves no file) on the full path against the target (n_threads),
+ * logged as stage-2 trials past the n_skip already in the log (lc may be NULL: unlogged);
+ * the best one's point (dim values, new) and name come back. */
 static vm_status run_library(const vm_inverse_config *c, const vm_layout_library *lib,
                              const vm_mesh *mesh, const vm_space *space,
                              const vm_target *target, const vm_forward_config *fc,
