@@ -69,7 +69,8 @@ int main(int argc, char **argv)
     vm_init();
     const hid_t f = H5Fopen(argv[1], H5F_ACC_RDONLY, H5P_DEFAULT);
     double mid = 0, half = 0, rho0 = 1, mm = 1, eps = 1, kappa = 0.093636;
-    if (f < 0 || !attr_double(f, "mesh.midline", &mid) || !attr_double(f, "mesh.half_rows", &half)) {
+    if (f < 0 || !attr_double(f, "mesh.midline", &mid) ||
+        !attr_double(f, "mesh.half_rows", &half)) {
         fprintf(stderr, "bench_kernels: %s: not a veinmorph result file\n", argv[1]);
         return 1;
     }

@@ -35,9 +35,10 @@ VM_API void vm_layout_library_destroy(vm_layout_library *lib);
  * results do not depend on the thread count. res (n) receives each entry's objective and
  * summaries; K and w (each n x n_times x n_nodes, may be NULL) its fields. An entry whose
  * forward solve fails gets objective +inf (res[i].converged = 0) rather than an error.
- * When stop is not NULL and becomes nonzero, the entries not yet begun are not run: their
- * objective is NaN and their fields are not written, and the call returns VM_WARN_STOPPED once those begun have finished
- * (the entries are begun in order, so the run ones up to the first NaN are a prefix). */
+ * When stop is not NULL and becomes nonzero, the entries not yet begun are not run (their
+ * objective is NaN and their fields are not written), and the call returns VM_WARN_STOPPED
+ * once those begun have finished; the entries are begun in order, so the run ones up to the
+ * first NaN are a prefix. */
 VM_API vm_status vm_layout_library_run(const vm_layout_library *lib, const vm_mesh *mesh,
                                        const vm_space *space, const vm_target *target,
                                        const vm_forward_model *model, int n_threads,
