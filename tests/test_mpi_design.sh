@@ -10,7 +10,10 @@
 #   (c) an edges search with restarts (LD_MMA from the uniform network, which stalls on the
 #       flat plateau and restarts) on 3 ranks with rank 0 only coordinating
 #       (VEINMORPH_MPI_RANK0=coordinate), so every start runs on a worker: /best the same,
-#       n_restarts included and > 0, so the workers' restarts are counted.
+#       n_restarts included and > 0, so the workers' restarts are counted;
+#   (d) max_cpu is the job's: on 2 ranks with a budget of 3 CPU seconds the ranks' own CPU
+#       times (bash's `times` around each) add up to about 3 s, not to 3 s each, /best
+#       records the job's CPU (>= the budget) and the search is marked stopped.
 #   tests/test_mpi_design.sh path/to/veinmorph MPI_BUILT(yes|no)
 # Skipped (exit 77) when veinmorph was built without MPI or mpirun / h5py are missing.
 set -u
@@ -167,6 +170,49 @@ assert a['params'][()].tobytes() == b['params'][()].tobytes(), 'best params diff
 print('restarts', a.attrs['n_restarts'])
 EOT
 then ok; else bad "(c) edges restarts on 3 ranks: $(tail -2 en2.log) $(tail -3 edges.cmp)"; fi
+
+# (d) one CPU budget for every rank
+cat >budget.ini <<'EOT'
+[scene]
+file = tiny.ini
+[target]
+source = file
+file = target.h5
+times = 6
+[search]
+space = family
+family = fork
+algorithm = GN_CRS2_LM
+starts = 4
+max_evals = 1000000
+max_cpu = 3
+seed = 2
+[bounds]
+row_spacing = 3 5
+[output]
+forward = false
+EOT
+mkdir bud
+(cd bud && mpirun --oversubscribe -n 2 bash -c \
+    '"$0" design ../budget.ini -o d.h5 -j 1 -q; rc=$?; times >"cpu.$OMPI_COMM_WORLD_RANK"; exit $rc' \
+    "$vm") >bud.log 2>&1
+if $py - bud >bud.cmp 2>&1 <<'EOT'
+import sys, re, h5py
+d = sys.argv[1]
+def cpu(path):
+    # `times`: the shell's user and system time, then its children's (the rank)
+    kids = open(path).read().split('\n')[1]
+    return sum(60 * float(m) + float(s) for m, s in re.findall(r'(\d+)m([\d.]+)s', kids))
+ranks = [cpu('%s/cpu.%d' % (d, r)) for r in (0, 1)]
+best = h5py.File(d + '/d.h5', 'r')['best']
+assert best.attrs['stopped'] == 1, 'the search was not stopped by its budget'
+assert best.attrs['cpu'] >= 3, '/best cpu %.2f s is below the budget' % best.attrs['cpu']
+assert min(ranks) > 0.5, 'a rank did no work: %s' % ranks
+assert sum(ranks) < 4.5, 'the ranks used %.2f s of CPU in all (%s) for a 3 s budget' % (
+    sum(ranks), ' + '.join('%.2f' % c for c in ranks))
+print('ranks', ranks, 'recorded', best.attrs['cpu'])
+EOT
+then ok; else bad "(d) max_cpu over 2 ranks: $(tail -2 bud.log) $(tail -3 bud.cmp)"; fi
 
 echo "passed $passed, failed $failed"
 [ "$failed" -eq 0 ]

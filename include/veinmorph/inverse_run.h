@@ -40,7 +40,8 @@ typedef struct vm_inverse_bound {
  *             max_evals = 200 (per start),
  *             max_time = 0 (seconds, whole search; 0 = none), max_cpu = 0 (CPU seconds of
  *             the process, all threads, from the run's beginning, its start stages counted
- *             in; 0 = none; it stops the search as max_time does), starts = 4, seed = 1,
+ *             in; under MPI every rank's; 0 = none; it stops the search as max_time does),
+ *             starts = 4, seed = 1,
  *             cache = 4096, xtol_rel = 1e-4, initial_step = 0.25,
  *             warm_every = 1 (shape solves every warm_every output times on the way to the
  *             target times: 1 follows `veinmorph run` exactly; larger is faster),

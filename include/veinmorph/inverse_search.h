@@ -94,8 +94,9 @@ typedef struct vm_search_params {
     int n_starts;        /* >= 1 */
     int max_evals;       /* per start, >= 1 */
     double max_time;     /* seconds for the whole search; 0 = no limit */
-    double max_cpu;      /* CPU seconds of the process (all threads) for the whole search,
-                            counted from its beginning; it stops as at max_time. A budget
+    double max_cpu;      /* CPU seconds of the process (all threads; under MPI of every
+                            rank) for the whole search, counted from its beginning; it
+                            stops as at max_time. A budget
                             that the load of a shared machine does not change (2 threads
                             for 600 s of wall time are 1200 s of CPU). 0 = no limit */
     unsigned long seed;  /* start points and stochastic algorithms */
@@ -219,7 +220,8 @@ typedef struct vm_search_summary {
     double cpu_evaluate;   /* of those: the evaluations (design map, forward model, gradient) */
     int stopped;           /* 1 when stopped by the hook, the time limit, the CPU budget or a
                               trial error */
-    double cpu;            /* CPU seconds of the process during the search (all threads) */
+    double cpu;            /* CPU seconds of the process during the search (all threads;
+                              under MPI, on rank 0, of every rank) */
     int nlopt_result[64];  /* per start (first 64) */
 } vm_search_summary;
 

@@ -39,6 +39,7 @@ enum {
     TAG_DONE = 3,       /* worker -> 0: [slot, case, status, message, summary], and a request */
     TAG_TRIAL = 4,      /* design, worker -> 0: one finished evaluation */
     TAG_START = 5,      /* design, worker -> 0: [slot, a start's result], and a request */
+    TAG_HALT = 6,       /* design, 0 -> worker: the search is stopping (budget, time, log) */
     TAG_ASSIGN = 16     /* 0 -> worker, + slot: [case], -1 when there is none left */
 };
 enum { SINK_BEGIN = 1, SINK_TIME, SINK_SUMMARY, SINK_END };
@@ -768,7 +769,28 @@ vm_status vm_cli_mpi_sweep(const vm_sweep *sw, const vm_cli_options *o, const ch
 
 typedef struct design_worker {
     unsigned char *asked; /* per thread: a request is out (the first, or a start's result) */
+    volatile int halted;  /* rank 0 sent TAG_HALT */
 } design_worker;
+
+/* Receives rank 0's halt if it has come (in the worker's MPI critical section). */
+static void poll_halt(design_worker *w)
+{
+    if (w->halted)
+        return;
+    int flag = 0;
+#pragma omp critical(vm_mpi)
+    if (MPI_Iprobe(0, TAG_HALT, MPI_COMM_WORLD, &flag, MPI_STATUS_IGNORE) == MPI_SUCCESS &&
+        flag &&
+        MPI_Recv(NULL, 0, MPI_BYTE, 0, TAG_HALT, MPI_COMM_WORLD, MPI_STATUS_IGNORE) ==
+            MPI_SUCCESS)
+        w->halted = 1;
+}
+
+static int worker_halted(void *user)
+{
+    const design_worker *w = user;
+    return w->halted;
+}
 
 static int worker_claim(void *user, int thread)
 {
@@ -804,16 +826,18 @@ static void worker_finished(void *user, int thread, const vm_start_result *r)
     put_int(&b, r->n_failed);
     put_int(&b, r->n_restarts);
     put_int(&b, r->stopped);
+    put_double(&b, vm_cpu_seconds());
     /* The result is also this thread's next request; when it cannot be sent, the next
      * claim asks again (and fails there). */
     w->asked[thread] = send_to_root(&b, TAG_START, &e) == VM_OK;
     free(b.p);
 }
 
-/* The worker's trial hook: the trial to rank 0 (called in the search's critical section). */
+/* The worker's trial hook: the trial, with this process's CPU seconds so far (rank 0 counts
+ * the job's CPU budget), to rank 0, and a look for rank 0's halt (called in the search's
+ * critical section after every evaluation). */
 static vm_status worker_trial(void *user, const vm_trial *t, vm_error *err)
 {
-    (void)user;
     buf b = {0};
     put_int(&b, t->start);
     put_int(&b, t->eval);
@@ -824,8 +848,10 @@ static vm_status worker_trial(void *user, const vm_trial *t, vm_error *err)
     put_array(&b, t->grad, (size_t)t->dim * sizeof(double));
     put_array(&b, t->mask, (size_t)t->n_edges);
     put_bytes(&b, t->res, sizeof *t->res);
+    put_double(&b, vm_cpu_seconds());
     const vm_status st = send_to_root(&b, TAG_TRIAL, err);
     free(b.p);
+    poll_halt(user);
     return st;
 }
 
@@ -835,21 +861,67 @@ typedef struct design_root {
     volatile sig_atomic_t *stop; /* the signal flag: after it, wait briefly for the workers */
     vm_status fatal;
     vm_error fatal_err;
+    int *open;                   /* per rank: its threads not yet told there is no start */
+    double *cpu;                 /* per rank: the CPU seconds it last reported */
+    double others_cpu;           /* their sum (omp atomic: the search threads read it) */
+    int halt_sent;
 } design_root;
 
-static int design_answer(vm_search_remote *r, int rank, int slot)
+/* The job's CPU seconds: rank 0's own and every worker's as last reported. */
+static double root_cpu_seconds(void *user)
+{
+    design_root *d = user;
+    double others;
+#pragma omp atomic read
+    others = d->others_cpu;
+    return vm_cpu_seconds() + others;
+}
+
+/* A worker's CPU report (a process's CPU seconds only grow). */
+static void root_cpu_report(design_root *d, int rank, double cpu)
+{
+    if (!(cpu > d->cpu[rank]))
+        return;
+    const double delta = cpu - d->cpu[rank];
+    d->cpu[rank] = cpu;
+#pragma omp atomic update
+    d->others_cpu += delta;
+}
+
+static int design_answer(design_root *d, vm_search_remote *r, int rank, int slot)
 {
     const int s = vm_search_remote_next(r);
     const long long v = s;
-    if (s < 0)
+    if (s < 0) {
         unreleased--;
+        d->open[rank]--;
+    }
     return MPI_Send(&v, 1, MPI_LONG_LONG, rank, TAG_ASSIGN + slot, MPI_COMM_WORLD);
 }
 
-static void design_message(vm_search_remote *r, int tag, int source, buf *b, int *rc)
+/* Once the search stops (the job's CPU budget or the time limit spent, the log failing, a
+ * signal), every worker still searching is told, so that it stops within an evaluation as
+ * rank 0's threads do instead of running on its own clock. */
+static int design_halt(design_root *d, vm_search_remote *r)
+{
+    if (d->halt_sent || !vm_search_remote_stopping(r))
+        return MPI_SUCCESS;
+    d->halt_sent = 1;
+    for (int rank = 1; rank < mpi_size; rank++) {
+        if (d->open[rank] <= 0)
+            continue;
+        const int rc = MPI_Send(NULL, 0, MPI_BYTE, rank, TAG_HALT, MPI_COMM_WORLD);
+        if (rc != MPI_SUCCESS)
+            return rc;
+    }
+    return MPI_SUCCESS;
+}
+
+static void design_message(design_root *d, vm_search_remote *r, int tag, int source, buf *b,
+                           int *rc)
 {
     if (tag == TAG_REQUEST) {
-        *rc = design_answer(r, source, (int)get_int(b));
+        *rc = design_answer(d, r, source, (int)get_int(b));
     } else if (tag == TAG_TRIAL) {
         vm_trial t;
         memset(&t, 0, sizeof t);
@@ -863,8 +935,10 @@ static void design_message(vm_search_remote *r, int tag, int source, buf *b, int
         t.grad = get_array(b, D * sizeof(double), NULL);
         t.mask = get_array(b, E, NULL);
         const void *res = get_bytes(b, sizeof(vm_eval_result));
+        const double cpu = get_double(b);
         vm_eval_result er;
         if (!b->bad && res && t.x && t.mask && t.dim == vm_search_remote_dim(r)) {
+            root_cpu_report(d, source, cpu);
             memcpy(&er, res, sizeof er);
             t.res = &er;
             vm_search_remote_trial(r, &t);
@@ -886,11 +960,13 @@ static void design_message(vm_search_remote *r, int tag, int source, buf *b, int
         res.n_failed = get_int(b);
         res.n_restarts = get_int(b);
         res.stopped = (int)get_int(b);
+        const double cpu = get_double(b);
         if (!b->bad && br && res.best_x) {
+            root_cpu_report(d, source, cpu);
             memcpy(&res.best_res, br, sizeof res.best_res);
             vm_search_remote_done(r, &res);
         }
-        *rc = design_answer(r, source, slot);
+        *rc = design_answer(d, r, source, slot);
     }
 }
 
@@ -916,8 +992,10 @@ static void design_serve(void *user, vm_search_remote *r)
             rc = MPI_Recv(b.p, count, MPI_BYTE, st.MPI_SOURCE, st.MPI_TAG, MPI_COMM_WORLD,
                           MPI_STATUS_IGNORE);
             if (rc == MPI_SUCCESS)
-                design_message(r, st.MPI_TAG, st.MPI_SOURCE, &b, &rc);
+                design_message(d, r, st.MPI_TAG, st.MPI_SOURCE, &b, &rc);
         }
+        if (rc == MPI_SUCCESS)
+            rc = design_halt(d, r);
         if (rc != MPI_SUCCESS) {
             d->fatal = vm_error_set(&d->fatal_err, VM_ERR_IO, "MPI error %d on rank 0", rc);
             break;
@@ -949,9 +1027,13 @@ vm_status vm_cli_mpi_design(const struct vm_inverse_config *cfg, const char *out
             return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
         const vm_search_driver driver = {.user = &w,
                                          .claim = worker_claim,
-                                         .finished = worker_finished};
-        const vm_search_hooks sh = {.trial = worker_trial, .stop = hooks->stop};
+                                         .finished = worker_finished,
+                                         .halted = worker_halted};
+        const vm_search_hooks sh = {.trial = worker_trial, .user = &w, .stop = hooks->stop};
         const vm_status st = vm_inverse_search_worker(cfg, threads, &sh, &driver, err);
+        /* A halt sent after this rank's last trial came before its last "no start" (one
+         * sender, one receiver: in order), so it is here now; take it. */
+        poll_halt(&w);
         free(w.asked);
         return st;
     }
@@ -961,14 +1043,29 @@ vm_status vm_cli_mpi_design(const struct vm_inverse_config *cfg, const char *out
         return mst;
     /* A worker's search runs min(threads, starts) threads, each asking for starts. */
     const int per_rank = threads < cfg->search.n_starts ? threads : cfg->search.n_starts;
-    design_root d = {.slots = (mpi_size - 1) * per_rank, .stop = hooks->stop, .fatal = VM_OK};
+    design_root d = {.slots = (mpi_size - 1) * per_rank,
+                     .stop = hooks->stop,
+                     .fatal = VM_OK,
+                     .open = calloc((size_t)mpi_size, sizeof(int)),
+                     .cpu = calloc((size_t)mpi_size, sizeof(double))};
+    if (!d.open || !d.cpu) {
+        free(d.open);
+        free(d.cpu);
+        return vm_error_set(err, VM_ERR_NOMEM, "out of memory");
+    }
+    for (int rank = 1; rank < mpi_size; rank++)
+        d.open[rank] = per_rank;
     unreleased = d.slots;
-    const vm_search_driver driver = {
-        .user = &d, .serve = design_serve, .serve_only = !compute};
+    const vm_search_driver driver = {.user = &d,
+                                     .serve = design_serve,
+                                     .serve_only = !compute,
+                                     .cpu_seconds = root_cpu_seconds};
     vm_status st = vm_inverse_run_driven(cfg, out, threads, 0, hooks, &driver, sum, err);
     if (st >= 0 && d.fatal != VM_OK) {
         *err = d.fatal_err;
         st = d.fatal;
     }
+    free(d.open);
+    free(d.cpu);
     return st;
 }

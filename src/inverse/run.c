@@ -715,7 +715,8 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
     memset(&replay, 0, sizeof replay);
     vm_run_state *run = NULL;
     double *start_x = NULL, *start_pre = NULL;
-    const double cpu0 = vm_cpu_seconds();
+    /* max_cpu's clock: this process's CPU, or under MPI on rank 0 the whole job's. */
+    const double cpu0 = vm_search_job_cpu(driver);
     char start_layout[64] = "";
     vm_layout_library *lib = NULL;
     hid_t file = H5I_INVALID_HID;
@@ -894,7 +895,7 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
     stage(hooks, "searching");
     /* max_cpu counts the start stages (library, prestage) in: what is left is the search's. */
     if (c->search.max_cpu > 0)
-        sp.max_cpu = fmax(1e-9, c->search.max_cpu - (vm_cpu_seconds() - cpu0));
+        sp.max_cpu = fmax(1e-9, c->search.max_cpu - (vm_search_job_cpu(driver) - cpu0));
     vm_search_hooks sh = {.trial = on_trial,
                           .user = &lc,
                           .stop = hooks ? hooks->stop : NULL,
@@ -904,7 +905,7 @@ static vm_status inverse_run(const vm_inverse_config *c, const char *out_path, i
         st = search_st;
         goto done;
     }
-    sum->cpu = vm_cpu_seconds() - cpu0;
+    sum->cpu = vm_search_job_cpu(driver) - cpu0;
     if (!isfinite(sum->search.best_objective)) {
         st = vm_error_set(err, VM_ERR_NUMERIC,
                           "no candidate layout could be evaluated (%ld evaluations, %ld failed)",

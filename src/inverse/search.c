@@ -275,8 +275,9 @@ struct search_shared {
     const vm_forward_model *model;
     const vm_search_params *params;
     const vm_search_hooks *hooks;
+    const vm_search_driver *driver; /* NULL in one process */
     double t_start, deadline;     /* deadline: INFINITY without max_time */
-    double cpu_deadline;          /* process CPU seconds: INFINITY without max_cpu */
+    double cpu_deadline;          /* job CPU seconds (vm_search_job_cpu); INFINITY: none */
     int dim, n_free;
     int gradient;                 /* the algorithm uses gradients */
     double scale;                 /* what NLopt sees of the objective (objective_scale) */
@@ -288,11 +289,18 @@ struct search_shared {
     vm_error hook_err;
 };
 
-/* The wall-clock limit (max_time) or the process CPU budget (max_cpu) is spent. */
+double vm_search_job_cpu(const vm_search_driver *driver)
+{
+    return driver && driver->cpu_seconds ? driver->cpu_seconds(driver->user) : vm_cpu_seconds();
+}
+
+/* The wall-clock limit (max_time) or the job's CPU budget (max_cpu) is spent, or (a worker)
+ * rank 0 said the search is stopping. */
 static int out_of_time(const search_shared *sh)
 {
     return vm_clock_seconds() > sh->deadline ||
-           (sh->cpu_deadline < INFINITY && vm_cpu_seconds() > sh->cpu_deadline);
+           (sh->cpu_deadline < INFINITY && vm_search_job_cpu(sh->driver) > sh->cpu_deadline) ||
+           (sh->driver && sh->driver->halted && sh->driver->halted(sh->driver->user));
 }
 
 typedef struct thread_state {
@@ -925,8 +933,11 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
     }
     sh.t_start = vm_clock_seconds();
     sh.deadline = params->max_time > 0 ? sh.t_start + params->max_time : INFINITY;
-    const double cpu_start = vm_cpu_seconds();
-    sh.cpu_deadline = params->max_cpu > 0 ? cpu_start + params->max_cpu : INFINITY;
+    sh.driver = driver;
+    const double cpu_start = vm_search_job_cpu(driver);
+    sh.cpu_deadline = params->max_cpu > 0 && !(driver && driver->halted)
+                          ? cpu_start + params->max_cpu
+                          : INFINITY;
 
     for (int s = 0; s < S; s++) {
         codes[s] = 0;
@@ -1060,7 +1071,7 @@ vm_status vm_search_driven(const vm_space *space, const vm_target *target,
         goto done;
     }
     summary->wall = vm_clock_seconds() - sh.t_start;
-    summary->cpu = vm_cpu_seconds() - cpu_start;
+    summary->cpu = vm_search_job_cpu(driver) - cpu_start;
     summary->n_evals = n_evals;
     summary->n_forward = n_forward;
     summary->n_cache_hits = n_hits;

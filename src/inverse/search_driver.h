@@ -49,7 +49,20 @@ typedef struct vm_search_driver {
     int (*claim)(void *user, int thread);
     /* A worker: a start this thread claimed has finished (or was skipped when stopping). */
     void (*finished)(void *user, int thread, const vm_start_result *res);
+    /* Rank 0: the CPU seconds of the whole job so far, this process's and every worker's
+     * as last reported, which max_cpu and the summaries' cpu count; NULL: this process's
+     * (vm_cpu_seconds). Thread-safe. */
+    double (*cpu_seconds)(void *user);
+    /* A worker: 1 once rank 0 has said the search is stopping (the job's CPU budget spent,
+     * its time limit, a failing log); the worker's threads then stop as at their own time
+     * limit. A worker with this hook keeps no CPU budget of its own: the job's is rank 0's
+     * to count. Thread-safe. */
+    int (*halted)(void *user);
 } vm_search_driver;
+
+/* The CPU seconds max_cpu counts: driver->cpu_seconds, or this process's (driver NULL or
+ * without it). */
+double vm_search_job_cpu(const vm_search_driver *driver);
 
 /* vm_search with the starts spread by `driver` (NULL: as vm_search). */
 vm_status vm_search_driven(const vm_space *space, const vm_target *target,
