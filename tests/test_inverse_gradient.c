@@ -203,15 +203,22 @@ static void test_mesh(int midline, int half_rows, double t, int n_single, double
         double an = 0;
         for (int e = 0; e < E; e++)
             an += g[e] * dir[e];
-        const double rel = fabs(fd - an) / fabs(an);
+        /* Relative to the gradient's norm (dir is a unit vector), not to this derivative:
+         * the difference's error is absolute, J's noise over h (J varies by about 1e-12
+         * from one solve of the path to the next), and does not shrink with the component.
+         * On a single edge of 37 x 16, 0.2 of |g|, the quotient by the derivative itself
+         * swung with h as noise does (5.1e-7, 1.0e-6, 2.9e-7 and 5.8e-6 at h = 2e-3, 1e-3,
+         * 5e-4 and 2.5e-4, on an AMD EPYC whose OpenBLAS kernels moved the last bits),
+         * while a missing or wrong term in a component is of the component's size. */
+        const double rel = fabs(fd - an) / gnorm;
         worst = fmax(worst, rel);
         CHECK(rel <= 1e-6, "%dx%d t = %g, %s %d: analytic %.12g, central difference %.12g, "
-              "relative %.2e",
+              "difference %.2e of |grad|",
               midline, half_rows, t, trial < 3 ? "random direction" : "edge",
               trial < 3 ? trial : top[trial - 3], an, fd, rel);
     }
     printf("gradient check %dx%d (%d edges), t = %g: objective %.6f, |grad| %.4g, worst "
-           "relative difference to central differences %.2e over %d directions\n",
+           "difference to central differences %.2e of |grad| over %d directions\n",
            midline, half_rows, E, t, J0, gnorm, worst, 3 + n_single);
     free(top);
 
