@@ -193,7 +193,9 @@ row_spacing = 3 5
 forward = false
 EOT
 mkdir bud
-(cd bud && mpirun --oversubscribe -n 2 bash -c \
+# A search stopped by its budget exits 1 on rank 0; mpirun would then kill the other
+# rank's shell before its `times` (seen in CI), unless told to let every rank end.
+(cd bud && mpirun --oversubscribe --mca orte_abort_on_non_zero_status 0 -n 2 bash -c \
     '"$0" design ../budget.ini -o d.h5 -j 1 -q; rc=$?; times >"cpu.$OMPI_COMM_WORLD_RANK"; exit $rc' \
     "$vm") >bud.log 2>&1
 if $py - bud >bud.cmp 2>&1 <<'EOT'
