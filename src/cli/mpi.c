@@ -769,27 +769,33 @@ vm_status vm_cli_mpi_sweep(const vm_sweep *sw, const vm_cli_options *o, const ch
 
 typedef struct design_worker {
     unsigned char *asked; /* per thread: a request is out (the first, or a start's result) */
-    volatile int halted;  /* rank 0 sent TAG_HALT */
+    int halted;           /* rank 0 sent TAG_HALT (omp atomic: every search thread reads it) */
 } design_worker;
+
+static int worker_halted(void *user)
+{
+    design_worker *w = user;
+    int h;
+#pragma omp atomic read
+    h = w->halted;
+    return h;
+}
 
 /* Receives rank 0's halt if it has come (in the worker's MPI critical section). */
 static void poll_halt(design_worker *w)
 {
-    if (w->halted)
+    if (worker_halted(w))
         return;
-    int flag = 0;
+    int flag = 0, got = 0;
 #pragma omp critical(vm_mpi)
-    if (MPI_Iprobe(0, TAG_HALT, MPI_COMM_WORLD, &flag, MPI_STATUS_IGNORE) == MPI_SUCCESS &&
-        flag &&
-        MPI_Recv(NULL, 0, MPI_BYTE, 0, TAG_HALT, MPI_COMM_WORLD, MPI_STATUS_IGNORE) ==
-            MPI_SUCCESS)
+    got = MPI_Iprobe(0, TAG_HALT, MPI_COMM_WORLD, &flag, MPI_STATUS_IGNORE) == MPI_SUCCESS &&
+          flag &&
+          MPI_Recv(NULL, 0, MPI_BYTE, 0, TAG_HALT, MPI_COMM_WORLD, MPI_STATUS_IGNORE) ==
+              MPI_SUCCESS;
+    if (got) {
+#pragma omp atomic write
         w->halted = 1;
-}
-
-static int worker_halted(void *user)
-{
-    const design_worker *w = user;
-    return w->halted;
+    }
 }
 
 static int worker_claim(void *user, int thread)
