@@ -171,27 +171,10 @@ print('restarts', a.attrs['n_restarts'])
 EOT
 then ok; else bad "(c) edges restarts on 3 ranks: $(tail -2 en2.log) $(tail -3 edges.cmp)"; fi
 
-# (d) one CPU budget for every rank
-cat >budget.ini <<'EOT'
-[scene]
-file = tiny.ini
-[target]
-source = file
-file = target.h5
-times = 6
-[search]
-space = family
-family = fork
-algorithm = GN_CRS2_LM
-starts = 4
-max_evals = 1000000
-max_cpu = 3
-seed = 2
-[bounds]
-row_spacing = 3 5
-[output]
-forward = false
-EOT
+# (d) one CPU budget for every rank: (a)'s search with a budget of 3 CPU seconds in place of
+# its evaluation count, and no forward run after it
+sed -e 's/^max_evals = 12$/max_evals = 1000000\nmax_cpu = 3/' -e 's/^forward = true$/forward = false/' \
+    fam.ini >budget.ini
 mkdir bud
 # A search stopped by its budget exits 1 on rank 0; mpirun would then kill the other
 # rank's shell before its `times` (seen in CI), unless told to let every rank end.
